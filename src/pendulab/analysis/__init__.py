@@ -1,0 +1,1 @@
+"""Analysis: equilibria, linearization, controllability and observability."""

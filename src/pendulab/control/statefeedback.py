@@ -1,0 +1,119 @@
+"""State-feedback design on a linear model: continuous and discrete LQR, pole placement.
+
+Every design returns a :class:`StateFeedback` ``u = u_eq − K (x − x_eq)`` that
+``pendulab.sim.simulate`` takes as it is. Computations are python-control's
+(``lqr``, ``dlqr``, ``place``); this module validates the request and records it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.errors import DesignError
+
+
+@dataclass(frozen=True)
+class StateFeedback:
+    """Gain ``K`` (inputs × states) about ``(x_eq, u_eq)``; ``dt`` set for discrete designs."""
+
+    K: np.ndarray
+    x_eq: np.ndarray
+    u_eq: np.ndarray
+    closed_loop_eigenvalues: np.ndarray
+    method: str
+    dt: float | None = None
+    Q: np.ndarray | None = None
+    R: np.ndarray | None = None
+    S: np.ndarray | None = None  # Riccati solution
+
+    def control(self, x) -> np.ndarray:
+        return self.u_eq - self.K @ (np.asarray(x, float) - self.x_eq)
+
+    def as_dict(self) -> dict:
+        d = {"method": self.method, "K": self.K.tolist(),
+             "closed_loop_eigenvalues": eig_pairs(self.closed_loop_eigenvalues)}
+        if self.dt is not None:
+            d["dt"] = self.dt
+        return d
+
+
+def eig_pairs(ev) -> list[list[float]]:
+    """Eigenvalues as ``[re, im]`` pairs (JSON has no complex numbers), sorted by real part."""
+    ev = np.asarray(ev, dtype=complex)
+    ev = ev[np.lexsort((ev.imag, ev.real))]
+    return [[float(e.real), float(e.imag)] for e in ev]
+
+
+def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Q must be n×n symmetric positive semidefinite; R m×m symmetric positive definite."""
+    Q, R = np.atleast_2d(np.asarray(Q, float)), np.atleast_2d(np.asarray(R, float))
+    for name, W, size, strict in (("Q", Q, n, False), ("R", R, m, True)):
+        if W.shape != (size, size):
+            raise DesignError(f"{name} has shape {W.shape}: must be {size}×{size} for this model")
+        if not np.allclose(W, W.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(W).max())):
+            raise DesignError(f"{name} = {W.tolist()}: must be symmetric")
+        ev = np.linalg.eigvalsh(W)
+        tol = 1e-12 * max(1.0, np.abs(ev).max())
+        if strict and not ev.min() > tol:
+            raise DesignError(f"{name} has eigenvalues {ev.tolist()}: must be positive definite")
+        if not strict and ev.min() < -tol:
+            raise DesignError(f"{name} has eigenvalues {ev.tolist()}: must be positive semidefinite")
+    return Q, R
+
+
+def _check_controllable(A, B, what: str) -> None:
+    from pendulab.analysis.lti import controllability
+
+    test = controllability(A, B)
+    if not test.full:
+        raise DesignError(
+            f"(A, B) is not controllable: controllability rank {test.rank} < {A.shape[0]} states; {what} needs a controllable pair"
+        )
+
+
+def lqr(lin, Q, R) -> StateFeedback:
+    """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel)."""
+    import control
+
+    Q, R = check_weights(Q, R, lin.nx, lin.nu)
+    _check_controllable(lin.A, lin.B, "LQR")
+    K, S, E = control.lqr(lin.A, lin.B, Q, R)
+    return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "lqr", None, Q, R, np.asarray(S))
+
+
+def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization ``(Φ, Γ)`` at period ``dt`` (s)."""
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    Mx = np.zeros((n + m, n + m))
+    Mx[:n, :n], Mx[:n, n:] = A, B
+    E = expm(Mx * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def dlqr(lin, Q, R, dt: float) -> StateFeedback:
+    """Discrete LQR for the ZOH-sampled model at period ``dt``; eigenvalues are ``z``-plane."""
+    import control
+
+    if not dt > 0:
+        raise DesignError(f"dt = {dt!r}: sample period must be > 0 s")
+    Q, R = check_weights(Q, R, lin.nx, lin.nu)
+    Ad, Bd = discretize(lin.A, lin.B, dt)
+    _check_controllable(Ad, Bd, "discrete LQR")
+    K, S, E = control.dlqr(Ad, Bd, Q, R)
+    return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "dlqr", dt, Q, R, np.asarray(S))
+
+
+def place(lin, poles) -> StateFeedback:
+    """Pole placement: eigenvalues of ``A − B K`` at ``poles`` (rad/s)."""
+    import control
+
+    poles = np.asarray(poles, dtype=complex)
+    if poles.size != lin.nx:
+        raise DesignError(f"poles = {poles.tolist()}: need {lin.nx} poles for {lin.nx} states")
+    _check_controllable(lin.A, lin.B, "pole placement")
+    K = np.asarray(control.place(lin.A, lin.B, poles))
+    return StateFeedback(K, lin.x_eq, lin.u_eq, np.linalg.eigvals(lin.A - lin.B @ K), "place")

@@ -1,0 +1,5 @@
+"""State estimation: Luenberger observers."""
+
+from pendulab.estimation.luenberger import LuenbergerObserver, luenberger
+
+__all__ = ["LuenbergerObserver", "luenberger"]

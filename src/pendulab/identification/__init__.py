@@ -1,0 +1,1 @@
+"""Identification: parameters from test data and logs."""

@@ -1,0 +1,101 @@
+"""DC-motor characterization from the two bench tests of thesis F §3.2.1.
+
+- Locked rotor (Table 3.2): with the shaft held, ``V = R i`` ⇒ armature resistance R (Ω).
+- Static deflection (Table 3.3): a pendulum of known ``m g l`` on the shaft settles at φ
+  with ``m g l sin φ = (km/R) V`` (F eq. 3.1) ⇒ torque-per-volt ``km/R`` (N·m/V).
+
+Both are straight-line fits through the origin (the physics has no offset); the
+affine fits are reported beside them. ``ke`` is not measured by the thesis: it is
+derived from the nameplate rated point (Table 3.1: 24 V, 0.648 A, 3506 rpm) as
+``ke = (V − R i)/ω``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+from scipy import stats
+
+RATED_VOLTAGE = 24.0  # V, F Table 3.1
+RATED_CURRENT = 0.648  # A, F Table 3.1
+RATED_SPEED = 3506.0 * 2.0 * np.pi / 60.0  # rad/s, F Table 3.1
+
+
+@dataclass(frozen=True)
+class LineFit:
+    """Least-squares line ``y = slope x (+ intercept)`` with standard errors and a 95 % interval."""
+
+    slope: float
+    slope_stderr: float
+    slope_ci95: tuple[float, float]
+    intercept: float
+    r_squared: float
+    n: int
+
+    @classmethod
+    def fit(cls, x: np.ndarray, y: np.ndarray, through_origin: bool = True) -> "LineFit":
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        Phi = x[:, None] if through_origin else np.column_stack([x, np.ones_like(x)])
+        theta, *_ = np.linalg.lstsq(Phi, y, rcond=None)
+        resid = y - Phi @ theta
+        dof = len(y) - Phi.shape[1]
+        s2 = resid @ resid / dof
+        cov = s2 * np.linalg.inv(Phi.T @ Phi)
+        se = float(np.sqrt(cov[0, 0]))
+        t = stats.t.ppf(0.975, dof)
+        ss_tot = (y**2).sum() if through_origin else ((y - y.mean()) ** 2).sum()
+        return cls(float(theta[0]), se, (float(theta[0] - t * se), float(theta[0] + t * se)),
+                   0.0 if through_origin else float(theta[1]), float(1 - resid @ resid / ss_tot), len(y))
+
+
+def read_table(name: str) -> dict[str, np.ndarray]:
+    """A shipped CSV table (comment lines start with ``#``) as named columns."""
+    text = resources.files("pendulab.data").joinpath(name).read_text()
+    return load_columns(text.splitlines())
+
+
+def load_columns(lines: list[str]) -> dict[str, np.ndarray]:
+    rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+    header = [h.strip() for h in rows[0].split(",")]
+    data = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+@dataclass(frozen=True)
+class MotorCharacterization:
+    """Results of both tests; ``resistance`` fits ``V = R i``, ``torque_per_volt`` fits τ = (km/R) V."""
+
+    resistance: LineFit
+    torque_per_volt: LineFit
+    resistance_affine: LineFit
+    torque_per_volt_affine: LineFit
+
+    @property
+    def R(self) -> float:
+        return self.resistance.slope
+
+    @property
+    def km(self) -> float:
+        return self.torque_per_volt.slope * self.R
+
+    @property
+    def ke(self) -> float:
+        return (RATED_VOLTAGE - self.R * RATED_CURRENT) / RATED_SPEED
+
+    def parameters(self) -> dict[str, float]:
+        """Values used by parameter sets that say ``from = "motor-characterization"``."""
+        return {"R": self.R, "km": self.km, "ke": self.ke}
+
+
+def characterize(locked_rotor: dict | None = None, static: dict | None = None) -> MotorCharacterization:
+    """Fit R and km/R from the locked-rotor and static-deflection tables (default: thesis F's)."""
+    lr = locked_rotor or read_table("motor_locked_rotor.csv")
+    st = static or read_table("motor_static_deflection.csv")
+    return MotorCharacterization(
+        resistance=LineFit.fit(lr["current_A"], lr["voltage_V"]),
+        torque_per_volt=LineFit.fit(st["voltage_V"], st["torque_Nm"]),
+        resistance_affine=LineFit.fit(lr["current_A"], lr["voltage_V"], through_origin=False),
+        torque_per_volt_affine=LineFit.fit(st["voltage_V"], st["torque_Nm"], through_origin=False),
+    )

@@ -1,0 +1,1 @@
+"""Mechanics core: kinematics, Euler–Lagrange models, code generation with a disk cache."""

@@ -1,0 +1,208 @@
+"""Symbolic Euler–Lagrange models.
+
+A :class:`MechanicalModel` describes
+
+    M(q) q̈ + C(q, q̇) q̇ + D q̇ + G(q) = B u + Q_z(z)
+    ż = f_z(q, q̇, z, u)
+
+with ``q`` the generalized coordinates, ``z`` optional actuator states (a motor
+current, say) that act on the joints through ``Q_z``, ``u`` the inputs and ``p``
+the parameters (symbols whose values live outside the model). ``M`` is the
+Hessian of the kinetic energy in ``q̇``, ``C`` comes from the Christoffel symbols
+of the first kind (so ``Ṁ − 2C`` is skew-symmetric) and ``G = ∂V/∂q``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field, replace
+
+import sympy as sp
+
+from pendulab.mechanics.kinematics import DHRow, dh_chain
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """Inertial description of one body, in the frame it is attached to.
+
+    ``com`` is the centre of mass (m) and ``inertia`` the 3×3 inertia tensor
+    about the centre of mass (kg m²), both in the body frame.
+    """
+
+    name: str
+    mass: sp.Expr
+    com: tuple
+    inertia: sp.Matrix
+
+
+def _skew_vector(W: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([W[2, 1], W[0, 2], W[1, 0]])
+
+
+def body_energies(
+    body: RigidBody, frame: sp.Matrix, q: tuple, qd: tuple, gravity: tuple
+) -> tuple[sp.Expr, sp.Expr]:
+    """Kinetic and potential energy of ``body`` attached to homogeneous ``frame(q)``.
+
+    ``gravity`` is the gravitational acceleration vector in the base frame
+    (e.g. ``(0, 0, -g)``); the potential is ``-m gravity · r_com``.
+    """
+    R = frame[:3, :3]
+    r = frame * sp.Matrix([*body.com, 1])
+    r = r[:3, :]
+    v = r.jacobian(q) * sp.Matrix(qd)
+    Rdot = sum((R.diff(qi) * qdi for qi, qdi in zip(q, qd)), sp.zeros(3, 3))
+    omega = _skew_vector(R.T * Rdot)
+    T = sp.Rational(1, 2) * body.mass * (v.T * v)[0] + sp.Rational(1, 2) * (omega.T * body.inertia * omega)[0]
+    V = -body.mass * (sp.Matrix(gravity).T * r)[0]
+    return T, V
+
+
+def christoffel_coriolis(M: sp.Matrix, q: tuple, qd: tuple) -> sp.Matrix:
+    """Coriolis/centrifugal matrix from Christoffel symbols of the first kind.
+
+    ``C[k, j] = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i``.
+    """
+    n = len(q)
+    dM = [M.diff(qi) for qi in q]
+    C = sp.zeros(n, n)
+    for k in range(n):
+        for j in range(n):
+            C[k, j] = sum(
+                sp.Rational(1, 2) * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * qd[i] for i in range(n)
+            )
+    return C
+
+
+def _tidy(expr: sp.Expr, simplify: bool) -> sp.Expr:
+    return sp.trigsimp(sp.expand(expr)) if simplify else expr
+
+
+@dataclass(frozen=True)
+class MechanicalModel:
+    """Symbolic model ``M q̈ + C q̇ + D q̇ + G = B u + Q_z``, ``ż = f_z`` (see module doc)."""
+
+    name: str
+    q: tuple
+    qd: tuple
+    params: tuple
+    inputs: tuple[str, ...]
+    u: tuple
+    M: sp.Matrix
+    C: sp.Matrix
+    G: sp.Matrix
+    D: sp.Matrix
+    B: sp.Matrix
+    T: sp.Expr
+    V: sp.Expr
+    z: tuple = ()
+    zdot: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 1))
+    Qz: sp.Matrix | None = None
+    inertias: tuple = ()  # (label, 3×3 Matrix) pairs checked for physical consistency
+
+    @classmethod
+    def from_energies(
+        cls,
+        name: str,
+        q: tuple,
+        qd: tuple,
+        T: sp.Expr,
+        V: sp.Expr,
+        params: tuple,
+        *,
+        D: sp.Matrix | None = None,
+        B: sp.Matrix | None = None,
+        inputs: tuple[str, ...] = (),
+        inertias: tuple = (),
+        simplify: bool = True,
+    ) -> "MechanicalModel":
+        """Derive ``M``, ``C``, ``G`` from kinetic energy ``T(q, q̇)`` and potential ``V(q)``."""
+        n = len(q)
+        M = sp.hessian(T, qd).applyfunc(lambda e: _tidy(e, simplify))
+        C = christoffel_coriolis(M, q, qd).applyfunc(lambda e: _tidy(e, simplify))
+        G = sp.Matrix([_tidy(sp.diff(V, qi), simplify) for qi in q])
+        u = tuple(sp.Symbol(f"u_{s}") for s in inputs)
+        return cls(
+            name=name,
+            q=tuple(q),
+            qd=tuple(qd),
+            params=tuple(params),
+            inputs=tuple(inputs),
+            u=u,
+            M=M,
+            C=C,
+            G=G,
+            D=D if D is not None else sp.zeros(n, n),
+            B=B if B is not None else sp.zeros(n, len(inputs)),
+            T=T,
+            V=V,
+            Qz=sp.zeros(n, 1),
+            inertias=tuple(inertias),
+        )
+
+    @classmethod
+    def from_bodies(
+        cls,
+        name: str,
+        q: tuple,
+        qd: tuple,
+        bodies: list[tuple[RigidBody, sp.Matrix]],
+        params: tuple,
+        *,
+        gravity: tuple,
+        **kwargs,
+    ) -> "MechanicalModel":
+        """Sum the energies of bodies attached to frames ``T(q)`` and derive the model."""
+        T = V = sp.Integer(0)
+        for body, frame in bodies:
+            Tb, Vb = body_energies(body, frame, q, qd, gravity)
+            T, V = T + Tb, V + Vb
+        inertias = tuple((b.name, b.inertia) for b, _ in bodies)
+        return cls.from_energies(name, q, qd, T, V, params, inertias=inertias, **kwargs)
+
+    @classmethod
+    def from_dh(
+        cls,
+        name: str,
+        q: tuple,
+        qd: tuple,
+        rows: list[DHRow],
+        bodies: list[RigidBody],
+        params: tuple,
+        *,
+        gravity: tuple,
+        **kwargs,
+    ) -> "MechanicalModel":
+        """Serial chain from a DH table; ``bodies[i]`` is attached to frame ``i + 1``."""
+        if len(rows) != len(bodies):
+            raise ValueError(f"DH table has {len(rows)} rows but {len(bodies)} bodies were given")
+        frames = dh_chain(rows)
+        return cls.from_bodies(name, q, qd, list(zip(bodies, frames)), params, gravity=gravity, **kwargs)
+
+    # --- composition -----------------------------------------------------------------
+
+    @property
+    def nq(self) -> int:
+        return len(self.q)
+
+    def with_changes(self, **changes) -> "MechanicalModel":
+        """Copy with some fields replaced (models are immutable)."""
+        return replace(self, **changes)
+
+    def generalized_force(self) -> sp.Matrix:
+        """``F = B u + Q_z − C q̇ − D q̇ − G`` so that ``M q̈ = F``."""
+        qd = sp.Matrix(self.qd)
+        return self.B * sp.Matrix(self.u) + self.Qz - self.C * qd - self.D * qd - self.G
+
+    def energy(self) -> sp.Expr:
+        """Mechanical energy ``T + V`` (J)."""
+        return self.T + self.V
+
+    def fingerprint(self) -> str:
+        """Hash of every expression that defines the model (keys the code cache)."""
+        parts = [self.name, repr(self.q), repr(self.qd), repr(self.params), repr(self.u), repr(self.z)]
+        parts += [sp.srepr(m) for m in (self.M, self.C, self.G, self.D, self.B, self.zdot, self.Qz)]
+        parts += [sp.srepr(self.T), sp.srepr(self.V)]
+        parts += [label + sp.srepr(I) for label, I in self.inertias]
+        return hashlib.sha256("\n".join(parts).encode()).hexdigest()

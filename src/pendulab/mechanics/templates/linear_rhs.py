@@ -1,0 +1,15 @@
+# Template for linear plants ``ẋ = A (x − x_eq) + B (u − u_eq)``; ``p = [vec A, vec B, x_eq, u_eq]``.
+
+
+@njit(cache=True)
+def rhs(x, u, p, out):
+    """State derivative of the linear plant whose matrices are packed in ``p``."""
+    na = NX * NX
+    nb = NX * NU
+    for i in range(NX):
+        s = 0.0
+        for j in range(NX):
+            s += p[i * NX + j] * (x[j] - p[na + nb + j])
+        for j in range(NU):
+            s += p[na + i * NU + j] * (u[j] - p[na + nb + NX + j])
+        out[i] = s

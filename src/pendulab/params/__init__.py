@@ -1,0 +1,143 @@
+"""Shipped parameter sets and named linear models (TOML files beside this module).
+
+A parameter set file ``<system>/<name>.toml`` gives every value with its unit and
+source::
+
+    [parameters]
+    m1 = { value = 0.107, unit = "kg", source = "F Table 3.5" }
+    R  = { from = "motor-characterization", unit = "ohm", source = "..." }
+
+``from = "motor-characterization"`` takes the value that pendulab's own regression
+computes from the shipped test data (:mod:`pendulab.identification.motor`).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+
+import numpy as np
+
+from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """Named parameter values (SI) with units and sources."""
+
+    name: str
+    system: str
+    values: dict[str, float]
+    units: dict[str, str] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
+    description: str = ""
+
+    def vector(self, model) -> np.ndarray:
+        """Values in the order of ``model.compiled.param_names``, after validation."""
+        names = model.compiled.param_names
+        missing = [n for n in names if n not in self.values]
+        if missing:
+            raise ParameterError(f"parameter set {self.name!r} lacks {missing} required by {model.name} ({model.variant})")
+        p = np.array([self.values[n] for n in names], dtype=float)
+        check_physical(model, self, p)
+        return p
+
+    def with_values(self, **values: float) -> "ParameterSet":
+        """Copy with some values replaced (for sweeps and perturbed plants)."""
+        for k in values:
+            if k not in self.values:
+                raise unknown_key_error(ParameterError, f"parameter set {self.name!r}", k, list(self.values))
+        return replace(self, values={**self.values, **values}, name=f"{self.name}*")
+
+
+def check_physical(model, params: ParameterSet, p: np.ndarray) -> None:
+    """Apply each parameter's declared rule and the rigid-body inertia conditions."""
+    for name, value in zip(model.compiled.param_names, p):
+        spec = model.system.spec(name)
+        if not np.isfinite(value):
+            raise ParameterError(f"{name} = {value!r}: must be a finite number ({spec.unit})")
+        if spec.rule == "positive" and not value > 0:
+            raise ParameterError(f"{name} = {value!r}: {spec.description} must be > 0 ({spec.unit})")
+        if spec.rule == "nonnegative" and not value >= 0:
+            raise ParameterError(f"{name} = {value!r}: {spec.description} must be >= 0 ({spec.unit})")
+    for label, I in zip(model.compiled.inertia_labels, model.compiled.inertia_tensors(p)):
+        check_inertia(label, I)
+
+
+def check_inertia(label: str, I: np.ndarray, tol: float = 1e-12) -> None:
+    """Symmetric, positive semidefinite, principal moments obeying the triangle inequality."""
+    scale = max(np.abs(I).max(), tol)
+    if not np.allclose(I, I.T, atol=tol * scale):
+        raise ParameterError(f"inertia of {label} = {I.tolist()}: tensor must be symmetric")
+    ev = np.linalg.eigvalsh(I)
+    if ev[0] < -tol * scale:
+        raise ParameterError(f"inertia of {label}: principal moments {ev.tolist()} must be >= 0")
+    a, b, c = ev
+    if a + b < c - tol * scale:
+        raise ParameterError(
+            f"inertia of {label}: principal moments {ev.tolist()} violate the triangle inequality "
+            f"I1 + I2 >= I3 ({a + b:.6g} < {c:.6g}); no rigid body has this inertia"
+        )
+
+
+def _read_toml(package: str, path: str) -> dict:
+    try:
+        return tomllib.loads(resources.files(package).joinpath(path).read_text())
+    except FileNotFoundError as e:
+        raise ModelError(f"no shipped file {path!r}") from e
+
+
+ENTRY_KEYS = ("value", "from", "unit", "source")
+
+
+def load_parameter_set(system, name: str) -> ParameterSet:
+    """Load ``params/<system.id>/<name>.toml``, checking units against the system's declarations."""
+    if name not in system.parameter_sets:
+        raise unknown_key_error(ModelError, f"parameter set of {system.id}", name, list(system.parameter_sets))
+    data = _read_toml(__name__, f"{system.id}/{name}.toml")
+    values, units, sources = {}, {}, {}
+    derived = None
+    for key, entry in data["parameters"].items():
+        spec = system.spec(key)
+        for k in entry:
+            if k not in ENTRY_KEYS:
+                raise unknown_key_error(ConfigError, f"parameter {key} in {name}.toml", k, ENTRY_KEYS)
+        if entry.get("unit") != spec.unit:
+            raise ParameterError(f"{key}.unit = {entry.get('unit')!r} in {name}.toml: {system.id} declares {spec.unit!r}")
+        if "from" in entry:
+            if entry["from"] != "motor-characterization":
+                raise ConfigError(f"{key}.from = {entry['from']!r}: only 'motor-characterization' is known")
+            if derived is None:
+                from pendulab.identification.motor import characterize
+
+                derived = characterize().parameters()
+            values[key] = derived[key]
+        else:
+            values[key] = float(entry["value"])
+        units[key], sources[key] = spec.unit, entry.get("source", "")
+    return ParameterSet(name, system.id, values, units, sources, data.get("description", ""))
+
+
+# --- named linear models ------------------------------------------------------------------
+
+
+def linear_model_names() -> list[str]:
+    folder = resources.files(__name__).joinpath("linear")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_linear_model(name: str):
+    """A printed linear model shipped in ``params/linear/<name>.toml`` as a LinearModel."""
+    from pendulab.analysis.linearize import LinearModel
+
+    if name not in linear_model_names():
+        raise unknown_key_error(ModelError, "linear model", name, linear_model_names())
+    d = _read_toml(__name__, f"linear/{name}.toml")
+    A, B, C = (np.array(d[k], dtype=float) for k in ("A", "B", "C"))
+    return LinearModel(
+        A=A, B=B, C=C, D=np.zeros((C.shape[0], B.shape[1])),
+        x_eq=np.array(d["x_eq"], float), u_eq=np.array(d["u_eq"], float),
+        state_names=tuple(d["state_names"]), input_names=tuple(d["input_names"]),
+        name=name, source=d["source"], system=d.get("system", ""),
+    )

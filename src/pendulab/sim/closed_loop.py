@@ -1,0 +1,171 @@
+"""Sampled-data closed-loop simulation: continuous plant, digital controller and observer.
+
+At each sample instant ``t_k = k·dt`` the loop samples the outputs (encoder
+quantization, measurement noise), forms the estimate, computes
+``u = clip(u_ff(t_k) − K δx, u_min, u_max)`` and holds it (zero-order hold) while
+the plant is integrated over the period with ``substeps`` RK4 steps. The whole
+loop runs in the compiled kernel of the plant's generated module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """Quadrature encoder: ``ppr`` pulses per revolution, ×``decoding`` edge counting.
+
+    Resolution ``2π / (ppr · decoding)`` rad; readings are rounded to the nearest count.
+    """
+
+    ppr: int = 2000
+    decoding: int = 4
+
+    @property
+    def resolution(self) -> float:
+        return 2.0 * np.pi / (self.ppr * self.decoding)
+
+
+def _vector(value, size: int, field: str) -> np.ndarray:
+    v = np.broadcast_to(np.asarray(value, float), (size,)).copy() if np.ndim(value) == 0 else np.asarray(value, float)
+    if v.shape != (size,):
+        raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs {size} values")
+    return v
+
+
+def simulate(
+    plant,
+    x0,
+    *,
+    duration: float,
+    dt: float = 1e-3,
+    substeps: int = 1,
+    controller=None,
+    observer=None,
+    feedback: str | None = None,
+    u_limits=None,
+    encoder: Encoder | None = None,
+    noise_std=0.0,
+    seed: int | None = None,
+    u_ff=None,
+    xhat0=None,
+    name: str = "simulation",
+):
+    """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    controller : StateFeedback, optional
+        ``u = u_ff − K (x̂ − x_eq)``; without it ``u = u_ff``.
+    observer : LuenbergerObserver, optional
+        Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
+    u_limits : (u_min, u_max), optional
+        Actuator saturation (e.g. ``(-24, 24)`` volts).
+    encoder : Encoder, optional
+        Quantizes every measured output.
+    noise_std : float or array
+        Standard deviation of additive Gaussian measurement noise per output
+        (drawn from ``numpy.random.default_rng(seed)``, recorded in the result).
+    u_ff : callable ``t -> u`` or array (N+1, nu), optional
+        Feed-forward input (absolute); default the operating-point input.
+    """
+    from pendulab.sim.result import SimulationResult
+
+    if not duration > 0:
+        raise ConfigError(f"duration = {duration!r}: must be > 0 s")
+    if not dt > 0:
+        raise ConfigError(f"dt = {dt!r}: sample period must be > 0 s")
+    if int(substeps) < 1:
+        raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
+    nx, nu = plant.nx, plant.nu
+    N = int(round(duration / dt))
+    t = np.arange(N + 1) * dt
+    x0 = _vector(x0, nx, "initial_state")
+
+    ref = controller or observer
+    if ref is not None:
+        x_ref, u_ref = np.asarray(ref.x_eq, float), np.asarray(ref.u_eq, float)
+    else:
+        x_ref, u_ref = np.zeros(nx), np.zeros(nu)
+    if controller is not None and observer is not None:
+        if not (np.allclose(controller.x_eq, observer.x_eq) and np.allclose(controller.u_eq, observer.u_eq)):
+            raise ConfigError("controller and observer were designed about different operating points")
+    if controller is not None and getattr(controller, "dt", None) is not None and not np.isclose(controller.dt, dt):
+        raise ConfigError(f"controller designed for dt = {controller.dt} s used at dt = {dt} s")
+
+    K = np.zeros((nu, nx)) if controller is None else np.asarray(controller.K, float)
+    if feedback is None:
+        feedback = "estimate" if observer is not None else "state"
+    if feedback not in ("state", "estimate"):
+        raise ConfigError(f"feedback = {feedback!r}: must be 'state' or 'estimate'")
+    if feedback == "estimate" and observer is None:
+        raise ConfigError("feedback = 'estimate' needs an observer")
+
+    if u_ff is None:
+        U_ff = np.tile(u_ref, (N + 1, 1))
+    elif callable(u_ff):
+        U_ff = np.array([np.broadcast_to(u_ff(tk), (nu,)) for tk in t], dtype=float)
+    else:
+        U_ff = np.asarray(u_ff, float).reshape(N + 1, nu)
+    lo, hi = (np.full(nu, -np.inf), np.full(nu, np.inf)) if u_limits is None else (
+        _vector(u_limits[0], nu, "u_min"), _vector(u_limits[1], nu, "u_max"))
+    if np.any(lo >= hi):
+        raise ConfigError(f"actuator limits u_min = {lo.tolist()}, u_max = {hi.tolist()}: need u_min < u_max")
+
+    Cm = np.asarray(plant.C if observer is None else observer.C, float)
+    ny = Cm.shape[0]
+    q_res = np.full(ny, encoder.resolution if encoder is not None else 0.0)
+    std = _vector(noise_std, ny, "noise_std")
+    if np.any(std < 0):
+        raise ConfigError(f"noise_std = {std.tolist()}: must be >= 0")
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % 2**32)
+    noise = np.random.default_rng(seed).standard_normal((N + 1, ny)) * std
+
+    if observer is not None:
+        Ao, Bo_u, Bo_y = observer.sampled(dt)
+        xh0 = np.zeros(nx) if xhat0 is None else _vector(xhat0, nx, "initial_estimate") - x_ref
+    else:
+        Ao, Bo_u, Bo_y = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((nx, ny))
+        xh0 = x0 - x_ref
+
+    X, XH = np.empty((N + 1, nx)), np.empty((N + 1, nx))
+    U, Y = np.empty((N + 1, nu)), np.empty((N + 1, ny))
+    plant.code.closed_loop(
+        x0, np.asarray(plant.p, float), float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi,
+        Cm, q_res, noise, observer is not None, feedback == "estimate",
+        np.ascontiguousarray(Ao), np.ascontiguousarray(Bo_u), np.ascontiguousarray(Bo_y), xh0, X, XH, U, Y,
+    )
+    meta = {
+        "name": name,
+        "plant": plant.describe(),
+        "model": plant.name,
+        "parameter_set": getattr(getattr(plant, "params", None), "name", None),
+        "dt": dt,
+        "substeps": int(substeps),
+        "duration": float(N * dt),
+        "seed": seed,
+        "noise_std": std.tolist(),
+        "encoder_resolution": float(q_res[0]) if ny else 0.0,
+        "u_min": lo.tolist(),
+        "u_max": hi.tolist(),
+        "feedback": feedback,
+        "x_ref": x_ref.tolist(),
+        "u_ref": u_ref.tolist(),
+        "controller": None if controller is None else controller.as_dict(),
+        "observer": None if observer is None else observer.as_dict(),
+    }
+    out_names = tuple(getattr(plant, "output_names", ())) if observer is None else tuple(
+        f"y{i + 1}" for i in range(ny))
+    if observer is not None and np.array_equal(observer.C, plant.C):
+        out_names = tuple(plant.output_names)
+    return SimulationResult(
+        t=t, x=X, xhat=XH if observer is not None else None, u=U, y=Y,
+        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
+        output_names=out_names, meta=meta,
+    )

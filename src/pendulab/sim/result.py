@@ -1,0 +1,160 @@
+"""Simulation results: named signals, performance metrics and the files a run writes.
+
+Files (``SimulationResult.save(DIR)``): ``trajectory.csv`` (header ``t`` then one
+column per named signal: states, estimates ``<name>_hat``, inputs, measured outputs
+``<name>_meas``), ``summary.json`` (setup and metrics), ``result.mat`` (the same
+arrays for MATLAB/Octave) and PNG plots.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+def itae(t: np.ndarray, e: np.ndarray) -> float:
+    """Integral of time-weighted absolute error ``∫ t |e| dt`` (trapezoidal), units of e·s²."""
+    f = t * np.abs(e)
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
+
+
+def settling_time(t: np.ndarray, e: np.ndarray, band: float) -> float:
+    """First time after which ``|e| ≤ band`` for the rest of the record (``inf`` if never)."""
+    outside = np.nonzero(np.abs(e) > band)[0]
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == e.size - 1:
+        return float("inf")
+    return float(t[outside[-1] + 1])
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one run; arrays have one row per sample instant ``t``."""
+
+    t: np.ndarray
+    x: np.ndarray
+    xhat: np.ndarray | None
+    u: np.ndarray
+    y: np.ndarray
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        """Every signal by column name, in file order (``t`` first)."""
+        sig = {"t": self.t}
+        sig.update({n: self.x[:, i] for i, n in enumerate(self.state_names)})
+        if self.xhat is not None:
+            sig.update({f"{n}_hat": self.xhat[:, i] for i, n in enumerate(self.state_names)})
+        sig.update({n: self.u[:, i] for i, n in enumerate(self.input_names)})
+        sig.update({f"{n}_meas": self.y[:, i] for i, n in enumerate(self.output_names)})
+        return sig
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    def deviation(self) -> np.ndarray:
+        """``x − x_ref`` (the operating point the loop regulates to)."""
+        return self.x - np.asarray(self.meta.get("x_ref", np.zeros(self.x.shape[1])))
+
+    def metrics(self, band: float = np.deg2rad(1.0)) -> dict:
+        """Per-state ITAE, settling time (into ±``band`` for angles/positions), peaks; input peaks."""
+        e = self.deviation()
+        per_state = {}
+        for i, n in enumerate(self.state_names):
+            per_state[n] = {
+                "final": float(self.x[-1, i]),
+                "final_deviation": float(e[-1, i]),
+                "max_abs_deviation": float(np.abs(e[:, i]).max()),
+                "itae": itae(self.t, e[:, i]),
+                "settling_time": settling_time(self.t, e[:, i], band),
+            }
+        lo, hi = (np.asarray(self.meta.get(k, [np.nan] * self.u.shape[1])) for k in ("u_min", "u_max"))
+        saturated = (self.u <= lo + 1e-12) | (self.u >= hi - 1e-12)
+        m = {
+            "settling_band": band,
+            "states": per_state,
+            "peak_input": {n: float(np.abs(self.u[:, j]).max()) for j, n in enumerate(self.input_names)},
+            "saturation_fraction": {n: float(saturated[:, j].mean()) for j, n in enumerate(self.input_names)},
+            "finite": bool(np.all(np.isfinite(self.x))),
+        }
+        if self.xhat is not None:
+            err = self.x - self.xhat
+            m["estimation_error_final"] = {n: float(err[-1, i]) for i, n in enumerate(self.state_names)}
+            m["estimation_error_max"] = {n: float(np.abs(err[:, i]).max()) for i, n in enumerate(self.state_names)}
+        return m
+
+    def summary(self) -> dict:
+        return {"setup": self.meta, "metrics": self.metrics()}
+
+    def save(self, folder, plots: bool = True) -> list[Path]:
+        """Write ``trajectory.csv``, ``summary.json``, ``result.mat`` and plots into ``folder``.
+
+        Each file is written to a temporary name and renamed, so an interrupted run
+        never leaves a truncated file.
+        """
+        from scipy.io import savemat
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        sig = self.signals
+        paths = []
+        path = folder / "trajectory.csv"
+        _atomic(path, lambda f: np.savetxt(f, np.column_stack(list(sig.values())), delimiter=",",
+                                           header=",".join(sig), comments="", fmt="%.10g"))
+        paths.append(path)
+        path = folder / "summary.json"
+        _atomic(path, lambda f: f.write(to_json(self.summary()).encode()))
+        paths.append(path)
+        path = folder / "result.mat"
+        mat = {"t": self.t, "x": self.x, "u": self.u, "y": self.y,
+               "state_names": np.array(self.state_names, dtype=object),
+               "input_names": np.array(self.input_names, dtype=object),
+               "output_names": np.array(self.output_names, dtype=object),
+               "seed": self.meta.get("seed", -1) or -1}
+        if self.xhat is not None:
+            mat["xhat"] = self.xhat
+        _atomic(path, lambda f: savemat(f, mat, do_compression=True))
+        paths.append(path)
+        if plots:
+            from pendulab.viz.plots import plot_result
+
+            paths += plot_result(self, folder)
+        return paths
+
+
+def _atomic(path: Path, write) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+    os.replace(tmp, path)
+
+
+def to_json(obj) -> str:
+    """Strict JSON (non-finite floats become ``null``), numpy values converted."""
+    return json.dumps(_finite(obj), indent=2, default=_json_default, allow_nan=False)
+
+
+def _finite(o):
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if isinstance(o, (float, np.floating)) and not np.isfinite(o):
+        return None
+    return o
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")

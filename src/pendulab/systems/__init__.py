@@ -1,0 +1,37 @@
+"""Registry of systems (nonlinear mechanisms) and named linear models."""
+
+from __future__ import annotations
+
+from pendulab.errors import ModelError, unknown_key_error
+from pendulab.systems.base import Model, ParamSpec, Plant, System
+from pendulab.systems.furuta import SYSTEM as FURUTA
+
+SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA,)}
+
+
+def get_system(name: str) -> System:
+    """The registered system ``name`` (e.g. ``"furuta"``)."""
+    if name not in SYSTEMS:
+        from pendulab.params import linear_model_names
+
+        raise unknown_key_error(ModelError, "model", name, list(SYSTEMS) + linear_model_names())
+    return SYSTEMS[name]
+
+
+def resolve(name: str, parameter_set: str | None = None, variant: str | None = None):
+    """A plant by name: a system bound to a parameter set, or a shipped linear model."""
+    from pendulab.params import load_linear_model, linear_model_names
+
+    if name in linear_model_names():
+        if parameter_set is not None:
+            raise ModelError(f"--set = {parameter_set!r}: {name} is a printed linear model and has no parameter sets")
+        return load_linear_model(name)
+    system = get_system(name)
+    if parameter_set is not None and variant is None:
+        if parameter_set not in system.parameter_sets:
+            raise unknown_key_error(ModelError, f"parameter set of {name}", parameter_set, list(system.parameter_sets))
+        variant = system.parameter_sets[parameter_set]
+    return system.model(variant).plant(parameter_set)
+
+
+__all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve"]

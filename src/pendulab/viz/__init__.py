@@ -1,0 +1,1 @@
+"""Plots (Matplotlib) and, later, 3D animation."""

@@ -1,0 +1,80 @@
+"""Time-response plots in one consistent style; angles in degrees as in the theses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9})
+    return plt
+
+
+def _angle_scale(name: str, angles: set[str]) -> tuple[float, str]:
+    base = name.removeprefix("d")
+    if name in angles:
+        return 180.0 / np.pi, "deg"
+    if name.startswith("d") and base in angles:
+        return 180.0 / np.pi, "deg/s"
+    return 1.0, ""
+
+
+def plot_result(result, folder) -> list[Path]:
+    """``states.png`` (with estimates), ``input.png`` (with limits), ``estimation_error.png``."""
+    plt = _pyplot()
+    folder = Path(folder)
+    angles = set(result.output_names)
+    n = len(result.state_names)
+    paths = []
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.7 * n + 0.6), sharex=True, squeeze=False)
+    for i, (ax, name) in enumerate(zip(axes[:, 0], result.state_names)):
+        k, unit = _angle_scale(name, angles)
+        ax.plot(result.t, k * result.x[:, i], label=name, lw=1.2)
+        if result.xhat is not None:
+            ax.plot(result.t, k * result.xhat[:, i], "--", label=f"{name} estimate", lw=1.0)
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+        ax.legend(loc="upper right", fontsize=7)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(result.meta.get("name", "simulation"))
+    fig.tight_layout()
+    paths.append(_save(fig, folder / "states.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 2.6))
+    for j, name in enumerate(result.input_names):
+        ax.plot(result.t, result.u[:, j], label=name, lw=1.0)
+        for key in ("u_min", "u_max"):
+            lim = result.meta.get(key, [None])[j]
+            if lim is not None and np.isfinite(lim):
+                ax.axhline(lim, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("input")
+    ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    paths.append(_save(fig, folder / "input.png"))
+
+    if result.xhat is not None:
+        fig, axes = plt.subplots(n, 1, figsize=(7, 1.5 * n + 0.6), sharex=True, squeeze=False)
+        for i, (ax, name) in enumerate(zip(axes[:, 0], result.state_names)):
+            k, unit = _angle_scale(name, angles)
+            ax.plot(result.t, k * (result.x[:, i] - result.xhat[:, i]), lw=1.0)
+            ax.set_ylabel(f"e_{name} [{unit}]" if unit else f"e_{name}")
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.suptitle("estimation error x - x_hat")
+        fig.tight_layout()
+        paths.append(_save(fig, folder / "estimation_error.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path)
+    plt.close(fig)
+    return path
