@@ -44,6 +44,7 @@ class DCMotor:
         E = sp.zeros(n, n)
         E[j, j] = 1
         M = model.M + Jm * E
+        T = model.T + Jm * model.qd[j] ** 2 / 2
         u_new = sp.Symbol(f"u_{self.input_name}")
         e_j = sp.zeros(n, 1)
         e_j[j] = 1
@@ -51,7 +52,7 @@ class DCMotor:
             D = model.D + (bm + km * ke / R) * E
             B = model.B.row_join(km / R * e_j)
             return model.with_changes(
-                M=M, D=D, B=B, params=model.params + syms,
+                M=M, T=T, D=D, B=B, params=model.params + syms,
                 inputs=model.inputs + (self.input_name,), u=model.u + (u_new,),
             )
         L = syms[5]
@@ -60,6 +61,6 @@ class DCMotor:
         B = model.B.row_join(sp.zeros(n, 1))
         zdot = model.zdot.col_join(sp.Matrix([(u_new - R * i - ke * model.qd[j]) / L]))
         return model.with_changes(
-            M=M, D=D, B=B, Qz=model.Qz + km * i * e_j, z=model.z + (i,), zdot=zdot,
+            M=M, T=T, D=D, B=B, Qz=model.Qz + km * i * e_j, z=model.z + (i,), zdot=zdot,
             params=model.params + syms, inputs=model.inputs + (self.input_name,), u=model.u + (u_new,),
         )

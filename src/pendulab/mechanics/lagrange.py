@@ -193,11 +193,13 @@ class MechanicalModel:
     def generalized_force(self) -> sp.Matrix:
         """``F = B u + Q_z − C q̇ − D q̇ − G`` so that ``M q̈ = F``."""
         qd = sp.Matrix(self.qd)
-        return self.B * sp.Matrix(self.u) + self.Qz - self.C * qd - self.D * qd - self.G
+        Bu = self.B * sp.Matrix(self.u) if self.u else sp.zeros(self.nq, 1)
+        return Bu + self.Qz - self.C * qd - self.D * qd - self.G
 
     def energy(self) -> sp.Expr:
-        """Mechanical energy ``T + V`` (J)."""
-        return self.T + self.V
+        """Mechanical energy ``½ q̇ᵀ M q̇ + V`` (J), including inertia added by actuators."""
+        qd = sp.Matrix(self.qd)
+        return (qd.T * self.M * qd)[0] / 2 + self.V
 
     def fingerprint(self) -> str:
         """Hash of every expression that defines the model (keys the code cache)."""

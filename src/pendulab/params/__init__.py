@@ -53,7 +53,7 @@ class ParameterSet:
 
 def check_physical(model, params: ParameterSet, p: np.ndarray) -> None:
     """Apply each parameter's declared rule and the rigid-body inertia conditions."""
-    for name, value in zip(model.compiled.param_names, p):
+    for name, value in zip(model.compiled.param_names, p.tolist()):
         spec = model.system.spec(name)
         if not np.isfinite(value):
             raise ParameterError(f"{name} = {value!r}: must be a finite number ({spec.unit})")

@@ -18,8 +18,8 @@ def get_system(name: str) -> System:
     return SYSTEMS[name]
 
 
-def resolve(name: str, parameter_set: str | None = None, variant: str | None = None):
-    """A plant by name: a system bound to a parameter set, or a shipped linear model."""
+def resolve(name: str, parameter_set: str | None = None, variant: str | None = None, **options):
+    """A plant by name: a system bound to a parameter set (model options passed on), or a shipped linear model."""
     from pendulab.params import load_linear_model, linear_model_names
 
     if name in linear_model_names():
@@ -31,7 +31,7 @@ def resolve(name: str, parameter_set: str | None = None, variant: str | None = N
         if parameter_set not in system.parameter_sets:
             raise unknown_key_error(ModelError, f"parameter set of {name}", parameter_set, list(system.parameter_sets))
         variant = system.parameter_sets[parameter_set]
-    return system.model(variant).plant(parameter_set)
+    return system.model(variant, **options).plant(parameter_set)
 
 
 __all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve"]

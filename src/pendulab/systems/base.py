@@ -198,9 +198,11 @@ class Plant:
                 raise EquilibriumError(
                     f"--at has {x.size} values but {self.name} has {self.nx} states {list(self.state_names)}"
                 )
-        f0 = self.rhs(x, np.zeros(self.nu))
-        _, B = self.jacobians(x, np.zeros(self.nu))
-        u = np.linalg.lstsq(B, -f0, rcond=None)[0] if self.nu else np.zeros(0)
+        u = np.zeros(self.nu)
+        f0 = self.rhs(x, u)
+        if self.nu and np.linalg.norm(f0) > 0:
+            _, B = self.jacobians(x, u)
+            u = np.linalg.lstsq(B, -f0, rcond=None)[0]
         check_equilibrium(self, x, u)
         return x, u
 

@@ -44,7 +44,7 @@ PARAMS = (
     ParamSpec("g", "m/s^2", "gravitational acceleration"),
     ParamSpec("R", "ohm", "motor armature resistance"),
     ParamSpec("km", "N m/A", "motor torque constant"),
-    ParamSpec("ke", "V s/rad", "motor back-EMF constant"),
+    ParamSpec("ke", "V s/rad", "motor back-EMF constant (0: ideal current drive)", "nonnegative"),
     ParamSpec("Jm", "kg m^2", "motor rotor inertia"),
     ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
     ParamSpec("L", "H", "motor armature inductance (inductance option)"),

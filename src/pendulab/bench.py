@@ -1,0 +1,98 @@
+"""Benchmarks behind ``pendulab bench`` and ``benchmarks/``: model load and 10 s rollouts.
+
+- cold load: a fresh process with an empty code cache derives the model (SymPy),
+  generates and JIT-compiles it, then runs one rollout;
+- warm load: a fresh process with that cache loads the model and runs one rollout
+  (no SymPy, no compilation);
+- rollout: the 10 s LQR balance at 1 kHz, in-process after warm-up, median of
+  ``repeat`` runs; bare loop (full-state LQR + saturation) and full loop
+  (Luenberger observer + encoder quantization + saturation).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+CHILD = r"""
+import json, time
+t0 = time.perf_counter()
+from pendulab.systems import get_system
+model = get_system("furuta").model("thesis")
+plant = model.plant("unam2020")
+t1 = time.perf_counter()
+from pendulab.bench import w2_setup
+run = w2_setup(plant, full_loop=True)
+run()
+t2 = time.perf_counter()
+print(json.dumps({"model_load_s": t1 - t0, "load_and_first_rollout_s": t2 - t0}))
+"""
+
+
+def w2_setup(plant, full_loop: bool):
+    """A callable that runs the 10 s LQR balance at 1 kHz from 10° off upright."""
+    from pendulab.analysis.linearize import linearize
+    from pendulab.control import lqr
+    from pendulab.estimation import luenberger
+    from pendulab.sim import Encoder, simulate
+
+    lin = linearize(plant, "upright")
+    ctrl = lqr(lin, 100 * np.diag([25.0, 25.0, 1.0, 1.0]), 1.0)
+    obs = luenberger(lin, [-40, -45, -50, -55]) if full_loop else None
+    x0 = lin.x_eq + np.array([0.0, -np.deg2rad(10.0), 0.0, 0.0])
+    kwargs = dict(duration=10.0, dt=1e-3, controller=ctrl, observer=obs, u_limits=(-24.0, 24.0), seed=0)
+    if full_loop:
+        kwargs["encoder"] = Encoder(2000, 4)
+    return lambda: simulate(plant, x0, **kwargs)
+
+
+def _child(cache: str) -> dict:
+    env = {**os.environ, "PENDULAB_CACHE_DIR": cache}
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=True)
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    d["process_s"] = time.perf_counter() - t0
+    return d
+
+
+def run(repeat: int = 7, progress=None) -> dict:
+    """Measure cold/warm load and rollout times; returns a JSON-ready dict (seconds)."""
+    from pendulab.systems import get_system
+
+    say = progress or (lambda s: None)
+    with tempfile.TemporaryDirectory() as cache:
+        say("cold load (fresh cache: derive, generate, compile)")
+        cold = _child(cache)
+        say("warm load (cached code)")
+        warm = [_child(cache) for _ in range(3)]
+    plant = get_system("furuta").model("thesis").plant("unam2020")
+    rollouts = {}
+    for label, full in (("bare", False), ("full_loop", True)):
+        say(f"rollouts: {label}")
+        fn = w2_setup(plant, full)
+        fn()
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        med = float(np.median(times))
+        rollouts[label] = {"median_s": med, "min_s": float(min(times)), "real_time_factor": 10.0 / med, "runs": repeat}
+    return {
+        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+                    "cores": os.cpu_count()},
+        "cold_load_s": cold["model_load_s"],
+        "cold_load_and_first_rollout_s": cold["load_and_first_rollout_s"],
+        "warm_load_s": float(np.median([w["model_load_s"] for w in warm])),
+        "warm_load_and_first_rollout_s": float(np.median([w["load_and_first_rollout_s"] for w in warm])),
+        "warm_process_s": float(np.median([w["process_s"] for w in warm])),
+        "rollout_10s_1kHz": rollouts,
+        "targets": {"warm_load_s": 1.0, "rollout_s": 0.020},
+    }

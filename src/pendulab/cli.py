@@ -1,0 +1,303 @@
+"""Command-line interface: thin over the library; parses, calls, prints.
+
+Errors raised on purpose (:class:`pendulab.errors.PendulabError`) become one
+line on stderr and exit code 2; failed experiment checks exit with code 1.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pendulab.errors import ConfigError, PendulabError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="pendulab: from equations to verified controllers for underactuated pendulums.")
+console = Console()
+err_console = Console(stderr=True)
+
+JsonOpt = typer.Option(False, "--json", help="Print machine-readable JSON instead of tables.")
+SetOpt = typer.Option(None, "--set", help="Parameter set (see `pendulab models`).")
+AtOpt = typer.Option("upright", "--at", help="Operating point: a named equilibrium or x1,x2,... (rad).")
+
+
+def _print_json(obj) -> None:
+    from pendulab.sim.result import to_json
+
+    typer.echo(to_json(obj))
+
+
+def _parse_at(at: str, deg: bool, plant):
+    if at in getattr(plant, "equilibria", {}) or not any(c.isdigit() for c in at):
+        return at
+    try:
+        x = np.array([float(v) for v in at.split(",")])
+    except ValueError as e:
+        raise ConfigError(f"--at = {at!r}: expected a named equilibrium or comma-separated numbers") from e
+    if deg:
+        angles = set(plant.output_names)
+        mask = np.array([n in angles or n.removeprefix("d") in angles for n in plant.state_names][: x.size])
+        x = np.where(mask, np.deg2rad(x), x) if mask.size == x.size else x
+    return x
+
+
+def _linear(model: str, set_name: Optional[str], at: str, deg: bool, affine: bool):
+    from pendulab.analysis.linearize import linearize
+    from pendulab.systems import resolve
+
+    plant = resolve(model, set_name)
+    return plant, linearize(plant, _parse_at(at, deg, plant), affine=affine)
+
+
+@app.command()
+def models(json_out: bool = JsonOpt):
+    """List systems, their variants and parameter sets, and the shipped linear models."""
+    from pendulab.params import linear_model_names, load_linear_model
+    from pendulab.systems import SYSTEMS
+
+    data = {
+        "systems": [{"id": s.id, "title": s.title, "source": s.source, "variants": s.variants,
+                     "parameter_sets": s.parameter_sets, "equilibria": list(s.equilibria)} for s in SYSTEMS.values()],
+        "linear_models": [{"id": n, "source": load_linear_model(n).source} for n in linear_model_names()],
+    }
+    if json_out:
+        return _print_json(data)
+    t = Table(title="systems")
+    for c in ("id", "title", "variants", "parameter sets", "equilibria"):
+        t.add_column(c)
+    for s in data["systems"]:
+        t.add_row(s["id"], s["title"], ", ".join(s["variants"]),
+                  ", ".join(f"{k} ({v})" for k, v in s["parameter_sets"].items()), ", ".join(s["equilibria"]))
+    console.print(t)
+    t = Table(title="linear models")
+    t.add_column("id")
+    t.add_column("source")
+    for lm in data["linear_models"]:
+        t.add_row(lm["id"], lm["source"])
+    console.print(t)
+
+
+@app.command()
+def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set_name: Optional[str] = SetOpt,
+           json_out: bool = JsonOpt):
+    """Parameter values with units and sources."""
+    from pendulab.systems import get_system
+
+    system = get_system(model)
+    set_name = set_name or next(iter(system.parameter_sets))
+    from pendulab.params import load_parameter_set
+
+    ps = load_parameter_set(system, set_name)
+    rows = [{"name": k, "value": v, "unit": ps.units[k], "description": system.spec(k).description,
+             "source": ps.sources[k]} for k, v in ps.values.items()]
+    if json_out:
+        return _print_json({"system": model, "parameter_set": set_name, "description": ps.description,
+                            "parameters": rows})
+    t = Table(title=f"{model} / {set_name}", caption=ps.description)
+    for c in ("name", "value", "unit", "source"):
+        t.add_column(c)
+    for r in rows:
+        t.add_row(r["name"], f"{r['value']:.6g}", r["unit"], r["source"])
+    console.print(t)
+
+
+@app.command()
+def linearize(
+    model: str = typer.Argument(..., help="System id or linear model name."),
+    set_name: Optional[str] = SetOpt,
+    at: str = AtOpt,
+    deg: bool = typer.Option(False, "--deg", help="Angles in --at are degrees."),
+    affine: bool = typer.Option(False, "--affine", help="Allow a non-equilibrium point (affine form, reports f0)."),
+    json_out: bool = JsonOpt,
+):
+    """Linearize at an equilibrium (exact derivatives); controllability and observability."""
+    from pendulab.analysis.lti import controllability, observability
+    from pendulab.control.statefeedback import eig_pairs
+
+    _, lin = _linear(model, set_name, at, deg, affine)
+    ct, ob = controllability(lin.A, lin.B), observability(lin.A, lin.C)
+    data = {
+        "model": model, "state_names": list(lin.state_names), "input_names": list(lin.input_names),
+        "x_eq": lin.x_eq.tolist(), "u_eq": lin.u_eq.tolist(), "A": lin.A.tolist(), "B": lin.B.tolist(),
+        "C": lin.C.tolist(), "D": lin.D.tolist(), "eigenvalues": eig_pairs(lin.eigenvalues()),
+        "controllable": ct.full, "controllability_rank": ct.rank, "controllability_condition": ct.condition,
+        "observable": ob.full, "observability_rank": ob.rank, "observability_condition": ob.condition,
+    }
+    if lin.f0 is not None:
+        data["f0"] = lin.f0.tolist()
+    if json_out:
+        return _print_json(data)
+    console.print(f"[bold]{lin.name}[/]  states {list(lin.state_names)}  inputs {list(lin.input_names)}")
+    np.set_printoptions(precision=5, suppress=True, linewidth=120)
+    console.print(f"x_eq = {lin.x_eq}\nu_eq = {lin.u_eq}\nA =\n{lin.A}\nB =\n{lin.B}\nC =\n{lin.C}")
+    console.print("eigenvalues: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in data["eigenvalues"]))
+    console.print(f"controllable: {ct.full} (rank {ct.rank}, cond {ct.condition:.3g}); "
+                  f"observable: {ob.full} (rank {ob.rank}, cond {ob.condition:.3g})")
+
+
+@app.command()
+def lqr(
+    model: str = typer.Argument(..., help="System id or linear model name."),
+    set_name: Optional[str] = SetOpt,
+    at: str = AtOpt,
+    Q: str = typer.Option(..., "--Q", help="State weight: diag(a,b,...), s*diag(...), a scalar, or a file."),
+    R: str = typer.Option("1", "--R", help="Input weight, same forms as --Q."),
+    dt: Optional[float] = typer.Option(None, "--dt", help="Sample period (s): discrete LQR on the ZOH model."),
+    deg: bool = typer.Option(False, "--deg", help="Angles in --at are degrees."),
+    json_out: bool = JsonOpt,
+):
+    """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
+    from pendulab.control import dlqr, lqr as design
+    from pendulab.io.matrices import parse_matrix
+
+    _, lin = _linear(model, set_name, at, deg, False)
+    Qm, Rm = parse_matrix(Q, lin.nx, "--Q"), parse_matrix(R, lin.nu, "--R")
+    fb = design(lin, Qm, Rm) if dt is None else dlqr(lin, Qm, Rm, dt)
+    data = {"model": model, "state_names": list(lin.state_names), "x_eq": lin.x_eq.tolist(),
+            "Q": Qm.tolist(), "R": Rm.tolist(), **fb.as_dict()}
+    if json_out:
+        return _print_json(data)
+    np.set_printoptions(precision=5, suppress=True, linewidth=120)
+    console.print(f"K = {fb.K}")
+    console.print("closed-loop eigenvalues: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in data["closed_loop_eigenvalues"]))
+
+
+def _summary_table(result, title: str) -> Table:
+    m = result.metrics()
+    t = Table(title=title)
+    for c in ("state", "final", "max |dev|", "settling (±1°) s", "ITAE"):
+        t.add_column(c)
+    for name, s in m["states"].items():
+        t.add_row(name, f"{s['final']:.5g}", f"{s['max_abs_deviation']:.4g}", f"{s['settling_time']:.3f}", f"{s['itae']:.4g}")
+    for name, v in m["peak_input"].items():
+        t.add_row(f"peak |{name}|", f"{v:.4g}", "", f"saturated {100 * m['saturation_fraction'][name]:.1f} %", "")
+    return t
+
+
+@app.command()
+def simulate(
+    config: str = typer.Argument(..., help="Experiment TOML file, or the name of a shipped experiment."),
+    out: Path = typer.Option(Path("out/simulation"), "--out", help="Folder for trajectory.csv, summary.json, result.mat, plots."),
+    no_plots: bool = typer.Option(False, "--no-plots", help="Skip the PNG plots."),
+    json_out: bool = JsonOpt,
+):
+    """Run an experiment file; write the result files; exit 1 if a check in [expect] fails."""
+    from pendulab import experiment
+
+    run = experiment.run(experiment.load(config))
+    files = run.result.save(out, plots=not no_plots)
+    checks = [{"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed} for c in run.checks]
+    if json_out:
+        _print_json({**run.result.summary(), "checks": checks, "files": [str(f) for f in files]})
+    else:
+        console.print(_summary_table(run.result, run.name))
+        for c in checks:
+            console.print(f"check {c['name']}: {c['value']:.4g} <= {c['limit']:.4g}: {'pass' if c['passed'] else 'FAIL'}")
+        console.print(f"wrote {len(files)} files to {out}")
+    if not run.passed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def experiments(json_out: bool = JsonOpt):
+    """List the shipped experiment files."""
+    from pendulab import experiment
+
+    rows = [{"name": n, "description": experiment.load(n).get("description", "")} for n in experiment.shipped_experiments()]
+    if json_out:
+        return _print_json(rows)
+    t = Table(title="shipped experiments (pendulab simulate NAME)")
+    t.add_column("name")
+    t.add_column("description")
+    for r in rows:
+        t.add_row(r["name"], r["description"])
+    console.print(t)
+
+
+@app.command()
+def demo(out: Path = typer.Option(Path("out/demo"), "--out", help="Folder for the result files and plots."),
+         json_out: bool = JsonOpt):
+    """Main job: Furuta model → linearize at upright → LQR + observer → balance from 10° off upright."""
+    from pendulab.demo import run_demo
+
+    with console.status("starting") as status:
+        report = run_demo(out, progress=lambda s: status.update(s) if not json_out else None)
+    if json_out:
+        _print_json({"steps": dict(report.steps), "passed": report.run.passed, "files": [str(f) for f in report.files]})
+    else:
+        t = Table(title="pendulab demo: Furuta pendulum balancing (thesis F, set unam2020)")
+        t.add_column("step")
+        t.add_column("result")
+        for k, v in report.steps:
+            t.add_row(k, v)
+        console.print(t)
+        console.print(f"wrote {len(report.files)} files to {out}: " + ", ".join(f.name for f in report.files))
+    if not report.run.passed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def bench(repeat: int = typer.Option(7, "--repeat", help="Rollouts per median."), json_out: bool = JsonOpt):
+    """Model load (cold/warm) and 10 s LQR rollout times at 1 kHz."""
+    from pendulab.bench import run
+
+    with console.status("benchmarking") as status:
+        data = run(repeat, progress=lambda s: status.update(s))
+    if json_out:
+        return _print_json(data)
+    t = Table(title=f"pendulab bench ({data['machine']['cores']} cores, Python {data['machine']['python']})")
+    t.add_column("measurement")
+    t.add_column("value")
+    t.add_column("target")
+    t.add_row("cold model load (derive + generate + compile)", f"{data['cold_load_s']:.2f} s", "")
+    t.add_row("warm model load", f"{data['warm_load_s']:.3f} s", "< 1 s")
+    t.add_row("warm process: load + first rollout", f"{data['warm_load_and_first_rollout_s']:.3f} s", "")
+    for label, r in data["rollout_10s_1kHz"].items():
+        t.add_row(f"10 s rollout, {label} (median of {r['runs']})", f"{1e3 * r['median_s']:.2f} ms", "< 20 ms")
+        t.add_row(f"real-time factor, {label}", f"{r['real_time_factor']:.0f}x", "")
+    console.print(t)
+
+
+identify_app = typer.Typer(help="Identification from test data.", no_args_is_help=True)
+app.add_typer(identify_app, name="identify")
+
+
+@identify_app.command("motor")
+def identify_motor(json_out: bool = JsonOpt):
+    """DC-motor R and km/R from the thesis F locked-rotor and static-deflection tables."""
+    from pendulab.identification.motor import characterize
+
+    c = characterize()
+    fits = {"R_ohm": c.resistance, "km_over_R_Nm_per_V": c.torque_per_volt,
+            "R_ohm_affine": c.resistance_affine, "km_over_R_affine": c.torque_per_volt_affine}
+    data = {k: {"value": f.slope, "stderr": f.slope_stderr, "ci95": list(f.slope_ci95), "intercept": f.intercept,
+                "r_squared": f.r_squared, "n": f.n} for k, f in fits.items()}
+    data["derived"] = c.parameters()
+    if json_out:
+        return _print_json(data)
+    t = Table(title="motor characterization (thesis F Tables 3.2, 3.3)")
+    for col in ("fit", "value", "95 % CI", "intercept", "R²"):
+        t.add_column(col)
+    for k, f in fits.items():
+        t.add_row(k, f"{f.slope:.5g}", f"[{f.slope_ci95[0]:.4g}, {f.slope_ci95[1]:.4g}]", f"{f.intercept:.4g}", f"{f.r_squared:.4f}")
+    console.print(t)
+    console.print("derived: " + ", ".join(f"{k} = {v:.5g}" for k, v in data["derived"].items()))
+
+
+def main() -> None:
+    """Entry point: run the app, turning pendulab errors into one line and exit code 2."""
+    try:
+        app()
+    except PendulabError as e:
+        err_console.print(f"error: {e}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,68 @@
+"""The main job, end to end on the Furuta pendulum: what ``pendulab demo`` runs.
+
+derive (or load from cache) → linearize at upright → controllability/observability →
+LQR (thesis F weights) + Luenberger observer → sampled-data simulation of the
+nonlinear pendulum from 10° off upright with ±24 V saturation and 2000-pulse
+(×4) encoders → files and plots.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class DemoReport:
+    """Every number the demo prints, in order, plus the files it wrote."""
+
+    steps: list[tuple[str, str]] = field(default_factory=list)
+    run: object = None
+    files: list[Path] = field(default_factory=list)
+
+    def add(self, step: str, value: str) -> None:
+        self.steps.append((step, value))
+
+
+def run_demo(out: Path | str = "out/demo", progress=None) -> DemoReport:
+    """Run the demo and write its files to ``out``; ``progress(step)`` is called before each step."""
+    from pendulab import experiment
+    from pendulab.analysis.lti import controllability, observability
+    from pendulab.systems import get_system
+
+    say = progress or (lambda s: None)
+    report = DemoReport()
+    say("loading the Furuta model (derived and compiled on first use, then cached)")
+    t0 = time.perf_counter()
+    model = get_system("furuta").model("thesis")
+    plant = model.plant("unam2020")
+    report.add("model load", f"{time.perf_counter() - t0:.2f} s ({model.name}, {model.variant} variant, set unam2020)")
+
+    say("running the furuta-lqr experiment: linearize, design, simulate")
+    cfg = experiment.load("furuta-lqr")
+    run = experiment.run(cfg)
+    lin, ctrl, obs, res = run.design_model, run.controller, run.observer, run.result
+    ev = np.linalg.eigvals(lin.A)
+    report.add("open-loop eigenvalues at upright", ", ".join(f"{e.real:.3f}" for e in sorted(ev, key=lambda e: e.real)))
+    ct, ob = controllability(lin.A, lin.B), observability(lin.A, lin.C)
+    report.add("controllability rank / condition", f"{ct.rank} of {lin.nx} / {ct.condition:.3g}")
+    report.add("observability rank / condition", f"{ob.rank} of {lin.nx} / {ob.condition:.3g}")
+    report.add("LQR gain K (V per rad, rad/s)", np.array2string(ctrl.K[0], precision=3, separator=", "))
+    cl = ctrl.closed_loop_eigenvalues
+    report.add("closed-loop eigenvalues", ", ".join(f"{e.real:.2f}{e.imag:+.2f}j" for e in sorted(cl, key=lambda e: e.real)))
+    report.add("observer poles (rad/s)", ", ".join(f"{p.real:g}" for p in obs.poles))
+    m = res.metrics()
+    q2 = m["states"]["q2"]
+    report.add("initial pendulum offset", f"{np.rad2deg(q2['max_abs_deviation']):.1f} deg from upright")
+    report.add("pendulum settling time (±1°)", f"{q2['settling_time']:.3f} s")
+    report.add("final pendulum deviation", f"{np.rad2deg(q2['final_deviation']):.4f} deg")
+    report.add("peak |V| / time saturated", f"{m['peak_input']['V']:.2f} V / {100 * m['saturation_fraction']['V']:.1f} %")
+    report.add("ITAE q2", f"{q2['itae']:.4g} rad s^2")
+    report.add("checks", "pass" if run.passed else "FAIL: " + "; ".join(c.name for c in run.checks if not c.passed))
+    say("writing trajectory.csv, summary.json, result.mat and plots")
+    report.files = res.save(out)
+    report.run = run
+    return report

@@ -1,0 +1,1 @@
+"""Input/output: config schema validation, matrix syntax, result files."""

@@ -1,0 +1,56 @@
+"""Weight-matrix syntax for the CLI and experiment files.
+
+Accepted: ``diag(a, b, …)``, ``s*diag(a, b, …)`` (or ``s diag(...)``), a scalar ``s``
+(``s·I`` of the required size), a nested list ``[[…], […]]`` (TOML) or a path to a
+``.csv``/``.txt`` (whitespace or comma separated) or ``.npy`` file.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_DIAG = re.compile(rf"^\s*(?:({_NUM})\s*\*?\s*)?diag\s*\((.*)\)\s*$")
+
+
+def parse_matrix(value, size: int, field: str) -> np.ndarray:
+    """A ``size × size`` matrix from any accepted form; errors name ``field`` and the value."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value) * np.eye(size)
+    if isinstance(value, (list, tuple)):
+        try:
+            M = np.array(value, dtype=float)
+        except ValueError as e:
+            raise ConfigError(f"{field} = {value!r}: not a numeric matrix") from e
+        if M.ndim == 1 and M.size == size:
+            raise ConfigError(f"{field} = {value!r}: a flat list is ambiguous; write diag({', '.join(map(str, value))})")
+        return _shape(M, size, field, value)
+    if not isinstance(value, str):
+        raise ConfigError(f"{field} = {value!r}: expected diag(...), a number, a matrix or a file")
+    text = value.strip()
+    m = _DIAG.match(text)
+    if m:
+        scale = float(m.group(1)) if m.group(1) else 1.0
+        try:
+            entries = [float(v) for v in m.group(2).split(",") if v.strip()]
+        except ValueError as e:
+            raise ConfigError(f"{field} = {value!r}: diag(...) entries must be numbers") from e
+        return _shape(scale * np.diag(entries), size, field, value)
+    if re.fullmatch(_NUM, text):
+        return float(text) * np.eye(size)
+    path = Path(text)
+    if path.exists():
+        M = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter="," if "," in path.read_text() else None, ndmin=2)
+        return _shape(np.atleast_2d(M), size, field, value)
+    raise ConfigError(f"{field} = {value!r}: expected diag(a,b,...), s*diag(...), a number, or an existing file")
+
+
+def _shape(M: np.ndarray, size: int, field: str, value) -> np.ndarray:
+    if M.shape != (size, size):
+        raise ConfigError(f"{field} = {value!r}: gives a {M.shape[0]}×{M.shape[1] if M.ndim > 1 else 1} matrix, need {size}×{size}")
+    return M

@@ -1,0 +1,138 @@
+"""Equilibria, linearization (exact vs finite differences), controllability/observability."""
+
+import numpy as np
+import pytest
+
+from conftest import random_states
+from pendulab.analysis.linearize import linearize
+from pendulab.analysis.lti import controllability, observability
+from pendulab.errors import EquilibriumError
+from pendulab.params import load_linear_model
+
+
+def central_differences(plant, x, u, h=1e-6):
+    n, m = x.size, u.size
+    A, B = np.zeros((n, n)), np.zeros((n, m))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h * max(1.0, abs(x[j]))
+        A[:, j] = (plant.rhs(x + e, u) - plant.rhs(x - e, u)) / (2 * e[j])
+    for j in range(m):
+        e = np.zeros(m)
+        e[j] = h
+        B[:, j] = (plant.rhs(x, u + e) - plant.rhs(x, u - e)) / (2 * h)
+    return A, B
+
+
+@pytest.mark.parametrize("at", ["hanging", "upright"])
+def test_linearization_matches_finite_differences_at_equilibria(furuta, at):
+    lin = linearize(furuta, at)
+    A, B = central_differences(furuta, lin.x_eq, lin.u_eq)
+    np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6 * np.abs(A).max())
+    np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6 * np.abs(B).max())
+
+
+def test_jacobians_match_finite_differences_anywhere(furuta, furuta_full, rng):
+    for plant in (furuta, furuta_full):
+        for x in random_states(rng, 10):
+            u = rng.normal(size=1) * 5
+            A, B = plant.jacobians(x, u)
+            Af, Bf = central_differences(plant, x, u)
+            np.testing.assert_allclose(A, Af, rtol=1e-6, atol=1e-6 * np.abs(Af).max())
+            np.testing.assert_allclose(B, Bf, rtol=1e-6, atol=1e-6 * np.abs(Bf).max())
+
+
+def test_upright_linearization_closed_form(furuta):
+    """F eq. 2.47 with consistent signs (g > 0, U = −m2 g lc2 C2) and the motor folded in (θ1*, d1*)."""
+    v = furuta.params.values
+    th1 = v["m1"] * v["lc1"] ** 2 + v["m2"] * v["l1"] ** 2 + v["Iyy1"] + v["Jm"]
+    th2 = v["m2"] * v["lc2"] ** 2 + v["Iyy2"]
+    th3 = v["m2"] * v["l1"] * v["lc2"]
+    th4 = v["m2"] * v["g"] * v["lc2"]
+    d1 = v["d1"] + v["bm"] + v["km"] * v["ke"] / v["R"]
+    d2, k = v["d2"], v["km"] / v["R"]
+    det = th1 * th2 - th3**2
+    A = np.array([[0, 0, 1, 0], [0, 0, 0, 1],
+                  [0, th3 * th4 / det, -th2 * d1 / det, -th3 * d2 / det],
+                  [0, th1 * th4 / det, -th3 * d1 / det, -th1 * d2 / det]])
+    B = np.array([[0], [0], [k * th2 / det], [k * th3 / det]])
+    lin = linearize(furuta, "upright")
+    np.testing.assert_allclose(lin.A, A, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(lin.B, B, rtol=1e-12)
+    hang = linearize(furuta, "hanging")
+    assert np.all(np.linalg.eigvals(hang.A).real <= 1e-12)
+    assert np.linalg.eigvals(lin.A).real.max() > 1.0
+
+
+def test_non_equilibrium_is_refused_unless_affine(furuta):
+    x = np.array([0.0, 0.3, 0.0, 0.0])
+    with pytest.raises(EquilibriumError, match="not an equilibrium"):
+        linearize(furuta, x)
+    aff = linearize(furuta, x, affine=True)
+    np.testing.assert_allclose(aff.f0, furuta.rhs(x, [0.0]))
+    np.testing.assert_allclose(aff.rhs(x + 1e-4), furuta.rhs(x + 1e-4, [0.0]), atol=1e-6)
+    with pytest.raises(EquilibriumError, match="unknown key 'uprigth'; did you mean 'upright'"):
+        linearize(furuta, "uprigth")
+
+
+def test_q1_free_family_of_equilibria(furuta):
+    x = np.array([1.234, np.pi, 0.0, 0.0])
+    lin = linearize(furuta, x)
+    np.testing.assert_allclose(lin.A, linearize(furuta, "upright").A, atol=1e-10)
+
+
+# Thesis F eqs. 2.51, 2.53, 2.56, 2.57, as printed. The thesis rounded A, B to 4 decimals before
+# printing them but built its matrices from unrounded values, so printed digits agree to ~2e-5
+# relative. One entry of 2.51 is a typo (decimal point): printed -128.80, the product is -1288.0.
+MC_250 = [[0, 3.8980, -5.0727, -61.2], [0, -3.7399, 10.3980, 246.7],
+          [3.8980, -5.0727, -61.2210, 372.7], [-3.7399, 10.3980, 246.7442, -1288.0]]
+MC_252 = [[0, 3.8980, -5.0727, 80.1], [0, 3.7399, -10.3980, 295.6],
+          [3.8980, -5.0728, 80.1088, -413.1], [3.7399, -10.3980, 295.6235, -1399]]
+MO_250 = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 18.8947, -0.8084, 0.5138],
+          [0, -72.5106, 0.7756, -1.9719], [0, -52.5304, 1.0520, 17.4662], [0, 157.6384, -2.1564, -68.2237]]
+MO_252 = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 18.8947, -0.8084, -0.5138],
+          [0, 72.5106, -0.7756, -1.9719], [0, -52.5304, 1.0520, 20.3232], [0, -157.6360, 2.1564, 76.7973]]
+
+
+def _printed_digits_tolerance(printed):
+    """Half a unit in the last printed digit, plus the thesis's ~2e-5 relative rounding spread."""
+    P = np.asarray(printed, float)
+    return 2.5e-5 * np.abs(P) + 0.5e-4
+
+
+@pytest.mark.parametrize("name, Mc, Mo", [("furuta-thesis-2.50", MC_250, MO_250), ("furuta-thesis-2.52", MC_252, MO_252)])
+def test_printed_controllability_and_observability_matrices(name, Mc, Mo):
+    lin = load_linear_model(name)
+    ct, ob = controllability(lin.A, lin.B), observability(lin.A, lin.C)
+    assert ct.full and ob.full and ct.rank == 4 and ob.rank == 4
+    P = np.asarray(Mc, float)
+    coarse = np.abs(P) >= 60  # entries printed with one decimal (or none)
+    tol = np.where(coarse, 0.05 + 2.5e-5 * np.abs(P), _printed_digits_tolerance(P))
+    assert np.all(np.abs(ct.matrix - P) <= tol), ct.matrix - P
+    assert np.all(np.abs(ob.matrix - np.asarray(Mo)) <= _printed_digits_tolerance(Mo)), ob.matrix - np.asarray(Mo)
+
+
+def test_printed_model_2_51_typo_entry():
+    """Documented typo: F eq. 2.51 prints -128.80 where A³B gives -1288.0."""
+    lin = load_linear_model("furuta-thesis-2.50")
+    assert controllability(lin.A, lin.B).matrix[3, 3] == pytest.approx(-1288.0, abs=0.05)
+
+
+def test_printed_models_disagree_with_tables(furuta):
+    """SPEC §2: the printed 2.52 cannot be derived from Tables 3.5/3.6 (gravity entries ~13x smaller)."""
+    printed = load_linear_model("furuta-thesis-2.52")
+    derived = linearize(furuta, "upright")
+    ratio = derived.A[2:, 1] / printed.A[2:, 1]
+    assert np.all(ratio > 5)
+    v = furuta.params.values
+    th2 = v["m2"] * v["lc2"] ** 2 + v["Iyy2"]
+    th3 = v["m2"] * v["l1"] * v["lc2"]
+    assert th2 / th3 == pytest.approx(0.76, abs=0.01)
+    assert printed.B[2, 0] / printed.B[3, 0] == pytest.approx(1.04, abs=0.01)
+
+
+def test_rank_deficient_pair_is_reported():
+    A = np.diag([1.0, 2.0])
+    B = np.array([[1.0], [0.0]])
+    t = controllability(A, B)
+    assert not t.full and t.rank == 1 and t.condition == float("inf")

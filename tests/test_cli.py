@@ -1,0 +1,84 @@
+"""CLI contract: commands, JSON keys, files, and one-line errors with non-zero exit."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+
+def cli(*args, check=True):
+    out = subprocess.run([sys.executable, "-m", "pendulab.cli", *args], capture_output=True, text=True, env=os.environ)
+    if check and out.returncode != 0:
+        raise AssertionError(out.stderr)
+    return out
+
+
+def test_linearize_json_contract():
+    d = json.loads(cli("linearize", "furuta", "--at", "upright", "--json").stdout)
+    for key in ("state_names", "input_names", "x_eq", "u_eq", "A", "B", "C", "eigenvalues", "controllable",
+                "controllability_rank", "observable", "observability_rank"):
+        assert key in d
+    assert d["state_names"] == ["q1", "q2", "dq1", "dq2"] and d["input_names"] == ["V"]
+    assert d["controllable"] and d["controllability_rank"] == 4 and d["observability_rank"] == 4
+    assert all(len(e) == 2 for e in d["eigenvalues"])
+    h = json.loads(cli("linearize", "furuta-thesis-2.50", "--json").stdout)
+    assert h["A"][2][1] == 18.8947
+
+
+def test_lqr_json_contract():
+    d = json.loads(cli("lqr", "furuta-thesis-2.52", "--Q", "100*diag(25,25,1,1)", "--R", "1", "--json").stdout)
+    assert len(d["K"]) == 1 and len(d["K"][0]) == 4
+    assert all(re < 0 for re, _ in d["closed_loop_eigenvalues"])
+    dd = json.loads(cli("lqr", "furuta", "--set", "unam2020", "--Q", "diag(1,1,1,1)", "--dt", "0.001", "--json").stdout)
+    assert dd["method"] == "dlqr" and dd["dt"] == 0.001
+
+
+def test_models_and_params_json():
+    m = json.loads(cli("models", "--json").stdout)
+    assert "furuta" in [s["id"] for s in m["systems"]]
+    assert {"furuta-thesis-2.50", "furuta-thesis-2.52"} <= {x["id"] for x in m["linear_models"]}
+    p = json.loads(cli("params", "furuta", "--set", "unam2020", "--json").stdout)
+    row = next(r for r in p["parameters"] if r["name"] == "lc2")
+    assert row["value"] == 0.125677 and row["unit"] == "m" and "Table 3.6" in row["source"]
+
+
+def test_simulate_writes_files(tmp_path):
+    out = tmp_path / "run"
+    d = json.loads(cli("simulate", "furuta-lqr-thesis", "--out", str(out), "--json").stdout)
+    assert all(c["passed"] for c in d["checks"])
+    assert {"trajectory.csv", "summary.json", "result.mat", "states.png", "input.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_demo_runs_end_to_end(tmp_path):
+    out = cli("demo", "--out", str(tmp_path / "demo"))
+    assert "closed-loop eigenvalues" in out.stdout and "pass" in out.stdout
+    assert (tmp_path / "demo" / "trajectory.csv").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["linearize", "furuta", "--at", "0,0.3,0,0"], "not an equilibrium of furuta"),
+    (["lqr", "furuta", "--Q", "diag(1,-1,1,1)"], "positive semidefinite"),
+    (["lqr", "furuta", "--Q", "diag(1,1,1,1)", "--R", "0"], "R has eigenvalues [0.0]: must be positive definite"),
+    (["linearize", "furutaa"], "did you mean 'furuta'"),
+    (["params", "furuta", "--set", "nope"], "unknown key 'nope'"),
+])
+def test_errors_are_one_line_without_traceback(args, message):
+    out = cli(*args, check=False)
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0]
+
+
+def test_config_typo_error(tmp_path):
+    cfg = tmp_path / "typo.toml"
+    cfg.write_text('[model]\nname = "furuta"\n[simulaton]\nduration = 1.0\n')
+    out = cli("simulate", str(cfg), "--out", str(tmp_path / "o"), check=False)
+    assert out.returncode == 2 and "did you mean 'simulation'" in out.stderr
+
+
+@pytest.mark.parametrize("cmd", ["models", "params", "linearize", "lqr", "simulate", "demo", "bench", "experiments"])
+def test_every_command_has_help(cmd):
+    assert "Usage" in cli(cmd, "--help").stdout

@@ -1,0 +1,90 @@
+"""Sampled-data simulation: LQR recovery under saturation and quantization, sensors, files."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.io import loadmat
+from scipy.linalg import expm
+
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr
+from pendulab.errors import ConfigError
+from pendulab.estimation import luenberger
+from pendulab.params import load_linear_model
+from pendulab.sim import Encoder, simulate
+
+Q_THESIS = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
+
+
+@pytest.fixture(scope="module")
+def design(furuta):
+    lin = linearize(furuta, "upright")
+    return lin, lqr(lin, Q_THESIS, 1.0), luenberger(lin, [-40, -45, -50, -55])
+
+
+def test_lqr_recovers_from_10_degrees_with_saturation_and_quantization(furuta, design):
+    lin, ctrl, obs = design
+    x0 = lin.x_eq + [0.0, -np.deg2rad(10.0), 0.0, 0.0]
+    r = simulate(furuta, x0, duration=5.0, controller=ctrl, observer=obs, u_limits=(-24, 24),
+                 encoder=Encoder(2000, 4), seed=3, xhat0=x0)
+    assert np.abs(r.u).max() <= 24.0
+    assert r.metrics()["saturation_fraction"]["V"] > 0  # the limit was active
+    assert abs(r.x[-1, 1] - np.pi) < np.deg2rad(1.0)
+    assert np.abs(r.x[int(2.0 / 1e-3):, 1] - np.pi).max() < np.deg2rad(2.0)
+
+
+def test_encoder_readings_are_whole_counts(furuta, design):
+    lin, ctrl, obs = design
+    r = simulate(furuta, lin.x_eq + [0, -0.1, 0, 0], duration=0.5, controller=ctrl, observer=obs,
+                 encoder=Encoder(2000, 4), u_limits=(-24, 24), seed=0)
+    counts = r.y / (2 * np.pi / 8000)
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
+
+
+def test_noise_is_seeded_and_recorded(furuta, design):
+    lin, ctrl, obs = design
+    kw = dict(duration=0.5, controller=ctrl, observer=obs, noise_std=1e-3)
+    x0 = lin.x_eq + [0, -0.05, 0, 0]
+    a, b, c = simulate(furuta, x0, seed=7, **kw), simulate(furuta, x0, seed=7, **kw), simulate(furuta, x0, seed=8, **kw)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert not np.array_equal(a.y, c.y)
+    assert a.meta["seed"] == 7
+    auto = simulate(furuta, x0, **kw)
+    assert isinstance(auto.meta["seed"], int)
+    np.testing.assert_array_equal(simulate(furuta, x0, seed=auto.meta["seed"], **kw).y, auto.y)
+
+
+def test_linear_plant_kernel_is_exact_zoh():
+    lin = load_linear_model("furuta-thesis-2.50")
+    x0 = np.array([1.0, 1.0, 0.0, 0.0])
+    r = simulate(lin, x0, duration=1.0, dt=1e-3, substeps=2)
+    expected = expm(lin.A * 1.0) @ x0
+    np.testing.assert_allclose(r.x[-1], expected, rtol=1e-9, atol=1e-10)
+
+
+def test_saturation_and_feedforward(furuta):
+    r = simulate(furuta, np.zeros(4), duration=0.2, u_ff=lambda t: 100.0, u_limits=(-24, 24))
+    assert np.all(r.u == 24.0)
+    with pytest.raises(ConfigError, match="need u_min < u_max"):
+        simulate(furuta, np.zeros(4), duration=0.2, u_limits=(5, -5))
+    with pytest.raises(ConfigError, match="initial_state .* needs 4 values"):
+        simulate(furuta, np.zeros(3), duration=0.2)
+
+
+def test_result_files(furuta, design, tmp_path):
+    lin, ctrl, obs = design
+    r = simulate(furuta, lin.x_eq + [0, -0.1, 0, 0], duration=0.3, controller=ctrl, observer=obs,
+                 u_limits=(-24, 24), encoder=Encoder(), seed=5, name="files")
+    files = {p.name for p in r.save(tmp_path)}
+    assert {"trajectory.csv", "summary.json", "result.mat", "states.png", "input.png", "estimation_error.png"} <= files
+    header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header == ["t", "q1", "q2", "dq1", "dq2", "q1_hat", "q2_hat", "dq1_hat", "dq2_hat", "V", "q1_meas", "q2_meas"]
+    data = np.loadtxt(tmp_path / "trajectory.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(data[:, 2], r.x[:, 1], rtol=1e-9)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["setup"]["seed"] == 5 and summary["setup"]["parameter_set"] == "unam2020"
+    assert "itae" in summary["metrics"]["states"]["q2"]
+    mat = loadmat(tmp_path / "result.mat")
+    np.testing.assert_allclose(mat["x"], r.x)
+    assert [str(s[0]) for s in mat["state_names"].ravel()] == ["q1", "q2", "dq1", "dq2"]
