@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from importlib import resources
 
 import numpy as np
-from scipy import stats
 
 RATED_VOLTAGE = 24.0  # V, F Table 3.1
 RATED_CURRENT = 0.648  # A, F Table 3.1
@@ -44,7 +43,9 @@ class LineFit:
         s2 = resid @ resid / dof
         cov = s2 * np.linalg.inv(Phi.T @ Phi)
         se = float(np.sqrt(cov[0, 0]))
-        t = stats.t.ppf(0.975, dof)
+        from scipy.special import stdtrit  # Student-t quantile; far lighter to import than scipy.stats
+
+        t = stdtrit(dof, 0.975)
         ss_tot = (y**2).sum() if through_origin else ((y - y.mean()) ** 2).sum()
         return cls(float(theta[0]), se, (float(theta[0] - t * se), float(theta[0] + t * se)),
                    0.0 if through_origin else float(theta[1]), float(1 - resid @ resid / ss_tot), len(y))

@@ -1,0 +1,47 @@
+"""Every pendulab number quoted in docs/ is recomputed here and must appear in the text."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr
+from pendulab.estimation import luenberger
+from pendulab.identification.motor import characterize
+from pendulab.params import load_linear_model
+from pendulab.sim import simulate
+
+DOC = (Path(__file__).parents[1] / "docs" / "furuta.md").read_text()
+Q = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
+
+
+def vec(v, digits=3):
+    return "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
+
+
+def assert_in_doc(text):
+    assert text in DOC, f"{text!r} not found in docs/furuta.md"
+
+
+def test_motor_numbers():
+    c = characterize()
+    for value in (c.R, c.resistance_affine.slope, c.torque_per_volt.slope, c.torque_per_volt_affine.slope, c.ke):
+        assert_in_doc(f"{value:.5g}")
+
+
+def test_gravity_entries_and_gains(furuta):
+    lin = linearize(furuta, "upright")
+    assert_in_doc(f"`A[2,1]` = {lin.A[2, 1]:.2f}")
+    assert_in_doc(f"`A[3,1]` = {lin.A[3, 1]:.2f}")
+    assert_in_doc("`K` = " + vec(lqr(load_linear_model("furuta-thesis-2.52"), Q, 1.0).K[0]))
+    assert_in_doc("`K` = " + vec(lqr(lin, Q, 1.0).K[0]))
+    L = luenberger(load_linear_model("furuta-thesis-2.50"), [-210.7, -279.5, -434.3, -485.9]).L
+    assert_in_doc(f"first row [{L[0, 0]:.2f}, {L[0, 1]:.3f}]")
+
+
+def test_printed_gain_balances_nonlinear_plant(furuta):
+    K = lqr(load_linear_model("furuta-thesis-2.52"), Q, 1.0)
+    x_eq = np.array([0.0, np.pi, 0.0, 0.0])
+    r = simulate(furuta, x_eq + [0, -np.deg2rad(10), 0, 0], duration=5.0, controller=K, u_limits=(-24, 24))
+    assert np.abs(r.x[-1] - x_eq).max() < 1e-4
