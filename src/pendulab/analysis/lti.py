@@ -19,10 +19,15 @@ class RankTest:
 
 
 def _rank_test(Mat: np.ndarray, n: int) -> RankTest:
+    """Rank from the SVD of the column-normalized matrix (the Kalman blocks grow like ‖A‖^k, and
+    scaling columns changes no rank); the condition number is that of the matrix as it is."""
+    norms = np.linalg.norm(Mat, axis=0)
+    scaled = Mat[:, norms > 0] / norms[norms > 0]
+    s_scaled = np.linalg.svd(scaled, compute_uv=False) if scaled.size else np.zeros(0)
+    tol = max(Mat.shape) * np.finfo(float).eps * (s_scaled[0] if s_scaled.size else 0.0) * 1e3
+    rank = int((s_scaled > tol).sum())
     s = np.linalg.svd(Mat, compute_uv=False)
-    tol = max(Mat.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
-    rank = int((s > tol).sum())
-    cond = float(s[0] / s[n - 1]) if rank >= n else float("inf")
+    cond = float(s[0] / s[n - 1]) if rank >= n and s[n - 1] > 0 else float("inf")
     return RankTest(Mat, rank, rank == n, cond, s)
 
 

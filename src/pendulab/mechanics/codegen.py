@@ -26,7 +26,9 @@ from typing import Callable
 from pendulab import __version__
 
 TEMPLATES = {
+    "linalg": ("pendulab.mechanics", "templates/linalg.py"),
     "mechanical": ("pendulab.mechanics", "templates/mechanical_rhs.py"),
+    "constrained": ("pendulab.mechanics", "templates/constrained_rhs.py"),
     "linear": ("pendulab.mechanics", "templates/linear_rhs.py"),
     "loop": ("pendulab.sim", "templates/closed_loop.py"),
 }
@@ -148,7 +150,7 @@ def mechanical_source(model) -> str:
                for b, (_, I) in enumerate(model.inertias) for i in range(3) for j in range(3)]
     names = [str(s) for s in states]
     consts = (
-        f"NAME = {model.name!r}\nNQ = {nq}\nNZ = {nz}\nNX = {n}\nNU = {nu}\nNP = {len(model.params)}\n"
+        f"NAME = {model.name!r}\nKIND = 'mechanical'\nNQ = {nq}\nNZ = {nz}\nNX = {n}\nNU = {nu}\nNP = {len(model.params)}\n"
         f"STATE_NAMES = {tuple(names)!r}\nINPUT_NAMES = {tuple(model.inputs)!r}\n"
         f"PARAM_NAMES = {tuple(str(s) for s in model.params)!r}\n"
         f"INERTIA_LABELS = {tuple(label for label, _ in model.inertias)!r}\n\n"
@@ -177,3 +179,73 @@ def linear_source(name: str, n: int, m: int, state_names, input_names) -> str:
         f"NAME = {name!r}\nNQ = 0\nNZ = 0\nNX = {n}\nNU = {m}\nNP = {n * n + n * m + n + m}\n"
         f"STATE_NAMES = {tuple(state_names)!r}\nINPUT_NAMES = {tuple(input_names)!r}\n"
     )
+
+
+def constrained_source(cm) -> str:
+    """Model-specific source for a :class:`~pendulab.mechanics.constraints.ConstrainedModel`.
+
+    Emits the decoupled pieces on the full coordinates (``xq = [q, q̇]``): ``mass_q``,
+    ``mass_jac_q``, ``coriolis_q``, ``gravity_q``, ``gravity_jac_q``, ``potential_q``, the constraint
+    ``phi_q`` with its Jacobian rows ``jpsi``, their rate ``jpsi_dot`` and second
+    derivatives ``phi_hess``, the closed-form ``closure`` (η → q), and the reduced
+    constants ``damping``, ``coulomb``, ``input_matrix``; the ``constrained`` template
+    assembles M̂, Ĉ, Ĝ and the right-hand side from them.
+    """
+    import sympy as sp
+
+    dec = cm.decoupled
+    n, ne, nu, nc = dec.nq, len(cm.independent), len(cm.inputs), cm.phi.rows
+    q, qd = list(dec.q), list(dec.qd)
+    sub = {s: sp.Symbol(f"xq[{i}]") for i, s in enumerate(q + qd)}
+    sub.update({s: sp.Symbol(f"p[{k}]") for k, s in enumerate(cm.params)})
+    eta_sub = {q[i]: sp.Symbol(f"x[{j}]") for j, i in enumerate(cm.independent)}
+    eta_sub.update({s: sp.Symbol(f"p[{k}]") for k, s in enumerate(cm.params)})
+
+    def S(e):
+        return sp.sympify(e).xreplace(sub)
+
+    def mat(var, Mat, f=S):
+        return [(f"{var}[{i}, {j}]", f(Mat[i, j])) for i in range(Mat.rows) for j in range(Mat.cols)]
+
+    Jphi = cm.phi.jacobian(q)
+    Jphi_dot = sum((Jphi.diff(qk) * qdk for qk, qdk in zip(q, qd)), sp.zeros(nc, n))
+    Gq = dec.G.jacobian(q)
+    hess = [(f"out[{r}, {i}, {j}]", S(Jphi[r, i].diff(q[j]))) for r in range(nc) for i in range(n) for j in range(n)]
+    closure = [(f"xq[{i}]", sp.Symbol(f"x[{j}]")) for j, i in enumerate(cm.independent)]
+    closure += [(f"xq[{i}]", sp.sympify(cm.closure[q[i]]).xreplace(eta_sub)) for i in cm.dependent]
+    points = [(f"out[{k}, {c}]", S(P[c])) for k, (_, P) in enumerate(cm.points) for c in range(3)]
+    inertia = [(f"out[{b}, {i}, {j}]", S(I[i, j]))
+               for b, (_, I) in enumerate(dec.inertias) for i in range(3) for j in range(3)]
+    eta_names = [str(q[i]) for i in cm.independent]
+    names = eta_names + ["d" + s for s in eta_names]
+    consts = (
+        f"NAME = {cm.name!r}\nKIND = 'constrained'\nNQ = {ne}\nNZ = 0\nNX = {2 * ne}\nNU = {nu}\n"
+        f"NP = {len(cm.params)}\nNQF = {n}\nNC = {nc}\nINDEPENDENT = {tuple(cm.independent)!r}\n"
+        f"FULL_NAMES = {tuple(str(s) for s in q)!r}\n"
+        f"STATE_NAMES = {tuple(names)!r}\nINPUT_NAMES = {tuple(cm.inputs)!r}\n"
+        f"PARAM_NAMES = {tuple(str(s) for s in cm.params)!r}\n"
+        f"INERTIA_LABELS = {tuple(label for label, _ in dec.inertias)!r}\n"
+        f"POINT_NAMES = {tuple(name for name, _ in cm.points)!r}\n\n"
+    )
+    parts = [
+        consts,
+        function_source("mass_q", "xq, p, out", mat("out", dec.M)),
+        function_source("coriolis_q", "xq, p, out", mat("out", dec.C)),
+        function_source("mass_jac_q", "xq, p, out", [(f"out[{k}, {i}, {j}]", S(dec.M[i, j].diff(q[k])))
+                                                      for k in range(n) for i in range(n) for j in range(n)]),
+        function_source("gravity_q", "xq, p, out", [(f"out[{i}]", S(dec.G[i])) for i in range(n)]),
+        function_source("gravity_jac_q", "xq, p, out", mat("out", Gq)),
+        function_source("potential_q", "xq, p", [("v", S(dec.V))], returns="v"),
+        function_source("phi_q", "xq, p, out", [(f"out[{i}]", S(cm.phi[i])) for i in range(nc)]),
+        function_source("jpsi", "xq, p, out", mat("out", Jphi.col_join(sp.zeros(ne, n)))
+                        + [(f"out[{nc + j}, {i}]", 1) for j, i in enumerate(cm.independent)]),
+        function_source("jpsi_dot", "xq, p, out", mat("out", Jphi_dot.col_join(sp.zeros(ne, n)))),
+        function_source("phi_hess", "xq, p, out", hess),
+        function_source("closure", "x, p, xq", closure),
+        function_source("damping", "x, p, out", mat("out", cm.D)),
+        function_source("coulomb", "x, p, out", [(f"out[{i}]", S(cm.coulomb[i])) for i in range(ne)]),
+        function_source("input_matrix", "x, p, out", mat("out", cm.B)),
+        function_source("points_q", "xq, p, out", points),
+        function_source("inertia_tensors", "p, out", inertia),
+    ]
+    return "\n\n".join(parts)

@@ -18,6 +18,9 @@ from pendulab.mechanics import codegen
 class CompiledModel:
     """Compiled ``M``, ``C``, ``G``, ``D``, ``B``, right-hand side and exact Jacobians."""
 
+    TEMPLATES = ("linalg", "mechanical", "loop")
+    SOURCE = staticmethod(codegen.mechanical_source)
+
     def __init__(self, module: ModuleType):
         self.code = module
         self.name: str = module.NAME
@@ -44,9 +47,7 @@ class CompiledModel:
     @classmethod
     def load(cls, name: str, material: str, build) -> "CompiledModel":
         """Load the cached code for ``material`` or derive ``build()`` and generate it."""
-        module = codegen.load_or_generate(
-            name, material, ("mechanical", "loop"), lambda: codegen.mechanical_source(build())
-        )
+        module = codegen.load_or_generate(name, material, cls.TEMPLATES, lambda: cls.SOURCE(build()))
         return cls(module)
 
     # --- numeric evaluation (allocating convenience wrappers) ---------------------------
@@ -137,4 +138,105 @@ class CompiledModel:
             self.code.zdot_jac(x, u, p, Zx, Zu)
             A[2 * nq :] = Zx
             B[2 * nq :] = Zu
+        return A, B
+
+
+class ConstrainedCompiledModel(CompiledModel):
+    """Compiled closed chain reduced to ``x = [η, η̇]`` (see :mod:`pendulab.mechanics.constraints`).
+
+    Jacobians are exact at any configuration at rest (``η̇ = 0``, which includes every
+    equilibrium): ``∂η̈/∂η = M̂⁻¹(∂F̂/∂η − ∂M̂/∂η η̈)`` with ``∂ρ/∂η_k = −ψ_q⁻¹ (∂ψ_q/∂η_k) ρ``,
+    and ``∂η̈/∂η̇ = −M̂⁻¹ D`` because ``Ĉ`` vanishes at rest; Coulomb friction is not
+    differentiated at ``η̇ = 0``. Away from rest they fall back to central differences.
+    """
+
+    TEMPLATES = ("linalg", "constrained", "loop")
+    SOURCE = staticmethod(codegen.constrained_source)
+
+    def __init__(self, module: ModuleType):
+        super().__init__(module)
+        self.nqf: int = module.NQF
+        self.nc: int = module.NC
+        self.independent: tuple[int, ...] = module.INDEPENDENT
+        self.full_names: tuple[str, ...] = module.FULL_NAMES
+        self.point_names: tuple[str, ...] = module.POINT_NAMES
+
+    def kinematics(self, x, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``([q, q̇], ρ, ρ̇)`` of the decoupled chain at reduced state ``x``."""
+        xq, rho, rhod = np.empty(2 * self.nqf), np.empty((self.nqf, self.nq)), np.empty((self.nqf, self.nq))
+        self.code.kinematics(self._x(x), np.asarray(p, float), xq, rho, rhod)
+        return xq, rho, rhod
+
+    def constraint_residual(self, x, p) -> np.ndarray:
+        """``φ(q)`` at the closed-form configuration of ``x`` (zero up to rounding)."""
+        xq, _, _ = self.kinematics(x, p)
+        out = np.empty(self.nc)
+        self.code.phi_q(xq, np.asarray(p, float), out)
+        return out
+
+    def points(self, x, p) -> np.ndarray:
+        """Named points (``point_names``), one 3-vector each, in the base frame (m)."""
+        xq, _, _ = self.kinematics(x, p)
+        out = np.empty((len(self.point_names), 3))
+        self.code.points_q(xq, np.asarray(p, float), out)
+        return out
+
+    def mass_derivative(self, x, p) -> np.ndarray:
+        """``d/dt M̂ = ρ̇ᵀMρ + ρᵀṀρ + ρᵀMρ̇`` (exact)."""
+        p = np.asarray(p, float)
+        xq, rho, rhod = self.kinematics(x, p)
+        n = self.nqf
+        Mq, dM = np.empty((n, n)), np.empty((n, n, n))
+        self.code.mass_q(xq, p, Mq)
+        self.code.mass_jac_q(xq, p, dM)
+        Mdot = np.einsum("kij,k->ij", dM, xq[n:])
+        return rhod.T @ Mq @ rho + rho.T @ Mdot @ rho + rho.T @ Mq @ rhod
+
+    def jacobians(self, x, u, p) -> tuple[np.ndarray, np.ndarray]:
+        x, u, p = self._x(x), self._u(u), np.asarray(p, float)
+        ne, n = self.nq, self.nqf
+        if np.any(x[ne:] != 0.0):
+            return self._central_differences(x, u, p)
+        xq, rho, _ = self.kinematics(x, p)
+        Mh = self.mass(x, p)
+        F = np.empty(ne)
+        self.code.force(x, u, p, F)
+        etadd = np.linalg.solve(Mh, F)
+        J = np.empty((n, n))
+        self.code.jpsi(xq, p, J)
+        H = np.empty((self.nc, n, n))
+        self.code.phi_hess(xq, p, H)
+        Mq, dM, G, Gq = np.empty((n, n)), np.empty((n, n, n)), np.empty(n), np.empty((n, n))
+        self.code.mass_q(xq, p, Mq)
+        self.code.mass_jac_q(xq, p, dM)
+        self.code.gravity_q(xq, p, G)
+        self.code.gravity_jac_q(xq, p, Gq)
+        dF = np.empty((ne, ne))
+        for k in range(ne):
+            dJ = np.zeros((n, n))
+            dJ[: self.nc] = np.einsum("rij,j->ri", H, rho[:, k])
+            drho = -np.linalg.solve(J, dJ @ rho)
+            dMq = np.einsum("kij,k->ij", dM, rho[:, k])
+            dMh = drho.T @ Mq @ rho + rho.T @ dMq @ rho + rho.T @ Mq @ drho
+            dF[:, k] = -(drho.T @ G) - rho.T @ (Gq @ rho[:, k]) - dMh @ etadd
+        D, Bm = self.damping(x, p), self.input_matrix(x, p)
+        A = np.zeros((2 * ne, 2 * ne))
+        A[:ne, ne:] = np.eye(ne)
+        A[ne:, :ne] = np.linalg.solve(Mh, dF)
+        A[ne:, ne:] = -np.linalg.solve(Mh, D)
+        B = np.zeros((2 * ne, self.nu))
+        B[ne:] = np.linalg.solve(Mh, Bm)
+        return A, B
+
+    def _central_differences(self, x, u, p, h: float = 1e-6):
+        n, m = x.size, u.size
+        A, B = np.empty((n, n)), np.empty((n, m))
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = h * max(1.0, abs(x[j]))
+            A[:, j] = (self.rhs(x + e, u, p) - self.rhs(x - e, u, p)) / (2 * e[j])
+        for j in range(m):
+            e = np.zeros(m)
+            e[j] = h * max(1.0, abs(u[j]))
+            B[:, j] = (self.rhs(x, u + e, p) - self.rhs(x, u - e, p)) / (2 * e[j])
         return A, B

@@ -61,6 +61,8 @@ def check_physical(model, params: ParameterSet, p: np.ndarray) -> None:
             raise ParameterError(f"{name} = {value!r}: {spec.description} must be > 0 ({spec.unit})")
         if spec.rule == "nonnegative" and not value >= 0:
             raise ParameterError(f"{name} = {value!r}: {spec.description} must be >= 0 ({spec.unit})")
+    if model.system.check_params is not None:
+        model.system.check_params(dict(zip(model.compiled.param_names, p.tolist())))
     for label, I in zip(model.compiled.inertia_labels, model.compiled.inertia_tensors(p)):
         check_inertia(label, I)
 
@@ -95,7 +97,7 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     """Load ``params/<system.id>/<name>.toml``, checking units against the system's declarations."""
     if name not in system.parameter_sets:
         raise unknown_key_error(ModelError, f"parameter set of {system.id}", name, list(system.parameter_sets))
-    data = _read_toml(__name__, f"{system.id}/{name}.toml")
+    data = _read_toml(__name__, f"{system.params_folder or system.id}/{name}.toml")
     values, units, sources = {}, {}, {}
     derived = None
     for key, entry in data["parameters"].items():

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from pendulab.errors import ModelError, unknown_key_error
 from pendulab.systems.base import Model, ParamSpec, Plant, System
+from pendulab.systems.fivebar import FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL
 from pendulab.systems.furuta import SYSTEM as FURUTA
 
-SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA,)}
+SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA, FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL)}
 
 
 def get_system(name: str) -> System:

@@ -50,6 +50,10 @@ class System:
     angle_states: tuple[int, ...] = ()
     sign_conventions: str = ""
     options: dict[str, object] = field(default_factory=dict)  # option -> default
+    compiled_class: type = CompiledModel
+    check_state: Callable | None = None  # (plant, x) -> None, raises on an inadmissible state
+    check_params: Callable | None = None  # (values) -> None, rules that involve several parameters
+    params_folder: str | None = None  # folder of params/ holding the sets (default: the id)
     _models: dict = field(default_factory=dict, repr=False)
 
     def model(self, variant: str | None = None, **options) -> "Model":
@@ -64,7 +68,7 @@ class System:
         cache_id = (variant, tuple(sorted(opts.items())))
         if cache_id not in self._models:
             material = f"system:{self.id}:{variant}:{sorted(opts.items())}:{_source_hash(self)}"
-            compiled = CompiledModel.load(
+            compiled = self.compiled_class.load(
                 f"{self.id}-{variant}", material, lambda: self.build(variant, **opts)
             )
             self._models[cache_id] = Model(self, variant, opts, compiled)
@@ -172,6 +176,11 @@ class Plant:
     def rhs(self, x, u=None) -> np.ndarray:
         return self.compiled.rhs(x, u, self.p)
 
+    def check_state(self, x) -> None:
+        """Raise if ``x`` is not an admissible state of this mechanism (e.g. outside a workspace)."""
+        if self.model.system.check_state is not None:
+            self.model.system.check_state(self, np.asarray(x, float))
+
     def jacobians(self, x, u=None) -> tuple[np.ndarray, np.ndarray]:
         return self.compiled.jacobians(x, u, self.p)
 
@@ -198,6 +207,7 @@ class Plant:
                 raise EquilibriumError(
                     f"--at has {x.size} values but {self.name} has {self.nx} states {list(self.state_names)}"
                 )
+        self.check_state(x)
         u = np.zeros(self.nu)
         f0 = self.rhs(x, u)
         if self.nu and np.linalg.norm(f0) > 0:

@@ -1,32 +1,5 @@
 # Template appended to every generated mechanical model (see pendulab.mechanics.codegen).
-# It uses the generated functions ``mass``, ``force`` and ``zdot`` and the constants NQ, NZ.
-
-
-@njit(cache=True)
-def solve_spd(A, b, n):
-    """Solve ``A y = b`` in place (``b`` ← y) by Cholesky; ``A`` is overwritten."""
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= A[j, k] * A[j, k]
-        if not s > 0.0:
-            raise ValueError("mass matrix is not positive definite at this state")
-        A[j, j] = math.sqrt(s)
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / A[j, j]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= A[i, k] * b[k]
-        b[i] = s / A[i, i]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, n):
-            s -= A[k, i] * b[k]
-        b[i] = s / A[i, i]
+# It uses the generated functions ``mass``, ``force`` and ``zdot``, the constants NQ, NZ and the linalg template.
 
 
 @njit(cache=True)
