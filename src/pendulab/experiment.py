@@ -12,7 +12,11 @@ name = "furuta-lqr"
 [actuator]    limit = 24.0            # or u_min = [...], u_max = [...]
 [sensors]     encoder_ppr = 2000, decoding = 4, noise_std = 0.0
 [expect]      final_deviation_below = 0.01, max_input_below = 24.0, estimation_error_below = 1e-3
+[[disturbance]] t = 3.27, joint = "q3", impulse = 0.002   # N·m·s, applied over one sample
 ```
+``[model] perturbation = 0.2, perturbation_seed = 7`` simulates a plant whose masses,
+inertias and friction are drawn ±20 % (lengths kept) while every design uses the nominal
+set; ``controller.type = "pfl"`` wraps the LQR gain in partial feedback linearization.
 Angles in ``initial_state``/``initial_estimate`` are degrees when ``angle_unit = "deg"``
 (positions and their rates, by name); everything else is SI.
 """
@@ -36,7 +40,8 @@ SCHEMA = {
     "name": str,
     "description": str,
     "source": str,
-    "model": {"name": str, "parameter_set": str, "variant": str, "inductance": bool},
+    "model": {"name": str, "parameter_set": str, "variant": str, "inductance": bool,
+              "perturbation": NUM, "perturbation_seed": int},
     "simulation": {
         "duration": NUM, "sample_rate": NUM, "substeps": int, "initial_state": list,
         "angle_unit": str, "seed": int,
@@ -47,7 +52,9 @@ SCHEMA = {
     "actuator": {"limit": NUM, "u_min": (list, *NUM), "u_max": (list, *NUM)},
     "sensors": {"encoder_ppr": int, "decoding": int, "noise_std": (list, *NUM)},
     "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM},
+    "disturbance": list,
 }
+DISTURBANCE = {"t": NUM, "joint": str, "impulse": NUM}
 
 
 @dataclass
@@ -114,7 +121,7 @@ def _angles_to_rad(plant, values, unit: str, field: str) -> np.ndarray:
 def run(config, name: str | None = None) -> ExperimentRun:
     """Build plant, design and loop from a validated experiment dict and simulate it."""
     from pendulab.analysis.linearize import linearize
-    from pendulab.control import dlqr, lqr, place
+    from pendulab.control import dlqr, lqr, pfl, place
     from pendulab.estimation import luenberger
     from pendulab.io.matrices import parse_matrix
     from pendulab.sim import Encoder, simulate
@@ -126,6 +133,11 @@ def run(config, name: str | None = None) -> ExperimentRun:
     if "name" not in m:
         raise ConfigError("model.name is required (a system such as 'furuta' or a linear model)")
     plant = _plant(resolve, m)
+    sim_plant = plant
+    if "perturbation" in m:
+        if not hasattr(plant, "params") or plant.params is None:
+            raise ConfigError(f"model.perturbation: {m['name']} is a linear model with no parameters to vary")
+        sim_plant = plant.model.plant(plant.params.perturbed(float(m["perturbation"]), m.get("perturbation_seed", 0)))
     sim = cfg["simulation"]
     dt = 1.0 / float(sim.get("sample_rate", 1000.0))
     unit = sim.get("angle_unit", "rad")
@@ -141,14 +153,16 @@ def run(config, name: str | None = None) -> ExperimentRun:
         at = d.get("at", "upright")
         design_model = linearize(base, at if isinstance(at, str) else np.asarray(at, float))
     kind = ctrl_cfg.get("type", "none")
-    if kind in ("lqr", "dlqr"):
+    if kind in ("lqr", "dlqr", "pfl"):
         Q = parse_matrix(ctrl_cfg.get("Q", 1.0), plant.nx, "controller.Q")
         R = parse_matrix(ctrl_cfg.get("R", 1.0), plant.nu, "controller.R")
-        controller = lqr(design_model, Q, R) if kind == "lqr" else dlqr(design_model, Q, R, dt)
+        controller = dlqr(design_model, Q, R, dt) if kind == "dlqr" else lqr(design_model, Q, R)
+        if kind == "pfl":
+            controller = pfl(plant, design_model, controller)
     elif kind == "place":
         controller = place(design_model, ctrl_cfg["poles"])
     elif kind != "none":
-        raise ConfigError(f"controller.type = {kind!r}: must be 'lqr', 'dlqr', 'place' or 'none'")
+        raise ConfigError(f"controller.type = {kind!r}: must be 'lqr', 'dlqr', 'pfl', 'place' or 'none'")
     okind = obs_cfg.get("type", "none")
     if okind == "luenberger":
         if "poles" not in obs_cfg:
@@ -168,14 +182,36 @@ def run(config, name: str | None = None) -> ExperimentRun:
     xhat0 = None
     if "initial_estimate" in obs_cfg:
         xhat0 = _angles_to_rad(plant, obs_cfg["initial_estimate"], unit, "observer.initial_estimate")
+    duration = float(sim.get("duration", 5.0))
     result = simulate(
-        plant, x0, duration=float(sim.get("duration", 5.0)), dt=dt, substeps=sim.get("substeps", 1),
+        sim_plant, x0, duration=duration, dt=dt, substeps=sim.get("substeps", 1),
         controller=controller, observer=observer, feedback=obs_cfg.get("feedback"),
         u_limits=limits, encoder=encoder, noise_std=sens.get("noise_std", 0.0), seed=sim.get("seed"),
-        xhat0=xhat0, name=name,
+        xhat0=xhat0, disturbance=_disturbances(cfg.get("disturbance", []), plant, duration, dt), name=name,
     )
     result.meta["experiment"] = cfg
+    if sim_plant is not plant:
+        result.meta["plant_parameters"] = sim_plant.params.values
     return ExperimentRun(name, result, design_model, controller, observer, _checks(cfg.get("expect", {}), result))
+
+
+def _disturbances(items: list, plant, duration: float, dt: float):
+    """Impulsive generalized forces: ``impulse`` (N·m·s) spread over the sample period at ``t``."""
+    if not items:
+        return None
+    N = int(round(duration / dt))
+    W = np.zeros((N + 1, len(plant.output_names)))
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ConfigError(f"disturbance[{i}] = {item!r}: must be a table with t, joint, impulse")
+        validate(item, DISTURBANCE, f"disturbance[{i}]")
+        if item.get("joint") not in plant.output_names:
+            raise ConfigError(f"disturbance[{i}].joint = {item.get('joint')!r}: must be one of {list(plant.output_names)}")
+        k = int(round(float(item["t"]) / dt))
+        if not 0 <= k < N:
+            raise ConfigError(f"disturbance[{i}].t = {item['t']!r}: must lie within the run [0, {duration}) s")
+        W[k, plant.output_names.index(item["joint"])] += float(item["impulse"]) / dt
+    return W
 
 
 def _plant(resolve, m: dict):

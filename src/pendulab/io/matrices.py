@@ -1,7 +1,8 @@
 """Weight-matrix syntax for the CLI and experiment files.
 
 Accepted: ``diag(a, b, …)``, ``s*diag(a, b, …)`` (or ``s diag(...)``), a scalar ``s``
-(``s·I`` of the required size), a nested list ``[[…], […]]`` (TOML) or a path to a
+(``s·I`` of the required size), ``blockdiag(8 I, 0.2 I)`` (equal identity blocks that
+fill the required size, e.g. positions and rates), a nested list ``[[…], […]]`` (TOML) or a path to a
 ``.csv``/``.txt`` (whitespace or comma separated) or ``.npy`` file.
 """
 
@@ -16,6 +17,8 @@ from pendulab.errors import ConfigError
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _DIAG = re.compile(rf"^\s*(?:({_NUM})\s*\*?\s*)?diag\s*\((.*)\)\s*$")
+_BLOCK = re.compile(r"^\s*blockdiag\s*\((.*)\)\s*$")
+_SCALED_I = re.compile(rf"^\s*({_NUM})?\s*\*?\s*I\s*$")
 
 
 def parse_matrix(value, size: int, field: str) -> np.ndarray:
@@ -33,6 +36,14 @@ def parse_matrix(value, size: int, field: str) -> np.ndarray:
     if not isinstance(value, str):
         raise ConfigError(f"{field} = {value!r}: expected diag(...), a number, a matrix or a file")
     text = value.strip()
+    b = _BLOCK.match(text)
+    if b:
+        terms = [t for t in b.group(1).split(",") if t.strip()]
+        scales = [_SCALED_I.match(t) for t in terms]
+        if not terms or not all(scales) or size % len(terms):
+            raise ConfigError(f"{field} = {value!r}: blockdiag takes terms 's I' that split {size} states evenly")
+        diag = np.repeat([float(m.group(1)) if m.group(1) else 1.0 for m in scales], size // len(terms))
+        return np.diag(diag)
     m = _DIAG.match(text)
     if m:
         scale = float(m.group(1)) if m.group(1) else 1.0

@@ -29,6 +29,7 @@ TEMPLATES = {
     "linalg": ("pendulab.mechanics", "templates/linalg.py"),
     "mechanical": ("pendulab.mechanics", "templates/mechanical_rhs.py"),
     "constrained": ("pendulab.mechanics", "templates/constrained_rhs.py"),
+    "pfl": ("pendulab.mechanics", "templates/pfl.py"),
     "linear": ("pendulab.mechanics", "templates/linear_rhs.py"),
     "loop": ("pendulab.sim", "templates/closed_loop.py"),
 }

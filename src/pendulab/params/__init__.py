@@ -43,6 +43,20 @@ class ParameterSet:
         check_physical(model, self, p)
         return p
 
+    def perturbed(self, spread: float, seed: int, units: tuple[str, ...] = ("kg", "kg m^2", "N m s/rad", "N m")):
+        """Copy with every value whose unit is in ``units`` scaled by U(1 − spread, 1 + spread).
+
+        The default leaves lengths and g alone (thesis B §5.5.1 varies "the parameters, not the
+        lengths", so the closed-chain geometry stays as built). Draws come from
+        ``numpy.random.default_rng(seed)`` in the file's parameter order.
+        """
+        if not 0 <= spread < 1:
+            raise ParameterError(f"spread = {spread!r}: must be in [0, 1)")
+        rng = np.random.default_rng(seed)
+        values = {k: v * rng.uniform(1 - spread, 1 + spread) if self.units.get(k) in units else v
+                  for k, v in self.values.items()}
+        return replace(self, values=values, name=f"{self.name}±{spread:g}(seed {seed})")
+
     def with_values(self, **values: float) -> "ParameterSet":
         """Copy with some values replaced (for sweeps and perturbed plants)."""
         for k in values:

@@ -54,6 +54,7 @@ def simulate(
     seed: int | None = None,
     u_ff=None,
     xhat0=None,
+    disturbance=None,
     name: str = "simulation",
 ):
     """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` for ``duration`` seconds.
@@ -73,6 +74,8 @@ def simulate(
         (drawn from ``numpy.random.default_rng(seed)``, recorded in the result).
     u_ff : callable ``t -> u`` or array (N+1, nu), optional
         Feed-forward input (absolute); default the operating-point input.
+    disturbance : callable ``t -> w`` or array (N+1, nq), optional
+        Generalized disturbance force on the joints (N·m), held over each period.
     """
     from pendulab.sim.result import SimulationResult
 
@@ -134,12 +137,28 @@ def simulate(
         Ao, Bo_u, Bo_y = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((nx, ny))
         xh0 = x0 - x_ref
 
+    nq = len(plant.output_names)
+    W = np.zeros((N + 1, nq))
+    if disturbance is not None:
+        if not hasattr(plant, "compiled"):
+            raise ConfigError(f"{plant.name} is a linear model: generalized disturbances need a mechanical plant")
+        W = np.array([np.broadcast_to(disturbance(tk), (nq,)) for tk in t], float) if callable(disturbance) \
+            else np.asarray(disturbance, float).reshape(N + 1, nq)
+    law = getattr(controller, "law", 0)
+    if law:
+        Lam, Lam3, act, pc = controller.Lam, controller.Lam3, controller.actuated, controller.p
+    else:
+        Lam, Lam3, act, pc = np.zeros((0, nx)), np.zeros((0, nu)), np.zeros(0, np.int64), np.asarray(plant.p, float)
+    if hasattr(plant, "check_state"):
+        plant.check_state(x0)
+
     X, XH = np.empty((N + 1, nx)), np.empty((N + 1, nx))
     U, Y = np.empty((N + 1, nu)), np.empty((N + 1, ny))
     plant.code.closed_loop(
         x0, np.asarray(plant.p, float), float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi,
         Cm, q_res, noise, observer is not None, feedback == "estimate",
-        np.ascontiguousarray(Ao), np.ascontiguousarray(Bo_u), np.ascontiguousarray(Bo_y), xh0, X, XH, U, Y,
+        np.ascontiguousarray(Ao), np.ascontiguousarray(Bo_u), np.ascontiguousarray(Bo_y), xh0,
+        int(law), pc, np.ascontiguousarray(Lam), np.ascontiguousarray(Lam3), act, np.zeros(nq), W, X, XH, U, Y,
     )
     meta = {
         "name": name,
@@ -155,15 +174,14 @@ def simulate(
         "u_min": lo.tolist(),
         "u_max": hi.tolist(),
         "feedback": feedback,
+        "disturbance_peak": float(np.abs(W).max()) if W.size else 0.0,
         "x_ref": x_ref.tolist(),
         "u_ref": u_ref.tolist(),
         "controller": None if controller is None else controller.as_dict(),
         "observer": None if observer is None else observer.as_dict(),
     }
-    out_names = tuple(getattr(plant, "output_names", ())) if observer is None else tuple(
-        f"y{i + 1}" for i in range(ny))
-    if observer is not None and np.array_equal(observer.C, plant.C):
-        out_names = tuple(plant.output_names)
+    same_outputs = observer is None or np.array_equal(observer.C, plant.C)
+    out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(ny))
     return SimulationResult(
         t=t, x=X, xhat=XH if observer is not None else None, u=U, y=Y,
         state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),

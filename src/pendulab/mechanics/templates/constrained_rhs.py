@@ -124,8 +124,8 @@ def reduced_force(x, u, p, Ch, Gh, out):
 
 
 @njit(cache=True)
-def rhs(x, u, p, out):
-    """Reduced state derivative ``[η̇, M̂⁻¹ F̂]``."""
+def rhs_w(x, u, w, p, out):
+    """Reduced state derivative ``[η̇, M̂⁻¹ (F̂ + w)]``, ``w`` a generalized disturbance on η."""
     xq = np.empty(2 * NQF)
     rho = np.empty((NQF, NQ))
     Mh = np.empty((NQ, NQ))
@@ -134,10 +134,18 @@ def rhs(x, u, p, out):
     F = np.empty(NQ)
     reduced_terms(x, p, xq, rho, Mh, Ch, Gh)
     reduced_force(x, u, p, Ch, Gh, F)
+    for i in range(NQ):
+        F[i] += w[i]
     solve_spd(Mh, F, NQ)
     for i in range(NQ):
         out[i] = x[NQ + i]
         out[NQ + i] = F[i]
+
+
+@njit(cache=True)
+def rhs(x, u, p, out):
+    """Reduced state derivative without disturbance."""
+    rhs_w(x, u, np.zeros(NQ), p, out)
 
 
 @njit(cache=True)

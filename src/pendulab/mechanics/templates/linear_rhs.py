@@ -13,3 +13,15 @@ def rhs(x, u, p, out):
         for j in range(NU):
             s += p[na + i * NU + j] * (u[j] - p[na + nb + NX + j])
         out[i] = s
+
+
+@njit(cache=True)
+def rhs_w(x, u, w, p, out):
+    """Linear plants take no generalized disturbance (pendulab.sim refuses one); ``w`` is unused."""
+    rhs(x, u, p, out)
+
+
+@njit(cache=True)
+def pfl_input(x, v, pc, act, gamma, u):
+    """Partial feedback linearization needs a mechanical model; linear plants have none."""
+    raise ValueError("partial feedback linearization needs a mechanical (nonlinear) plant model")

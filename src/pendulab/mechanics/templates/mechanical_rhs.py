@@ -3,12 +3,14 @@
 
 
 @njit(cache=True)
-def rhs(x, u, p, out):
-    """State derivative ``[q̇, M⁻¹ F, ż]`` of ``x = [q, q̇, z]``."""
+def rhs_w(x, u, w, p, out):
+    """State derivative ``[q̇, M⁻¹ (F + w), ż]`` of ``x = [q, q̇, z]`` with generalized disturbance ``w``."""
     Mq = np.empty((NQ, NQ))
     F = np.empty(NQ)
     mass(x, p, Mq)
     force(x, u, p, F)
+    for i in range(NQ):
+        F[i] += w[i]
     solve_spd(Mq, F, NQ)
     for i in range(NQ):
         out[i] = x[NQ + i]
@@ -18,3 +20,9 @@ def rhs(x, u, p, out):
         zdot(x, u, p, zd)
         for i in range(NZ):
             out[2 * NQ + i] = zd[i]
+
+
+@njit(cache=True)
+def rhs(x, u, p, out):
+    """State derivative without disturbance."""
+    rhs_w(x, u, np.zeros(NQ), p, out)

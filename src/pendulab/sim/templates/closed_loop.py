@@ -3,19 +3,19 @@
 
 
 @njit(cache=True)
-def rk4_step(x, u, p, h, k1, k2, k3, k4, xt):
-    """One classical Runge–Kutta step of length ``h`` with ``u`` held, in place on ``x``."""
+def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt):
+    """One classical Runge–Kutta step of length ``h`` with ``u`` and ``w`` held, in place on ``x``."""
     n = x.size
-    rhs(x, u, p, k1)
+    rhs_w(x, u, w, p, k1)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k1[i]
-    rhs(xt, u, p, k2)
+    rhs_w(xt, u, w, p, k2)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k2[i]
-    rhs(xt, u, p, k3)
+    rhs_w(xt, u, w, p, k3)
     for i in range(n):
         xt[i] = x[i] + h * k3[i]
-    rhs(xt, u, p, k4)
+    rhs_w(xt, u, w, p, k4)
     for i in range(n):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -23,17 +23,24 @@ def rk4_step(x, u, p, h, k1, k2, k3, k4, xt):
 @njit(cache=True)
 def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 Cm, q_res, noise, run_observer, feedback_estimate,
-                Ao, Bo_u, Bo_y, xh0, X, XH, U, Y):
+                Ao, Bo_u, Bo_y, xh0, law, pc, Lam, Lam3, act, gamma, W, X, XH, U, Y):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
 
     At each instant k: y = Q(Cm x) + noise[k]; deviation estimate d = x̂ (observer) or
-    x − x_ref; u = clip(u_ff[k] − K d, u_min, u_max); observer predictor update
-    x̂⁺ = Ao x̂ + Bo_u (u − u_ref) + Bo_y (y − Cm x_ref); then ``nsub`` RK4 steps
-    with u held (zero-order hold). Rows k = 0..N of X, XH, U, Y are written.
+    x − x_ref; v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial feedback
+    linearization with model parameters ``pc``): u = pfl(x_ref + d, Lam d + Lam3 v);
+    u ← clip(u, u_min, u_max); observer predictor update
+    x̂⁺ = Ao x̂ + Bo_u (u − u_ref) + Bo_y (y − Cm x_ref); then ``nsub`` RK4 steps with
+    u and the generalized disturbance W[k] held (zero-order hold). Rows k = 0..N of
+    X, XH, U, Y are written.
     """
     n = x0.size
     m = U.shape[1]
     ny = Y.shape[1]
+    na = act.size
+    v = np.empty(m)
+    vv = np.empty(na)
+    xa = np.empty(n)
     N = U.shape[0] - 1
     h = ts / nsub
     x = x0.copy()
@@ -64,10 +71,23 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
             X[k, i] = x[i]
             XH[k, i] = x_ref[i] + xh[i]
         for j in range(m):
-            v = u_ff[k, j]
+            s = u_ff[k, j]
             for i in range(n):
-                v -= K[j, i] * d[i]
-            u[j] = min(max(v, u_min[j]), u_max[j])
+                s -= K[j, i] * d[i]
+            v[j] = s
+        if law == 1:
+            for a in range(na):
+                s = 0.0
+                for i in range(n):
+                    s += Lam[a, i] * d[i]
+                for j in range(m):
+                    s += Lam3[a, j] * v[j]
+                vv[a] = s
+            for i in range(n):
+                xa[i] = x_ref[i] + d[i]
+            pfl_input(xa, vv, pc, act, gamma, v)
+        for j in range(m):
+            u[j] = min(max(v[j], u_min[j]), u_max[j])
             U[k, j] = u[j]
         if k == N:
             break
@@ -83,4 +103,4 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 xh_new[i] = s
             xh[:] = xh_new
         for _ in range(nsub):
-            rk4_step(x, u, p, h, k1, k2, k3, k4, xt)
+            rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt)
