@@ -45,3 +45,31 @@ def test_printed_gain_balances_nonlinear_plant(furuta):
     x_eq = np.array([0.0, np.pi, 0.0, 0.0])
     r = simulate(furuta, x_eq + [0, -np.deg2rad(10), 0, 0], duration=5.0, controller=K, u_limits=(-24, 24))
     assert np.abs(r.x[-1] - x_eq).max() < 1e-4
+
+
+def test_fivebar_tables_are_current():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "docs" / "fivebar_numbers.py"
+    spec = importlib.util.spec_from_file_location("fivebar_numbers", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.sections() in (Path(__file__).parents[1] / "docs" / "fivebar.md").read_text()
+
+
+def test_thesis_initial_state_folds_the_linkage():
+    from pendulab.control import pfl
+    from pendulab.errors import SimulationError
+    from pendulab.io.matrices import parse_matrix
+    from pendulab.systems import resolve
+
+    plant = resolve("fivebar-spherical", "cicese2020")
+    lin = linearize(plant, "upright")
+    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", 8, "Q"), np.eye(2))
+    H0 = np.array([0, 0.1, 0.01, -0.1, 0, 0, 0, 0])
+    for ctrl in (K, pfl(plant, lin, K)):
+        with pytest.raises(SimulationError, match="simulation stopped near t = .* singular matrix") as info:
+            simulate(plant, H0, duration=2.0, controller=ctrl)
+        assert 0 < info.value.partial.t.size < 2001 and np.all(np.isfinite(info.value.partial.x))
+        r = simulate(plant, 0.01 * H0, duration=10.0, controller=ctrl)
+        assert np.abs(r.x[-1, :4]).max() < 2e-3

@@ -28,6 +28,14 @@ class DesignError(PendulabError, ValueError):
     """A controller or observer design request is ill-posed (non-PSD Q, uncontrollable pair, ...)."""
 
 
+class SimulationError(PendulabError, RuntimeError):
+    """A simulation left the admissible state set; ``partial`` holds the samples computed before."""
+
+    def __init__(self, message: str, partial=None):
+        super().__init__(message)
+        self.partial = partial
+
+
 class ModelError(PendulabError, ValueError):
     """A model, system or parameter set is unknown or inconsistent."""
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pendulab.errors import ConfigError
+from pendulab.errors import ConfigError, SimulationError
 
 
 @dataclass(frozen=True)
@@ -152,14 +152,18 @@ def simulate(
     if hasattr(plant, "check_state"):
         plant.check_state(x0)
 
-    X, XH = np.empty((N + 1, nx)), np.empty((N + 1, nx))
-    U, Y = np.empty((N + 1, nu)), np.empty((N + 1, ny))
-    plant.code.closed_loop(
+    X, XH = np.full((N + 1, nx), np.nan), np.full((N + 1, nx), np.nan)
+    U, Y = np.full((N + 1, nu), np.nan), np.full((N + 1, ny), np.nan)
+    failure = None
+    try:
+        plant.code.closed_loop(
         x0, np.asarray(plant.p, float), float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi,
         Cm, q_res, noise, observer is not None, feedback == "estimate",
         np.ascontiguousarray(Ao), np.ascontiguousarray(Bo_u), np.ascontiguousarray(Bo_y), xh0,
-        int(law), pc, np.ascontiguousarray(Lam), np.ascontiguousarray(Lam3), act, np.zeros(nq), W, X, XH, U, Y,
-    )
+            int(law), pc, np.ascontiguousarray(Lam), np.ascontiguousarray(Lam3), act, np.zeros(nq), W, X, XH, U, Y,
+        )
+    except ValueError as e:  # raised inside the compiled loop: singular chain, non-PD mass matrix
+        failure = e
     meta = {
         "name": name,
         "plant": plant.describe(),
@@ -182,8 +186,18 @@ def simulate(
     }
     same_outputs = observer is None or np.array_equal(observer.C, plant.C)
     out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(ny))
-    return SimulationResult(
+    result = SimulationResult(
         t=t, x=X, xhat=XH if observer is not None else None, u=U, y=Y,
         state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
         output_names=out_names, meta=meta,
     )
+    if failure is not None:
+        k = int(np.isnan(U[:, 0]).argmax()) if nu and np.isnan(U[:, 0]).any() else N + 1
+        partial = SimulationResult(t=t[:k], x=X[:k], xhat=None if observer is None else XH[:k], u=U[:k], y=Y[:k],
+                                   state_names=result.state_names, input_names=result.input_names,
+                                   output_names=out_names, meta=meta)
+        raise SimulationError(
+            f"{plant.name}: simulation stopped near t = {t[max(k - 1, 0)]:.4g} s: {failure} "
+            f"(state x = {np.round(X[max(k - 1, 0)], 4).tolist()}); the {k} samples before are in .partial",
+            partial) from failure
+    return result
