@@ -60,44 +60,39 @@ def reduced_terms(x, p, xq, rho, Mh, Ch, Gh):
 
 
 @njit(cache=True)
-def mass(x, p, out):
-    """Reduced inertia ``M̂(η) = ρᵀ M ρ``."""
-    xq = np.empty(2 * NQF)
-    rho = np.empty((NQF, NQ))
-    Ch = np.empty((NQ, NQ))
-    Gh = np.empty(NQ)
-    reduced_terms(x, p, xq, rho, out, Ch, Gh)
-
-
-@njit(cache=True)
-def coriolis(x, p, out):
-    """Reduced Coriolis matrix ``Ĉ = ρᵀ M ρ̇ + ρᵀ C ρ``."""
-    xq = np.empty(2 * NQF)
-    rho = np.empty((NQF, NQ))
-    Mh = np.empty((NQ, NQ))
-    Gh = np.empty(NQ)
-    reduced_terms(x, p, xq, rho, Mh, out, Gh)
-
-
-@njit(cache=True)
-def gravity(x, p, out):
-    """Reduced gravity torques ``Ĝ = ρᵀ G``."""
-    xq = np.empty(2 * NQF)
-    rho = np.empty((NQF, NQ))
-    Mh = np.empty((NQ, NQ))
-    Ch = np.empty((NQ, NQ))
-    reduced_terms(x, p, xq, rho, Mh, Ch, out)
-
-
-@njit(cache=True)
-def force(x, u, p, out):
-    """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` so that ``M̂ η̈ = F̂``."""
+def reduced(x, p):
+    """``(xq, M̂, Ĉ, Ĝ)`` at reduced state ``x`` (allocating convenience over ``reduced_terms``)."""
     xq = np.empty(2 * NQF)
     rho = np.empty((NQF, NQ))
     Mh = np.empty((NQ, NQ))
     Ch = np.empty((NQ, NQ))
     Gh = np.empty(NQ)
     reduced_terms(x, p, xq, rho, Mh, Ch, Gh)
+    return xq, Mh, Ch, Gh
+
+
+@njit(cache=True)
+def mass(x, p, out):
+    """Reduced inertia ``M̂(η) = ρᵀ M ρ``."""
+    out[:, :] = reduced(x, p)[1]
+
+
+@njit(cache=True)
+def coriolis(x, p, out):
+    """Reduced Coriolis matrix ``Ĉ = ρᵀ M ρ̇ + ρᵀ C ρ``."""
+    out[:, :] = reduced(x, p)[2]
+
+
+@njit(cache=True)
+def gravity(x, p, out):
+    """Reduced gravity torques ``Ĝ = ρᵀ G``."""
+    out[:] = reduced(x, p)[3]
+
+
+@njit(cache=True)
+def force(x, u, p, out):
+    """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` so that ``M̂ η̈ = F̂``."""
+    _, _, Ch, Gh = reduced(x, p)
     reduced_force(x, u, p, Ch, Gh, out)
 
 
@@ -126,13 +121,8 @@ def reduced_force(x, u, p, Ch, Gh, out):
 @njit(cache=True)
 def rhs_w(x, u, w, p, out):
     """Reduced state derivative ``[η̇, M̂⁻¹ (F̂ + w)]``, ``w`` a generalized disturbance on η."""
-    xq = np.empty(2 * NQF)
-    rho = np.empty((NQF, NQ))
-    Mh = np.empty((NQ, NQ))
-    Ch = np.empty((NQ, NQ))
-    Gh = np.empty(NQ)
+    _, Mh, Ch, Gh = reduced(x, p)
     F = np.empty(NQ)
-    reduced_terms(x, p, xq, rho, Mh, Ch, Gh)
     reduced_force(x, u, p, Ch, Gh, F)
     for i in range(NQ):
         F[i] += w[i]
@@ -151,12 +141,7 @@ def rhs(x, u, p, out):
 @njit(cache=True)
 def energy(x, p):
     """Mechanical energy ``½ η̇ᵀ M̂ η̇ + V`` (J)."""
-    xq = np.empty(2 * NQF)
-    rho = np.empty((NQF, NQ))
-    Mh = np.empty((NQ, NQ))
-    Ch = np.empty((NQ, NQ))
-    Gh = np.empty(NQ)
-    reduced_terms(x, p, xq, rho, Mh, Ch, Gh)
+    xq, Mh, _, _ = reduced(x, p)
     e = 0.0
     for a in range(NQ):
         for b in range(NQ):
