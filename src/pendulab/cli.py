@@ -70,7 +70,7 @@ def models(json_out: bool = JsonOpt):
         return _print_json(data)
     t = Table(title="systems")
     for c in ("id", "title", "variants", "parameter sets", "equilibria"):
-        t.add_column(c)
+        t.add_column(c, no_wrap=c == "id")
     for s in data["systems"]:
         t.add_row(s["id"], s["title"], ", ".join(s["variants"]),
                   ", ".join(f"{k} ({v})" for k, v in s["parameter_sets"].items()), ", ".join(s["equilibria"]))

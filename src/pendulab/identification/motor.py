@@ -72,6 +72,8 @@ class MotorCharacterization:
     torque_per_volt: LineFit
     resistance_affine: LineFit
     torque_per_volt_affine: LineFit
+    static_angle_deg: np.ndarray
+    static_torque: np.ndarray
 
     @property
     def R(self) -> float:
@@ -85,9 +87,14 @@ class MotorCharacterization:
     def ke(self) -> float:
         return (RATED_VOLTAGE - self.R * RATED_CURRENT) / RATED_SPEED
 
+    @property
+    def mgl(self) -> float:
+        """Gravity moment of the test pendulum, mean of ``τg / sin φ`` over Table 3.3 (N·m)."""
+        return float(np.mean(self.static_torque / np.sin(np.deg2rad(self.static_angle_deg))))
+
     def parameters(self) -> dict[str, float]:
         """Values used by parameter sets that say ``from = "motor-characterization"``."""
-        return {"R": self.R, "km": self.km, "ke": self.ke}
+        return {"R": self.R, "km": self.km, "ke": self.ke, "mgl": self.mgl}
 
 
 def characterize(locked_rotor: dict | None = None, static: dict | None = None) -> MotorCharacterization:
@@ -99,4 +106,5 @@ def characterize(locked_rotor: dict | None = None, static: dict | None = None) -
         torque_per_volt=LineFit.fit(st["voltage_V"], st["torque_Nm"]),
         resistance_affine=LineFit.fit(lr["current_A"], lr["voltage_V"], through_origin=False),
         torque_per_volt_affine=LineFit.fit(st["voltage_V"], st["torque_Nm"], through_origin=False),
+        static_angle_deg=st["angle_deg"], static_torque=st["torque_Nm"],
     )

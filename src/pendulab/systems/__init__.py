@@ -6,8 +6,9 @@ from pendulab.errors import ModelError, unknown_key_error
 from pendulab.systems.base import Model, ParamSpec, Plant, System
 from pendulab.systems.fivebar import FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL
 from pendulab.systems.furuta import SYSTEM as FURUTA
+from pendulab.systems.pendulum import SYSTEM as PENDULUM
 
-SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA, FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL)}
+SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA, FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL, PENDULUM)}
 
 
 def get_system(name: str) -> System:

@@ -1,0 +1,69 @@
+"""Simple pendulum on the DC-motor shaft: the motor characterization rig of thesis F §3.2.1 (SPEC §1).
+
+Coordinate ``phi`` from hanging (``phi = 0`` down, ``π`` up), counter-clockwise positive;
+state ``[phi, dphi]``, input the motor voltage ``V``. Lumped parameters: ``J`` the
+pendulum's inertia about the shaft and ``mgl`` its gravity moment (``m g l``, N·m), so
+
+    (J + Jm) φ̈ + (b + bm + km ke / R) φ̇ + mgl sin φ = (km/R) V,
+
+the static-deflection law ``mgl sin φ = (km/R) V`` (F eq. 3.1) at rest. ``mgl`` comes
+from Table 3.3 itself (``τg / sin φ``, see :mod:`pendulab.identification.motor`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pendulab.systems.base import ParamSpec, System
+
+PARAMS = (
+    ParamSpec("J", "kg m^2", "pendulum inertia about the motor shaft"),
+    ParamSpec("mgl", "N m", "pendulum gravity moment m g l"),
+    ParamSpec("b", "N m s/rad", "pendulum bearing viscous friction", "nonnegative"),
+    ParamSpec("R", "ohm", "motor armature resistance"),
+    ParamSpec("km", "N m/A", "motor torque constant"),
+    ParamSpec("ke", "V s/rad", "motor back-EMF constant (0: ideal current drive)", "nonnegative"),
+    ParamSpec("Jm", "kg m^2", "motor rotor inertia"),
+    ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
+    ParamSpec("L", "H", "motor armature inductance (inductance option)"),
+)
+
+
+def build(variant: str = "rig", inductance: bool = False):
+    """Symbolic pendulum-on-motor model."""
+    import sympy as sp
+
+    from pendulab.actuators import DCMotor
+    from pendulab.mechanics.lagrange import MechanicalModel
+
+    phi, dphi = sp.symbols("phi dphi")
+    J, mgl, b = sp.symbols("J mgl b", positive=True)
+    model = MechanicalModel.from_energies(
+        "pendulum", (phi,), (dphi,), J * dphi**2 / 2, -mgl * sp.cos(phi), (J, mgl, b),
+        D=sp.Matrix([[b]]), B=sp.zeros(1, 0),
+    )
+    return DCMotor(joint=0, input_name="V", inductance=inductance).attach(model)
+
+
+def _hanging(nx: int) -> np.ndarray:
+    return np.zeros(nx)
+
+
+def _upright(nx: int) -> np.ndarray:
+    x = np.zeros(nx)
+    x[0] = np.pi
+    return x
+
+
+SYSTEM = System(
+    id="pendulum",
+    title="Simple pendulum on the DC motor shaft (characterization rig)",
+    source="thesis F §3.2.1; SPEC §1",
+    params=PARAMS,
+    variants={"rig": "lumped inertia and gravity moment"},
+    build=build,
+    parameter_sets={"unam2020-rig": "rig"},
+    equilibria={"hanging": _hanging, "upright": _upright},
+    sign_conventions="phi = 0 hanging, counter-clockwise positive",
+    options={"inductance": False},
+)
