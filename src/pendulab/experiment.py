@@ -125,14 +125,13 @@ def run(config, name: str | None = None) -> ExperimentRun:
     from pendulab.estimation import luenberger
     from pendulab.io.matrices import parse_matrix
     from pendulab.sim import Encoder, simulate
-    from pendulab.systems import resolve
 
     cfg = config if isinstance(config, dict) else load(config)
     name = name or cfg.get("name", "experiment")
     m = cfg["model"]
     if "name" not in m:
         raise ConfigError("model.name is required (a system such as 'furuta' or a linear model)")
-    plant = _plant(resolve, m)
+    plant = _plant(m)
     sim_plant = plant
     if "perturbation" in m:
         if not hasattr(plant, "params") or plant.params is None:
@@ -149,7 +148,7 @@ def run(config, name: str | None = None) -> ExperimentRun:
     design_model = controller = observer = None
     if needs_design:
         d = cfg.get("design", {})
-        base = plant if "model" not in d else _plant(resolve, {"name": d["model"]})
+        base = plant if "model" not in d else _plant({"name": d["model"]})
         at = d.get("at", "upright")
         design_model = linearize(base, at if isinstance(at, str) else np.asarray(at, float))
     kind = ctrl_cfg.get("type", "none")
@@ -214,7 +213,9 @@ def _disturbances(items: list, plant, duration: float, dt: float):
     return W
 
 
-def _plant(resolve, m: dict):
+def _plant(m: dict):
+    from pendulab.systems import resolve
+
     options = {"inductance": True} if m.get("inductance") else {}
     return resolve(m["name"], m.get("parameter_set"), m.get("variant"), **options)
 

@@ -74,6 +74,9 @@ class LinearModel:
     def jacobians(self, x=None, u=None) -> tuple[np.ndarray, np.ndarray]:
         return self.A, self.B
 
+    def check_state(self, x) -> None:
+        """Every state is admissible for a linear model."""
+
     def equilibrium(self, at=None) -> tuple[np.ndarray, np.ndarray]:
         """A linear model has one operating point: its own."""
         return self.x_eq, self.u_eq
@@ -89,7 +92,8 @@ class LinearModel:
 def linearize(plant, at="upright", *, affine: bool = False, C: np.ndarray | None = None) -> LinearModel:
     """Linearize ``plant`` at a named equilibrium, a state vector, or a ``(x, u)`` pair.
 
-    Exact Jacobians from the generated derivative code (no finite differences).
+    Jacobians come from the generated derivative code, not finite differences (closed
+    chains: exact at rest, see :class:`~pendulab.mechanics.compiled.ConstrainedCompiledModel`).
     Raises :class:`~pendulab.errors.EquilibriumError` at a non-equilibrium point
     unless ``affine=True``.
     """
@@ -97,16 +101,17 @@ def linearize(plant, at="upright", *, affine: bool = False, C: np.ndarray | None
         return plant
     if isinstance(at, tuple) and len(at) == 2:
         x0, u0 = (np.asarray(v, float) for v in at)
+        plant.check_state(x0)
         if not affine:
             from pendulab.systems.base import check_equilibrium
 
             check_equilibrium(plant, x0, u0)
     elif affine and not isinstance(at, str):
         x0, u0 = np.asarray(at, float), np.zeros(plant.nu)
+        plant.check_state(x0)
     else:
         x0, u0 = plant.equilibrium(at)
-    f = plant.rhs(x0, u0)
-    f0 = f if affine else None
+    f0 = plant.rhs(x0, u0) if affine else None
     A, B = plant.jacobians(x0, u0)
     C = plant.C if C is None else np.asarray(C, float)
     return LinearModel(

@@ -149,8 +149,7 @@ def simulate(
         Lam, Lam3, act, pc = controller.Lam, controller.Lam3, controller.actuated, controller.p
     else:
         Lam, Lam3, act, pc = np.zeros((0, nx)), np.zeros((0, nu)), np.zeros(0, np.int64), np.asarray(plant.p, float)
-    if hasattr(plant, "check_state"):
-        plant.check_state(x0)
+    plant.check_state(x0)
 
     X, XH = np.full((N + 1, nx), np.nan), np.full((N + 1, nx), np.nan)
     U, Y = np.full((N + 1, nu), np.nan), np.full((N + 1, ny), np.nan)
