@@ -73,3 +73,16 @@ def test_thesis_initial_state_folds_the_linkage():
         assert 0 < info.value.partial.t.size < 2001 and np.all(np.isfinite(info.value.partial.x))
         r = simulate(plant, 0.01 * H0, duration=10.0, controller=ctrl)
         assert np.abs(r.x[-1, :4]).max() < 2e-3
+
+
+def test_light_pendulum_friction_recovers_from_thesis_state():
+    from pendulab.io.matrices import parse_matrix
+    from pendulab.systems import resolve
+
+    nominal = resolve("fivebar-spherical", "cicese2020")
+    plant = nominal.model.plant(nominal.params.with_values(fv3=0.002, fv4=0.002))
+    lin = linearize(plant, "upright")
+    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", 8, "Q"), np.eye(2))
+    r = simulate(plant, [0, 0.1, 0.01, -0.1, 0, 0, 0, 0], duration=10.0, controller=K)
+    assert np.abs(r.x[-1, :4]).max() < 1e-2
+    assert np.abs(r.u).max() < 2.0
