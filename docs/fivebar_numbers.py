@@ -19,6 +19,22 @@ def table(M, columns) -> str:
     return head + "\n" + body
 
 
+def experiments_table() -> str:
+    """Settling time (into ±1 mrad), ITAE and peak torque of the shipped B §5.5 experiments."""
+    from pendulab import experiment
+
+    rows = ["| experiment | controller | settling q3, ±1 mrad (s) | ITAE q3 (rad s²) | settling q4, ±1 mrad (s) | peak τ1 (N·m) | peak τ5 (N·m) |",
+            "|---|---|---|---|---|---|---|"]
+    for name in ("fivebar-spherical-lqr", "fivebar-spherical-pfl", "fivebar-compound-lqr", "fivebar-compound-pfl"):
+        run = experiment.run(name)
+        m = run.result.metrics(band=1e-3)
+        q4 = m["states"].get("q4")
+        rows.append(f"| {name} | {run.controller.method} | {m['states']['q3']['settling_time']:.3f} | "
+                    f"{m['states']['q3']['itae']:.4g} | {'' if q4 is None else format(q4['settling_time'], '.3f')} | "
+                    f"{m['peak_input']['tau1']:.3f} | {m['peak_input']['tau5']:.3f} |")
+    return "\n".join(rows) + "\n"
+
+
 def sections() -> str:
     out = []
     for name in ("fivebar-spherical", "fivebar-compound"):
@@ -44,3 +60,4 @@ def sections() -> str:
 
 if __name__ == "__main__":
     print(sections())
+    print(experiments_table())

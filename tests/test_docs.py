@@ -54,7 +54,9 @@ def test_fivebar_tables_are_current():
     spec = importlib.util.spec_from_file_location("fivebar_numbers", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    assert mod.sections() in (Path(__file__).parents[1] / "docs" / "fivebar.md").read_text()
+    text = (Path(__file__).parents[1] / "docs" / "fivebar.md").read_text()
+    assert mod.sections() in text
+    assert mod.experiments_table() in text
 
 
 def test_thesis_initial_state_folds_the_linkage():

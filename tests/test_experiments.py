@@ -14,6 +14,16 @@ def test_shipped_experiment_passes_its_checks(name):
     assert run.result.metrics()["finite"]
 
 
+@pytest.mark.parametrize("name", [n for n in experiment.shipped_experiments() if n.startswith("fivebar")])
+def test_closed_chain_residual_along_trajectories(name):
+    from pendulab.systems import resolve
+
+    result = experiment.run(name).result
+    plant = resolve(result.meta["model"], "cicese2020")  # the residual depends on the lengths, never perturbed
+    worst = max(np.abs(plant.compiled.constraint_residual(x, plant.p)).max() for x in result.x)
+    assert worst < 1e-10
+
+
 def test_drop_from_175_degrees_falls_and_swings():
     r = experiment.run("furuta-drop").result
     q2 = r["q2"]

@@ -183,33 +183,64 @@ def test_planar_fivebar_matches_thesis_section_2_7_2(rng):
         np.testing.assert_allclose(rho.T @ M @ rho, c.mass(x, plant.p), rtol=1e-12)
 
 
-def test_spherical_decoupled_terms_that_thesis_prints_correctly(spherical, rng):
-    """m11, m13, m33, m44, m55, m56, m66 and G of B eq. 36 agree with the derivation (others carry typos)."""
+def test_spherical_decoupled_model_equals_thesis_eq_36(spherical, rng):
+    """Every printed m_ij of B eq. 36 (m22 with its 1/96 bracket mended), G, and the pendulum rows of C q̇."""
+    from math import cos, sin
+
     c, v = spherical.compiled, spherical.params.values
-    l1, l2, l3, m1, m2, m3 = v["l1"], v["l2"], v["l3"], v["m1"], v["m2"], v["m3"]
+    l1, l2, l3, m1, m2, m3, lc2, I2 = (v[k] for k in ("l1", "l2", "l3", "m1", "m2", "m3", "lc2", "I2"))
     rr = v["r1"] ** 2 + v["r2"] ** 2
     for x in random_reduced_states(spherical, rng, 5):
         xq, _, _ = c.kinematics(x, spherical.p)
         q1, q2, q3, q4, q5, q6 = xq[:6]
-        M, G = np.empty((6, 6)), np.empty(6)
+        d1, d2, d3, d4 = xq[6:10]
+        M, G, C = np.empty((6, 6)), np.empty(6), np.empty((6, 6))
         c.code.mass_q(xq, spherical.p, M)
         c.code.gravity_q(xq, spherical.p, G)
+        c.code.coriolis_q(xq, spherical.p, C)
         a, b = q1 - q2, -q1 + q2
-        m13 = l1 * l3 * m3 / 8 * (math.cos(a - q3 + q4) + math.cos(b - q3 + q4) + math.cos(a + q3 + q4) + math.cos(b + q3 + q4))
         printed = {
             (0, 0): v["I1"] + l1**2 * m3 + l1**2 * m2 + v["lc1"] ** 2 * m1,
-            (0, 2): m13,
-            (2, 2): -m3 / 24 * (-4 * l3**2 * (1 + math.cos(2 * q4)) + (3 * math.cos(2 * q4) - 9) * rr),
+            (0, 1): l1 / 8 * ((8 * lc2 * m2 + 8 * l2 * m3) * cos(q2 - q1) + 2 * l3 * m3 * sin(a + q4)
+                              + 2 * l3 * m3 * sin(b + q4) + l3 * m3 * cos(a - q3 + q4) - l3 * m3 * cos(b - q3 + q4)
+                              - l3 * m3 * cos(a + q3 + q4) + l3 * m3 * cos(b + q3 + q4)),
+            (0, 2): l1 * l3 * m3 / 8 * (cos(a - q3 + q4) + cos(b - q3 + q4) + cos(a + q3 + q4) + cos(b + q3 + q4)),
+            (0, 3): l1 * l3 * m3 / 8 * (-2 * sin(a + q4) + 2 * sin(b + q4) - cos(a - q3 + q4) - cos(b - q3 + q4)
+                                        + cos(a + q3 + q4) + cos(b + q3 + q4)),
+            (1, 1): (96 * lc2**2 * m2 + (96 * l2**2 + 24 * l3**2) * m3 + 96 * I2
+                     - 8 * l3**2 * m3 * (cos(2 * q3) + cos(2 * q4))
+                     + 3 * m3 * (2 * cos(2 * q3) + 2 * cos(2 * q4) + 10 + cos(2 * (q4 - q3)) + cos(2 * (q3 + q4))) * rr
+                     + 96 * l2 * l3 * m3 * sin(q4) - 4 * l3**2 * m3 * (cos(2 * (q4 - q3)) + cos(2 * (q3 + q4)))) / 96,
+            (1, 2): -m3 / 48 * (3 * (sin(2 * q4 - q3) + sin(q3 + 2 * q4)) * rr - 12 * l2 * l3 * (cos(q4 - q3) + cos(q3 + q4))
+                                - 4 * l3**2 * (sin(2 * q4 - q3) + sin(q3 + 2 * q4))),
+            (1, 3): -m3 / 12 * (4 * l3**2 * sin(q3) + 3 * l2 * l3 * (cos(q4 - q3) - cos(q3 + q4)) + 3 * sin(q3) * rr),
+            (2, 2): -m3 / 24 * (-4 * l3**2 * (1 + cos(2 * q4)) + (3 * cos(2 * q4) - 9) * rr),
             (3, 3): m3 / 12 * (4 * l3**2 + 3 * rr),
             (4, 4): v["I5"] + v["l5"] ** 2 * v["m6"] + v["lc5"] ** 2 * v["m5"],
-            (4, 5): v["l5"] * v["lc6"] * v["m6"] * math.cos(q6 - q5),
+            (4, 5): v["l5"] * v["lc6"] * v["m6"] * cos(q6 - q5),
             (5, 5): v["I6"] + v["lc6"] ** 2 * v["m6"],
         }
         for (i, j), val in printed.items():
             assert M[i, j] == pytest.approx(val, rel=1e-12, abs=1e-15), (i, j)
         g = v["g"]
-        np.testing.assert_allclose(G, [0, 0, -0.5 * g * l3 * m3 * math.sin(q3) * math.cos(q4),
-                                       -0.5 * g * l3 * m3 * math.cos(q3) * math.sin(q4), 0, 0], atol=1e-15)
+        np.testing.assert_allclose(G, [0, 0, -0.5 * g * l3 * m3 * sin(q3) * cos(q4),
+                                       -0.5 * g * l3 * m3 * cos(q3) * sin(q4), 0, 0], atol=1e-15)
+        c31 = l1 * l3 * m3 / 8 * d1 * (-sin(a - q3 + q4) + sin(b - q3 + q4) - sin(a + q3 + q4) + sin(b + q3 + q4))
+        c32 = -m3 / 96 * (4 * l3**2 * (d2 * (2 * sin(2 * q3) + sin(2 * (q3 + q4)) - sin(2 * (q4 - q3)))
+                                       - 4 * d4 * (2 * cos(q3) + cos(2 * q4 - q3) + cos(q3 + 2 * q4)))
+                          + 3 * (d2 * (sin(2 * (q4 - q3)) - 2 * sin(2 * q3) - sin(2 * (q3 + q4)))
+                                 + 4 * d4 * (cos(2 * q4 - q3) + cos(q3 + 2 * q4) - 2 * cos(q3))) * rr)
+        c33 = m3 / 12 * d4 * sin(2 * q4) * (3 * rr - 4 * l3**2)
+        c41 = l1 * l3 * m3 / 8 * d1 * (sin(a - q3 + q4) - sin(b - q3 + q4) - 2 * cos(a + q4) - 2 * cos(b + q4)
+                                       - sin(a + q3 + q4) + sin(b + q3 + q4))
+        c42 = m3 / 96 * (-4 * l3 * (4 * l3 * d3 * (2 * cos(q3) + cos(2 * q4 - q3) + cos(q3 + 2 * q4))
+                                    + d2 * (12 * l2 * cos(q4) + l3 * (2 * sin(2 * q4) + sin(2 * (q4 - q3)) + sin(2 * (q3 + q4)))))
+                         + 3 * (d2 * (sin(2 * (q4 - q3)) + sin(2 * (q3 + q4)) + 2 * sin(2 * q4))
+                                + 4 * d3 * (cos(2 * q4 - q3) + cos(q3 + 2 * q4) - 2 * cos(q3))) * rr)
+        c43 = -m3 / 24 * d3 * sin(2 * q4) * (3 * rr - 4 * l3**2)
+        Cq = C @ xq[6:]
+        assert Cq[2] == pytest.approx(c31 * d1 + c32 * d2 + c33 * d3, rel=1e-10, abs=1e-15)
+        assert Cq[3] == pytest.approx(c41 * d1 + c42 * d2 + c43 * d3, rel=1e-10, abs=1e-15)
 
 
 def test_upright_is_unstable_and_controllable(spherical):

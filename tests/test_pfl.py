@@ -59,3 +59,15 @@ def test_impulsive_disturbance_changes_momentum():
     momentum = M @ r.x[11, 3:]
     assert momentum[1] == pytest.approx(0.002, rel=0.05)
     assert r.meta["disturbance_peak"] == pytest.approx(2.0)
+
+
+def test_uncertainty_estimate_is_compensated():
+    """A constant disturbance torque on the actuated joints is cancelled when γ̂ equals it."""
+    plant = get_system("fivebar-compound").model().plant("cicese2020-lowfriction")
+    lin = linearize(plant, "upright")
+    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", lin.nx, "Q"), np.eye(2))
+    w = np.array([0.05, 0.0, -0.03])
+    off = simulate(plant, np.zeros(6), duration=5.0, controller=pfl(plant, lin, K), disturbance=lambda t: w)
+    on = simulate(plant, np.zeros(6), duration=5.0, controller=pfl(plant, lin, K, gamma=-w), disturbance=lambda t: w)
+    assert np.abs(off.x[-1, :3]).max() > 1e-3  # the unmodelled torque leaves an offset
+    assert np.abs(on.x[:, :3]).max() < 1e-9  # compensated exactly: the state never moves

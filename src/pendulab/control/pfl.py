@@ -34,6 +34,7 @@ class PartialFeedbackLinearization:
     x_eq: np.ndarray
     u_eq: np.ndarray
     closed_loop_eigenvalues: np.ndarray
+    gamma: np.ndarray | None = None  # uncertainty estimate γ̂ on the joints (N·m); None: zero
     method: str = "pfl"
     dt: float | None = None
     law: int = 1
@@ -44,8 +45,12 @@ class PartialFeedbackLinearization:
                 "closed_loop_eigenvalues": eig_pairs(self.closed_loop_eigenvalues)}
 
 
-def pfl(plant, lin, feedback: StateFeedback) -> PartialFeedbackLinearization:
-    """PFL controller for ``plant`` (its parameters are the controller's model) using ``feedback``'s gain."""
+def pfl(plant, lin, feedback: StateFeedback, gamma=None) -> PartialFeedbackLinearization:
+    """PFL controller for ``plant`` (its parameters are the controller's model) using ``feedback``'s gain.
+
+    ``gamma`` is a constant uncertainty estimate compensated on every joint (thesis B §5.4);
+    an observer that estimates it online feeds the same input.
+    """
     nq = len(plant.output_names)
     if not hasattr(plant, "compiled") or plant.nx != 2 * nq:
         raise DesignError(f"{plant.name}: partial feedback linearization needs a mechanical model with state [q, dq]")
@@ -60,4 +65,5 @@ def pfl(plant, lin, feedback: StateFeedback) -> PartialFeedbackLinearization:
         K=np.asarray(feedback.K, float), Lam=lin.A[rows, :].copy(), Lam3=lin.B[rows, :].copy(),
         actuated=actuated.astype(np.int64), p=np.asarray(plant.p, float), x_eq=lin.x_eq, u_eq=lin.u_eq,
         closed_loop_eigenvalues=feedback.closed_loop_eigenvalues, dt=feedback.dt,
+        gamma=None if gamma is None else np.broadcast_to(np.asarray(gamma, float), (nq,)).copy(),
     )

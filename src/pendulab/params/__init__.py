@@ -1,7 +1,7 @@
 """Shipped parameter sets and named linear models (TOML files beside this module).
 
 A parameter set file ``<system>/<name>.toml`` gives every value with its unit and
-source::
+source (a file with ``base = "<other set>"`` lists only what it changes)::
 
     [parameters]
     m1 = { value = 0.107, unit = "kg", source = "F Table 3.5" }
@@ -112,7 +112,13 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     if name not in system.parameter_sets:
         raise unknown_key_error(ModelError, f"parameter set of {system.id}", name, list(system.parameter_sets))
     data = _read_toml(__name__, f"{system.params_folder or system.id}/{name}.toml")
-    values, units, sources = {}, {}, {}
+    for k in data:
+        if k not in ("description", "base", "parameters"):
+            raise unknown_key_error(ConfigError, f"parameter set {name}.toml", k, ("description", "base", "parameters"))
+    base = load_parameter_set(system, data["base"]) if "base" in data else None
+    values = dict(base.values) if base else {}
+    units = dict(base.units) if base else {}
+    sources = dict(base.sources) if base else {}
     derived = None
     for key, entry in data["parameters"].items():
         spec = system.spec(key)

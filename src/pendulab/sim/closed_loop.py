@@ -145,8 +145,11 @@ def simulate(
         W = np.array([np.broadcast_to(disturbance(tk), (nq,)) for tk in t], float) if callable(disturbance) \
             else np.asarray(disturbance, float).reshape(N + 1, nq)
     law = getattr(controller, "law", 0)
+    gamma = np.zeros(nq)
     if law:
         Lam, Lam3, act, pc = controller.Lam, controller.Lam3, controller.actuated, controller.p
+        if controller.gamma is not None:
+            gamma = np.asarray(controller.gamma, float)
     else:
         Lam, Lam3, act, pc = np.zeros((0, nx)), np.zeros((0, nu)), np.zeros(0, np.int64), np.asarray(plant.p, float)
     plant.check_state(x0)
@@ -159,7 +162,7 @@ def simulate(
         x0, np.asarray(plant.p, float), float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi,
         Cm, q_res, noise, observer is not None, feedback == "estimate",
         np.ascontiguousarray(Ao), np.ascontiguousarray(Bo_u), np.ascontiguousarray(Bo_y), xh0,
-            int(law), pc, np.ascontiguousarray(Lam), np.ascontiguousarray(Lam3), act, np.zeros(nq), W, X, XH, U, Y,
+            int(law), pc, np.ascontiguousarray(Lam), np.ascontiguousarray(Lam3), act, gamma, W, X, XH, U, Y,
         )
     except ValueError as e:  # raised inside the compiled loop: singular chain, non-PD mass matrix
         failure = e

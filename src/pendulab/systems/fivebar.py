@@ -197,7 +197,7 @@ def _system(system_id: str, title: str, source: str, equilibrium: str) -> System
         id=system_id, title=title, source=source, params=PARAMS,
         variants={"thesis": "thesis B model (slender planar links, hollow-cylinder pendulum)"},
         build=lambda variant, branch="thesis": build(system_id, branch),
-        parameter_sets={"cicese2020": "thesis"}, equilibria={equilibrium: _rest},
+        parameter_sets={"cicese2020": "thesis", "cicese2020-lowfriction": "thesis"}, equilibria={equilibrium: _rest},
         sign_conventions="planar angles absolute, CCW about Z; q3, q4 relative to link 2 (B eqs. 22-25)",
         options={"branch": "thesis"}, compiled_class=ConstrainedCompiledModel,
         check_state=check_state, check_params=check_params, params_folder="fivebar",
