@@ -164,6 +164,8 @@ def mechanical_source(model) -> str:
         function_source("damping", "x, p, out", matrix_targets("out", model.D)),
         function_source("input_matrix", "x, p, out", matrix_targets("out", model.B)),
         function_source("force", "x, u, p, out", [(f"out[{i}]", S(F[i])) for i in range(nq)]),
+        function_source("mass_force", "x, u, p, M, F",
+                        matrix_targets("M", model.M) + [(f"F[{i}]", S(F[i])) for i in range(nq)]),
         function_source("zdot", "x, u, p, out", [(f"out[{i}]", S(model.zdot[i])) for i in range(nz)]),
         function_source("mass_jac", "x, p, out", dM),
         function_source("force_jac", "x, u, p, fx, fu", matrix_targets("fx", Fx) + matrix_targets("fu", Fu)),

@@ -1,13 +1,15 @@
 # Template appended to generated closed-chain models (see pendulab.mechanics.constraints).
 # Reduced state x = [η, η̇]; uses closure, jpsi, jpsi_dot, mass_q, coriolis_q, gravity_q, damping,
-# coulomb, input_matrix, potential_q and the linalg template.
+# coulomb, input_matrix, potential_q and the linalg template. The hot path (rhs_ws) allocates
+# nothing: matrices live in the scratch stack ``wm`` and vectors in ``wv``.
+
+WM_SHAPE = (12, NQF, NQF)  # J, dJ/dt, M, C, ρ, ρ̇, Mρ, Mρ̇ + Cρ, M̂, Ĉ, D, B (top-left blocks used)
+NWV = 2 * NQF + NQF + NQF + 3 * NQ  # xq, G, pivots, Ĝ, F̂, Coulomb levels
 
 
 @njit(cache=True)
-def kinematics(x, p, xq, rho, rhod):
+def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
     """Full coordinates and rates ``xq = [q, q̇]``, ``ρ = ∂q/∂η`` and ``ρ̇`` at reduced state ``x``."""
-    J = np.empty((NQF, NQF))
-    piv = np.empty(NQF, dtype=np.int64)
     closure(x, p, xq)
     jpsi(xq, p, J)
     lu_factor(J, piv, NQF)
@@ -20,7 +22,6 @@ def kinematics(x, p, xq, rho, rhod):
         for j in range(NQ):
             s += rho[i, j] * x[NQ + j]
         xq[NQF + i] = s
-    Jd = np.empty((NQF, NQF))
     jpsi_dot(xq, p, Jd)
     for i in range(NQF):
         for j in range(NQ):
@@ -32,18 +33,39 @@ def kinematics(x, p, xq, rho, rhod):
 
 
 @njit(cache=True)
-def reduced_terms(x, p, xq, rho, Mh, Ch, Gh):
-    """Fill ``xq``, ``ρ`` and the reduced ``M̂ = ρᵀMρ``, ``Ĉ = ρᵀMρ̇ + ρᵀCρ``, ``Ĝ = ρᵀG``."""
-    rhod = np.empty((NQF, NQ))
-    kinematics(x, p, xq, rho, rhod)
-    Mq = np.empty((NQF, NQF))
-    Cq = np.empty((NQF, NQF))
-    Gq = np.empty(NQF)
+def kinematics(x, p, xq, rho, rhod):
+    """Allocating form of :func:`kinematics_ws` (for Python callers)."""
+    kinematics_ws(x, p, xq, rho, rhod, np.empty((NQF, NQF)), np.empty((NQF, NQF)), np.empty(NQF))
+
+
+@njit(cache=True)
+def reduced_ws(x, p, wm, wv):
+    """Fill the scratch with ``xq``, ``ρ`` and the reduced ``M̂ = ρᵀMρ``, ``Ĉ = ρᵀMρ̇ + ρᵀCρ``, ``Ĝ = ρᵀG``."""
+    xq = wv[: 2 * NQF]
+    Gq = wv[2 * NQF : 3 * NQF]
+    piv = wv[3 * NQF : 4 * NQF]
+    Gh = wv[4 * NQF : 4 * NQF + NQ]
+    rho = wm[4, :, :NQ]
+    rhod = wm[5, :, :NQ]
+    kinematics_ws(x, p, xq, rho, rhod, wm[0], wm[1], piv)
+    Mq = wm[2]
+    Cq = wm[3]
     mass_q(xq, p, Mq)
     coriolis_q(xq, p, Cq)
     gravity_q(xq, p, Gq)
-    MR = Mq @ rho
-    T = Mq @ rhod + Cq @ rho
+    MR = wm[6, :, :NQ]
+    T = wm[7, :, :NQ]
+    for i in range(NQF):
+        for b in range(NQ):
+            m = 0.0
+            t = 0.0
+            for k in range(NQF):
+                m += Mq[i, k] * rho[k, b]
+                t += Mq[i, k] * rhod[k, b] + Cq[i, k] * rho[k, b]
+            MR[i, b] = m
+            T[i, b] = t
+    Mh = wm[8, :NQ, :NQ]
+    Ch = wm[9, :NQ, :NQ]
     for a in range(NQ):
         g = 0.0
         for i in range(NQF):
@@ -60,47 +82,14 @@ def reduced_terms(x, p, xq, rho, Mh, Ch, Gh):
 
 
 @njit(cache=True)
-def reduced(x, p):
-    """``(xq, M̂, Ĉ, Ĝ)`` at reduced state ``x`` (allocating convenience over ``reduced_terms``)."""
-    xq = np.empty(2 * NQF)
-    rho = np.empty((NQF, NQ))
-    Mh = np.empty((NQ, NQ))
-    Ch = np.empty((NQ, NQ))
-    Gh = np.empty(NQ)
-    reduced_terms(x, p, xq, rho, Mh, Ch, Gh)
-    return xq, Mh, Ch, Gh
-
-
-@njit(cache=True)
-def mass(x, p, out):
-    """Reduced inertia ``M̂(η) = ρᵀ M ρ``."""
-    out[:, :] = reduced(x, p)[1]
-
-
-@njit(cache=True)
-def coriolis(x, p, out):
-    """Reduced Coriolis matrix ``Ĉ = ρᵀ M ρ̇ + ρᵀ C ρ``."""
-    out[:, :] = reduced(x, p)[2]
-
-
-@njit(cache=True)
-def gravity(x, p, out):
-    """Reduced gravity torques ``Ĝ = ρᵀ G``."""
-    out[:] = reduced(x, p)[3]
-
-
-@njit(cache=True)
-def force(x, u, p, out):
-    """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` so that ``M̂ η̈ = F̂``."""
-    _, _, Ch, Gh = reduced(x, p)
-    reduced_force(x, u, p, Ch, Gh, out)
-
-
-@njit(cache=True)
-def reduced_force(x, u, p, Ch, Gh, out):
-    D = np.empty((NQ, NQ))
-    Bm = np.empty((NQ, NU))
-    fc = np.empty(NQ)
+def force_ws(x, u, p, wm, wv):
+    """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` into ``wv``'s F̂ slot (after :func:`reduced_ws`)."""
+    Gh = wv[4 * NQF : 4 * NQF + NQ]
+    F = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
+    fc = wv[4 * NQF + 2 * NQ : 4 * NQF + 3 * NQ]
+    Ch = wm[9, :NQ, :NQ]
+    D = wm[10, :NQ, :NQ]
+    Bm = wm[11, :NQ, :NU]
     damping(x, p, D)
     input_matrix(x, p, Bm)
     coulomb(x, p, fc)
@@ -115,18 +104,18 @@ def reduced_force(x, u, p, Ch, Gh, out):
             s -= fc[a]
         elif v < 0.0:
             s += fc[a]
-        out[a] = s
+        F[a] = s
 
 
 @njit(cache=True)
-def rhs_w(x, u, w, p, out):
+def rhs_ws(x, u, w, p, out, wm, wv):
     """Reduced state derivative ``[η̇, M̂⁻¹ (F̂ + w)]``, ``w`` a generalized disturbance on η."""
-    _, Mh, Ch, Gh = reduced(x, p)
-    F = np.empty(NQ)
-    reduced_force(x, u, p, Ch, Gh, F)
+    reduced_ws(x, p, wm, wv)
+    force_ws(x, u, p, wm, wv)
+    F = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
     for i in range(NQ):
         F[i] += w[i]
-    solve_spd(Mh, F, NQ)
+    solve_spd(wm[8, :NQ, :NQ], F, NQ)
     for i in range(NQ):
         out[i] = x[NQ + i]
         out[NQ + i] = F[i]
@@ -134,16 +123,50 @@ def rhs_w(x, u, w, p, out):
 
 @njit(cache=True)
 def rhs(x, u, p, out):
-    """Reduced state derivative without disturbance."""
-    rhs_w(x, u, np.zeros(NQ), p, out)
+    """Reduced state derivative without disturbance (allocating convenience)."""
+    rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))
+
+
+@njit(cache=True)
+def mass(x, p, out):
+    """Reduced inertia ``M̂(η) = ρᵀ M ρ``."""
+    wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
+    reduced_ws(x, p, wm, wv)
+    out[:, :] = wm[8, :NQ, :NQ]
+
+
+@njit(cache=True)
+def coriolis(x, p, out):
+    """Reduced Coriolis matrix ``Ĉ = ρᵀ M ρ̇ + ρᵀ C ρ``."""
+    wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
+    reduced_ws(x, p, wm, wv)
+    out[:, :] = wm[9, :NQ, :NQ]
+
+
+@njit(cache=True)
+def gravity(x, p, out):
+    """Reduced gravity torques ``Ĝ = ρᵀ G``."""
+    wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
+    reduced_ws(x, p, wm, wv)
+    out[:] = wv[4 * NQF : 4 * NQF + NQ]
+
+
+@njit(cache=True)
+def force(x, u, p, out):
+    """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` so that ``M̂ η̈ = F̂``."""
+    wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
+    reduced_ws(x, p, wm, wv)
+    force_ws(x, u, p, wm, wv)
+    out[:] = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
 
 
 @njit(cache=True)
 def energy(x, p):
     """Mechanical energy ``½ η̇ᵀ M̂ η̇ + V`` (J)."""
-    xq, Mh, _, _ = reduced(x, p)
+    wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
+    reduced_ws(x, p, wm, wv)
     e = 0.0
     for a in range(NQ):
         for b in range(NQ):
-            e += 0.5 * x[NQ + a] * Mh[a, b] * x[NQ + b]
-    return e + potential_q(xq, p)
+            e += 0.5 * x[NQ + a] * wm[8, a, b] * x[NQ + b]
+    return e + potential_q(wv[: 2 * NQF], p)

@@ -3,7 +3,19 @@
 
 @njit(cache=True)
 def solve_spd(A, b, n):
-    """Solve ``A y = b`` in place (``b`` ← y) by Cholesky; ``A`` is overwritten."""
+    """Solve ``A y = b`` in place (``b`` ← y) for symmetric positive definite ``A`` (overwritten).
+
+    Closed forms for n ≤ 2 (the common small mechanisms), Cholesky otherwise.
+    """
+    if n == 1:
+        b[0] /= A[0, 0]
+        return
+    if n == 2:
+        r = 1.0 / (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
+        y0 = (A[1, 1] * b[0] - A[0, 1] * b[1]) * r
+        b[1] = (A[0, 0] * b[1] - A[1, 0] * b[0]) * r
+        b[0] = y0
+        return
     for j in range(n):
         s = A[j, j]
         for k in range(j):
@@ -30,7 +42,7 @@ def solve_spd(A, b, n):
 
 @njit(cache=True)
 def lu_factor(A, piv, n):
-    """In-place LU factorization with partial pivoting; raises on a singular matrix."""
+    """In-place LU factorization with partial pivoting (row swaps in ``piv``); raises on a singular matrix."""
     for k in range(n):
         m = k
         big = abs(A[k, k])
@@ -57,11 +69,12 @@ def lu_solve(A, piv, B, n):
     """Solve ``A X = B`` in place (``B`` ← X, n×m) from the factors of :func:`lu_factor`."""
     m = B.shape[1]
     for k in range(n):
-        if piv[k] != k:
+        pk = int(piv[k])
+        if pk != k:
             for j in range(m):
                 t = B[k, j]
-                B[k, j] = B[piv[k], j]
-                B[piv[k], j] = t
+                B[k, j] = B[pk, j]
+                B[pk, j] = t
     for j in range(m):
         for i in range(n):
             s = B[i, j]

@@ -15,9 +15,13 @@ def rhs(x, u, p, out):
         out[i] = s
 
 
+WM_SHAPE = (1, 1, 1)
+NWV = 1
+
+
 @njit(cache=True)
-def rhs_w(x, u, w, p, out):
-    """Linear plants take no generalized disturbance (pendulab.sim refuses one); ``w`` is unused."""
+def rhs_ws(x, u, w, p, out, wm, wv):
+    """Linear plants take no generalized disturbance (pendulab.sim refuses one); ``w`` and scratch unused."""
     rhs(x, u, p, out)
 
 

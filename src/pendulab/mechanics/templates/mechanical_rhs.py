@@ -2,13 +2,16 @@
 # It uses the generated functions ``mass``, ``force`` and ``zdot``, the constants NQ, NZ and the linalg template.
 
 
+WM_SHAPE = (1, NQ, NQ)  # matrix scratch of rhs_ws
+NWV = NQ + NZ  # vector scratch of rhs_ws
+
+
 @njit(cache=True)
-def rhs_w(x, u, w, p, out):
-    """State derivative ``[q̇, M⁻¹ (F + w), ż]`` of ``x = [q, q̇, z]`` with generalized disturbance ``w``."""
-    Mq = np.empty((NQ, NQ))
-    F = np.empty(NQ)
-    mass(x, p, Mq)
-    force(x, u, p, F)
+def rhs_ws(x, u, w, p, out, wm, wv):
+    """State derivative ``[q̇, M⁻¹ (F + w), ż]`` of ``x = [q, q̇, z]``; ``wm``, ``wv`` are scratch."""
+    Mq = wm[0]
+    F = wv
+    mass_force(x, u, p, Mq, F)
     for i in range(NQ):
         F[i] += w[i]
     solve_spd(Mq, F, NQ)
@@ -16,7 +19,7 @@ def rhs_w(x, u, w, p, out):
         out[i] = x[NQ + i]
         out[NQ + i] = F[i]
     if NZ > 0:
-        zd = np.empty(NZ)
+        zd = wv[NQ:]
         zdot(x, u, p, zd)
         for i in range(NZ):
             out[2 * NQ + i] = zd[i]
@@ -24,5 +27,5 @@ def rhs_w(x, u, w, p, out):
 
 @njit(cache=True)
 def rhs(x, u, p, out):
-    """State derivative without disturbance."""
-    rhs_w(x, u, np.zeros(NQ), p, out)
+    """State derivative without disturbance (allocating convenience)."""
+    rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))

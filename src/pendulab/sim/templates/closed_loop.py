@@ -3,19 +3,19 @@
 
 
 @njit(cache=True)
-def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt):
+def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt, wm, wv):
     """One classical Runge–Kutta step of length ``h`` with ``u`` and ``w`` held, in place on ``x``."""
     n = x.size
-    rhs_w(x, u, w, p, k1)
+    rhs_ws(x, u, w, p, k1, wm, wv)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k1[i]
-    rhs_w(xt, u, w, p, k2)
+    rhs_ws(xt, u, w, p, k2, wm, wv)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k2[i]
-    rhs_w(xt, u, w, p, k3)
+    rhs_ws(xt, u, w, p, k3, wm, wv)
     for i in range(n):
         xt[i] = x[i] + h * k3[i]
-    rhs_w(xt, u, w, p, k4)
+    rhs_ws(xt, u, w, p, k4, wm, wv)
     for i in range(n):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -54,6 +54,8 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     k3 = np.empty(n)
     k4 = np.empty(n)
     xt = np.empty(n)
+    wm = np.empty(WM_SHAPE)
+    wv = np.empty(NWV)
     for k in range(N + 1):
         for i in range(ny):
             y = 0.0
@@ -103,4 +105,4 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 xh_new[i] = s
             xh[:] = xh_new
         for _ in range(nsub):
-            rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt)
+            rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt, wm, wv)
