@@ -111,7 +111,7 @@ def function_source(name: str, args: str, targets: list[tuple[str, object]], ret
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     exprs = [sp.sympify(e) for _, e in targets]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), optimizations="basic")
-    lines = [f"@njit(cache=True, fastmath=False)", f"def {name}({args}):"]
+    lines = [f"@njit(cache=True)", f"def {name}({args}):"]
     lines += [f"    {sym} = {printer.doprint(e)}" for sym, e in replacements]
     lines += [f"    {t} = {printer.doprint(e)}" for (t, _), e in zip(targets, reduced)]
     if returns:
@@ -188,7 +188,7 @@ def constrained_source(cm) -> str:
     """Model-specific source for a :class:`~pendulab.mechanics.constraints.ConstrainedModel`.
 
     Emits the decoupled pieces on the full coordinates (``xq = [q, q̇]``): ``mass_q``,
-    ``mass_jac_q``, ``coriolis_q``, ``gravity_q``, ``gravity_jac_q``, ``potential_q``, the constraint
+    ``mass_jac_q``, ``coriolis_q``, ``dynamics_q`` (M, C q̇ and G in one CSE block for the hot path), ``gravity_q``, ``gravity_jac_q``, ``potential_q``, the constraint
     ``phi_q`` with its Jacobian rows ``jpsi``, their rate ``jpsi_dot`` and second
     derivatives ``phi_hess``, the closed-form ``closure`` (η → q), and the reduced
     constants ``damping``, ``coulomb``, ``input_matrix``; the ``constrained`` template
@@ -213,6 +213,7 @@ def constrained_source(cm) -> str:
     Jphi = cm.phi.jacobian(q)
     Jphi_dot = sum((Jphi.diff(qk) * qdk for qk, qdk in zip(q, qd)), sp.zeros(nc, n))
     Gq = dec.G.jacobian(q)
+    hq = dec.C * sp.Matrix(qd)  # Coriolis/centrifugal vector C(q, q̇) q̇
     hess = [(f"out[{r}, {i}, {j}]", S(Jphi[r, i].diff(q[j]))) for r in range(nc) for i in range(n) for j in range(n)]
     closure = [(f"xq[{i}]", sp.Symbol(f"x[{j}]")) for j, i in enumerate(cm.independent)]
     closure += [(f"xq[{i}]", sp.sympify(cm.closure[q[i]]).xreplace(eta_sub)) for i in cm.dependent]
@@ -224,6 +225,7 @@ def constrained_source(cm) -> str:
     consts = (
         f"NAME = {cm.name!r}\nKIND = 'constrained'\nNQ = {ne}\nNZ = 0\nNX = {2 * ne}\nNU = {nu}\n"
         f"NP = {len(cm.params)}\nNQF = {n}\nNC = {nc}\nINDEPENDENT = {tuple(cm.independent)!r}\n"
+        f"DEPENDENT = {tuple(cm.dependent)!r}\n"
         f"FULL_NAMES = {tuple(str(s) for s in q)!r}\n"
         f"STATE_NAMES = {tuple(names)!r}\nINPUT_NAMES = {tuple(cm.inputs)!r}\n"
         f"PARAM_NAMES = {tuple(str(s) for s in cm.params)!r}\n"
@@ -237,12 +239,16 @@ def constrained_source(cm) -> str:
         function_source("mass_jac_q", "xq, p, out", [(f"out[{k}, {i}, {j}]", S(dec.M[i, j].diff(q[k])))
                                                       for k in range(n) for i in range(n) for j in range(n)]),
         function_source("gravity_q", "xq, p, out", [(f"out[{i}]", S(dec.G[i])) for i in range(n)]),
+        function_source("dynamics_q", "xq, p, M, h, G", mat("M", dec.M)
+                        + [(f"h[{i}]", S(hq[i])) for i in range(n)] + [(f"G[{i}]", S(dec.G[i])) for i in range(n)]),
         function_source("gravity_jac_q", "xq, p, out", mat("out", Gq)),
         function_source("potential_q", "xq, p", [("v", S(dec.V))], returns="v"),
         function_source("phi_q", "xq, p, out", [(f"out[{i}]", S(cm.phi[i])) for i in range(nc)]),
         function_source("jpsi", "xq, p, out", mat("out", Jphi.col_join(sp.zeros(ne, n)))
                         + [(f"out[{nc + j}, {i}]", 1) for j, i in enumerate(cm.independent)]),
         function_source("jpsi_dot", "xq, p, out", mat("out", Jphi_dot.col_join(sp.zeros(ne, n)))),
+        function_source("phi_jac", "xq, p, out", mat("out", Jphi)),
+        function_source("phi_dot_qd", "xq, p, out", [(f"out[{r}]", S((Jphi_dot * sp.Matrix(qd))[r])) for r in range(nc)]),
         function_source("phi_hess", "xq, p, out", hess),
         function_source("closure", "x, p, xq", closure),
         function_source("damping", "x, p, out", mat("out", cm.D)),

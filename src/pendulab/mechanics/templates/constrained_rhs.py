@@ -16,7 +16,7 @@ def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
     for i in range(NQF):
         for j in range(NQ):
             rho[i, j] = 1.0 if i == NC + j else 0.0
-    lu_solve(J, piv, rho, NQF)
+    lu_solve(J, piv, rho, NQF, 0, NQ)
     for i in range(NQF):
         s = 0.0
         for j in range(NQ):
@@ -29,13 +29,17 @@ def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
             for k in range(NQF):
                 s -= Jd[i, k] * rho[k, j]
             rhod[i, j] = s
-    lu_solve(J, piv, rhod, NQF)
+    lu_solve(J, piv, rhod, NQF, 0, NQ)
 
 
 @njit(cache=True)
 def kinematics(x, p, xq, rho, rhod):
     """Allocating form of :func:`kinematics_ws` (for Python callers)."""
-    kinematics_ws(x, p, xq, rho, rhod, np.empty((NQF, NQF)), np.empty((NQF, NQF)), np.empty(NQF))
+    R = np.empty((NQF, NQF))
+    Rd = np.empty((NQF, NQF))
+    kinematics_ws(x, p, xq, R, Rd, np.empty((NQF, NQF)), np.empty((NQF, NQF)), np.empty(NQF))
+    rho[:, :] = R[:, :NQ]
+    rhod[:, :] = Rd[:, :NQ]
 
 
 @njit(cache=True)
@@ -45,16 +49,16 @@ def reduced_ws(x, p, wm, wv):
     Gq = wv[2 * NQF : 3 * NQF]
     piv = wv[3 * NQF : 4 * NQF]
     Gh = wv[4 * NQF : 4 * NQF + NQ]
-    rho = wm[4, :, :NQ]
-    rhod = wm[5, :, :NQ]
+    rho = wm[4]
+    rhod = wm[5]
     kinematics_ws(x, p, xq, rho, rhod, wm[0], wm[1], piv)
     Mq = wm[2]
     Cq = wm[3]
     mass_q(xq, p, Mq)
     coriolis_q(xq, p, Cq)
     gravity_q(xq, p, Gq)
-    MR = wm[6, :, :NQ]
-    T = wm[7, :, :NQ]
+    MR = wm[6]
+    T = wm[7]
     for i in range(NQF):
         for b in range(NQ):
             m = 0.0
@@ -64,8 +68,8 @@ def reduced_ws(x, p, wm, wv):
                 t += Mq[i, k] * rhod[k, b] + Cq[i, k] * rho[k, b]
             MR[i, b] = m
             T[i, b] = t
-    Mh = wm[8, :NQ, :NQ]
-    Ch = wm[9, :NQ, :NQ]
+    Mh = wm[8]
+    Ch = wm[9]
     for a in range(NQ):
         g = 0.0
         for i in range(NQF):
@@ -87,9 +91,9 @@ def force_ws(x, u, p, wm, wv):
     Gh = wv[4 * NQF : 4 * NQF + NQ]
     F = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
     fc = wv[4 * NQF + 2 * NQ : 4 * NQF + 3 * NQ]
-    Ch = wm[9, :NQ, :NQ]
-    D = wm[10, :NQ, :NQ]
-    Bm = wm[11, :NQ, :NU]
+    Ch = wm[9]
+    D = wm[10]
+    Bm = wm[11]
     damping(x, p, D)
     input_matrix(x, p, Bm)
     coulomb(x, p, fc)
@@ -109,13 +113,88 @@ def force_ws(x, u, p, wm, wv):
 
 @njit(cache=True)
 def rhs_ws(x, u, w, p, out, wm, wv):
-    """Reduced state derivative ``[η̇, M̂⁻¹ (F̂ + w)]``, ``w`` a generalized disturbance on η."""
-    reduced_ws(x, p, wm, wv)
-    force_ws(x, u, p, wm, wv)
+    """Reduced state derivative ``[η̇, M̂⁻¹ (F̂ + w)]``, ``w`` a generalized disturbance on η.
+
+    Hot path: ψ's selection rows make ρ = [I; −φ_d⁻¹ φ_i] (rows of the independent and the
+    dependent coordinates) and ``a = ρ̇ η̇`` zero on the independent rows and
+    ``−φ_d⁻¹ (dφ_q/dt) q̇`` on the dependent ones, so only an NC×NC system is solved;
+    ``F̂ = B u − ρᵀ (M a + C q̇ + G) − D η̇ − F_c sign(η̇)`` and ``M̂ = ρᵀ M ρ``.
+    """
+    xq = wv[: 2 * NQF]
+    a = wv[2 * NQF : 3 * NQF]
+    piv = wv[3 * NQF : 4 * NQF]
     F = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
-    for i in range(NQ):
-        F[i] += w[i]
-    solve_spd(wm[8, :NQ, :NQ], F, NQ)
+    fc = wv[4 * NQF + 2 * NQ : 4 * NQF + 3 * NQ]
+    Jf = wm[0]
+    Ad = wm[1]
+    Mq = wm[2]
+    R = wm[3]  # columns 0..NQ-1: −φ_i, column NQ: −(dφ_q/dt) q̇; solved in place by φ_d
+    h = wm[6, 0]
+    G = wm[6, 1]
+    closure(x, p, xq)
+    phi_jac(xq, p, Jf)
+    for r in range(NC):
+        for j in range(NC):
+            Ad[r, j] = Jf[r, DEPENDENT[j]]
+        for j in range(NQ):
+            R[r, j] = -Jf[r, INDEPENDENT[j]]
+    for j in range(NQ):
+        xq[NQF + INDEPENDENT[j]] = x[NQ + j]
+    lu_factor(Ad, piv, NC)
+    lu_solve(Ad, piv, R, NC, 0, NQ)
+    for r in range(NC):
+        s = 0.0
+        for j in range(NQ):
+            s += R[r, j] * x[NQ + j]
+        xq[NQF + DEPENDENT[r]] = s
+    c = wv[4 * NQF : 4 * NQF + NQ]  # scratch for dφ/dt q̇ (NC ≤ NQ entries)
+    phi_dot_qd(xq, p, c)
+    for r in range(NC):
+        R[r, NQ] = -c[r]
+    lu_solve(Ad, piv, R, NC, NQ, NQ + 1)
+    for i in range(NQF):
+        a[i] = 0.0
+    for r in range(NC):
+        a[DEPENDENT[r]] = R[r, NQ]
+    dynamics_q(xq, p, Mq, h, G)
+    MR = wm[7]
+    for i in range(NQF):  # h ← M a + C q̇ + G (a is zero on the independent rows); MR = M ρ, ρ sparse
+        s = h[i] + G[i]
+        for r in range(NC):
+            s += Mq[i, DEPENDENT[r]] * a[DEPENDENT[r]]
+        h[i] = s
+        for b in range(NQ):
+            m = Mq[i, INDEPENDENT[b]]
+            for r in range(NC):
+                m += Mq[i, DEPENDENT[r]] * R[r, b]
+            MR[i, b] = m
+    Mh = wm[8]
+    D = wm[10]
+    Bm = wm[11]
+    damping(x, p, D)
+    input_matrix(x, p, Bm)
+    coulomb(x, p, fc)
+    for cc in range(NQ):
+        s = w[cc] - h[INDEPENDENT[cc]]
+        for r in range(NC):
+            s -= R[r, cc] * h[DEPENDENT[r]]
+        for j in range(NU):
+            s += Bm[cc, j] * u[j]
+        for b in range(NQ):
+            s -= D[cc, b] * x[NQ + b]
+            if b >= cc:
+                m = MR[INDEPENDENT[cc], b]
+                for r in range(NC):
+                    m += R[r, cc] * MR[DEPENDENT[r], b]
+                Mh[cc, b] = m
+                Mh[b, cc] = m
+        v = x[NQ + cc]
+        if v > 0.0:
+            s -= fc[cc]
+        elif v < 0.0:
+            s += fc[cc]
+        F[cc] = s
+    solve_spd(Mh, F, NQ)
     for i in range(NQ):
         out[i] = x[NQ + i]
         out[NQ + i] = F[i]

@@ -65,17 +65,16 @@ def lu_factor(A, piv, n):
 
 
 @njit(cache=True)
-def lu_solve(A, piv, B, n):
-    """Solve ``A X = B`` in place (``B`` ← X, n×m) from the factors of :func:`lu_factor`."""
-    m = B.shape[1]
+def lu_solve(A, piv, B, n, c0, c1):
+    """Solve ``A X = B[:, c0:c1]`` in place from the factors of :func:`lu_factor` (no slicing views)."""
     for k in range(n):
         pk = int(piv[k])
         if pk != k:
-            for j in range(m):
+            for j in range(c0, c1):
                 t = B[k, j]
                 B[k, j] = B[pk, j]
                 B[pk, j] = t
-    for j in range(m):
+    for j in range(c0, c1):
         for i in range(n):
             s = B[i, j]
             for k in range(i):

@@ -46,7 +46,7 @@ def pfl_input(x, v, pc, act, gamma, u):
             Z[i, na] = h[una[i]]
         piv = np.empty(nun, dtype=np.int64)
         lu_factor(Muu, piv, nun)
-        lu_solve(Muu, piv, Z, nun)
+        lu_solve(Muu, piv, Z, nun, 0, na + 1)
         for a in range(na):
             s = 0.0
             for i in range(nun):
@@ -63,6 +63,6 @@ def pfl_input(x, v, pc, act, gamma, u):
             Ba[a, j] = Bm[act[a], j]
     piv = np.empty(na, dtype=np.int64)
     lu_factor(Ba, piv, na)
-    lu_solve(Ba, piv, tau, na)
+    lu_solve(Ba, piv, tau, na, 0, 1)
     for j in range(na):
         u[j] = tau[j, 0]
