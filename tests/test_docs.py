@@ -70,7 +70,7 @@ def test_thesis_initial_state_folds_the_linkage():
     K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", 8, "Q"), np.eye(2))
     H0 = np.array([0, 0.1, 0.01, -0.1, 0, 0, 0, 0])
     for ctrl in (K, pfl(plant, lin, K)):
-        with pytest.raises(SimulationError, match="simulation stopped near t = .* singular matrix") as info:
+        with pytest.raises(SimulationError, match="simulation stopped near t = .* non-finite") as info:
             simulate(plant, H0, duration=2.0, controller=ctrl)
         assert 0 < info.value.partial.t.size < 2001 and np.all(np.isfinite(info.value.partial.x))
         r = simulate(plant, 0.01 * H0, duration=10.0, controller=ctrl)

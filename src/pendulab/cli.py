@@ -264,6 +264,49 @@ def bench(repeat: int = typer.Option(7, "--repeat", help="Rollouts per median.")
     console.print(t)
 
 
+@app.command()
+def montecarlo(
+    config: str = typer.Argument(..., help="Experiment TOML file (or shipped name); its [montecarlo] table sets defaults."),
+    n: Optional[int] = typer.Option(None, "--n", help="Number of samples."),
+    spread: Optional[float] = typer.Option(None, "--spread", help="Relative spread of the varied parameters (0.2 = ±20 %)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Run seed; sample r uses SeedSequence([seed, r])."),
+    out: Path = typer.Option(Path("out/montecarlo"), "--out", help="Folder for samples.csv, summary.json, .mat, .h5, plots, worst cases."),
+    dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler tcp://HOST:PORT, or local:N to start N local workers."),
+    json_out: bool = JsonOpt,
+):
+    """Monte Carlo robustness over plants drawn around the nominal one; Ctrl-C keeps finished samples."""
+    from rich.progress import Progress
+
+    from pendulab import experiment
+    from pendulab.sim import montecarlo as mc
+
+    cfg = experiment.load(config)
+    spec = mc.spec_from_config(cfg, n=n, spread=spread, seed=seed)
+    client = mc.connect(dask) if dask else None
+    try:
+        with Progress(console=err_console, transient=True) as bar:
+            task = bar.add_task("Monte Carlo", total=spec.n)
+            result = mc.run(cfg, spec, client=client, progress=lambda d, t: bar.update(task, completed=d))
+    finally:
+        if client is not None:
+            client.close()
+    files = result.save(out)
+    s = result.summary()
+    if json_out:
+        return _print_json({**s, "files": [str(f) for f in files]})
+    t = Table(title=f"Monte Carlo: {s['experiment']} ({s['completed']}/{s['requested']} samples"
+                    f"{', interrupted' if s['interrupted'] else ''}, {s['seconds']:.1f} s, {s['workers']})")
+    for c in ("metric", "mean", "median", "p95", "max"):
+        t.add_column(c)
+    for name, d in s["distributions"].items():
+        if "mean" in d:
+            t.add_row(name, f"{d['mean']:.4g}", f"{d['median']:.4g}", f"{d['p95']:.4g}", f"{d['max']:.4g}")
+    console.print(t)
+    console.print(f"success rate {100 * s['success_rate']:.1f} % (|{s['channel']} - ref| <= "
+                  f"{np.rad2deg(s['threshold_rad']):.2g} deg after {s['settle_from_s']:g} s); worst samples {s['worst']}")
+    console.print(f"wrote {len(files)} files to {out}")
+
+
 identify_app = typer.Typer(help="Identification from test data.", no_args_is_help=True)
 app.add_typer(identify_app, name="identify")
 

@@ -53,6 +53,10 @@ SCHEMA = {
     "sensors": {"encoder_ppr": int, "decoding": int, "noise_std": (list, *NUM)},
     "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM},
     "disturbance": list,
+    "montecarlo": {"n": int, "seed": int, "spread": NUM, "vary": list, "channel": str, "threshold_deg": NUM,
+                   "settle_from": NUM, "band_deg": NUM, "worst": int, "chunk": int},
+    "tune": {"n": int, "seed": int, "spread": NUM, "iterations": int, "quantile": NUM, "q_bounds": list,
+             "r_bounds": list},
 }
 DISTURBANCE = {"t": NUM, "joint": str, "impulse": NUM}
 
@@ -118,13 +122,29 @@ def _angles_to_rad(plant, values, unit: str, field: str) -> np.ndarray:
     return np.where(mask, np.deg2rad(v), v)
 
 
-def run(config, name: str | None = None) -> ExperimentRun:
-    """Build plant, design and loop from a validated experiment dict and simulate it."""
+@dataclass
+class Setup:
+    """An experiment built but not run: plants, designs, initial state and loop keywords."""
+
+    name: str
+    config: dict
+    plant: object  # nominal plant: every design uses it
+    sim_plant: object  # the simulated plant (perturbed when the file asks for it)
+    x0: np.ndarray
+    seed: int | None
+    loop: dict  # keywords of pendulab.sim.simulate / prepare
+    design_model: object = None
+    controller: object = None
+    observer: object = None
+
+
+def build(config, name: str | None = None) -> Setup:
+    """Build plant, design and loop from an experiment (file, shipped name or validated dict)."""
     from pendulab.analysis.linearize import linearize
     from pendulab.control import dlqr, lqr, pfl, place
     from pendulab.estimation import luenberger
     from pendulab.io.matrices import parse_matrix
-    from pendulab.sim import Encoder, simulate
+    from pendulab.sim import Encoder
 
     cfg = config if isinstance(config, dict) else load(config)
     name = name or cfg.get("name", "experiment")
@@ -182,16 +202,25 @@ def run(config, name: str | None = None) -> ExperimentRun:
     if "initial_estimate" in obs_cfg:
         xhat0 = _angles_to_rad(plant, obs_cfg["initial_estimate"], unit, "observer.initial_estimate")
     duration = float(sim.get("duration", 5.0))
-    result = simulate(
-        sim_plant, x0, duration=duration, dt=dt, substeps=sim.get("substeps", 1),
-        controller=controller, observer=observer, feedback=obs_cfg.get("feedback"),
-        u_limits=limits, encoder=encoder, noise_std=sens.get("noise_std", 0.0), seed=sim.get("seed"),
+    loop = dict(
+        duration=duration, dt=dt, substeps=sim.get("substeps", 1), controller=controller, observer=observer,
+        feedback=obs_cfg.get("feedback"), u_limits=limits, encoder=encoder, noise_std=sens.get("noise_std", 0.0),
         xhat0=xhat0, disturbance=_disturbances(cfg.get("disturbance", []), plant, duration, dt), name=name,
     )
-    result.meta["experiment"] = cfg
-    if sim_plant is not plant:
-        result.meta["plant_parameters"] = sim_plant.params.values
-    return ExperimentRun(name, result, design_model, controller, observer, _checks(cfg.get("expect", {}), result))
+    return Setup(name, cfg, plant, sim_plant, x0, sim.get("seed"), loop, design_model, controller, observer)
+
+
+def run(config, name: str | None = None) -> ExperimentRun:
+    """Build an experiment, simulate it and evaluate its ``[expect]`` checks."""
+    from pendulab.sim import simulate
+
+    setup = build(config, name)
+    result = simulate(setup.sim_plant, setup.x0, seed=setup.seed, **setup.loop)
+    result.meta["experiment"] = setup.config
+    if setup.sim_plant is not setup.plant:
+        result.meta["plant_parameters"] = setup.sim_plant.params.values
+    return ExperimentRun(setup.name, result, setup.design_model, setup.controller, setup.observer,
+                         _checks(setup.config.get("expect", {}), result))
 
 
 def _disturbances(items: list, plant, duration: float, dt: float):

@@ -38,9 +38,51 @@ def _vector(value, size: int, field: str) -> np.ndarray:
     return v
 
 
-def simulate(
+@dataclass
+class Loop:
+    """A prepared sampled-data loop: every array the compiled kernel takes besides the
+    per-rollout values (initial state, plant parameters, gain, controller model, seed)."""
+
+    plant: object
+    t: np.ndarray
+    dt: float
+    substeps: int
+    U_ff: np.ndarray
+    K: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    Cm: np.ndarray
+    q_res: np.ndarray
+    std: np.ndarray
+    run_observer: bool
+    feedback_estimate: bool
+    Ao: np.ndarray
+    Bo_u: np.ndarray
+    Bo_y: np.ndarray
+    xh0: np.ndarray
+    law: int
+    pc: np.ndarray
+    Lam: np.ndarray
+    Lam3: np.ndarray
+    act: np.ndarray
+    gamma: np.ndarray
+    W: np.ndarray
+    meta: dict
+    output_names: tuple
+
+    def run(self, x0, p, K, pc, seed, X, XH, U, Y) -> int:
+        """One rollout into X, XH, U, Y; returns −1 or the first non-finite sample."""
+        return self.plant.code.closed_loop(
+            x0, p, self.dt, self.substeps, self.U_ff, K, self.x_ref, self.u_ref, self.lo, self.hi,
+            self.Cm, self.q_res, self.std, int(seed), self.run_observer, self.feedback_estimate,
+            self.Ao, self.Bo_u, self.Bo_y, self.xh0, self.law, pc, self.Lam, self.Lam3, self.act,
+            self.gamma, self.W, X, XH, U, Y)
+
+
+def prepare(
     plant,
-    x0,
     *,
     duration: float,
     dt: float = 1e-3,
@@ -51,34 +93,12 @@ def simulate(
     u_limits=None,
     encoder: Encoder | None = None,
     noise_std=0.0,
-    seed: int | None = None,
     u_ff=None,
     xhat0=None,
     disturbance=None,
     name: str = "simulation",
-):
-    """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` for ``duration`` seconds.
-
-    Parameters
-    ----------
-    controller : StateFeedback, optional
-        ``u = u_ff − K (x̂ − x_eq)``; without it ``u = u_ff``.
-    observer : LuenbergerObserver, optional
-        Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
-    u_limits : (u_min, u_max), optional
-        Actuator saturation (e.g. ``(-24, 24)`` volts).
-    encoder : Encoder, optional
-        Quantizes every measured output.
-    noise_std : float or array
-        Standard deviation of additive Gaussian measurement noise per output
-        (drawn from ``numpy.random.default_rng(seed)``, recorded in the result).
-    u_ff : callable ``t -> u`` or array (N+1, nu), optional
-        Feed-forward input (absolute); default the operating-point input.
-    disturbance : callable ``t -> w`` or array (N+1, nq), optional
-        Generalized disturbance force on the joints (N·m), held over each period.
-    """
-    from pendulab.sim.result import SimulationResult
-
+) -> Loop:
+    """Validate a loop description and build its kernel arrays (see :func:`simulate`)."""
     if not duration > 0:
         raise ConfigError(f"duration = {duration!r}: must be > 0 s")
     if not dt > 0:
@@ -88,7 +108,6 @@ def simulate(
     nx, nu = plant.nx, plant.nu
     N = int(round(duration / dt))
     t = np.arange(N + 1) * dt
-    x0 = _vector(x0, nx, "initial_state")
 
     ref = controller or observer
     if ref is not None:
@@ -126,16 +145,13 @@ def simulate(
     std = _vector(noise_std, ny, "noise_std")
     if np.any(std < 0):
         raise ConfigError(f"noise_std = {std.tolist()}: must be >= 0")
-    if seed is None:
-        seed = int(np.random.SeedSequence().entropy % 2**32)
-    noise = np.random.default_rng(seed).standard_normal((N + 1, ny)) * std
 
     if observer is not None:
         Ao, Bo_u, Bo_y = observer.sampled(dt)
         xh0 = np.zeros(nx) if xhat0 is None else _vector(xhat0, nx, "initial_estimate") - x_ref
     else:
         Ao, Bo_u, Bo_y = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((nx, ny))
-        xh0 = x0 - x_ref
+        xh0 = np.zeros(nx)
 
     nq = len(plant.output_names)
     W = np.zeros((N + 1, nq))
@@ -152,20 +168,6 @@ def simulate(
             gamma = np.asarray(controller.gamma, float)
     else:
         Lam, Lam3, act, pc = np.zeros((0, nx)), np.zeros((0, nu)), np.zeros(0, np.int64), np.asarray(plant.p, float)
-    plant.check_state(x0)
-
-    X, XH = np.full((N + 1, nx), np.nan), np.full((N + 1, nx), np.nan)
-    U, Y = np.full((N + 1, nu), np.nan), np.full((N + 1, ny), np.nan)
-    failure = None
-    try:
-        plant.code.closed_loop(
-        x0, np.asarray(plant.p, float), float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi,
-        Cm, q_res, noise, observer is not None, feedback == "estimate",
-        np.ascontiguousarray(Ao), np.ascontiguousarray(Bo_u), np.ascontiguousarray(Bo_y), xh0,
-            int(law), pc, np.ascontiguousarray(Lam), np.ascontiguousarray(Lam3), act, gamma, W, X, XH, U, Y,
-        )
-    except ValueError as e:  # raised inside the compiled loop: singular chain, non-PD mass matrix
-        failure = e
     meta = {
         "name": name,
         "plant": plant.describe(),
@@ -174,7 +176,6 @@ def simulate(
         "dt": dt,
         "substeps": int(substeps),
         "duration": float(N * dt),
-        "seed": seed,
         "noise_std": std.tolist(),
         "encoder_resolution": float(q_res[0]) if ny else 0.0,
         "u_min": lo.tolist(),
@@ -188,18 +189,86 @@ def simulate(
     }
     same_outputs = observer is None or np.array_equal(observer.C, plant.C)
     out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(ny))
-    result = SimulationResult(
-        t=t, x=X, xhat=XH if observer is not None else None, u=U, y=Y,
-        state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-        output_names=out_names, meta=meta,
-    )
-    if failure is not None:
-        k = int(np.isnan(U[:, 0]).argmax()) if nu and np.isnan(U[:, 0]).any() else N + 1
-        partial = SimulationResult(t=t[:k], x=X[:k], xhat=None if observer is None else XH[:k], u=U[:k], y=Y[:k],
-                                   state_names=result.state_names, input_names=result.input_names,
-                                   output_names=out_names, meta=meta)
+    c = np.ascontiguousarray
+    return Loop(plant, t, float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi, Cm, q_res, std,
+                observer is not None, feedback == "estimate", c(Ao), c(Bo_u), c(Bo_y), xh0, int(law),
+                np.asarray(pc, float), c(Lam), c(Lam3), act, gamma, W, meta, out_names)
+
+
+def check_seed(seed) -> int:
+    """A recorded seed: the given one, or a fresh one from the operating system."""
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % 2**32)
+    if not 0 <= int(seed) < 2**63:
+        raise ConfigError(f"seed = {seed!r}: must be an integer in [0, 2**63)")
+    return int(seed)
+
+
+def simulate(
+    plant,
+    x0,
+    *,
+    duration: float,
+    dt: float = 1e-3,
+    substeps: int = 1,
+    controller=None,
+    observer=None,
+    feedback: str | None = None,
+    u_limits=None,
+    encoder: Encoder | None = None,
+    noise_std=0.0,
+    seed: int | None = None,
+    u_ff=None,
+    xhat0=None,
+    disturbance=None,
+    name: str = "simulation",
+):
+    """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    controller : StateFeedback, optional
+        ``u = u_ff − K (x̂ − x_eq)``; without it ``u = u_ff``.
+    observer : LuenbergerObserver, optional
+        Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
+    u_limits : (u_min, u_max), optional
+        Actuator saturation (e.g. ``(-24, 24)`` volts).
+    encoder : Encoder, optional
+        Quantizes every measured output.
+    noise_std : float or array
+        Standard deviation of additive Gaussian measurement noise per output, drawn by the
+        compiled loop's counter-based generator from ``seed`` (recorded in the result), so a
+        rollout is reproduced exactly by its seed, alone or inside a batch.
+    u_ff : callable ``t -> u`` or array (N+1, nu), optional
+        Feed-forward input (absolute); default the operating-point input.
+    disturbance : callable ``t -> w`` or array (N+1, nq), optional
+        Generalized disturbance force on the joints (N·m), held over each period.
+    """
+    from pendulab.sim.result import SimulationResult
+
+    loop = prepare(plant, duration=duration, dt=dt, substeps=substeps, controller=controller, observer=observer,
+                   feedback=feedback, u_limits=u_limits, encoder=encoder, noise_std=noise_std, u_ff=u_ff,
+                   xhat0=xhat0, disturbance=disturbance, name=name)
+    x0 = _vector(x0, plant.nx, "initial_state")
+    plant.check_state(x0)
+    seed = check_seed(seed)
+    n1, nx, nu, ny = loop.t.size, plant.nx, plant.nu, loop.Cm.shape[0]
+    X, XH = np.full((n1, nx), np.nan), np.full((n1, nx), np.nan)
+    U, Y = np.full((n1, nu), np.nan), np.full((n1, ny), np.nan)
+    fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y)
+    meta = {**loop.meta, "seed": seed}
+    has_obs = observer is not None
+    if fail >= 0:
+        partial = SimulationResult(t=loop.t[:fail], x=X[:fail], xhat=XH[:fail] if has_obs else None, u=U[:fail],
+                                   y=Y[:fail], state_names=tuple(plant.state_names),
+                                   input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta)
+        last = X[max(fail - 1, 0)]
         raise SimulationError(
-            f"{plant.name}: simulation stopped near t = {t[max(k - 1, 0)]:.4g} s: {failure} "
-            f"(state x = {np.round(X[max(k - 1, 0)], 4).tolist()}); the {k} samples before are in .partial",
-            partial) from failure
-    return result
+            f"{plant.name}: simulation stopped near t = {loop.t[max(fail - 1, 0)]:.4g} s: the state became "
+            f"non-finite after x = {np.round(last, 4).tolist()} (a closed chain reaching a singular or "
+            f"non-closing configuration, or a diverging loop); the {fail} samples before are in .partial",
+            partial)
+    return SimulationResult(
+        t=loop.t, x=X, xhat=XH if has_obs else None, u=U, y=Y, state_names=tuple(plant.state_names),
+        input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta,
+    )

@@ -78,3 +78,23 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_montecarlo(mc, folder) -> list[Path]:
+    """``montecarlo.png``: histograms of ITAE, settling time and peak input, success rate in the title."""
+    plt = _pyplot()
+    folder = Path(folder)
+    fig, axes = plt.subplots(1, 3, figsize=(10, 3))
+    for ax, (name, label) in zip(axes, (("itae", "ITAE [rad s²]"), ("settling_time", "settling time [s]"),
+                                        ("peak_input", "peak |u|"))):
+        v = mc.column(name)
+        v = v[np.isfinite(v)]
+        if v.size:
+            ax.hist(v, bins=min(40, max(5, v.size // 5)), color="tab:blue", alpha=0.8)
+        ax.set_xlabel(label)
+    axes[0].set_ylabel("samples")
+    s = mc.summary()
+    fig.suptitle(f"{s['experiment']}: {s['completed']} samples, ±{100 * s['spread']:.0f} %, "
+                 f"success {100 * s['success_rate']:.1f} %")
+    fig.tight_layout()
+    return [_save(fig, folder / "montecarlo.png")]

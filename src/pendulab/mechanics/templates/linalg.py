@@ -5,7 +5,8 @@
 def solve_spd(A, b, n):
     """Solve ``A y = b`` in place (``b`` ← y) for symmetric positive definite ``A`` (overwritten).
 
-    Closed forms for n ≤ 2 (the common small mechanisms), Cholesky otherwise.
+    Closed forms for n ≤ 2 (the common small mechanisms), Cholesky otherwise; a matrix that is
+    not positive definite yields NaN.
     """
     if n == 1:
         b[0] /= A[0, 0]
@@ -20,8 +21,10 @@ def solve_spd(A, b, n):
         s = A[j, j]
         for k in range(j):
             s -= A[j, k] * A[j, k]
-        if not s > 0.0:
-            raise ValueError("mass matrix is not positive definite at this state")
+        if not s > 0.0:  # not positive definite (or NaN): poison the result, the caller checks
+            for i in range(n):
+                b[i] = np.nan
+            return
         A[j, j] = math.sqrt(s)
         for i in range(j + 1, n):
             s = A[i, j]
@@ -42,7 +45,11 @@ def solve_spd(A, b, n):
 
 @njit(cache=True)
 def lu_factor(A, piv, n):
-    """In-place LU factorization with partial pivoting (row swaps in ``piv``); raises on a singular matrix."""
+    """In-place LU factorization with partial pivoting (row swaps in ``piv``).
+
+    A singular matrix fills ``A`` with NaN, so every solve with it yields NaN: kernels stay
+    exception-free (parallel batches) and the closed loop reports the sample where it happened.
+    """
     for k in range(n):
         m = k
         big = abs(A[k, k])
@@ -50,8 +57,11 @@ def lu_factor(A, piv, n):
             if abs(A[i, k]) > big:
                 big = abs(A[i, k])
                 m = i
-        if not big > 1e-300:
-            raise ValueError("singular matrix (closed chain at a singular configuration?)")
+        if not big > 1e-300:  # singular (e.g. a closed chain at a singular configuration): poison
+            for i in range(n):
+                for j in range(n):
+                    A[i, j] = np.nan
+            return
         piv[k] = m
         if m != k:
             for j in range(n):

@@ -1,5 +1,30 @@
-# Closed-loop kernel appended to every generated plant module (see pendulab.mechanics.codegen).
-# It uses the plant's ``rhs(x, u, p, out)``. Nothing here calls back into Python.
+# Closed-loop kernels appended to every generated plant module (see pendulab.mechanics.codegen).
+# They use the plant's ``rhs_ws`` and, for partial feedback linearization, ``pfl_input``.
+# Nothing here calls back into Python; a rollout that leaves the admissible set stops and
+# reports the sample, so batches never raise inside their parallel loop.
+
+from numba import prange
+
+
+@njit(cache=True)
+def _mix64(z):
+    """SplitMix64 finalizer (uint64 → uint64)."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def gaussian(seed, k, i):
+    """Standard normal draw for (seed, sample k, channel i): counter-based, so the same in any
+    process or thread and for any batch split (Box–Muller on two SplitMix64 uniforms)."""
+    base = _mix64(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(k) * np.uint64(0xD1B54A32D192ED03)
+                  + np.uint64(i) * np.uint64(0x8CB92BA72F3D8DD7))
+    a = _mix64(base ^ np.uint64(0x243F6A8885A308D3))
+    b = _mix64(base ^ np.uint64(0x13198A2E03707344))
+    u1 = (float(a >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
+    u2 = float(b >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
 @njit(cache=True)
@@ -22,17 +47,18 @@ def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt, wm, wv):
 
 @njit(cache=True)
 def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
-                Cm, q_res, noise, run_observer, feedback_estimate,
+                Cm, q_res, noise_std, seed, run_observer, feedback_estimate,
                 Ao, Bo_u, Bo_y, xh0, law, pc, Lam, Lam3, act, gamma, W, X, XH, U, Y):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
 
-    At each instant k: y = Q(Cm x) + noise[k]; deviation estimate d = x̂ (observer) or
-    x − x_ref; v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial feedback
-    linearization with model parameters ``pc``): u = pfl(x_ref + d, Lam d + Lam3 v);
+    At each instant k: y = Q(Cm x) + noise_std · gaussian(seed, k, ·); deviation estimate
+    d = x̂ (observer) or x − x_ref; v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial
+    feedback linearization with model parameters ``pc``): u = pfl(x_ref + d, Lam d + Lam3 v);
     u ← clip(u, u_min, u_max); observer predictor update
     x̂⁺ = Ao x̂ + Bo_u (u − u_ref) + Bo_y (y − Cm x_ref); then ``nsub`` RK4 steps with
     u and the generalized disturbance W[k] held (zero-order hold). Rows k = 0..N of
-    X, XH, U, Y are written.
+    X, XH, U, Y are written. Returns −1, or the first sample whose state is not finite
+    (rows from there on are left untouched).
     """
     n = x0.size
     m = U.shape[1]
@@ -57,6 +83,9 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     wm = np.empty(WM_SHAPE)
     wv = np.empty(NWV)
     for k in range(N + 1):
+        for i in range(n):
+            if not np.isfinite(x[i]):
+                return k
         for i in range(ny):
             y = 0.0
             y_eq = 0.0
@@ -65,7 +94,8 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 y_eq += Cm[i, j] * x_ref[j]
             if q_res[i] > 0.0:
                 y = q_res[i] * math.floor(y / q_res[i] + 0.5)
-            y += noise[k, i]
+            if noise_std[i] > 0.0:
+                y += noise_std[i] * gaussian(seed, k, i)
             Y[k, i] = y
             y_dev[i] = y - y_eq
         for i in range(n):
@@ -106,3 +136,58 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
             xh[:] = xh_new
         for _ in range(nsub):
             rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt, wm, wv)
+    return -1
+
+
+@njit(cache=True, parallel=True)
+def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, u_max,
+                      Cm, q_res, noise_std, run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
+                      law, Lam, Lam3, act, gamma, W, channel, band, settle_from, threshold, OUT):
+    """Rollout r of a batch uses initial state X0[r], plant parameters P[r], gain K[r] and model
+    parameters PC[r] (partial feedback linearization), noise seed seeds[r]; otherwise as
+    :func:`closed_loop`. Each rollout writes OUT[r] = [failed sample (−1 if none), success,
+    settling time, ITAE, peak |u|, final |deviation|] of state ``channel`` (deviation from
+    x_ref): success means |deviation| ≤ threshold for t ≥ settle_from; settling is into ±band.
+    Rollouts are independent, so the result does not depend on the number of threads.
+    """
+    R = X0.shape[0]
+    N = u_ff.shape[0] - 1
+    n = X0.shape[1]
+    m = u_ff.shape[1]
+    ny = Cm.shape[0]
+    for r in prange(R):
+        X = np.empty((N + 1, n))
+        XH = np.empty((N + 1, n))
+        U = np.empty((N + 1, m))
+        Y = np.empty((N + 1, ny))
+        fail = closed_loop(X0[r], P[r], ts, nsub, u_ff, K[r], x_ref, u_ref, u_min, u_max, Cm, q_res,
+                           noise_std, seeds[r], run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
+                           law, PC[r], Lam, Lam3, act, gamma, W, X, XH, U, Y)
+        last = N if fail < 0 else fail - 1
+        itae = 0.0
+        peak = 0.0
+        settle = 0.0
+        ok = fail < 0
+        prev = 0.0
+        for k in range(last + 1):
+            e = abs(X[k, channel] - x_ref[channel])
+            t = k * ts
+            f = t * e
+            if k > 0:
+                itae += 0.5 * (f + prev) * ts
+            prev = f
+            if e > band:
+                settle = (k + 1) * ts
+            if t >= settle_from and e > threshold:
+                ok = False
+            for j in range(m):
+                if abs(U[k, j]) > peak:
+                    peak = abs(U[k, j])
+        if fail >= 0 or settle > last * ts:
+            settle = np.inf
+        OUT[r, 0] = fail
+        OUT[r, 1] = 1.0 if ok else 0.0
+        OUT[r, 2] = settle
+        OUT[r, 3] = itae
+        OUT[r, 4] = peak
+        OUT[r, 5] = abs(X[last, channel] - x_ref[channel]) if last >= 0 else np.inf

@@ -1,0 +1,91 @@
+"""Batch rollouts: ensembles of plant parameters × initial states × gains, in one compiled call.
+
+Every rollout runs the same kernel as :func:`pendulab.sim.simulate` (same arithmetic, same
+counter-based noise), in parallel over the cores (Numba ``prange``). Rollouts are independent,
+so the results do not depend on the number of threads or on how a batch is split into chunks;
+each is reproduced exactly by ``simulate`` with its parameters, gain and seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.closed_loop import prepare
+
+
+@dataclass(frozen=True)
+class BatchMetric:
+    """What each rollout reports about state ``channel`` (deviation from the operating point).
+
+    ``success``: |deviation| ≤ ``threshold`` for every t ≥ ``settle_from`` (and no failure);
+    settling time into ±``band``; ITAE ``∫ t |e| dt``.
+    """
+
+    channel: str
+    threshold: float = float(np.deg2rad(2.0))
+    settle_from: float = 5.0
+    band: float = float(np.deg2rad(1.0))
+
+
+COLUMNS = ("failed_at", "success", "settling_time", "itae", "peak_input", "final_deviation")
+
+
+@dataclass
+class BatchResult:
+    """One row per rollout (``COLUMNS``), with the seeds that reproduce each rollout."""
+
+    values: np.ndarray  # (R, len(COLUMNS))
+    seeds: np.ndarray
+    metric: BatchMetric
+
+    def __len__(self) -> int:
+        return self.values.shape[0]
+
+    def column(self, name: str) -> np.ndarray:
+        return self.values[:, COLUMNS.index(name)]
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.column("success") > 0.5
+
+
+def _stack(value, default: np.ndarray, R: int, field: str) -> np.ndarray:
+    if value is None:
+        return np.ascontiguousarray(np.broadcast_to(default, (R, *default.shape)), dtype=float)
+    arr = np.ascontiguousarray(value, dtype=float)
+    if arr.shape != (R, *default.shape):
+        raise ConfigError(f"{field} has shape {arr.shape}: need {(R, *default.shape)}")
+    return arr
+
+
+def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, controller_params=None,
+                   seeds=None, **loop) -> BatchResult:
+    """Run ``len(x0s)`` rollouts of the loop described by ``loop`` (the keywords of ``simulate``).
+
+    ``params`` (R × n_p) replaces the plant's parameter vector per rollout, ``gains``
+    (R × n_u × n_x) the controller's gain, ``controller_params`` the model parameters of a
+    partial-feedback-linearization controller, ``seeds`` the noise seeds (default 0..R−1).
+    """
+    lp = prepare(plant, **loop)
+    X0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0s, float)))
+    R = X0.shape[0]
+    if X0.shape[1] != plant.nx:
+        raise ConfigError(f"initial states have {X0.shape[1]} columns: {plant.name} has {plant.nx} states")
+    if metric.channel not in plant.state_names:
+        raise ConfigError(f"metric channel {metric.channel!r}: must be one of {list(plant.state_names)}")
+    P = _stack(params, np.asarray(plant.p, float), R, "params")
+    K = _stack(gains, lp.K, R, "gains")
+    PC = _stack(controller_params, lp.pc, R, "controller_params")
+    S = np.arange(R, dtype=np.int64) if seeds is None else np.ascontiguousarray(seeds, dtype=np.int64)
+    if S.shape != (R,):
+        raise ConfigError(f"seeds has shape {S.shape}: need ({R},)")
+    out = np.empty((R, len(COLUMNS)))
+    plant.code.closed_loop_batch(
+        X0, P, K, PC, S, lp.dt, lp.substeps, lp.U_ff, lp.x_ref, lp.u_ref, lp.lo, lp.hi, lp.Cm, lp.q_res,
+        lp.std, lp.run_observer, lp.feedback_estimate, lp.Ao, lp.Bo_u, lp.Bo_y, lp.xh0, lp.law, lp.Lam,
+        lp.Lam3, lp.act, lp.gamma, lp.W, plant.state_names.index(metric.channel), float(metric.band),
+        float(metric.settle_from), float(metric.threshold), out)
+    return BatchResult(out, S, metric)

@@ -1,0 +1,242 @@
+"""Monte Carlo robustness: an experiment file rerun over plants drawn around the nominal one.
+
+Rollout ``r`` of a run with seed ``S`` draws its plant with ``SeedSequence([S, r])`` (each
+parameter whose unit is in ``vary`` scaled by U(1 − spread, 1 + spread)) and uses the same
+seed for its measurement noise, while every design keeps the nominal plant. A rollout's
+outcome therefore depends only on ``(S, r)``: chunk sizes, thread counts and Dask workers do
+not change it, an interrupted run keeps its finished chunks, and any sample is replayed
+exactly (:meth:`MonteCarloResult.replay`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
+
+INERTIAL = ("kg", "kg m^2")
+
+
+def draw_seed(seed: int, index: int) -> int:
+    """The seed of rollout ``index`` in a run seeded ``seed`` (plant draw and noise)."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1, np.uint64)[0] % (2**63))
+
+
+@dataclass
+class MonteCarloSpec:
+    """What to vary and what counts as success; ``channel`` defaults to the last position."""
+
+    n: int
+    seed: int = 0
+    spread: float = 0.2
+    vary: tuple[str, ...] = INERTIAL
+    channel: str | None = None
+    threshold: float = float(np.deg2rad(2.0))
+    settle_from: float | None = None  # default: the second half of the run
+    band: float = float(np.deg2rad(1.0))
+    worst: int = 3
+    chunk: int = 250
+
+    def metric(self, setup) -> BatchMetric:
+        channel = self.channel or setup.plant.output_names[-1]
+        settle = self.settle_from if self.settle_from is not None else setup.loop["duration"] / 2
+        return BatchMetric(channel, self.threshold, settle, self.band)
+
+
+def spec_from_config(cfg: dict, **overrides) -> MonteCarloSpec:
+    """Spec from the experiment's ``[montecarlo]`` table, with CLI overrides (None = keep)."""
+    mc = dict(cfg.get("montecarlo", {}))
+    vals = {
+        "n": mc.get("n", 100), "seed": mc.get("seed", 0), "spread": mc.get("spread", 0.2),
+        "vary": tuple(mc.get("vary", INERTIAL)), "channel": mc.get("channel"),
+        "threshold": float(np.deg2rad(mc.get("threshold_deg", 2.0))), "settle_from": mc.get("settle_from"),
+        "band": float(np.deg2rad(mc.get("band_deg", 1.0))), "worst": mc.get("worst", 3), "chunk": mc.get("chunk", 250),
+    }
+    vals.update({k: v for k, v in overrides.items() if v is not None})
+    spec = MonteCarloSpec(**vals)
+    if spec.n < 1:
+        raise ConfigError(f"--n = {spec.n}: need at least one sample")
+    if not 0 <= spec.spread < 1:
+        raise ConfigError(f"--spread = {spec.spread}: must be in [0, 1)")
+    return spec
+
+
+def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter vectors and seeds of the rollouts ``indices``."""
+    base = setup.sim_plant
+    seeds = np.array([draw_seed(spec.seed, r) for r in indices], dtype=np.int64)
+    P = np.array([base.model.plant(base.params.perturbed(spec.spread, int(s), units=spec.vary)).p for s in seeds])
+    return P, seeds
+
+
+def run_chunk(config: dict, spec: MonteCarloSpec, indices, gains=None) -> np.ndarray:
+    """Rows (``COLUMNS``) of the rollouts ``indices``; a pure function of its arguments (Dask task)."""
+    from pendulab import experiment
+
+    setup = experiment.build(config)
+    P, seeds = drawn_plants(setup, spec, indices)
+    X0 = np.tile(setup.x0, (len(indices), 1))
+    G = None if gains is None else np.broadcast_to(gains, (len(indices), *np.shape(gains)))
+    res = simulate_batch(setup.sim_plant, X0, metric=spec.metric(setup), params=P, seeds=seeds, gains=G, **setup.loop)
+    return res.values
+
+
+@dataclass
+class MonteCarloResult:
+    """Per-sample rows, the spec, and whether the run was interrupted."""
+
+    config: dict
+    spec: MonteCarloSpec
+    index: np.ndarray
+    values: np.ndarray
+    seconds: float
+    interrupted: bool = False
+    workers: str = "local"
+    varied: dict = field(default_factory=dict)  # parameter name -> drawn values
+
+    def column(self, name: str) -> np.ndarray:
+        return self.values[:, COLUMNS.index(name)]
+
+    def summary(self) -> dict:
+        ok = self.column("success") > 0.5
+        stats = {}
+        for name in ("settling_time", "itae", "peak_input", "final_deviation"):
+            v = self.column(name)
+            finite = v[np.isfinite(v)]
+            stats[name] = ({"mean": float(finite.mean()), "std": float(finite.std()), "median": float(np.median(finite)),
+                            "p05": float(np.percentile(finite, 5)), "p95": float(np.percentile(finite, 95)),
+                            "max": float(finite.max()), "non_finite": int((~np.isfinite(v)).sum())}
+                           if finite.size else {"non_finite": int(v.size)})
+        return {
+            "experiment": self.config.get("name"), "requested": self.spec.n, "completed": int(len(self.index)),
+            "interrupted": self.interrupted, "seed": self.spec.seed, "spread": self.spec.spread,
+            "vary_units": list(self.spec.vary), "channel": self.spec.channel, "threshold_rad": self.spec.threshold,
+            "settle_from_s": self.spec.settle_from, "success_rate": float(ok.mean()) if ok.size else 0.0,
+            "failures": int((~ok).sum()), "distributions": stats, "seconds": self.seconds, "workers": self.workers,
+            "worst": self.worst_indices().tolist(),
+        }
+
+    def worst_indices(self) -> np.ndarray:
+        """Failed samples first, then the largest ITAE."""
+        if not len(self.index):
+            return np.zeros(0, int)
+        itae = np.nan_to_num(self.column("itae"), nan=np.inf)
+        order = np.lexsort((-itae, self.column("success")))  # failures (success 0) first, then largest ITAE
+        return self.index[order[: self.spec.worst]]
+
+    def replay(self, index: int):
+        """Full trajectory of sample ``index`` (identical to its batch rollout)."""
+        from pendulab import experiment
+        from pendulab.sim import simulate
+
+        setup = experiment.build(self.config)
+        P, seeds = drawn_plants(setup, self.spec, [index])
+        plant = setup.sim_plant.model.plant(setup.sim_plant.params.perturbed(self.spec.spread, int(seeds[0]),
+                                                                              units=self.spec.vary))
+        return simulate(plant, setup.x0, seed=int(seeds[0]), **{**setup.loop, "name": f"sample {index}"})
+
+    def save(self, out, replay_worst: bool = True) -> list[Path]:
+        """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5``, histograms, worst cases."""
+        import h5py
+        from scipy.io import savemat
+
+        from pendulab.sim.result import _atomic, to_json
+        from pendulab.viz.plots import plot_montecarlo
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        seeds = np.array([draw_seed(self.spec.seed, r) for r in self.index], dtype=np.int64)
+        names = list(self.varied)
+        cols = np.column_stack([self.index, seeds, *[self.varied[k] for k in names], self.values]) if len(self.index) \
+            else np.zeros((0, 2 + len(names) + len(COLUMNS)))
+        header = ",".join(["index", "seed", *names, *COLUMNS])
+        paths = [out / "samples.csv", out / "summary.json", out / "montecarlo.mat", out / "montecarlo.h5"]
+        _atomic(paths[0], lambda f: np.savetxt(f, cols, delimiter=",", header=header, comments="", fmt="%.10g"))
+        summary = self.summary()
+        _atomic(paths[1], lambda f: f.write(to_json(summary).encode()))
+        mat = {"index": self.index, "seed": seeds, "values": self.values, "columns": np.array(COLUMNS, dtype=object),
+               **{f"param_{k}": v for k, v in self.varied.items()}}
+        _atomic(paths[2], lambda f: savemat(f, mat))
+        tmp = paths[3].with_suffix(".h5.tmp")
+        with h5py.File(tmp, "w") as h:
+            for k, v in mat.items():
+                h.create_dataset(k, data=np.asarray(v).astype("S") if k == "columns" else v)
+            h.attrs["summary"] = json.dumps(summary, default=str)
+        tmp.replace(paths[3])
+        paths += plot_montecarlo(self, out)
+        if replay_worst:
+            for rank, idx in enumerate(self.worst_indices()):
+                try:
+                    res = self.replay(int(idx))
+                except Exception as e:  # a failed sample: keep what it computed
+                    res = getattr(e, "partial", None)
+                    if res is None:
+                        raise
+                paths += res.save(out / "worst" / f"{rank + 1:02d}-sample{int(idx)}")
+        return paths
+
+
+def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCarloResult:
+    """Run ``spec.n`` samples in chunks, locally (all cores) or on a Dask ``client``.
+
+    ``progress(done, total)`` is called as chunks finish. Ctrl-C stops after the chunks in
+    flight and returns the finished samples with ``interrupted=True``.
+    """
+    from pendulab import experiment
+
+    cfg = config if isinstance(config, dict) else experiment.load(config)
+    setup = experiment.build(cfg)
+    if not hasattr(setup.sim_plant, "params") or setup.sim_plant.params is None:
+        raise ConfigError("montecarlo needs a nonlinear system with a parameter set (model.name, model.parameter_set)")
+    metric = spec.metric(setup)
+    spec = replace(spec, channel=metric.channel, settle_from=metric.settle_from)
+    chunks = [np.arange(a, min(a + spec.chunk, spec.n)) for a in range(0, spec.n, spec.chunk)]
+    done: dict[int, np.ndarray] = {}
+    interrupted = False
+    t0 = time.perf_counter()
+    say = progress or (lambda d, t: None)
+    try:
+        if client is None:
+            for c in chunks:
+                done[int(c[0])] = run_chunk(cfg, spec, c)
+                say(sum(len(v) for v in done.values()), spec.n)
+        else:
+            from distributed import as_completed
+
+            futures = {client.submit(run_chunk, cfg, spec, c, pure=True): int(c[0]) for c in chunks}
+            for fut in as_completed(futures):
+                done[futures[fut]] = fut.result()
+                say(sum(len(v) for v in done.values()), spec.n)
+    except KeyboardInterrupt:
+        interrupted = True
+    starts = sorted(done)
+    index = np.concatenate([np.arange(s, s + len(done[s])) for s in starts]) if starts else np.zeros(0, int)
+    values = np.concatenate([done[s] for s in starts]) if starts else np.zeros((0, len(COLUMNS)))
+    varied = {}
+    if len(index):
+        base = setup.sim_plant.params
+        names = [k for k in base.values if base.units.get(k) in spec.vary]
+        draws = [base.perturbed(spec.spread, draw_seed(spec.seed, r), units=spec.vary) for r in index]
+        varied = {k: np.array([d.values[k] for d in draws]) for k in names}
+    return MonteCarloResult(cfg, spec, index, values, time.perf_counter() - t0, interrupted,
+                            "local" if client is None else str(getattr(client, "scheduler_info", lambda: {})().get("address", "dask")),
+                            varied)
+
+
+def connect(address: str):
+    """A Dask client: ``local:N`` starts a local cluster of N worker processes, else a scheduler address."""
+    from distributed import Client, LocalCluster
+
+    if address.startswith("local:"):
+        try:
+            n = int(address.split(":", 1)[1])
+        except ValueError as e:
+            raise ConfigError(f"--dask = {address!r}: expected local:N with N workers") from e
+        return Client(LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None))
+    return Client(address)

@@ -1,0 +1,87 @@
+"""Batch rollouts and Monte Carlo: identical to single rollouts, independent of chunks, threads and Dask."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pendulab import experiment
+from pendulab.sim import montecarlo as mc
+from pendulab.sim import simulate
+from pendulab.sim.batch import BatchMetric, simulate_batch
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return experiment.load("furuta-montecarlo")
+
+
+def test_batch_rollout_equals_single_rollout(cfg):
+    setup = experiment.build(cfg)
+    spec = mc.spec_from_config(cfg, n=6)
+    P, seeds = mc.drawn_plants(setup, spec, range(6))
+    loop = {**setup.loop, "noise_std": 1e-3}
+    res = simulate_batch(setup.sim_plant, np.tile(setup.x0, (6, 1)), metric=BatchMetric("q2", settle_from=2.5),
+                         params=P, seeds=seeds, **loop)
+    plant = setup.sim_plant.model.plant(setup.sim_plant.params.perturbed(spec.spread, int(seeds[4]), units=spec.vary))
+    np.testing.assert_array_equal(plant.p, P[4])
+    single = simulate(plant, setup.x0, seed=int(seeds[4]), **loop)
+    m = single.metrics()["states"]["q2"]
+    assert res.column("itae")[4] == pytest.approx(m["itae"], rel=1e-12)
+    assert res.column("settling_time")[4] == pytest.approx(m["settling_time"])
+    assert res.column("peak_input")[4] == pytest.approx(np.abs(single.u).max())
+    assert res.column("failed_at")[4] == -1 and res.success[4]
+
+
+def test_results_do_not_depend_on_chunking(cfg):
+    a = mc.run(cfg, mc.spec_from_config(cfg, n=40, chunk=40))
+    b = mc.run(cfg, mc.spec_from_config(cfg, n=40, chunk=7))
+    np.testing.assert_array_equal(a.index, b.index)
+    np.testing.assert_array_equal(a.values, b.values)
+    assert a.summary()["success_rate"] == 1.0
+
+
+def test_interrupt_keeps_finished_samples(cfg, tmp_path):
+    def stop_after_first(done, total):
+        if done >= 10:
+            raise KeyboardInterrupt
+
+    r = mc.run(cfg, mc.spec_from_config(cfg, n=40, chunk=10), progress=stop_after_first)
+    assert r.interrupted and len(r.index) == 10
+    full = mc.run(cfg, mc.spec_from_config(cfg, n=40, chunk=10))
+    np.testing.assert_array_equal(r.values, full.values[:10])
+    r.save(tmp_path, replay_worst=False)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["interrupted"] and s["completed"] == 10 and s["requested"] == 40
+
+
+def test_files_and_worst_case_replay(cfg, tmp_path):
+    import h5py
+    from scipy.io import loadmat
+
+    r = mc.run(cfg, mc.spec_from_config(cfg, n=20, worst=2))
+    r.save(tmp_path)
+    rows = np.loadtxt(tmp_path / "samples.csv", delimiter=",", skiprows=1)
+    assert rows.shape[0] == 20
+    header = (tmp_path / "samples.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["index", "seed"] and "m1" in header and "itae" in header
+    np.testing.assert_allclose(loadmat(tmp_path / "montecarlo.mat")["values"], r.values)
+    with h5py.File(tmp_path / "montecarlo.h5") as h:
+        np.testing.assert_allclose(h["values"][...], r.values)
+    worst = sorted((tmp_path / "worst").iterdir())
+    assert len(worst) == 2
+    idx = int(worst[0].name.split("sample")[1])
+    replay = r.replay(idx)
+    assert replay.metrics()["states"]["q2"]["itae"] == pytest.approx(r.values[list(r.index).index(idx), 3], rel=1e-12)
+
+
+def test_dask_local_cluster_equals_local_run(cfg):
+    client = mc.connect("local:2")
+    try:
+        d = mc.run(cfg, mc.spec_from_config(cfg, n=30, chunk=8), client=client)
+    finally:
+        client.close()
+    local = mc.run(cfg, mc.spec_from_config(cfg, n=30, chunk=30))
+    np.testing.assert_array_equal(d.index, local.index)
+    np.testing.assert_array_equal(d.values, local.values)
+    assert d.workers != "local"
