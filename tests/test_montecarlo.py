@@ -85,3 +85,22 @@ def test_dask_local_cluster_equals_local_run(cfg):
     np.testing.assert_array_equal(d.index, local.index)
     np.testing.assert_array_equal(d.values, local.values)
     assert d.workers != "local"
+
+
+def test_tuning_lowers_the_ensemble_itae_deterministically(cfg):
+    from pendulab.sim.tuning import tune
+
+    a = tune(cfg, n=8, iterations=12)
+    b = tune(cfg, n=8, iterations=12)
+    assert a.cost <= a.initial_cost
+    assert a.cost < a.initial_cost * 0.99  # the thesis weights are not optimal for ITAE
+    np.testing.assert_array_equal(a.K, b.K)
+    assert a.success_rate == 1.0 and a.evaluations == 12
+
+
+def test_tuning_rejects_non_lqr_experiments():
+    from pendulab.errors import ConfigError
+    from pendulab.sim.tuning import tune
+
+    with pytest.raises(ConfigError, match="controller.type = 'lqr'"):
+        tune(experiment.load("furuta-drop"), n=2, iterations=2)

@@ -307,6 +307,51 @@ def montecarlo(
     console.print(f"wrote {len(files)} files to {out}")
 
 
+@app.command()
+def tune(
+    config: str = typer.Argument(..., help="Experiment TOML with an LQR controller; its [tune] table sets defaults."),
+    n: Optional[int] = typer.Option(None, "--n", help="Ensemble size per evaluation."),
+    iterations: Optional[int] = typer.Option(None, "--iterations", help="Cost evaluations (Nelder-Mead)."),
+    quantile: Optional[float] = typer.Option(None, "--quantile", help="Minimize this ITAE quantile instead of the mean."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Ensemble seed."),
+    out: Path = typer.Option(Path("out/tune"), "--out", help="Folder for tune.json and history.csv."),
+    dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler tcp://HOST:PORT, or local:N."),
+    json_out: bool = JsonOpt,
+):
+    """Search diagonal Q/R (log-space) minimizing the ensemble ITAE under the actuator limits."""
+    from rich.progress import Progress
+
+    from pendulab import experiment
+    from pendulab.sim import montecarlo as mc
+    from pendulab.sim.result import _atomic, to_json
+    from pendulab.sim.tuning import tune as run_tune
+
+    cfg = experiment.load(config)
+    client = mc.connect(dask) if dask else None
+    try:
+        with Progress(console=err_console, transient=True) as bar:
+            task = bar.add_task("tuning", total=iterations or cfg.get("tune", {}).get("iterations", 60))
+            res = run_tune(cfg, n=n, iterations=iterations, quantile=quantile, seed=seed, client=client,
+                           progress=lambda d, t: bar.update(task, completed=d))
+    finally:
+        if client is not None:
+            client.close()
+    out.mkdir(parents=True, exist_ok=True)
+    data = {"experiment": cfg.get("name"), **res.as_dict()}
+    _atomic(out / "tune.json", lambda f: f.write(to_json(data).encode()))
+    nx = len(data["Q_diag"])
+    header = ",".join(["evaluation", "cost"] + [f"log10_Q{i + 1}" for i in range(nx)]
+                      + [f"log10_R{j + 1}" for j in range(len(data["R_diag"]))])
+    _atomic(out / "history.csv", lambda f: np.savetxt(f, np.array(res.history), delimiter=",", header=header,
+                                                      comments="", fmt="%.10g"))
+    if json_out:
+        return _print_json(data)
+    console.print(f"cost {res.initial_cost:.5g} -> {res.cost:.5g} in {res.evaluations} evaluations "
+                  f"(success {100 * res.success_rate:.1f} %)")
+    console.print(f"Q = diag({', '.join(f'{v:.4g}' for v in data['Q_diag'])}), R = diag({', '.join(f'{v:.4g}' for v in data['R_diag'])})")
+    console.print(f"wrote {out / 'tune.json'} and {out / 'history.csv'}")
+
+
 identify_app = typer.Typer(help="Identification from test data.", no_args_is_help=True)
 app.add_typer(identify_app, name="identify")
 
