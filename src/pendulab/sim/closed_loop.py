@@ -71,6 +71,7 @@ class Loop:
     W: np.ndarray
     meta: dict
     output_names: tuple
+    tol: np.ndarray  # (rtol, atol) of the adaptive integrator; substeps = 0 selects it
 
     def run(self, x0, p, K, pc, seed, X, XH, U, Y) -> int:
         """One rollout into X, XH, U, Y; returns −1 or the first non-finite sample."""
@@ -78,7 +79,7 @@ class Loop:
             x0, p, self.dt, self.substeps, self.U_ff, K, self.x_ref, self.u_ref, self.lo, self.hi,
             self.Cm, self.q_res, self.std, int(seed), self.run_observer, self.feedback_estimate,
             self.Ao, self.Bo_u, self.Bo_y, self.xh0, self.law, pc, self.Lam, self.Lam3, self.act,
-            self.gamma, self.W, X, XH, U, Y)
+            self.gamma, self.W, self.tol, X, XH, U, Y)
 
 
 def prepare(
@@ -87,6 +88,9 @@ def prepare(
     duration: float,
     dt: float = 1e-3,
     substeps: int = 1,
+    integrator: str = "rk4",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
     controller=None,
     observer=None,
     feedback: str | None = None,
@@ -105,6 +109,10 @@ def prepare(
         raise ConfigError(f"dt = {dt!r}: sample period must be > 0 s")
     if int(substeps) < 1:
         raise ConfigError(f"substeps = {substeps!r}: must be an integer >= 1")
+    if integrator not in ("rk4", "dopri5"):
+        raise ConfigError(f"integrator = {integrator!r}: must be 'rk4' (fixed steps) or 'dopri5' (adaptive)")
+    if not (rtol > 0 and atol > 0):
+        raise ConfigError(f"rtol = {rtol!r}, atol = {atol!r}: tolerances must be > 0")
     nx, nu = plant.nx, plant.nu
     N = int(round(duration / dt))
     t = np.arange(N + 1) * dt
@@ -175,6 +183,8 @@ def prepare(
         "parameter_set": getattr(getattr(plant, "params", None), "name", None),
         "dt": dt,
         "substeps": int(substeps),
+        "integrator": integrator,
+        "tolerances": [rtol, atol] if integrator == "dopri5" else None,
         "duration": float(N * dt),
         "noise_std": std.tolist(),
         "encoder_resolution": float(q_res[0]) if ny else 0.0,
@@ -190,9 +200,10 @@ def prepare(
     same_outputs = observer is None or np.array_equal(observer.C, plant.C)
     out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(ny))
     c = np.ascontiguousarray
-    return Loop(plant, t, float(dt), int(substeps), U_ff, K, x_ref, u_ref, lo, hi, Cm, q_res, std,
-                observer is not None, feedback == "estimate", c(Ao), c(Bo_u), c(Bo_y), xh0, int(law),
-                np.asarray(pc, float), c(Lam), c(Lam3), act, gamma, W, meta, out_names)
+    return Loop(plant, t, float(dt), int(substeps) if integrator == "rk4" else 0, U_ff, K, x_ref, u_ref, lo, hi,
+                Cm, q_res, std, observer is not None, feedback == "estimate", c(Ao), c(Bo_u), c(Bo_y), xh0,
+                int(law), np.asarray(pc, float), c(Lam), c(Lam3), act, gamma, W, meta, out_names,
+                np.array([rtol, atol], float))
 
 
 def check_seed(seed) -> int:
@@ -211,6 +222,9 @@ def simulate(
     duration: float,
     dt: float = 1e-3,
     substeps: int = 1,
+    integrator: str = "rk4",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
     controller=None,
     observer=None,
     feedback: str | None = None,
@@ -227,6 +241,10 @@ def simulate(
 
     Parameters
     ----------
+    substeps, integrator, rtol, atol
+        ``integrator="rk4"``: ``substeps`` classical RK4 steps per period; ``"dopri5"``:
+        adaptive Dormand–Prince 5(4) with tolerances ``rtol``, ``atol``, landing exactly on
+        every sample instant.
     controller : StateFeedback, optional
         ``u = u_ff − K (x̂ − x_eq)``; without it ``u = u_ff``.
     observer : LuenbergerObserver, optional
@@ -246,7 +264,8 @@ def simulate(
     """
     from pendulab.sim.result import SimulationResult
 
-    loop = prepare(plant, duration=duration, dt=dt, substeps=substeps, controller=controller, observer=observer,
+    loop = prepare(plant, duration=duration, dt=dt, substeps=substeps, integrator=integrator, rtol=rtol, atol=atol,
+                   controller=controller, observer=observer,
                    feedback=feedback, u_limits=u_limits, encoder=encoder, noise_std=noise_std, u_ff=u_ff,
                    xhat0=xhat0, disturbance=disturbance, name=name)
     x0 = _vector(x0, plant.nx, "initial_state")

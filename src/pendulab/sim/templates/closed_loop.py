@@ -45,11 +45,77 @@ def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt, wm, wv):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+# Dormand–Prince 5(4) tableau (Dormand & Prince 1980), FSAL.
+DP_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+])
+DP_E = np.array([35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 192 - 393 / 640,
+                 -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40])
+
+
+@njit(cache=True)
+def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
+    """Integrate over [0, T] with u, w held by adaptive Dormand–Prince 5(4), landing exactly on T.
+
+    ``h`` is the step to try first; returns the step to try next (carried across samples).
+    Error norm: RMS of e_i / (atol + rtol max(|x_i|, |x_new_i|)).
+    """
+    n = x.size
+    t = 0.0
+    rhs_ws(x, u, w, p, Ks[0], wm, wv)
+    while t < T:
+        last = False
+        if t + h >= T * (1.0 - 1e-12):
+            hh = T - t
+            last = True
+        else:
+            hh = h
+        for st in range(1, 7):
+            for i in range(n):
+                s = x[i]
+                for j in range(st):
+                    s += hh * DP_A[st, j] * Ks[j, i]
+                xt[i] = s
+            rhs_ws(xt, u, w, p, Ks[st], wm, wv)
+        err = 0.0
+        for i in range(n):
+            e = 0.0
+            for j in range(7):
+                e += DP_E[j] * Ks[j, i]
+            sc = atol + rtol * max(abs(x[i]), abs(xt[i]))
+            err += (hh * e / sc) ** 2
+        err = math.sqrt(err / n)
+        if err <= 1.0 or hh < 1e-14:
+            t = T if last else t + hh
+            for i in range(n):
+                x[i] = xt[i]
+                Ks[0, i] = Ks[6, i]
+            if not last:  # a step clipped to land on T keeps the proposal it was cut from
+                h = hh * (5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2)))
+        else:
+            h = hh * max(0.2, 0.9 * err ** -0.2)
+            if not np.isfinite(err):
+                for i in range(n):
+                    x[i] = np.nan
+                return h
+    return h
+
+
 @njit(cache=True)
 def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 Cm, q_res, noise_std, seed, run_observer, feedback_estimate,
-                Ao, Bo_u, Bo_y, xh0, law, pc, Lam, Lam3, act, gamma, W, X, XH, U, Y):
+                Ao, Bo_u, Bo_y, xh0, law, pc, Lam, Lam3, act, gamma, W, tol, X, XH, U, Y):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
+
+    Integration over each period: ``nsub`` ≥ 1 classical RK4 steps, or with ``nsub`` = 0 the
+    adaptive Dormand–Prince 5(4) of :func:`dopri5_interval` with ``tol = (rtol, atol)``,
+    landing exactly on every sample instant.
 
     At each instant k: y = Q(Cm x) + noise_std · gaussian(seed, k, ·); deviation estimate
     d = x̂ (observer) or x − x_ref; v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial
@@ -68,7 +134,7 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     vv = np.empty(na)
     xa = np.empty(n)
     N = U.shape[0] - 1
-    h = ts / nsub
+    h = ts / max(nsub, 1)
     x = x0.copy()
     xh = xh0.copy()
     xh_new = np.empty(n)
@@ -82,6 +148,8 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     xt = np.empty(n)
     wm = np.empty(WM_SHAPE)
     wv = np.empty(NWV)
+    Ks = np.empty((7, n))
+    hstep = ts / 4.0
     for k in range(N + 1):
         for i in range(n):
             if not np.isfinite(x[i]):
@@ -134,15 +202,18 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                     s += Bo_y[i, j] * y_dev[j]
                 xh_new[i] = s
             xh[:] = xh_new
-        for _ in range(nsub):
-            rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt, wm, wv)
+        if nsub > 0:
+            for _ in range(nsub):
+                rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt, wm, wv)
+        else:
+            hstep = dopri5_interval(x, u, W[k], p, ts, hstep, tol[0], tol[1], Ks, xt, wm, wv)
     return -1
 
 
 @njit(cache=True, parallel=True)
 def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, u_max,
                       Cm, q_res, noise_std, run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
-                      law, Lam, Lam3, act, gamma, W, channel, band, settle_from, threshold, OUT):
+                      law, Lam, Lam3, act, gamma, W, tol, channel, band, settle_from, threshold, OUT):
     """Rollout r of a batch uses initial state X0[r], plant parameters P[r], gain K[r] and model
     parameters PC[r] (partial feedback linearization), noise seed seeds[r]; otherwise as
     :func:`closed_loop`. Each rollout writes OUT[r] = [failed sample (−1 if none), success,
@@ -162,7 +233,7 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, 
         Y = np.empty((N + 1, ny))
         fail = closed_loop(X0[r], P[r], ts, nsub, u_ff, K[r], x_ref, u_ref, u_min, u_max, Cm, q_res,
                            noise_std, seeds[r], run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
-                           law, PC[r], Lam, Lam3, act, gamma, W, X, XH, U, Y)
+                           law, PC[r], Lam, Lam3, act, gamma, W, tol, X, XH, U, Y)
         last = N if fail < 0 else fail - 1
         itae = 0.0
         peak = 0.0

@@ -1,0 +1,54 @@
+"""The compiled loop equals the reference Python path (issue 5: to 1e-10), for every feature it has."""
+
+import numpy as np
+import pytest
+
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr, pfl
+from pendulab.estimation import luenberger
+from pendulab.io.matrices import parse_matrix
+from pendulab.sim import Encoder, simulate
+from pendulab.sim.reference import simulate_reference
+from pendulab.systems import resolve
+
+
+def compare(plant, x0, **kw):
+    r = simulate(plant, x0, seed=11, **kw)
+    t, X, XH, U, Y = simulate_reference(plant, x0, seed=11, **kw)
+    np.testing.assert_allclose(r.x, X, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(r.u, U, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(r.y, Y, rtol=1e-10, atol=1e-10)
+    if r.xhat is not None:
+        np.testing.assert_allclose(r.xhat, XH, rtol=1e-10, atol=1e-10)
+    return r
+
+
+@pytest.fixture(scope="module")
+def furuta_design():
+    plant = resolve("furuta", "unam2020")
+    lin = linearize(plant, "upright")
+    return plant, lin, lqr(lin, 100 * np.diag([25.0, 25, 1, 1]), 1.0), luenberger(lin, [-40, -45, -50, -55])
+
+
+def test_full_furuta_loop_rk4(furuta_design):
+    plant, lin, K, obs = furuta_design
+    compare(plant, lin.x_eq + [0, -0.17, 0, 0], duration=0.5, controller=K, observer=obs, u_limits=(-24, 24),
+            encoder=Encoder(), noise_std=[1e-3, 2e-3], substeps=2)
+
+
+def test_adaptive_dopri5_lands_on_samples(furuta_design):
+    plant, lin, K, _ = furuta_design
+    r = compare(plant, lin.x_eq + [0, -0.17, 0, 0], duration=0.3, controller=K, u_limits=(-24, 24),
+                integrator="dopri5", rtol=1e-9, atol=1e-11)
+    tight = simulate(plant, lin.x_eq + [0, -0.17, 0, 0], duration=0.3, controller=K, u_limits=(-24, 24), substeps=64)
+    np.testing.assert_allclose(r.x, tight.x, atol=1e-7)  # both converge to the same ZOH solution
+
+
+def test_pfl_with_disturbance_on_closed_chain():
+    plant = resolve("fivebar-compound", "cicese2020-lowfriction")
+    lin = linearize(plant, "upright")
+    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", 6, "Q"), np.eye(2))
+    W = np.zeros((201, 3))
+    W[50, 1] = 1.0
+    compare(plant, [0, 0.05, 0, 0, 0, 0], duration=0.2, controller=pfl(plant, lin, K, gamma=[0.01, 0, 0]),
+            u_limits=(-0.7, 0.7), disturbance=W)
