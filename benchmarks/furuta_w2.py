@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/furuta_w2.py`` (same code as ``pendulab bench
 Prints JSON with medians; quote medians and ratios from one run, with the machine.
 """
 
-from pendulab.bench import run
+from pendulab.benchmarks.loading import run
 from pendulab.sim.result import to_json
 
 if __name__ == "__main__":

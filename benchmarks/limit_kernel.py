@@ -1,70 +1,28 @@
-"""The "limit" reference of issue 5: a hand-written Numba RK4 kernel of the Furuta plant with LQR.
+"""The hand-written "limit" kernel of issue 5 lives in the package so that ``pendulab bench`` can run it.
 
-Closed-form 2×2 inverse, no generated code, no generality: how fast the W2 loop can run.
-The engine's bare plant + LQR loop is compared against it (``pendulab bench``).
+See ``pendulab.benchmarks.limit``: a Numba RK4 of the thesis-form Furuta plant with LQR and a
+closed-form 2×2 inverse. Run ``.venv/bin/python benchmarks/limit_kernel.py`` for its W2 time.
 """
 
-from __future__ import annotations
+import time
 
 import numpy as np
-from numba import njit
 
+from pendulab.analysis.linearize import linearize
+from pendulab.benchmarks.limit import thetas, w2
+from pendulab.control import lqr
+from pendulab.systems import resolve
 
-@njit(cache=True, fastmath=False)
-def _f(x, u, th, out):
-    th1, th2, th3, th4, d1, d2, k = th[0], th[1], th[2], th[3], th[4], th[5], th[6]
-    s2, c2 = np.sin(x[1]), np.cos(x[1])
-    dq1, dq2 = x[2], x[3]
-    m11 = th1 + th2 * s2 * s2
-    m12 = th3 * c2
-    m22 = th2
-    s22 = 2.0 * s2 * c2
-    h1 = 0.5 * th2 * s22 * dq2 * dq1 + (0.5 * th2 * s22 * dq1 - th3 * s2 * dq2) * dq2 + d1 * dq1
-    h2 = -0.5 * th2 * s22 * dq1 * dq1 + d2 * dq2 + th4 * s2
-    f1 = k * u - h1
-    f2 = -h2
-    det = m11 * m22 - m12 * m12
-    out[0] = dq1
-    out[1] = dq2
-    out[2] = (m22 * f1 - m12 * f2) / det
-    out[3] = (m11 * f2 - m12 * f1) / det
-
-
-@njit(cache=True, fastmath=False)
-def w2(x0, th, K, xr, umax, dt, n):
-    """n samples of LQR + saturation with one RK4 step per sample; returns the final state."""
-    x = x0.copy()
-    k1 = np.empty(4)
-    k2 = np.empty(4)
-    k3 = np.empty(4)
-    k4 = np.empty(4)
-    xt = np.empty(4)
-    for _ in range(n):
-        u = 0.0
-        for i in range(4):
-            u -= K[i] * (x[i] - xr[i])
-        u = min(max(u, -umax), umax)
-        _f(x, u, th, k1)
-        for i in range(4):
-            xt[i] = x[i] + 0.5 * dt * k1[i]
-        _f(xt, u, th, k2)
-        for i in range(4):
-            xt[i] = x[i] + 0.5 * dt * k2[i]
-        _f(xt, u, th, k3)
-        for i in range(4):
-            xt[i] = x[i] + dt * k3[i]
-        _f(xt, u, th, k4)
-        for i in range(4):
-            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return x
-
-
-def thetas(values: dict) -> np.ndarray:
-    """Lumped parameters θ1..θ4, d1*, d2, km/R of the thesis-form Furuta model with the motor folded in."""
-    v = values
-    th1 = v["m1"] * v["lc1"] ** 2 + v["m2"] * v["l1"] ** 2 + v["Iyy1"] + v["Jm"]
-    th2 = v["m2"] * v["lc2"] ** 2 + v["Iyy2"]
-    th3 = v["m2"] * v["l1"] * v["lc2"]
-    th4 = v["m2"] * v["g"] * v["lc2"]
-    d1 = v["d1"] + v["bm"] + v["km"] * v["ke"] / v["R"]
-    return np.array([th1, th2, th3, th4, d1, v["d2"], v["km"] / v["R"]])
+if __name__ == "__main__":
+    plant = resolve("furuta", "unam2020")
+    lin = linearize(plant, "upright")
+    K = lqr(lin, 100 * np.diag([25.0, 25, 1, 1]), 1.0).K[0]
+    x0 = lin.x_eq + np.array([0, -np.deg2rad(10), 0, 0])
+    th = thetas(plant.params.values)
+    w2(x0, th, K, lin.x_eq, 24.0, 1e-3, 10)
+    times = []
+    for _ in range(9):
+        t0 = time.perf_counter()
+        w2(x0, th, K, lin.x_eq, 24.0, 1e-3, 10_000)
+        times.append(time.perf_counter() - t0)
+    print(f"W2 limit kernel: median {1e3 * np.median(times):.3f} ms over 9 runs")

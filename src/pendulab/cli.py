@@ -243,24 +243,40 @@ def demo(out: Path = typer.Option(Path("out/demo"), "--out", help="Folder for th
 
 
 @app.command()
-def bench(repeat: int = typer.Option(7, "--repeat", help="Rollouts per median."), json_out: bool = JsonOpt):
-    """Model load (cold/warm) and 10 s LQR rollout times at 1 kHz."""
-    from pendulab.bench import run
+def bench(
+    repeat: int = typer.Option(5, "--repeat", help="Runs per median."),
+    quick: bool = typer.Option(False, "--quick", help="Skip the slow baselines and run W3 with 1 000 rollouts."),
+    json_out: bool = JsonOpt,
+):
+    """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo."""
+    from pendulab.benchmarks import loading, suite
 
     with console.status("benchmarking") as status:
-        data = run(repeat, progress=lambda s: status.update(s))
+        load = loading.run(max(repeat, 5), progress=lambda s: status.update(s))
+        work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick,
+                         progress=lambda s: status.update(s))
+    data = {**load, "workloads": work}
     if json_out:
         return _print_json(data)
-    t = Table(title=f"pendulab bench ({data['machine']['cores']} cores, Python {data['machine']['python']})")
-    t.add_column("measurement")
-    t.add_column("value")
-    t.add_column("target")
+    t = Table(title=f"pendulab bench ({data['machine']['cores']} cores, Python {data['machine']['python']}; "
+                    f"medians of {repeat})")
+    for c in ("measurement", "value", "target"):
+        t.add_column(c)
     t.add_row("cold model load (derive + generate + compile)", f"{data['cold_load_s']:.2f} s", "")
     t.add_row("warm model load", f"{data['warm_load_s']:.3f} s", "< 1 s")
     t.add_row("warm process: load + first rollout", f"{data['warm_load_and_first_rollout_s']:.3f} s", "")
     for label, r in data["rollout_10s_1kHz"].items():
-        t.add_row(f"10 s rollout, {label} (median of {r['runs']})", f"{1e3 * r['median_s']:.2f} ms", "< 20 ms")
-        t.add_row(f"real-time factor, {label}", f"{r['real_time_factor']:.0f}x", "")
+        t.add_row(f"10 s rollout, {label}", f"{1e3 * r['median_s']:.2f} ms", "< 20 ms")
+    sec, ratio = work["seconds"], work["ratios"]
+    targets = {"W2_engine_bare": f"<= 1.5 x limit", "W2_engine_full_loop": "<= 2 ms", "W3_engine": "<= 6 s",
+               "W4_engine": "<= 20 ms"}
+    for k, v in sec.items():
+        t.add_row(k, f"{1e3 * v:.2f} ms" if v < 1 else f"{v:.2f} s", targets.get(k, ""))
+    for k, v in ratio.items():
+        t.add_row(k, f"{v:.1f} x", {"W2_bare_vs_limit": "<= 1.5 x", "W2_student_over_engine": ">= 1000 x",
+                                    "W2_mujoco_over_engine": ">= 30 x"}.get(k, ""))
+    for k, v in work["skipped"].items():
+        t.add_row(f"skipped: {k}", v, "")
     console.print(t)
 
 

@@ -28,7 +28,7 @@ from pendulab.systems import get_system
 model = get_system("furuta").model("thesis")
 plant = model.plant("unam2020")
 t1 = time.perf_counter()
-from pendulab.bench import w2_setup
+from pendulab.benchmarks.loading import w2_setup
 run = w2_setup(plant, full_loop=True)
 run()
 t2 = time.perf_counter()

@@ -1,0 +1,1 @@
+"""Benchmark workloads and the baselines they are compared against (see ``pendulab bench``)."""

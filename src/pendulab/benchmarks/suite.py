@@ -1,0 +1,114 @@
+"""Workloads W1–W4 of issue 5, run side by side in one process and reported as medians and ratios.
+
+- W1: 10 s open-loop drop from 175° (Furuta);
+- W2: 10 s LQR balance at 1 kHz from 10° off upright, ±24 V (bare: full-state LQR; full loop:
+  + Luenberger observer + 2000-pulse ×4 encoders);
+- W3: 10 000 rollouts of the bare W2 loop with ±20 % masses and inertias, both cores;
+- W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0)).
+
+Baselines (``pendulab.benchmarks.baselines``) run W1/W2 on the same model and gain; the
+hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bare W2.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def median_time(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None) -> dict:
+    """Measure every workload; returns seconds (medians of ``repeat`` runs) and ratios."""
+    from pendulab.analysis.linearize import linearize
+    from pendulab.benchmarks import baselines as bl
+    from pendulab.benchmarks import limit
+    from pendulab.control import lqr
+    from pendulab.estimation import luenberger
+    from pendulab.io.matrices import parse_matrix
+    from pendulab.sim import Encoder, simulate
+    from pendulab.sim.batch import BatchMetric, simulate_batch
+    from pendulab.systems import resolve
+
+    say = progress or (lambda s: None)
+    plant = resolve("furuta", "unam2020")
+    lin = linearize(plant, "upright")
+    ctrl = lqr(lin, 100 * np.diag([25.0, 25.0, 1.0, 1.0]), 1.0)
+    obs = luenberger(lin, [-40, -45, -50, -55])
+    x0 = lin.x_eq + np.array([0.0, -np.deg2rad(10.0), 0.0, 0.0])
+    drop = np.array([0.0, np.deg2rad(175.0), 0.0, 0.0])
+    sat = (-24.0, 24.0)
+    out: dict = {"repeat": repeat, "seconds": {}, "ratios": {}, "skipped": {}}
+    sec = out["seconds"]
+
+    say("W1/W2: engine")
+    w1 = lambda: simulate(plant, drop, duration=10.0)  # noqa: E731
+    w2 = lambda: simulate(plant, x0, duration=10.0, controller=ctrl, u_limits=sat, seed=0)  # noqa: E731
+    w2f = lambda: simulate(plant, x0, duration=10.0, controller=ctrl, observer=obs, u_limits=sat,  # noqa: E731
+                           encoder=Encoder(2000, 4), seed=0)
+    t0 = time.perf_counter()
+    w1(), w2(), w2f()
+    sec["first_call_compile_or_cache_load"] = time.perf_counter() - t0
+    sec["W1_engine"] = median_time(w1, repeat)
+    sec["W2_engine_bare"] = median_time(w2, repeat)
+    sec["W2_engine_full_loop"] = median_time(w2f, repeat)
+
+    say("W2: hand-written limit kernel")
+    th = limit.thetas(plant.params.values)
+    limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10)
+    sec["W2_limit_kernel"] = median_time(lambda: limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10_000), repeat)
+
+    say(f"W3: {w3_rollouts} rollouts on all cores")
+    P = np.array([plant.model.plant(plant.params.perturbed(0.2, s, units=("kg", "kg m^2"))).p
+                  for s in range(w3_rollouts)])
+    X0 = np.tile(x0, (w3_rollouts, 1))
+    metric = BatchMetric("q2", settle_from=5.0)
+    w3 = lambda: simulate_batch(plant, X0, metric=metric, params=P, duration=10.0, controller=ctrl, u_limits=sat)  # noqa: E731
+    first = w3()
+    sec["W3_engine"] = median_time(w3, max(1, min(repeat, 3)))
+    out["W3_deterministic"] = bool(np.array_equal(first.values, w3().values))
+    out["W3_success_rate"] = float(first.success.mean())
+
+    say("W4: fivebar-spherical")
+    fb = resolve("fivebar-spherical", "cicese2020")
+    flin = linearize(fb, "upright")
+    fK = lqr(flin, parse_matrix("blockdiag(8 I, 0.2 I)", 8, "Q"), np.eye(2))
+    h0 = 0.01 * np.array([0, 0.1, 0.01, -0.1, 0, 0, 0, 0])
+    w4 = lambda: simulate(fb, h0, duration=10.0, controller=fK, seed=0)  # noqa: E731
+    w4()
+    sec["W4_engine"] = median_time(w4, repeat)
+
+    if baselines:
+        f = bl.lambdified_rhs(plant)
+        say("baselines: student code (SymPy lambdify + solve_ivp per sample)")
+        sec["W1_student"] = median_time(lambda: bl.student_w1(f, drop), repeat)
+        sec["W2_student"] = median_time(lambda: bl.student_w2(f, x0, ctrl.K, lin.x_eq, 24.0), repeat)
+        say("baselines: python-control nlsys")
+        sec["W1_python_control"] = median_time(lambda: bl.python_control_w1(f, drop), repeat)
+        sec["W2_python_control"] = median_time(lambda: bl.python_control_w2(f, x0, ctrl.K, lin.x_eq, 24.0), repeat)
+        model = bl.mujoco_model(plant.params.values)
+        if model is None:
+            out["skipped"]["mujoco"] = "MuJoCo is not installed (pip install mujoco, or make bench)"
+        else:
+            say("baselines: MuJoCo mj_step loop")
+            sec["W1_mujoco"] = median_time(lambda: bl.mujoco_w2(model, drop, ctrl.K, lin.x_eq, 24.0, control=False), repeat)
+            sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
+    r = out["ratios"]
+    r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
+    for name in ("student", "python_control", "mujoco"):
+        for w in ("W1", "W2"):
+            key = f"{w}_{name}"
+            if key in sec:
+                ref = sec["W1_engine"] if w == "W1" else sec["W2_engine_full_loop"]
+                r[f"{key}_over_engine"] = sec[key] / ref
+    out["targets"] = {"W2_bare_vs_limit_max": 1.5, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
+                      "W2_mujoco_over_engine_min": 30, "W3_max_s": 6.0, "W4_max_s": 0.020}
+    return out
