@@ -10,7 +10,7 @@ deviations from ``x_eq``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,6 +30,7 @@ class LuenbergerObserver:
     u_eq: np.ndarray
     poles: np.ndarray
     dt: float | None = None
+    _sampled: dict = field(default_factory=dict, repr=False, compare=False)  # dt -> (A_o, B_u, B_y)
 
     def error_eigenvalues(self) -> np.ndarray:
         if self.dt is None:
@@ -38,7 +39,12 @@ class LuenbergerObserver:
         return np.linalg.eigvals(Ad - self.L @ self.C)
 
     def sampled(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(A_o, B_u, B_y)`` of the predictor ``x̂⁺ = A_o x̂ + B_u δu + B_y δy`` at period ``dt``."""
+        """``(A_o, B_u, B_y)`` of the predictor ``x̂⁺ = A_o x̂ + B_u δu + B_y δy`` at period ``dt`` (cached)."""
+        if dt not in self._sampled:
+            self._sampled[dt] = self._discretize(dt)
+        return self._sampled[dt]
+
+    def _discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self.dt is not None:
             if not np.isclose(dt, self.dt, rtol=1e-12):
                 raise DesignError(f"observer designed for dt = {self.dt} s used at dt = {dt} s")

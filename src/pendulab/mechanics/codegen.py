@@ -7,8 +7,9 @@ caches its machine code next to that module, so a second process loads both the
 source and the compiled code from disk without SymPy.
 
 The cache lives in ``$PENDULAB_CACHE_DIR`` (default ``~/.cache/pendulab``); a
-module's directory is named by a SHA-256 of the model's definition, the
-templates and the pendulab version, so a change to any of them regenerates it.
+module's directory is named by a SHA-256 of the model's definition, this
+generator, the templates and the pendulab version, so a change to any of them
+regenerates it.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ def cache_key(material: str, templates: tuple[str, ...]) -> str:
     """SHA-256 over the model definition, the templates used and the package version."""
     h = hashlib.sha256()
     h.update(__version__.encode())
+    h.update(Path(__file__).read_bytes())  # the generator itself: a change to it regenerates every model
     h.update(material.encode())
     for kind in templates:
         h.update(template_source(kind).encode())
@@ -103,15 +105,76 @@ def _safe(name: str) -> str:
 # --- SymPy → Python/Numba source -------------------------------------------------------
 
 
-def function_source(name: str, args: str, targets: list[tuple[str, object]], returns: str | None = None) -> str:
-    """Source of one ``@njit`` function assigning ``expr`` to each ``target`` after CSE."""
+class ParameterHoist:
+    """Parameter-only subexpressions, computed once per parameter vector instead of at every call.
+
+    Generated functions read them as ``p[NP + j]``; the module's ``derive(p)`` fills those
+    slots of an extended parameter vector (``CompiledModel.extend``). A hot right-hand side
+    then does only the work that depends on the state.
+    """
+
+    def __init__(self, n_params: int):
+        self.n = n_params
+        self.exprs: list = []
+        self.index: dict = {}
+
+    @staticmethod
+    def _param_only(e) -> bool:
+        return all(str(s).startswith("p[") for s in e.free_symbols)
+
+    def _slot(self, e):
+        import sympy as sp
+
+        if e.is_Atom:
+            return e
+        if e not in self.index:
+            self.index[e] = len(self.exprs)
+            self.exprs.append(e)
+        return sp.Symbol(f"p[{self.n + self.index[e]}]")
+
+    def __call__(self, e):
+        import sympy as sp
+
+        e = sp.sympify(e)
+        if e.is_Atom:
+            return e
+        if self._param_only(e):
+            return self._slot(e)
+        if e.is_Mul or e.is_Add:
+            par = [a for a in e.args if self._param_only(a)]
+            rest = [self(a) for a in e.args if not self._param_only(a)]
+            if par:
+                rest.append(self._slot(e.func(*par)))
+            return e.func(*rest)
+        return e.func(*[self(a) for a in e.args])
+
+    def source(self) -> str:
+        """``NPD`` and ``derive(p)``, which writes the hoisted values into ``p[NP:NP + NPD]``."""
+        targets = [(f"p[{self.n + j}]", e) for j, e in enumerate(self.exprs)]
+        return f"NPD = {len(self.exprs)}\n\n\n" + function_source("derive", "p", targets)
+
+
+HOT_INLINE = {"mass_force", "phi_jac", "phi_dot_qd", "damping", "coulomb", "input_matrix"}
+
+
+def function_source(name: str, args: str, targets: list[tuple[str, object]], returns: str | None = None,
+                    hoist: ParameterHoist | None = None) -> str:
+    """Source of one ``@njit`` function assigning ``expr`` to each ``target`` after CSE.
+
+    Small functions on the integration hot path (``HOT_INLINE``) are inlined at Numba IR level:
+    no call overhead, no reference counting of the array arguments. ``error_model="numpy"``:
+    a division by zero gives inf/NaN (which the loop reports) instead of raising.
+    """
     import sympy as sp
     from sympy.printing.pycode import PythonCodePrinter
 
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     exprs = [sp.sympify(e) for _, e in targets]
+    if hoist is not None:
+        exprs = [hoist(e) for e in exprs]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), optimizations="basic")
-    lines = [f"@njit(cache=True)", f"def {name}({args}):"]
+    inline = ', inline="always"' if name in HOT_INLINE else ""
+    lines = [f"@njit(cache=True{inline}, error_model=\"numpy\")", f"def {name}({args}):"]
     lines += [f"    {sym} = {printer.doprint(e)}" for sym, e in replacements]
     lines += [f"    {t} = {printer.doprint(e)}" for (t, _), e in zip(targets, reduced)]
     if returns:
@@ -156,23 +219,29 @@ def mechanical_source(model) -> str:
         f"PARAM_NAMES = {tuple(str(s) for s in model.params)!r}\n"
         f"INERTIA_LABELS = {tuple(label for label, _ in model.inertias)!r}\n\n"
     )
+    H = ParameterHoist(len(model.params))
+
+    def fs(*args, **kw):
+        return function_source(*args, hoist=H, **kw)
+
     parts = [
         consts,
-        function_source("mass", "x, p, out", matrix_targets("out", model.M)),
-        function_source("coriolis", "x, p, out", matrix_targets("out", model.C)),
-        function_source("gravity", "x, p, out", [(f"out[{i}]", S(model.G[i])) for i in range(nq)]),
-        function_source("damping", "x, p, out", matrix_targets("out", model.D)),
-        function_source("input_matrix", "x, p, out", matrix_targets("out", model.B)),
-        function_source("force", "x, u, p, out", [(f"out[{i}]", S(F[i])) for i in range(nq)]),
-        function_source("mass_force", "x, u, p, M, F",
+        fs("mass", "x, p, out", matrix_targets("out", model.M)),
+        fs("coriolis", "x, p, out", matrix_targets("out", model.C)),
+        fs("gravity", "x, p, out", [(f"out[{i}]", S(model.G[i])) for i in range(nq)]),
+        fs("damping", "x, p, out", matrix_targets("out", model.D)),
+        fs("input_matrix", "x, p, out", matrix_targets("out", model.B)),
+        fs("force", "x, u, p, out", [(f"out[{i}]", S(F[i])) for i in range(nq)]),
+        fs("mass_force", "x, u, p, M, F",
                         matrix_targets("M", model.M) + [(f"F[{i}]", S(F[i])) for i in range(nq)]),
-        function_source("zdot", "x, u, p, out", [(f"out[{i}]", S(model.zdot[i])) for i in range(nz)]),
-        function_source("mass_jac", "x, p, out", dM),
-        function_source("force_jac", "x, u, p, fx, fu", matrix_targets("fx", Fx) + matrix_targets("fu", Fu)),
-        function_source("zdot_jac", "x, u, p, zx, zu", matrix_targets("zx", Zx) + matrix_targets("zu", Zu)),
-        function_source("energy", "x, p", [("e", S(model.energy()))], returns="e"),
-        function_source("inertia_tensors", "p, out", inertia),
+        fs("zdot", "x, u, p, out", [(f"out[{i}]", S(model.zdot[i])) for i in range(nz)]),
+        fs("mass_jac", "x, p, out", dM),
+        fs("force_jac", "x, u, p, fx, fu", matrix_targets("fx", Fx) + matrix_targets("fu", Fu)),
+        fs("zdot_jac", "x, u, p, zx, zu", matrix_targets("zx", Zx) + matrix_targets("zu", Zu)),
+        fs("energy", "x, p", [("e", S(model.energy()))], returns="e"),
+        fs("inertia_tensors", "p, out", inertia),
     ]
+    parts.append(H.source())
     return "\n\n".join(parts)
 
 
@@ -232,29 +301,35 @@ def constrained_source(cm) -> str:
         f"INERTIA_LABELS = {tuple(label for label, _ in dec.inertias)!r}\n"
         f"POINT_NAMES = {tuple(name for name, _ in cm.points)!r}\n\n"
     )
+    H = ParameterHoist(len(cm.params))
+
+    def fs(*args, **kw):
+        return function_source(*args, hoist=H, **kw)
+
     parts = [
         consts,
-        function_source("mass_q", "xq, p, out", mat("out", dec.M)),
-        function_source("coriolis_q", "xq, p, out", mat("out", dec.C)),
-        function_source("mass_jac_q", "xq, p, out", [(f"out[{k}, {i}, {j}]", S(dec.M[i, j].diff(q[k])))
+        fs("mass_q", "xq, p, out", mat("out", dec.M)),
+        fs("coriolis_q", "xq, p, out", mat("out", dec.C)),
+        fs("mass_jac_q", "xq, p, out", [(f"out[{k}, {i}, {j}]", S(dec.M[i, j].diff(q[k])))
                                                       for k in range(n) for i in range(n) for j in range(n)]),
-        function_source("gravity_q", "xq, p, out", [(f"out[{i}]", S(dec.G[i])) for i in range(n)]),
-        function_source("dynamics_q", "xq, p, M, h, G", mat("M", dec.M)
+        fs("gravity_q", "xq, p, out", [(f"out[{i}]", S(dec.G[i])) for i in range(n)]),
+        fs("dynamics_q", "xq, p, M, h, G", mat("M", dec.M)
                         + [(f"h[{i}]", S(hq[i])) for i in range(n)] + [(f"G[{i}]", S(dec.G[i])) for i in range(n)]),
-        function_source("gravity_jac_q", "xq, p, out", mat("out", Gq)),
-        function_source("potential_q", "xq, p", [("v", S(dec.V))], returns="v"),
-        function_source("phi_q", "xq, p, out", [(f"out[{i}]", S(cm.phi[i])) for i in range(nc)]),
-        function_source("jpsi", "xq, p, out", mat("out", Jphi.col_join(sp.zeros(ne, n)))
+        fs("gravity_jac_q", "xq, p, out", mat("out", Gq)),
+        fs("potential_q", "xq, p", [("v", S(dec.V))], returns="v"),
+        fs("phi_q", "xq, p, out", [(f"out[{i}]", S(cm.phi[i])) for i in range(nc)]),
+        fs("jpsi", "xq, p, out", mat("out", Jphi.col_join(sp.zeros(ne, n)))
                         + [(f"out[{nc + j}, {i}]", 1) for j, i in enumerate(cm.independent)]),
-        function_source("jpsi_dot", "xq, p, out", mat("out", Jphi_dot.col_join(sp.zeros(ne, n)))),
-        function_source("phi_jac", "xq, p, out", mat("out", Jphi)),
-        function_source("phi_dot_qd", "xq, p, out", [(f"out[{r}]", S((Jphi_dot * sp.Matrix(qd))[r])) for r in range(nc)]),
-        function_source("phi_hess", "xq, p, out", hess),
-        function_source("closure", "x, p, xq", closure),
-        function_source("damping", "x, p, out", mat("out", cm.D)),
-        function_source("coulomb", "x, p, out", [(f"out[{i}]", S(cm.coulomb[i])) for i in range(ne)]),
-        function_source("input_matrix", "x, p, out", mat("out", cm.B)),
-        function_source("points_q", "xq, p, out", points),
-        function_source("inertia_tensors", "p, out", inertia),
+        fs("jpsi_dot", "xq, p, out", mat("out", Jphi_dot.col_join(sp.zeros(ne, n)))),
+        fs("phi_jac", "xq, p, out", mat("out", Jphi)),
+        fs("phi_dot_qd", "xq, p, out", [(f"out[{r}]", S((Jphi_dot * sp.Matrix(qd))[r])) for r in range(nc)]),
+        fs("phi_hess", "xq, p, out", hess),
+        fs("closure", "x, p, xq", closure),
+        fs("damping", "x, p, out", mat("out", cm.D)),
+        fs("coulomb", "x, p, out", [(f"out[{i}]", S(cm.coulomb[i])) for i in range(ne)]),
+        fs("input_matrix", "x, p, out", mat("out", cm.B)),
+        fs("points_q", "xq, p, out", points),
+        fs("inertia_tensors", "p, out", inertia),
     ]
+    parts.append(H.source())
     return "\n\n".join(parts)

@@ -32,6 +32,7 @@ class CompiledModel:
         self.input_names: tuple[str, ...] = module.INPUT_NAMES
         self.param_names: tuple[str, ...] = module.PARAM_NAMES
         self.inertia_labels: tuple[str, ...] = module.INERTIA_LABELS
+        self.n_derived: int = module.NPD
 
     @classmethod
     def from_model(cls, model, material: str | None = None) -> "CompiledModel":
@@ -50,6 +51,17 @@ class CompiledModel:
         module = codegen.load_or_generate(name, material, cls.TEMPLATES, lambda: cls.SOURCE(build()))
         return cls(module)
 
+    def extend(self, p) -> np.ndarray:
+        """Parameter vector extended by the hoisted parameter-only subexpressions (see codegen)."""
+        p = np.asarray(p, dtype=float)
+        if p.size == len(self.param_names) + self.n_derived:
+            return p
+        if p.size != len(self.param_names):
+            raise ValueError(f"parameter vector has {p.size} values, {self.name} needs {len(self.param_names)}")
+        ext = np.concatenate([p, np.empty(self.n_derived)])
+        self.code.derive(ext)
+        return ext
+
     # --- numeric evaluation (allocating convenience wrappers) ---------------------------
 
     def _x(self, x) -> np.ndarray:
@@ -67,48 +79,48 @@ class CompiledModel:
     def rhs(self, x, u, p) -> np.ndarray:
         """``ẋ = f(x, u; p)``."""
         out = np.empty(self.nx)
-        self.code.rhs(self._x(x), self._u(u), np.asarray(p, float), out)
+        self.code.rhs(self._x(x), self._u(u), self.extend(p), out)
         return out
 
     def mass(self, x, p) -> np.ndarray:
         out = np.empty((self.nq, self.nq))
-        self.code.mass(self._x(x), np.asarray(p, float), out)
+        self.code.mass(self._x(x), self.extend(p), out)
         return out
 
     def coriolis(self, x, p) -> np.ndarray:
         out = np.empty((self.nq, self.nq))
-        self.code.coriolis(self._x(x), np.asarray(p, float), out)
+        self.code.coriolis(self._x(x), self.extend(p), out)
         return out
 
     def gravity(self, x, p) -> np.ndarray:
         out = np.empty(self.nq)
-        self.code.gravity(self._x(x), np.asarray(p, float), out)
+        self.code.gravity(self._x(x), self.extend(p), out)
         return out
 
     def damping(self, x, p) -> np.ndarray:
         out = np.empty((self.nq, self.nq))
-        self.code.damping(self._x(x), np.asarray(p, float), out)
+        self.code.damping(self._x(x), self.extend(p), out)
         return out
 
     def input_matrix(self, x, p) -> np.ndarray:
         out = np.empty((self.nq, self.nu))
-        self.code.input_matrix(self._x(x), np.asarray(p, float), out)
+        self.code.input_matrix(self._x(x), self.extend(p), out)
         return out
 
     def mass_derivative(self, x, p) -> np.ndarray:
         """``Ṁ = Σ_k ∂M/∂q_k q̇_k``."""
         x = self._x(x)
         dM = np.empty((self.nq, self.nq, self.nq))
-        self.code.mass_jac(x, np.asarray(p, float), dM)
+        self.code.mass_jac(x, self.extend(p), dM)
         return np.einsum("kij,k->ij", dM, x[self.nq : 2 * self.nq])
 
     def energy(self, x, p) -> float:
         """Mechanical energy ``T + V`` (J)."""
-        return float(self.code.energy(self._x(x), np.asarray(p, float)))
+        return float(self.code.energy(self._x(x), self.extend(p)))
 
     def inertia_tensors(self, p) -> np.ndarray:
         out = np.empty((len(self.inertia_labels), 3, 3))
-        self.code.inertia_tensors(np.asarray(p, float), out)
+        self.code.inertia_tensors(self.extend(p), out)
         return out
 
     def jacobians(self, x, u, p) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +129,7 @@ class CompiledModel:
         With ``M q̈ = F``: ``∂q̈/∂x_j = M⁻¹ (∂F/∂x_j − ∂M/∂x_j q̈)``; valid at any
         point, not only at equilibria.
         """
-        x, u, p = self._x(x), self._u(u), np.asarray(p, float)
+        x, u, p = self._x(x), self._u(u), self.extend(p)
         nq, nx, nu = self.nq, self.nx, self.nu
         Mq = self.mass(x, p)
         F = np.empty(nq)
@@ -164,26 +176,26 @@ class ConstrainedCompiledModel(CompiledModel):
     def kinematics(self, x, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``([q, q̇], ρ, ρ̇)`` of the decoupled chain at reduced state ``x``."""
         xq, rho, rhod = np.empty(2 * self.nqf), np.empty((self.nqf, self.nq)), np.empty((self.nqf, self.nq))
-        self.code.kinematics(self._x(x), np.asarray(p, float), xq, rho, rhod)
+        self.code.kinematics(self._x(x), self.extend(p), xq, rho, rhod)
         return xq, rho, rhod
 
     def constraint_residual(self, x, p) -> np.ndarray:
         """``φ(q)`` at the closed-form configuration of ``x`` (zero up to rounding)."""
         xq, _, _ = self.kinematics(x, p)
         out = np.empty(self.nc)
-        self.code.phi_q(xq, np.asarray(p, float), out)
+        self.code.phi_q(xq, self.extend(p), out)
         return out
 
     def points(self, x, p) -> np.ndarray:
         """Named points (``point_names``), one 3-vector each, in the base frame (m)."""
         xq, _, _ = self.kinematics(x, p)
         out = np.empty((len(self.point_names), 3))
-        self.code.points_q(xq, np.asarray(p, float), out)
+        self.code.points_q(xq, self.extend(p), out)
         return out
 
     def mass_derivative(self, x, p) -> np.ndarray:
         """``d/dt M̂ = ρ̇ᵀMρ + ρᵀṀρ + ρᵀMρ̇`` (exact)."""
-        p = np.asarray(p, float)
+        p = self.extend(p)
         xq, rho, rhod = self.kinematics(x, p)
         n = self.nqf
         Mq, dM = np.empty((n, n)), np.empty((n, n, n))
@@ -193,7 +205,7 @@ class ConstrainedCompiledModel(CompiledModel):
         return rhod.T @ Mq @ rho + rho.T @ Mdot @ rho + rho.T @ Mq @ rhod
 
     def jacobians(self, x, u, p) -> tuple[np.ndarray, np.ndarray]:
-        x, u, p = self._x(x), self._u(u), np.asarray(p, float)
+        x, u, p = self._x(x), self._u(u), self.extend(p)
         ne, n = self.nq, self.nqf
         if np.any(x[ne:] != 0.0):
             return self._central_differences(x, u, p)

@@ -76,7 +76,9 @@ def christoffel_coriolis(M: sp.Matrix, q: tuple, qd: tuple) -> sp.Matrix:
 
 
 def _tidy(expr: sp.Expr, simplify: bool) -> sp.Expr:
-    return sp.trigsimp(sp.expand(expr)) if simplify else expr
+    """Trig-simplified, then with multiple angles expanded (sin 2q → 2 sin q cos q), so the
+    generated code evaluates each sin/cos once and shares it through CSE."""
+    return sp.expand_trig(sp.trigsimp(sp.expand(expr))) if simplify else expr
 
 
 @dataclass(frozen=True)

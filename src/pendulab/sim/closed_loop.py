@@ -272,8 +272,7 @@ def simulate(
     plant.check_state(x0)
     seed = check_seed(seed)
     n1, nx, nu, ny = loop.t.size, plant.nx, plant.nu, loop.Cm.shape[0]
-    X, XH = np.full((n1, nx), np.nan), np.full((n1, nx), np.nan)
-    U, Y = np.full((n1, nu), np.nan), np.full((n1, ny), np.nan)
+    X, XH, U, Y = np.empty((n1, nx)), np.empty((n1, nx)), np.empty((n1, nu)), np.empty((n1, ny))
     fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y)
     meta = {**loop.meta, "seed": seed}
     has_obs = observer is not None

@@ -153,7 +153,7 @@ class Plant:
     def __init__(self, model: Model, params):
         self.model = model
         self.params = params
-        self.p = params.vector(model)
+        self.p = model.compiled.extend(params.vector(model))
         self.compiled = model.compiled
         self.code = model.compiled.code
         self.state_names = model.state_names

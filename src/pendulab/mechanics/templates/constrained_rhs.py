@@ -7,7 +7,7 @@ WM_SHAPE = (12, NQF, NQF)  # J, dJ/dt, M, C, ρ, ρ̇, Mρ, Mρ̇ + Cρ, M̂, Ĉ
 NWV = 2 * NQF + NQF + NQF + 3 * NQ  # xq, G, pivots, Ĝ, F̂, Coulomb levels
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
     """Full coordinates and rates ``xq = [q, q̇]``, ``ρ = ∂q/∂η`` and ``ρ̇`` at reduced state ``x``."""
     closure(x, p, xq)
@@ -32,7 +32,7 @@ def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
     lu_solve(J, piv, rhod, NQF, 0, NQ)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinematics(x, p, xq, rho, rhod):
     """Allocating form of :func:`kinematics_ws` (for Python callers)."""
     R = np.empty((NQF, NQF))
@@ -42,7 +42,7 @@ def kinematics(x, p, xq, rho, rhod):
     rhod[:, :] = Rd[:, :NQ]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reduced_ws(x, p, wm, wv):
     """Fill the scratch with ``xq``, ``ρ`` and the reduced ``M̂ = ρᵀMρ``, ``Ĉ = ρᵀMρ̇ + ρᵀCρ``, ``Ĝ = ρᵀG``."""
     xq = wv[: 2 * NQF]
@@ -85,7 +85,7 @@ def reduced_ws(x, p, wm, wv):
             Ch[a, b] = c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def force_ws(x, u, p, wm, wv):
     """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` into ``wv``'s F̂ slot (after :func:`reduced_ws`)."""
     Gh = wv[4 * NQF : 4 * NQF + NQ]
@@ -111,7 +111,7 @@ def force_ws(x, u, p, wm, wv):
         F[a] = s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def rhs_ws(x, u, w, p, out, wm, wv):
     """Reduced state derivative ``[η̇, M̂⁻¹ (F̂ + w)]``, ``w`` a generalized disturbance on η.
 
@@ -200,13 +200,13 @@ def rhs_ws(x, u, w, p, out, wm, wv):
         out[NQ + i] = F[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(x, u, p, out):
     """Reduced state derivative without disturbance (allocating convenience)."""
     rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mass(x, p, out):
     """Reduced inertia ``M̂(η) = ρᵀ M ρ``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -214,7 +214,7 @@ def mass(x, p, out):
     out[:, :] = wm[8, :NQ, :NQ]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coriolis(x, p, out):
     """Reduced Coriolis matrix ``Ĉ = ρᵀ M ρ̇ + ρᵀ C ρ``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -222,7 +222,7 @@ def coriolis(x, p, out):
     out[:, :] = wm[9, :NQ, :NQ]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gravity(x, p, out):
     """Reduced gravity torques ``Ĝ = ρᵀ G``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -230,7 +230,7 @@ def gravity(x, p, out):
     out[:] = wv[4 * NQF : 4 * NQF + NQ]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def force(x, u, p, out):
     """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` so that ``M̂ η̈ = F̂``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -239,7 +239,7 @@ def force(x, u, p, out):
     out[:] = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def energy(x, p):
     """Mechanical energy ``½ η̇ᵀ M̂ η̇ + V`` (J)."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)

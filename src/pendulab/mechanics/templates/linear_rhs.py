@@ -1,7 +1,7 @@
 # Template for linear plants ``ẋ = A (x − x_eq) + B (u − u_eq)``; ``p = [vec A, vec B, x_eq, u_eq]``.
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(x, u, p, out):
     """State derivative of the linear plant whose matrices are packed in ``p``."""
     na = NX * NX
@@ -19,13 +19,13 @@ WM_SHAPE = (1, 1, 1)
 NWV = 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs_ws(x, u, w, p, out, wm, wv):
     """Linear plants take no generalized disturbance (pendulab.sim refuses one); ``w`` and scratch unused."""
     rhs(x, u, p, out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pfl_input(x, v, pc, act, gamma, u):
     """Partial feedback linearization needs a mechanical model; linear plants have none."""
     raise ValueError("partial feedback linearization needs a mechanical (nonlinear) plant model")

@@ -2,19 +2,18 @@
 # It uses the generated functions ``mass``, ``force`` and ``zdot``, the constants NQ, NZ and the linalg template.
 
 
-WM_SHAPE = (1, NQ, NQ)  # matrix scratch of rhs_ws
+WM_SHAPE = (NQ, NQ)  # matrix scratch of rhs_ws (the mass matrix)
 NWV = NQ + NZ  # vector scratch of rhs_ws
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def rhs_ws(x, u, w, p, out, wm, wv):
     """State derivative ``[q̇, M⁻¹ (F + w), ż]`` of ``x = [q, q̇, z]``; ``wm``, ``wv`` are scratch."""
-    Mq = wm[0]
     F = wv
-    mass_force(x, u, p, Mq, F)
+    mass_force(x, u, p, wm, F)
     for i in range(NQ):
         F[i] += w[i]
-    solve_spd(Mq, F, NQ)
+    solve_spd(wm, F, NQ)
     for i in range(NQ):
         out[i] = x[NQ + i]
         out[NQ + i] = F[i]
@@ -25,7 +24,7 @@ def rhs_ws(x, u, w, p, out, wm, wv):
             out[2 * NQ + i] = zd[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(x, u, p, out):
     """State derivative without disturbance (allocating convenience)."""
     rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))

@@ -6,7 +6,7 @@
 from numba import prange
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mix64(z):
     """SplitMix64 finalizer (uint64 → uint64)."""
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -14,7 +14,7 @@ def _mix64(z):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gaussian(seed, k, i):
     """Standard normal draw for (seed, sample k, channel i): counter-based, so the same in any
     process or thread and for any batch split (Box–Muller on two SplitMix64 uniforms)."""
@@ -27,10 +27,10 @@ def gaussian(seed, k, i):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt, wm, wv):
     """One classical Runge–Kutta step of length ``h`` with ``u`` and ``w`` held, in place on ``x``."""
-    n = x.size
+    n = NX  # a compile-time constant: the stage loops unroll
     rhs_ws(x, u, w, p, k1, wm, wv)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k1[i]
@@ -59,7 +59,7 @@ DP_E = np.array([35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 
                  -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
     """Integrate over [0, T] with u, w held by adaptive Dormand–Prince 5(4), landing exactly on T.
 
@@ -107,7 +107,7 @@ def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
     return h
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 Cm, q_res, noise_std, seed, run_observer, feedback_estimate,
                 Ao, Bo_u, Bo_y, xh0, law, pc, Lam, Lam3, act, gamma, W, tol, X, XH, U, Y):
@@ -126,8 +126,8 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     X, XH, U, Y are written. Returns −1, or the first sample whose state is not finite
     (rows from there on are left untouched).
     """
-    n = x0.size
-    m = U.shape[1]
+    n = NX  # compile-time constants of the module
+    m = NU
     ny = Y.shape[1]
     na = act.size
     v = np.empty(m)
@@ -150,22 +150,26 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     wv = np.empty(NWV)
     Ks = np.empty((7, n))
     hstep = ts / 4.0
+    y_eq = np.empty(ny)
+    for i in range(ny):
+        s = 0.0
+        for j in range(n):
+            s += Cm[i, j] * x_ref[j]
+        y_eq[i] = s
     for k in range(N + 1):
         for i in range(n):
             if not np.isfinite(x[i]):
                 return k
         for i in range(ny):
             y = 0.0
-            y_eq = 0.0
             for j in range(n):
                 y += Cm[i, j] * x[j]
-                y_eq += Cm[i, j] * x_ref[j]
             if q_res[i] > 0.0:
                 y = q_res[i] * math.floor(y / q_res[i] + 0.5)
             if noise_std[i] > 0.0:
                 y += noise_std[i] * gaussian(seed, k, i)
             Y[k, i] = y
-            y_dev[i] = y - y_eq
+            y_dev[i] = y - y_eq[i]
         for i in range(n):
             d[i] = xh[i] if feedback_estimate else x[i] - x_ref[i]
             X[k, i] = x[i]
@@ -201,7 +205,7 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 for j in range(ny):
                     s += Bo_y[i, j] * y_dev[j]
                 xh_new[i] = s
-            xh[:] = xh_new
+            xh, xh_new = xh_new, xh
         if nsub > 0:
             for _ in range(nsub):
                 rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt, wm, wv)
@@ -210,7 +214,7 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     return -1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, u_max,
                       Cm, q_res, noise_std, run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
                       law, Lam, Lam3, act, gamma, W, tol, channel, band, settle_from, threshold, OUT):
