@@ -27,22 +27,23 @@ def gaussian(seed, k, i):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
+RK4_A = np.array([0.0, 0.5, 0.5, 1.0])  # classical Runge–Kutta: stage offsets and weights
+RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def rk4_step(x, u, w, p, h, k1, k2, k3, k4, xt, wm, wv):
-    """One classical Runge–Kutta step of length ``h`` with ``u`` and ``w`` held, in place on ``x``."""
-    n = NX  # a compile-time constant: the stage loops unroll
-    rhs_ws(x, u, w, p, k1, wm, wv)
+def rk4_step(x, u, w, p, h, ks, xt, wm, wv):
+    """One classical Runge–Kutta step of length ``h`` with ``u`` and ``w`` held, in place on ``x``.
+
+    Written as a loop over the tableau's stages so that the right-hand side is inlined once.
+    """
+    n = NX  # a compile-time constant: the loops unroll
+    for st in range(4):
+        for i in range(n):
+            xt[i] = x[i] if st == 0 else x[i] + RK4_A[st] * h * ks[st - 1, i]
+        rhs_ws(xt, u, w, p, ks[st], wm, wv)
     for i in range(n):
-        xt[i] = x[i] + 0.5 * h * k1[i]
-    rhs_ws(xt, u, w, p, k2, wm, wv)
-    for i in range(n):
-        xt[i] = x[i] + 0.5 * h * k2[i]
-    rhs_ws(xt, u, w, p, k3, wm, wv)
-    for i in range(n):
-        xt[i] = x[i] + h * k3[i]
-    rhs_ws(xt, u, w, p, k4, wm, wv)
-    for i in range(n):
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        x[i] += h * (RK4_B[0] * ks[0, i] + RK4_B[1] * ks[1, i] + RK4_B[2] * ks[2, i] + RK4_B[3] * ks[3, i])
 
 
 # Dormand–Prince 5(4) tableau (Dormand & Prince 1980), FSAL.
@@ -141,10 +142,7 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
     d = np.empty(n)
     u = np.empty(m)
     y_dev = np.empty(ny)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
+    ks = np.empty((4, n))
     xt = np.empty(n)
     wm = np.empty(WM_SHAPE)
     wv = np.empty(NWV)
@@ -208,7 +206,7 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
             xh, xh_new = xh_new, xh
         if nsub > 0:
             for _ in range(nsub):
-                rk4_step(x, u, W[k], p, h, k1, k2, k3, k4, xt, wm, wv)
+                rk4_step(x, u, W[k], p, h, ks, xt, wm, wv)
         else:
             hstep = dopri5_interval(x, u, W[k], p, ts, hstep, tol[0], tol[1], Ks, xt, wm, wv)
     return -1
