@@ -30,7 +30,7 @@ class LuenbergerObserver:
     u_eq: np.ndarray
     poles: np.ndarray
     dt: float | None = None
-    _sampled: dict = field(default_factory=dict, repr=False, compare=False)  # dt -> (A_o, B_u, B_y)
+    _sampled: dict = field(default_factory=dict, repr=False, compare=False)  # dt -> (A_o, B_u, B_y); "eig"
 
     def error_eigenvalues(self) -> np.ndarray:
         if self.dt is None:
@@ -46,7 +46,7 @@ class LuenbergerObserver:
 
     def _discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self.dt is not None:
-            if not np.isclose(dt, self.dt, rtol=1e-12):
+            if abs(dt - self.dt) > 1e-12 * self.dt:
                 raise DesignError(f"observer designed for dt = {self.dt} s used at dt = {dt} s")
             Ad, Bd = discretize(self.A, self.B, dt)
             return Ad - self.L @ self.C, Bd, self.L
@@ -56,7 +56,9 @@ class LuenbergerObserver:
     def as_dict(self) -> dict:
         from pendulab.control.statefeedback import eig_pairs
 
-        d = {"L": self.L.tolist(), "error_eigenvalues": eig_pairs(self.error_eigenvalues())}
+        if "eig" not in self._sampled:
+            self._sampled["eig"] = eig_pairs(self.error_eigenvalues())
+        d = {"L": self.L.tolist(), "error_eigenvalues": self._sampled["eig"]}
         if self.dt is not None:
             d["dt"] = self.dt
         return d

@@ -125,7 +125,7 @@ def prepare(
     if controller is not None and observer is not None:
         if not (np.allclose(controller.x_eq, observer.x_eq) and np.allclose(controller.u_eq, observer.u_eq)):
             raise ConfigError("controller and observer were designed about different operating points")
-    if controller is not None and getattr(controller, "dt", None) is not None and not np.isclose(controller.dt, dt):
+    if controller is not None and getattr(controller, "dt", None) is not None and abs(controller.dt - dt) > 1e-12 * dt:
         raise ConfigError(f"controller designed for dt = {controller.dt} s used at dt = {dt} s")
 
     K = np.zeros((nu, nx)) if controller is None else np.asarray(controller.K, float)
