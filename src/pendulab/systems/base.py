@@ -81,6 +81,22 @@ class System:
         raise unknown_key_error(ModelError, f"parameter of {self.id}", name, [s.name for s in self.params])
 
 
+def rest(nx: int) -> np.ndarray:
+    """The equilibrium with every coordinate and rate at zero."""
+    return np.zeros(nx)
+
+
+def inverted(index: int) -> Callable[[int], np.ndarray]:
+    """The equilibrium with coordinate ``index`` at π (a pendulum upright), everything else zero."""
+
+    def x_eq(nx: int) -> np.ndarray:
+        x = np.zeros(nx)
+        x[index] = np.pi
+        return x
+
+    return x_eq
+
+
 def _source_hash(system: System) -> str:
     """Hash of the source that defines a system's symbolic model (keys its code cache)."""
     h = hashlib.sha256(__version__.encode())

@@ -28,11 +28,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from pendulab.errors import ParameterError
 from pendulab.mechanics.compiled import ConstrainedCompiledModel
-from pendulab.systems.base import ParamSpec, System
+from pendulab.systems.base import ParamSpec, System, rest
 
 PARAMS = (
     ParamSpec("l1", "m", "link 1 length"),
@@ -188,16 +186,12 @@ def check_params(values: dict) -> None:
         raise ParameterError(f"r1 = {values['r1']!r}: the inner radius must be smaller than r2 = {values['r2']!r} m")
 
 
-def _rest(nx: int) -> np.ndarray:
-    return np.zeros(nx)
-
-
 def _system(system_id: str, title: str, source: str, equilibrium: str) -> System:
     return System(
         id=system_id, title=title, source=source, params=PARAMS,
         variants={"thesis": "thesis B model (slender planar links, hollow-cylinder pendulum)"},
         build=lambda variant, branch="thesis": build(system_id, branch),
-        parameter_sets={"cicese2020": "thesis", "cicese2020-lowfriction": "thesis"}, equilibria={equilibrium: _rest},
+        parameter_sets={"cicese2020": "thesis", "cicese2020-lowfriction": "thesis"}, equilibria={equilibrium: rest},
         sign_conventions="planar angles absolute, CCW about Z; q3, q4 relative to link 2 (B eqs. 22-25)",
         options={"branch": "thesis"}, compiled_class=ConstrainedCompiledModel,
         check_state=check_state, check_params=check_params, params_folder="fivebar",

@@ -24,9 +24,7 @@ drives joint 1 (option ``inductance`` keeps its current as a state).
 
 from __future__ import annotations
 
-import numpy as np
-
-from pendulab.systems.base import ParamSpec, System
+from pendulab.systems.base import ParamSpec, System, inverted, rest
 
 PARAMS = (
     ParamSpec("m1", "kg", "arm mass"),
@@ -84,16 +82,6 @@ def build(variant: str = "thesis", inductance: bool = False):
     return DCMotor(joint=0, input_name="V", inductance=inductance).attach(model)
 
 
-def _hanging(nx: int) -> np.ndarray:
-    return np.zeros(nx)
-
-
-def _upright(nx: int) -> np.ndarray:
-    x = np.zeros(nx)
-    x[1] = np.pi
-    return x
-
-
 SYSTEM = System(
     id="furuta",
     title="Furuta pendulum with DC motor (voltage input)",
@@ -102,7 +90,7 @@ SYSTEM = System(
     variants={"thesis": "slender-rod inertias (F §2.2)", "full": "separate Ixx2, Iyy2, Izz2 (Cazzolato & Prime 2011)"},
     build=build,
     parameter_sets={"unam2020": "thesis", "unam2020-full": "full"},
-    equilibria={"hanging": _hanging, "upright": _upright},
+    equilibria={"hanging": rest, "upright": inverted(1)},
     angle_states=(0, 1),
     sign_conventions="q2 = 0 hanging, q2 = pi upright; q1, q2 counter-clockwise positive",
     options={"inductance": False},

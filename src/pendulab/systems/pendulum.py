@@ -12,9 +12,7 @@ from Table 3.3 itself (``τg / sin φ``, see :mod:`pendulab.identification.motor
 
 from __future__ import annotations
 
-import numpy as np
-
-from pendulab.systems.base import ParamSpec, System
+from pendulab.systems.base import ParamSpec, System, inverted, rest
 
 PARAMS = (
     ParamSpec("J", "kg m^2", "pendulum inertia about the motor shaft"),
@@ -45,16 +43,6 @@ def build(variant: str = "rig", inductance: bool = False):
     return DCMotor(joint=0, input_name="V", inductance=inductance).attach(model)
 
 
-def _hanging(nx: int) -> np.ndarray:
-    return np.zeros(nx)
-
-
-def _upright(nx: int) -> np.ndarray:
-    x = np.zeros(nx)
-    x[0] = np.pi
-    return x
-
-
 SYSTEM = System(
     id="pendulum",
     title="Simple pendulum on the DC motor shaft (characterization rig)",
@@ -63,7 +51,7 @@ SYSTEM = System(
     variants={"rig": "lumped inertia and gravity moment"},
     build=build,
     parameter_sets={"unam2020-rig": "rig"},
-    equilibria={"hanging": _hanging, "upright": _upright},
+    equilibria={"hanging": rest, "upright": inverted(0)},
     sign_conventions="phi = 0 hanging, counter-clockwise positive",
     options={"inductance": False},
 )

@@ -1,0 +1,38 @@
+"""The benchmark baselines simulate the same system as the engine (else their ratios mean nothing)."""
+
+import numpy as np
+import pytest
+
+from pendulab.benchmarks import baselines as bl
+from pendulab.benchmarks.limit import thetas, w2
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr
+from pendulab.sim import simulate
+from pendulab.systems import resolve
+
+
+@pytest.fixture(scope="module")
+def setup():
+    plant = resolve("furuta", "unam2020")
+    lin = linearize(plant, "upright")
+    return plant, lin, lqr(lin, 100 * np.diag([25.0, 25, 1, 1]), 1.0)
+
+
+def test_student_dynamics_and_limit_kernel_match_the_engine(setup, rng):
+    plant, lin, K = setup
+    f = bl.lambdified_rhs(plant)
+    for _ in range(5):
+        x, u = rng.normal(size=4), rng.normal()
+        np.testing.assert_allclose(f(x, u), plant.rhs(x, [u]), rtol=1e-10, atol=1e-12)
+    x0 = lin.x_eq + np.array([0, -np.deg2rad(10), 0, 0])
+    engine = simulate(plant, x0, duration=2.0, controller=K, u_limits=(-24, 24))
+    limit = w2(x0, thetas(plant.params.values), K.K[0], lin.x_eq, 24.0, 1e-3, 2000)
+    np.testing.assert_allclose(limit, engine.x[-1], atol=1e-9)
+
+
+def test_mujoco_model_reproduces_the_drop(setup):
+    pytest.importorskip("mujoco", reason="MuJoCo is an optional benchmark dependency (make bench installs it)")
+    plant, lin, K = setup
+    drop = np.array([0.0, np.deg2rad(175.0), 0.0, 0.0])
+    xm = bl.mujoco_w2(bl.mujoco_model(plant.params.values), drop, K.K, lin.x_eq, 24.0, duration=1.0, control=False)
+    np.testing.assert_allclose(xm, simulate(plant, drop, duration=1.0).x[-1], atol=1e-6)
