@@ -249,3 +249,17 @@ def test_upright_is_unstable_and_controllable(spherical):
     lin = linearize(spherical, "upright")
     assert np.linalg.eigvals(lin.A).real.max() > 0
     assert controllability(lin.A, lin.B).full
+
+
+def test_named_points_follow_the_loop(spherical, rng):
+    """End effector and pendulum tip from the generated kinematics (used by animation) match the geometry."""
+    c, v = spherical.compiled, spherical.params.values
+    for x in random_reduced_states(spherical, rng, 5):
+        xq, _, _ = c.kinematics(x, spherical.p)
+        q1, q2, q3, q4 = xq[:4]
+        pts = dict(zip(c.point_names, c.points(x, spherical.p)))
+        U = np.array([v["l1"] * math.cos(q1) + v["l2"] * math.cos(q2), v["l1"] * math.sin(q1) + v["l2"] * math.sin(q2), 0])
+        np.testing.assert_allclose(pts["end_effector"], U, atol=1e-12)
+        tip = pts["pendulum_tip"] - U
+        assert np.linalg.norm(tip) == pytest.approx(v["l3"], rel=1e-12)
+        assert tip[2] == pytest.approx(v["l3"] * math.cos(q3) * math.cos(q4), rel=1e-9)
