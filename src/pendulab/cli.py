@@ -268,7 +268,7 @@ def bench(
     for label, r in data["rollout_10s_1kHz"].items():
         t.add_row(f"10 s rollout, {label}", f"{1e3 * r['median_s']:.2f} ms", "< 20 ms")
     sec, ratio = work["seconds"], work["ratios"]
-    targets = {"W2_engine_bare": f"<= 1.5 x limit", "W2_engine_full_loop": "<= 2 ms", "W3_engine": "<= 6 s",
+    targets = {"W2_engine_bare": "<= 1.5 x limit", "W2_engine_full_loop": "<= 2 ms", "W3_engine": "<= 6 s",
                "W4_engine": "<= 20 ms"}
     for k, v in sec.items():
         t.add_row(k, f"{1e3 * v:.2f} ms" if v < 1 else f"{v:.2f} s", targets.get(k, ""))

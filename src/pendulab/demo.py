@@ -38,7 +38,7 @@ def run_demo(out: Path | str = "out/demo", progress=None) -> DemoReport:
     say("loading the Furuta model (derived and compiled on first use, then cached)")
     t0 = time.perf_counter()
     model = get_system("furuta").model("thesis")
-    plant = model.plant("unam2020")
+    model.plant("unam2020")  # binds and validates the parameters: part of what a user waits for
     report.add("model load", f"{time.perf_counter() - t0:.2f} s ({model.name}, {model.variant} variant, set unam2020)")
 
     say("running the furuta-lqr experiment: linearize, design, simulate")

@@ -76,7 +76,6 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
     X, XH, U, Y = (np.full((N + 1, k), np.nan) for k in (n, n, m, ny))
     xh = lp.xh0.copy()
     h_try = lp.dt / 4.0
-    p = np.asarray(plant.p, float)
     for k in range(N + 1):
         y = lp.Cm @ x
         y_eq = lp.Cm @ lp.x_ref
