@@ -34,6 +34,17 @@ class ParamSpec:
     rule: str = "positive"
 
 
+
+MOTOR_PARAMS = (  # the symbols pendulab.actuators.DCMotor adds, declared for the systems that use it
+    ParamSpec("R", "ohm", "motor armature resistance"),
+    ParamSpec("km", "N m/A", "motor torque constant"),
+    ParamSpec("ke", "V s/rad", "motor back-EMF constant (0: ideal current drive)", "nonnegative"),
+    ParamSpec("Jm", "kg m^2", "motor rotor inertia"),
+    ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
+    ParamSpec("L", "H", "motor armature inductance (inductance option)"),
+)
+
+
 @dataclass
 class System:
     """A registered mechanism. ``build(variant, **options)`` returns its MechanicalModel."""

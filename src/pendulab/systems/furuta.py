@@ -24,7 +24,7 @@ drives joint 1 (option ``inductance`` keeps its current as a state).
 
 from __future__ import annotations
 
-from pendulab.systems.base import ParamSpec, System, inverted, rest
+from pendulab.systems.base import MOTOR_PARAMS, ParamSpec, System, inverted, rest
 
 PARAMS = (
     ParamSpec("m1", "kg", "arm mass"),
@@ -40,13 +40,7 @@ PARAMS = (
     ParamSpec("d1", "N m s/rad", "arm joint viscous friction", "nonnegative"),
     ParamSpec("d2", "N m s/rad", "pendulum joint viscous friction", "nonnegative"),
     ParamSpec("g", "m/s^2", "gravitational acceleration"),
-    ParamSpec("R", "ohm", "motor armature resistance"),
-    ParamSpec("km", "N m/A", "motor torque constant"),
-    ParamSpec("ke", "V s/rad", "motor back-EMF constant (0: ideal current drive)", "nonnegative"),
-    ParamSpec("Jm", "kg m^2", "motor rotor inertia"),
-    ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
-    ParamSpec("L", "H", "motor armature inductance (inductance option)"),
-)
+) + MOTOR_PARAMS
 
 
 def build(variant: str = "thesis", inductance: bool = False):

@@ -12,19 +12,13 @@ from Table 3.3 itself (``τg / sin φ``, see :mod:`pendulab.identification.motor
 
 from __future__ import annotations
 
-from pendulab.systems.base import ParamSpec, System, inverted, rest
+from pendulab.systems.base import MOTOR_PARAMS, ParamSpec, System, inverted, rest
 
 PARAMS = (
     ParamSpec("J", "kg m^2", "pendulum inertia about the motor shaft"),
     ParamSpec("mgl", "N m", "pendulum gravity moment m g l"),
     ParamSpec("b", "N m s/rad", "pendulum bearing viscous friction", "nonnegative"),
-    ParamSpec("R", "ohm", "motor armature resistance"),
-    ParamSpec("km", "N m/A", "motor torque constant"),
-    ParamSpec("ke", "V s/rad", "motor back-EMF constant (0: ideal current drive)", "nonnegative"),
-    ParamSpec("Jm", "kg m^2", "motor rotor inertia"),
-    ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
-    ParamSpec("L", "H", "motor armature inductance (inductance option)"),
-)
+) + MOTOR_PARAMS
 
 
 def build(variant: str = "rig", inductance: bool = False):
