@@ -339,7 +339,7 @@ def tune(
 
     from pendulab import experiment
     from pendulab.sim import montecarlo as mc
-    from pendulab.sim.result import _atomic, to_json
+    from pendulab.sim.result import atomic_write, to_json
     from pendulab.sim.tuning import tune as run_tune
 
     cfg = experiment.load(config)
@@ -354,11 +354,11 @@ def tune(
             client.close()
     out.mkdir(parents=True, exist_ok=True)
     data = {"experiment": cfg.get("name"), **res.as_dict()}
-    _atomic(out / "tune.json", lambda f: f.write(to_json(data).encode()))
+    atomic_write(out / "tune.json", lambda f: f.write(to_json(data).encode()))
     nx = len(data["Q_diag"])
     header = ",".join(["evaluation", "cost"] + [f"log10_Q{i + 1}" for i in range(nx)]
                       + [f"log10_R{j + 1}" for j in range(len(data["R_diag"]))])
-    _atomic(out / "history.csv", lambda f: np.savetxt(f, np.array(res.history), delimiter=",", header=header,
+    atomic_write(out / "history.csv", lambda f: np.savetxt(f, np.array(res.history), delimiter=",", header=header,
                                                       comments="", fmt="%.10g"))
     if json_out:
         return _print_json(data)

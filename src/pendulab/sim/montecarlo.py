@@ -67,11 +67,16 @@ def spec_from_config(cfg: dict, **overrides) -> MonteCarloSpec:
     return spec
 
 
+def drawn_parameters(params, spec: MonteCarloSpec, index: int):
+    """The parameter set of rollout ``index``: ``params`` perturbed with the rollout's seed."""
+    return params.perturbed(spec.spread, draw_seed(spec.seed, index), units=spec.vary)
+
+
 def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.ndarray]:
     """Parameter vectors and seeds of the rollouts ``indices``."""
     base = setup.sim_plant
     seeds = np.array([draw_seed(spec.seed, r) for r in indices], dtype=np.int64)
-    P = np.array([base.model.plant(base.params.perturbed(spec.spread, int(s), units=spec.vary)).p for s in seeds])
+    P = np.array([base.model.plant(drawn_parameters(base.params, spec, r)).p for r in indices])
     return P, seeds
 
 
@@ -136,17 +141,15 @@ class MonteCarloResult:
         from pendulab.sim import simulate
 
         setup = experiment.build(self.config)
-        P, seeds = drawn_plants(setup, self.spec, [index])
-        plant = setup.sim_plant.model.plant(setup.sim_plant.params.perturbed(self.spec.spread, int(seeds[0]),
-                                                                              units=self.spec.vary))
-        return simulate(plant, setup.x0, seed=int(seeds[0]), **{**setup.loop, "name": f"sample {index}"})
+        plant = setup.sim_plant.model.plant(drawn_parameters(setup.sim_plant.params, self.spec, index))
+        return simulate(plant, setup.x0, seed=draw_seed(self.spec.seed, index), **{**setup.loop, "name": f"sample {index}"})
 
     def save(self, out, replay_worst: bool = True) -> list[Path]:
         """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5``, histograms, worst cases."""
         import h5py
         from scipy.io import savemat
 
-        from pendulab.sim.result import _atomic, to_json
+        from pendulab.sim.result import atomic_write, to_json
         from pendulab.viz.plots import plot_montecarlo
 
         out = Path(out)
@@ -157,12 +160,12 @@ class MonteCarloResult:
             else np.zeros((0, 2 + len(names) + len(COLUMNS)))
         header = ",".join(["index", "seed", *names, *COLUMNS])
         paths = [out / "samples.csv", out / "summary.json", out / "montecarlo.mat", out / "montecarlo.h5"]
-        _atomic(paths[0], lambda f: np.savetxt(f, cols, delimiter=",", header=header, comments="", fmt="%.10g"))
+        atomic_write(paths[0], lambda f: np.savetxt(f, cols, delimiter=",", header=header, comments="", fmt="%.10g"))
         summary = self.summary()
-        _atomic(paths[1], lambda f: f.write(to_json(summary).encode()))
+        atomic_write(paths[1], lambda f: f.write(to_json(summary).encode()))
         mat = {"index": self.index, "seed": seeds, "values": self.values, "columns": np.array(COLUMNS, dtype=object),
                **{f"param_{k}": v for k, v in self.varied.items()}}
-        _atomic(paths[2], lambda f: savemat(f, mat))
+        atomic_write(paths[2], lambda f: savemat(f, mat))
         tmp = paths[3].with_suffix(".h5.tmp")
         with h5py.File(tmp, "w") as h:
             for k, v in mat.items():
@@ -222,7 +225,7 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
     if len(index):
         base = setup.sim_plant.params
         names = [k for k in base.values if base.units.get(k) in spec.vary]
-        draws = [base.perturbed(spec.spread, draw_seed(spec.seed, r), units=spec.vary) for r in index]
+        draws = [drawn_parameters(base, spec, r) for r in index]
         varied = {k: np.array([d.values[k] for d in draws]) for k in names}
     return MonteCarloResult(cfg, spec, index, values, time.perf_counter() - t0, interrupted,
                             "local" if client is None else str(getattr(client, "scheduler_info", lambda: {})().get("address", "dask")),

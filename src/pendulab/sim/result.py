@@ -107,11 +107,11 @@ class SimulationResult:
         sig = self.signals
         paths = []
         path = folder / "trajectory.csv"
-        _atomic(path, lambda f: np.savetxt(f, np.column_stack(list(sig.values())), delimiter=",",
+        atomic_write(path, lambda f: np.savetxt(f, np.column_stack(list(sig.values())), delimiter=",",
                                            header=",".join(sig), comments="", fmt="%.10g"))
         paths.append(path)
         path = folder / "summary.json"
-        _atomic(path, lambda f: f.write(to_json(self.summary()).encode()))
+        atomic_write(path, lambda f: f.write(to_json(self.summary()).encode()))
         paths.append(path)
         path = folder / "result.mat"
         mat = {"t": self.t, "x": self.x, "u": self.u, "y": self.y,
@@ -121,7 +121,7 @@ class SimulationResult:
                "seed": self.meta.get("seed", -1) or -1}
         if self.xhat is not None:
             mat["xhat"] = self.xhat
-        _atomic(path, lambda f: savemat(f, mat, do_compression=True))
+        atomic_write(path, lambda f: savemat(f, mat, do_compression=True))
         paths.append(path)
         if plots:
             from pendulab.viz.plots import plot_result
@@ -130,7 +130,7 @@ class SimulationResult:
         return paths
 
 
-def _atomic(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     with open(tmp, "wb") as f:
         write(f)
