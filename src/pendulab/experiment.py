@@ -41,17 +41,27 @@ SCHEMA = {
     "description": str,
     "source": str,
     "model": {"name": str, "parameter_set": str, "variant": str, "inductance": bool,
-              "perturbation": NUM, "perturbation_seed": int},
+              "perturbation": NUM, "perturbation_seed": int, "parameters": dict},
     "simulation": {
         "duration": NUM, "sample_rate": NUM, "substeps": int, "initial_state": list,
         "angle_unit": str, "seed": int,
     },
     "design": {"at": (str, list), "model": str},
     "controller": {"type": str, "Q": VALUE, "R": VALUE, "poles": list},
-    "observer": {"type": str, "poles": list, "discrete": bool, "initial_estimate": list, "feedback": str},
+    "observer": {"type": str, "poles": list, "discrete": bool, "initial_estimate": list, "feedback": str,
+                 "pole": NUM, "C1": VALUE, "C2": VALUE, "C3": VALUE, "wc": NUM, "mu": (list, *NUM),
+                 "model_at": str, "continuous": bool, "window": int, "model_friction": bool,
+                 "compensate": bool},
     "actuator": {"limit": NUM, "u_min": (list, *NUM), "u_max": (list, *NUM)},
     "sensors": {"encoder_ppr": int, "decoding": int, "noise_std": (list, *NUM)},
-    "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM},
+    "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM,
+               "estimation_error_after": NUM, "gamma_nrmse_below": NUM, "gamma_from": NUM,
+               "identified_within": NUM},
+    "uncertainty": {"amplitude": (list, *NUM), "frequency": NUM},
+    "excitation": {"type": str, "amplitude": (list, *NUM), "f0": NUM, "f1": NUM, "t0": NUM, "t1": NUM,
+                   "method": str},
+    "friction": dict,
+    "identify": {"model": str, "bounded": bool, "window": list, "smooth": NUM, "min_speed": NUM},
     "disturbance": list,
     "montecarlo": {"n": int, "seed": int, "spread": NUM, "vary": list, "channel": str, "threshold_deg": NUM,
                    "settle_from": NUM, "band_deg": NUM, "worst": int, "chunk": int},
@@ -84,6 +94,7 @@ class ExperimentRun:
     controller: object = None
     observer: object = None
     checks: list[Check] = field(default_factory=list)
+    identification: dict | None = None  # joint -> {"fit": FrictionFit, "truth": {...}}
 
     @property
     def passed(self) -> bool:
@@ -143,7 +154,9 @@ def build(config, name: str | None = None) -> Setup:
     from pendulab.analysis.linearize import linearize
     from pendulab.control import dlqr, lqr, pfl, place
     from pendulab.estimation import luenberger
+    from pendulab.estimation.model_observer import nonlinear_luenberger
     from pendulab.io.matrices import parse_matrix
+    from pendulab.mechanics.friction import JointFriction
     from pendulab.sim import Encoder
 
     cfg = config if isinstance(config, dict) else load(config)
@@ -152,6 +165,14 @@ def build(config, name: str | None = None) -> Setup:
     if "name" not in m:
         raise ConfigError("model.name is required (a system such as 'furuta' or a linear model)")
     plant = _plant(m)
+    if "parameters" in m:
+        over = m["parameters"]
+        bad = [k for k, v in over.items() if isinstance(v, bool) or not isinstance(v, NUM)]
+        if bad:
+            raise ConfigError(f"model.parameters.{bad[0]} = {over[bad[0]]!r}: must be a number")
+        if not hasattr(plant, "params") or plant.params is None:
+            raise ConfigError(f"model.parameters: {m['name']} is a linear model with no parameters")
+        plant = plant.model.plant(plant.params.with_values(**{k: float(v) for k, v in over.items()}))
     sim_plant = plant
     if "perturbation" in m:
         if not hasattr(plant, "params") or plant.params is None:
@@ -164,7 +185,8 @@ def build(config, name: str | None = None) -> Setup:
 
     ctrl_cfg = cfg.get("controller", {"type": "none"})
     obs_cfg = cfg.get("observer", {"type": "none"})
-    needs_design = ctrl_cfg.get("type", "none") != "none" or obs_cfg.get("type", "none") != "none"
+    needs_design = ctrl_cfg.get("type", "none") != "none" or obs_cfg.get("type", "none") in ("luenberger",
+                                                                                          "nonlinear-luenberger")
     design_model = controller = observer = None
     if needs_design:
         d = cfg.get("design", {})
@@ -183,12 +205,19 @@ def build(config, name: str | None = None) -> Setup:
     elif kind != "none":
         raise ConfigError(f"controller.type = {kind!r}: must be 'lqr', 'dlqr', 'pfl', 'place' or 'none'")
     okind = obs_cfg.get("type", "none")
-    if okind == "luenberger":
+    if okind in ("luenberger", "nonlinear-luenberger"):
         if "poles" not in obs_cfg:
-            raise ConfigError("observer.poles is required for a Luenberger observer")
+            raise ConfigError(f"observer.poles is required for a {okind} observer")
+    if okind == "luenberger":
         observer = luenberger(design_model, obs_cfg["poles"], dt=dt if obs_cfg.get("discrete", False) else None)
+    elif okind == "nonlinear-luenberger":
+        observer = nonlinear_luenberger(_observer_model(plant, obs_cfg), design_model, obs_cfg["poles"],
+                                        continuous=obs_cfg.get("continuous", False))
+    elif okind == "sliding-mode":
+        observer = _sliding_mode(plant, obs_cfg)
     elif okind != "none":
-        raise ConfigError(f"observer.type = {okind!r}: must be 'luenberger' or 'none'")
+        raise ConfigError(f"observer.type = {okind!r}: must be 'luenberger', 'nonlinear-luenberger', "
+                          "'sliding-mode' or 'none'")
 
     act = cfg.get("actuator", {})
     limits = None
@@ -202,10 +231,19 @@ def build(config, name: str | None = None) -> Setup:
     if "initial_estimate" in obs_cfg:
         xhat0 = _angles_to_rad(plant, obs_cfg["initial_estimate"], unit, "observer.initial_estimate")
     duration = float(sim.get("duration", 5.0))
+    t = np.arange(int(round(duration / dt)) + 1) * dt
+    W = _disturbances(cfg.get("disturbance", []), plant, duration, dt)
+    if "uncertainty" in cfg:  # induced uncertainty γ enters as M η̈ = … − γ
+        gamma = _uncertainty(cfg["uncertainty"], plant, t)
+        W = -gamma if W is None else W - gamma
+    offline = "identify" in cfg  # identification runs the observer over the recorded run afterwards
     loop = dict(
-        duration=duration, dt=dt, substeps=sim.get("substeps", 1), controller=controller, observer=observer,
-        feedback=obs_cfg.get("feedback"), u_limits=limits, encoder=encoder, noise_std=sens.get("noise_std", 0.0),
-        xhat0=xhat0, disturbance=_disturbances(cfg.get("disturbance", []), plant, duration, dt), name=name,
+        duration=duration, dt=dt, substeps=sim.get("substeps", 1), controller=controller,
+        observer=None if offline else observer,
+        feedback=None if offline else obs_cfg.get("feedback"), compensate=obs_cfg.get("compensate", False), u_limits=limits,
+        encoder=encoder, noise_std=sens.get("noise_std", 0.0), xhat0=xhat0, disturbance=W,
+        u_ff=_excitation(cfg["excitation"], plant, t) if "excitation" in cfg else None,
+        friction=JointFriction.from_config(cfg["friction"]) if "friction" in cfg else None, name=name,
     )
     return Setup(name, cfg, plant, sim_plant, x0, sim.get("seed"), loop, design_model, controller, observer)
 
@@ -219,8 +257,91 @@ def run(config, name: str | None = None) -> ExperimentRun:
     result.meta["experiment"] = setup.config
     if setup.sim_plant is not setup.plant:
         result.meta["plant_parameters"] = setup.sim_plant.params.values
+    ident = _identify(setup, result) if "identify" in setup.config else None
     return ExperimentRun(setup.name, result, setup.design_model, setup.controller, setup.observer,
-                         _checks(setup.config.get("expect", {}), result))
+                         _checks(setup.config.get("expect", {}), result, setup, ident), ident)
+
+
+def _identify(setup: Setup, result) -> dict:
+    """Friction fits per measured joint from the recorded run, B §4.3 (see ``identify_from_log``)."""
+    from pendulab.identification.friction import friction_truth, identify_from_log
+
+    ident = setup.config["identify"]
+    obs = setup.observer
+    if obs is None or getattr(obs, "wc", 0) <= 0:
+        raise ConfigError("[identify] needs a sliding-mode observer with an uncertainty filter (observer.wc > 0)")
+    window = ident.get("window", [result.t[0], result.t[-1]])
+    if len(window) != 2 or not window[0] < window[1]:
+        raise ConfigError(f"identify.window = {window!r}: must be [t_start, t_end] with t_start < t_end")
+    model = ident.get("model", "coulomb-viscous")
+    log = identify_from_log(obs, result.t, result.y, result.u, model, window=window,
+                            bounded=ident.get("bounded", False), smooth=float(ident.get("smooth", 400.0)),
+                            min_speed=float(ident.get("min_speed", 0.05)))
+    truth = friction_truth(setup.sim_plant, setup.loop.get("friction"), model)
+    return {j: {"fit": log.fits[j], "truth": truth.get(j), "log": log} for j in log.fits}
+
+
+def _observer_model(plant, obs: dict):
+    """The plant an observer copies: the nominal one, or without its friction (``model_friction = false``),
+    so that the uncertainty estimate is the friction itself (B §4.3)."""
+    if obs.get("model_friction", True):
+        return plant
+    zero = {k: 0.0 for k in plant.params.values if k[:2] in ("fv", "fc")}
+    return plant.model.plant(plant.params.with_values(**zero))
+
+
+def _sliding_mode(plant, obs: dict):
+    from pendulab.estimation.model_observer import sliding_mode_observer
+    from pendulab.estimation.sliding_mode import gains_from_pole
+    from pendulab.io.matrices import parse_matrix
+
+    nq = len(plant.output_names)
+    if "pole" in obs:
+        if "C1" in obs or "C2" in obs:
+            raise ConfigError("observer: give either pole or C1 and C2, not both")
+        C1, C2 = gains_from_pole(float(obs["pole"]), nq)
+    elif "C1" in obs and "C2" in obs:
+        C1, C2 = (parse_matrix(obs[k], nq, f"observer.{k}") for k in ("C1", "C2"))
+    else:
+        raise ConfigError("observer: a sliding-mode observer needs pole (double error pole, rad/s) or C1 and C2")
+    if "C3" not in obs:
+        raise ConfigError("observer.C3 is required for a sliding-mode observer (Theorem 1 bound: B eq. 42)")
+    C3 = parse_matrix(obs["C3"], nq, "observer.C3")
+    return sliding_mode_observer(_observer_model(plant, obs), C1, C2, C3, wc=float(obs.get("wc", 0.0)),
+                                 mu=obs.get("mu"), model_at=obs.get("model_at", "estimate"),
+                                 continuous=obs.get("continuous", False), window=obs.get("window", 1))
+
+
+def _per_joint(value, names, field: str) -> np.ndarray:
+    v = np.asarray(value, float).reshape(-1)
+    if v.size == 1:
+        v = np.full(len(names), v[0])
+    if v.size != len(names):
+        raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs one value per {list(names)}")
+    return v
+
+
+def _uncertainty(u: dict, plant, t) -> np.ndarray:
+    """``γ_j(t) = amplitude_j sin(2π frequency t)`` (N·m), B §3.4."""
+    a = _per_joint(u.get("amplitude", 0.0), plant.output_names, "uncertainty.amplitude")
+    f = float(u.get("frequency", 1.0))
+    if not f > 0:
+        raise ConfigError(f"uncertainty.frequency = {f!r}: must be > 0 Hz")
+    return np.outer(np.sin(2 * np.pi * f * t), a)
+
+
+def _excitation(e: dict, plant, t) -> np.ndarray:
+    """Open-loop input (absolute) per input channel: a chirp over ``[t0, t1]`` (B Fig. 21)."""
+    from pendulab.identification.excitation import chirp
+
+    if e.get("type", "chirp") != "chirp":
+        raise ConfigError(f"excitation.type = {e.get('type')!r}: experiment files support 'chirp'")
+    missing = [k for k in ("amplitude", "f0", "f1", "t0", "t1") if k not in e]
+    if missing:
+        raise ConfigError(f"excitation needs {', '.join(missing)}")
+    a = _per_joint(e["amplitude"], plant.input_names, "excitation.amplitude")
+    return np.column_stack([chirp(t, ai, e["f0"], e["f1"], e["t0"], e["t1"], e.get("method", "linear")) if ai > 0
+                            else np.zeros_like(t) for ai in a])
 
 
 def _disturbances(items: list, plant, duration: float, dt: float):
@@ -249,7 +370,7 @@ def _plant(m: dict):
     return resolve(m["name"], m.get("parameter_set"), m.get("variant"), **options)
 
 
-def _checks(expect: dict, result) -> list[Check]:
+def _checks(expect: dict, result, setup: Setup, ident: dict | None) -> list[Check]:
     checks = []
     nq = len(result.output_names)
     e = result.deviation()
@@ -261,6 +382,31 @@ def _checks(expect: dict, result) -> list[Check]:
     if "estimation_error_below" in expect:
         if result.xhat is None:
             raise ConfigError("expect.estimation_error_below needs an observer")
-        err = np.abs(result.x - result.xhat)[-1]
-        checks.append(Check("final |estimation error|", float(err.max()), float(expect["estimation_error_below"])))
+        if "estimation_error_after" in expect:
+            after = result.t >= float(expect["estimation_error_after"])
+            err = np.abs(result.x - result.xhat)[after, :nq].max()
+            checks.append(Check(f"max |position estimation error| for t >= {expect['estimation_error_after']} s (rad)",
+                                float(err), float(expect["estimation_error_below"])))
+        else:
+            err = np.abs(result.x - result.xhat)[-1]
+            checks.append(Check("final |estimation error|", float(err.max()), float(expect["estimation_error_below"])))
+    if "gamma_nrmse_below" in expect:
+        if result.gamma_hat is None or "uncertainty" not in setup.config:
+            raise ConfigError("expect.gamma_nrmse_below needs [uncertainty] and a sliding-mode observer with wc > 0")
+        gamma = _uncertainty(setup.config["uncertainty"], setup.plant, result.t)
+        k = result.t >= float(expect.get("gamma_from", 0.0))
+        for j, name in enumerate(result.output_names):
+            if np.ptp(gamma[k, j]) > 0:
+                nrmse = np.sqrt(np.mean((result.gamma_hat[k, j] - gamma[k, j]) ** 2)) / np.ptp(gamma[k, j])
+                checks.append(Check(f"NRMSE of gamma_hat on {name}", float(nrmse), float(expect["gamma_nrmse_below"])))
+    if "identified_within" in expect:
+        if not ident:
+            raise ConfigError("expect.identified_within needs an [identify] table")
+        for j, item in ident.items():
+            if item["truth"] is None:
+                continue
+            for k, true in item["truth"].items():
+                if true > 0:
+                    rel = abs(item["fit"].parameters[k] - true) / true
+                    checks.append(Check(f"relative error of {k} on {j}", float(rel), float(expect["identified_within"])))
     return checks

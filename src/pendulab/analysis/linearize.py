@@ -58,7 +58,7 @@ class LinearModel:
         n, m = self.nx, self.nu
         material = f"linear:{n}:{m}:{self.state_names}:{self.input_names}"
         return codegen.load_or_generate(
-            f"linear{n}x{m}", material, ("linear", "loop"),
+            f"linear{n}x{m}", material, ("linalg", "linear", "friction", "loop"),
             lambda: codegen.linear_source(f"linear{n}x{m}", n, m, self.state_names, self.input_names),
         )
 

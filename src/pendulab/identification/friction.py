@@ -75,3 +75,140 @@ def fit_dahl(t, qd, gamma, bounded: bool = False) -> FrictionFit:
     # standard error of fc = σ0/ratio by first-order propagation
     fc_se = abs(fc) * np.sqrt((se[0] / sigma0) ** 2 + (se[1] / ratio) ** 2) if sigma0 and ratio else np.inf
     return FrictionFit("dahl", {"sigma0": sigma0, "fc": fc}, {"sigma0": se[0], "fc": fc_se}, nrmse, r2, cond, bounded)
+
+
+def dahl_force(t, qd, sigma0: float, fc: float) -> np.ndarray:
+    """Dahl friction ``σ0 z`` along a rate record, ``ż = q̇ − σ0 |q̇| z / fc`` solved exactly with
+    each rate held until the next sample (z(t0) = 0)."""
+    qd = np.asarray(qd, float)
+    T = np.diff(t, append=t[-1])
+    z = np.empty_like(qd)
+    zk = 0.0
+    for k in range(qd.size):
+        z[k] = zk
+        a = sigma0 * abs(qd[k]) / fc
+        if a > 0:
+            target = fc * np.sign(qd[k]) / sigma0
+            zk = target + (zk - target) * np.exp(-a * T[k])
+    return sigma0 * z
+
+
+def fit_dahl_output_error(t, qd, gamma, start: FrictionFit, output_filter=None, mask=None) -> FrictionFit:
+    """Dahl ``σ0``, ``fc`` by output error: simulate the model along the rates, pass it through
+    the same ``output_filter`` as the estimate (so both are delayed and smoothed alike) and
+    minimize the misfit over ``mask``, from the equation-error fit ``start``. Bounded > 0."""
+    from scipy.optimize import least_squares
+
+    t, qd, gamma = check_record(t, qd, gamma, names=("qd", "gamma"))
+    mask = np.ones(t.size, bool) if mask is None else mask
+    filt = output_filter or (lambda f: f)
+
+    def residual(theta):
+        return (filt(dahl_force(t, qd, theta[0], theta[1])) - gamma)[mask]
+
+    x0 = np.array([abs(start.parameters["sigma0"]), abs(start.parameters["fc"])])
+    x0 = np.where(np.isfinite(x0) & (x0 > 0), x0, [1.0, max(np.abs(gamma).max(), 1e-6)])
+    sol = least_squares(residual, x0, bounds=([1e-9, 1e-9], [np.inf, np.inf]), x_scale="jac")
+    r = sol.fun
+    J = sol.jac
+    dof = max(r.size - 2, 1)
+    cov = (r @ r / dof) * np.linalg.pinv(J.T @ J)
+    y = gamma[mask]
+    nrmse = float(np.sqrt(np.mean(r**2)) / (np.ptp(y) if np.ptp(y) > 0 else 1.0))
+    r2 = float(1 - (r @ r) / (((y - y.mean()) ** 2).sum() or 1.0))
+    se = np.sqrt(np.diag(cov))
+    return FrictionFit("dahl", {"sigma0": float(sol.x[0]), "fc": float(sol.x[1])},
+                       {"sigma0": float(se[0]), "fc": float(se[1])}, nrmse, r2, float(np.linalg.cond(J.T @ J)), True)
+
+
+FITS = {"coulomb-viscous": fit_coulomb_viscous, "dahl": fit_dahl}
+
+
+def identify_friction(t, rates, gamma, model: str, joints, window=None, bounded: bool = False,
+                      min_speed: float = 0.0) -> dict:
+    """One fit per joint (columns of ``rates``, ``gamma``) over the time ``window`` [s, s].
+
+    Coulomb + viscous fits leave out samples slower than ``min_speed`` (rad/s): a joint at
+    rest holds whatever force keeps it there, not ``fc sign q̇``. Dahl fits use every sample
+    of the window (the regression differences consecutive samples).
+    """
+    from pendulab.errors import unknown_key_error
+
+    if model not in FITS:
+        raise unknown_key_error(ConfigError, "friction model", model, list(FITS))
+    t = np.asarray(t, float)
+    rates, gamma = np.asarray(rates, float), np.asarray(gamma, float)
+    k = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
+    fits = {}
+    for i, j in enumerate(joints):
+        m = k & (np.abs(rates[:, i]) > min_speed) if model == "coulomb-viscous" else k
+        if m.sum() < 3:
+            raise ConfigError(f"joint {j}: only {int(m.sum())} samples in window {window} faster than "
+                              f"min_speed = {min_speed} rad/s; the record lacks excitation")
+        fits[j] = FITS[model](t[m], rates[m, i], gamma[m, i], bounded=bounded)
+    return fits
+
+
+@dataclass
+class LogIdentification:
+    """Friction identified from a recorded run: fits per joint and the signals they used."""
+
+    fits: dict
+    t: np.ndarray
+    rates: np.ndarray  # rad/s, zero-phase differentiated positions
+    gamma: np.ndarray  # N·m, zero-phase uncertainty estimate
+    record: object  # ObserverRecord of the offline sliding-mode observer
+
+    def as_dict(self) -> dict:
+        return {j: f.as_dict() for j, f in self.fits.items()}
+
+
+def identify_from_log(observer, t, y, u, model: str, *, window=None, bounded: bool = False,
+                      smooth: float = 400.0, min_speed: float = 0.05) -> LogIdentification:
+    """Friction from recorded positions ``y`` and inputs ``u`` (B §4.3), offline.
+
+    1. the positions are low-passed forward and backward at ``smooth`` rad/s (0: not at all):
+       encoder quantization otherwise drives the high-gain observer's injection;
+    2. the sliding-mode ``observer`` (a copy of the model without friction) runs over the
+       record; its injection force, low-passed without delay, is γ̂ ≈ friction;
+    3. the rates are the smoothed positions differentiated and low-passed the same way;
+    4. per joint, least squares (:func:`identify_friction`); Dahl continues by output error
+       (:func:`fit_dahl_output_error`) from the thesis's trapezoidal equation-error fit.
+    """
+    from pendulab.estimation.model_observer import observe
+    from pendulab.estimation.sliding_mode import Butterworth2
+
+    t, y, u = check_record(t, y, u, names=("positions", "inputs"))
+    y = y.reshape(t.size, -1)
+    if smooth < 0:
+        raise ConfigError(f"smooth = {smooth!r}: the position pre-filter cut-off must be >= 0 rad/s (0: off)")
+    ys = Butterworth2(smooth, y.shape[1]).filter(t, y, zero_phase=True) if smooth > 0 else y
+    record = observe(observer, t, ys, u)
+    gamma = record.gamma_zero_phase()
+    rates = Butterworth2(observer.wc, y.shape[1]).filter(t, np.gradient(ys, t, axis=0), zero_phase=True)
+    joints = observer.plant.output_names
+    fits = identify_friction(t, rates, gamma, model, joints, window=window, bounded=bounded, min_speed=min_speed)
+    if model == "dahl":  # the equation error regresses on the smoothed γ̂ itself: refine by output error
+        lowpass = Butterworth2(observer.wc, 1)
+        k = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
+        fits = {j: fit_dahl_output_error(t, rates[:, i], gamma[:, i], fits[j], mask=k,
+                                         output_filter=lambda f: lowpass.filter(t, f[:, None], zero_phase=True)[:, 0])
+                for i, j in enumerate(joints)}
+    return LogIdentification(fits, t, rates, gamma, record)
+
+
+def friction_truth(plant, friction, model: str) -> dict:
+    """The simulated plant's friction per joint in the fit's parameters: parameter-set ``fv``/``fc``
+    plus library Viscous/Coulomb components, or the library's Dahl components."""
+    out = {}
+    for j in plant.output_names:
+        comps = () if friction is None else friction.joints.get(j, ())
+        if model == "coulomb-viscous":
+            v = plant.params.values
+            fv = v.get(f"fv{j[1:]}", 0.0) + sum(c.fv for c in comps if c.kind == "viscous")
+            fc = v.get(f"fc{j[1:]}", 0.0) + sum(c.fc for c in comps if c.kind == "coulomb")
+            out[j] = {"fc": fc, "fv": fv}
+        else:
+            dahl = [c for c in comps if c.kind == "dahl"]
+            out[j] = {"sigma0": dahl[0].sigma0, "fc": dahl[0].fc} if dahl else None
+    return out

@@ -32,6 +32,7 @@ TEMPLATES = {
     "constrained": ("pendulab.mechanics", "templates/constrained_rhs.py"),
     "pfl": ("pendulab.mechanics", "templates/pfl.py"),
     "linear": ("pendulab.mechanics", "templates/linear_rhs.py"),
+    "friction": ("pendulab.mechanics", "templates/friction.py"),
     "loop": ("pendulab.sim", "templates/closed_loop.py"),
 }
 

@@ -84,8 +84,6 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
         raise ConfigError(f"seeds has shape {S.shape}: need ({R},)")
     out = np.empty((R, len(COLUMNS)))
     plant.code.closed_loop_batch(
-        X0, P, K, PC, S, lp.dt, lp.substeps, lp.U_ff, lp.x_ref, lp.u_ref, lp.lo, lp.hi, lp.Cm, lp.q_res,
-        lp.std, lp.run_observer, lp.feedback_estimate, lp.Ao, lp.Bo_u, lp.Bo_y, lp.xh0, lp.law, lp.Lam,
-        lp.Lam3, lp.act, lp.gamma, lp.W, lp.tol, plant.state_names.index(metric.channel), float(metric.band),
-        float(metric.settle_from), float(metric.threshold), out)
+        X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), plant.state_names.index(metric.channel),
+        float(metric.band), float(metric.settle_from), float(metric.threshold), out)
     return BatchResult(out, S, metric)

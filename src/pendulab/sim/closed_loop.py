@@ -46,40 +46,64 @@ class Loop:
     plant: object
     t: np.ndarray
     dt: float
-    substeps: int
-    U_ff: np.ndarray
+    substeps: int  # RK4 steps per period; 0 selects the adaptive integrator
+    tol: np.ndarray  # (rtol, atol) of the adaptive integrator
     K: np.ndarray
-    x_ref: np.ndarray
-    u_ref: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    pc: np.ndarray
+    # plant inputs besides u
+    W: np.ndarray
+    FR: np.ndarray  # joint friction table (pendulab.mechanics.friction)
+    # sensors
     Cm: np.ndarray
     q_res: np.ndarray
     std: np.ndarray
-    run_observer: bool
+    # observer: kind 0 none, 1 linear (deviations), 2 model copy (absolute)
+    obs_kind: int
     feedback_estimate: bool
     Ao: np.ndarray
     Bo_u: np.ndarray
     Bo_y: np.ndarray
     xh0: np.ndarray
+    po: np.ndarray
+    Lo: np.ndarray
+    So: np.ndarray
+    c3: np.ndarray
+    Af: np.ndarray  # sampled uncertainty low-pass
+    Bf: np.ndarray
+    model_at: int
+    continuous: bool
+    window: int
+    compensate: bool
+    # control
+    U_ff: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
     law: int
-    pc: np.ndarray
     Lam: np.ndarray
     Lam3: np.ndarray
     act: np.ndarray
     gamma: np.ndarray
-    W: np.ndarray
     meta: dict
     output_names: tuple
-    tol: np.ndarray  # (rtol, atol) of the adaptive integrator; substeps = 0 selects it
 
-    def run(self, x0, p, K, pc, seed, X, XH, U, Y) -> int:
-        """One rollout into X, XH, U, Y; returns −1 or the first non-finite sample."""
-        return self.plant.code.closed_loop(
-            x0, p, self.dt, self.substeps, self.U_ff, K, self.x_ref, self.u_ref, self.lo, self.hi,
-            self.Cm, self.q_res, self.std, int(seed), self.run_observer, self.feedback_estimate,
-            self.Ao, self.Bo_u, self.Bo_y, self.xh0, self.law, pc, self.Lam, self.Lam3, self.act,
-            self.gamma, self.W, self.tol, X, XH, U, Y)
+    def kernel_args(self) -> tuple:
+        """``(plant_in, sensor, observer, control)`` as the compiled kernel takes them."""
+        return ((self.W, self.FR), (self.Cm, self.q_res, self.std),
+                (self.obs_kind, self.feedback_estimate, self.Ao, self.Bo_u, self.Bo_y, self.xh0, self.model_args(),
+                 self.Af, self.Bf, self.window, self.compensate),
+                (self.U_ff, self.x_ref, self.u_ref, self.lo, self.hi, self.law, self.Lam, self.Lam3, self.act,
+                 self.gamma))
+
+    def model_args(self) -> tuple:
+        """The model-copy observer's tuple ``om`` (see the kernel's ``observer_rhs``)."""
+        return (self.po, self.Cm, self.Lo, self.So, self.c3, self.model_at, self.continuous)
+
+    def run(self, x0, p, K, pc, seed, X, XH, U, Y, GH, VR) -> int:
+        """One rollout into X, XH, U, Y, GH, VR; returns −1 or the first non-finite sample."""
+        return self.plant.code.closed_loop(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol,
+                                           *self.kernel_args(), X, XH, U, Y, GH, VR)
 
 
 def prepare(
@@ -94,15 +118,19 @@ def prepare(
     controller=None,
     observer=None,
     feedback: str | None = None,
+    compensate: bool = False,
     u_limits=None,
     encoder: Encoder | None = None,
     noise_std=0.0,
     u_ff=None,
     xhat0=None,
     disturbance=None,
+    friction=None,
     name: str = "simulation",
 ) -> Loop:
     """Validate a loop description and build its kernel arrays (see :func:`simulate`)."""
+    from pendulab.estimation.model_observer import ModelObserver
+
     if not duration > 0:
         raise ConfigError(f"duration = {duration!r}: must be > 0 s")
     if not dt > 0:
@@ -116,13 +144,14 @@ def prepare(
     nx, nu = plant.nx, plant.nu
     N = int(round(duration / dt))
     t = np.arange(N + 1) * dt
+    model_obs = isinstance(observer, ModelObserver)
 
-    ref = controller or observer
+    ref = controller or (None if model_obs else observer)
     if ref is not None:
         x_ref, u_ref = np.asarray(ref.x_eq, float), np.asarray(ref.u_eq, float)
     else:
         x_ref, u_ref = np.zeros(nx), np.zeros(nu)
-    if controller is not None and observer is not None:
+    if controller is not None and observer is not None and not model_obs:
         if not (np.allclose(controller.x_eq, observer.x_eq) and np.allclose(controller.u_eq, observer.u_eq)):
             raise ConfigError("controller and observer were designed about different operating points")
     if controller is not None and getattr(controller, "dt", None) is not None and abs(controller.dt - dt) > 1e-12 * dt:
@@ -154,12 +183,29 @@ def prepare(
     if np.any(std < 0):
         raise ConfigError(f"noise_std = {std.tolist()}: must be >= 0")
 
-    if observer is not None:
+    Ao, Bo_u, Bo_y = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((nx, ny))
+    po, Lo, So, c3, model_at = np.asarray(plant.p, float), np.zeros((nx, ny)), np.zeros((nx, ny)), np.zeros(ny), 0
+    obs_kind, continuous, window = 0, False, 0
+    Af, Bf = np.zeros((2 * ny, 2 * ny)), np.zeros((2 * ny, ny))
+    if model_obs:
+        if observer.plant.name != plant.name or observer.plant.nx != nx:
+            raise ConfigError(f"observer copies {observer.plant.name}, the plant is {plant.name}")
+        if integrator != "rk4":
+            raise ConfigError("a model-copy observer runs in the plant's RK4 stages: use integrator = 'rk4'")
+        obs_kind = 2
+        Af, Bf = observer.sampled_filter(dt)
+        po, Cm, Lo, So, c3, model_at, continuous = observer.kernel_model()
+        window = observer.window
+        xh0 = observer.initial_state(x_ref if xhat0 is None else _vector(xhat0, nx, "initial_estimate"))
+    elif observer is not None:
+        obs_kind = 1
         Ao, Bo_u, Bo_y = observer.sampled(dt)
         xh0 = np.zeros(nx) if xhat0 is None else _vector(xhat0, nx, "initial_estimate") - x_ref
     else:
-        Ao, Bo_u, Bo_y = np.zeros((nx, nx)), np.zeros((nx, nu)), np.zeros((nx, ny))
         xh0 = np.zeros(nx)
+    if compensate and not (model_obs and observer.wc > 0 and getattr(controller, "law", 0) == 1):
+        raise ConfigError("compensate = true needs a partial-feedback-linearization controller and a sliding-mode "
+                          "observer with an uncertainty filter (wc > 0)")
 
     nq = len(plant.output_names)
     W = np.zeros((N + 1, nq))
@@ -168,6 +214,11 @@ def prepare(
             raise ConfigError(f"{plant.name} is a linear model: generalized disturbances need a mechanical plant")
         W = np.array([np.broadcast_to(disturbance(tk), (nq,)) for tk in t], float) if callable(disturbance) \
             else np.asarray(disturbance, float).reshape(N + 1, nq)
+    FR = np.zeros((0, 9))
+    if friction is not None:
+        if not hasattr(plant, "compiled"):
+            raise ConfigError(f"{plant.name} is a linear model: joint friction needs a mechanical plant")
+        FR = friction.table(list(plant.output_names))
     law = getattr(controller, "law", 0)
     gamma = np.zeros(nq)
     if law:
@@ -191,7 +242,9 @@ def prepare(
         "u_min": lo.tolist(),
         "u_max": hi.tolist(),
         "feedback": feedback,
+        "compensate": bool(compensate),
         "disturbance_peak": float(np.abs(W).max()) if W.size else 0.0,
+        "friction": None if friction is None else friction.as_dict(),
         "x_ref": x_ref.tolist(),
         "u_ref": u_ref.tolist(),
         "controller": None if controller is None else controller.as_dict(),
@@ -200,10 +253,11 @@ def prepare(
     same_outputs = observer is None or np.array_equal(observer.C, plant.C)
     out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(ny))
     c = np.ascontiguousarray
-    return Loop(plant, t, float(dt), int(substeps) if integrator == "rk4" else 0, U_ff, K, x_ref, u_ref, lo, hi,
-                Cm, q_res, std, observer is not None, feedback == "estimate", c(Ao), c(Bo_u), c(Bo_y), xh0,
-                int(law), np.asarray(pc, float), c(Lam), c(Lam3), act, gamma, W, meta, out_names,
-                np.array([rtol, atol], float))
+    return Loop(plant, t, float(dt), int(substeps) if integrator == "rk4" else 0, np.array([rtol, atol], float), K,
+                np.asarray(pc, float), W, c(FR), Cm, q_res, std, obs_kind, feedback == "estimate", c(Ao), c(Bo_u),
+                c(Bo_y), c(xh0, dtype=float), c(po, dtype=float), c(Lo, dtype=float), c(So, dtype=float),
+                c(c3, dtype=float), c(Af), c(Bf), int(model_at), bool(continuous), int(window), bool(compensate), U_ff, x_ref, u_ref, lo, hi, int(law),
+                c(Lam), c(Lam3), act, gamma, meta, out_names)
 
 
 def check_seed(seed) -> int:
@@ -228,6 +282,7 @@ def simulate(
     controller=None,
     observer=None,
     feedback: str | None = None,
+    compensate: bool = False,
     u_limits=None,
     encoder: Encoder | None = None,
     noise_std=0.0,
@@ -235,6 +290,7 @@ def simulate(
     u_ff=None,
     xhat0=None,
     disturbance=None,
+    friction=None,
     name: str = "simulation",
 ):
     """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` for ``duration`` seconds.
@@ -247,8 +303,12 @@ def simulate(
         every sample instant.
     controller : StateFeedback, optional
         ``u = u_ff − K (x̂ − x_eq)``; without it ``u = u_ff``.
-    observer : LuenbergerObserver, optional
+    observer : LuenbergerObserver or ModelObserver, optional
         Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
+        A sliding-mode observer with a filter also records the uncertainty estimate γ̂.
+    compensate : bool
+        Feed the sliding-mode observer's γ̂ to a partial-feedback-linearization controller
+        (thesis B §5.4).
     u_limits : (u_min, u_max), optional
         Actuator saturation (e.g. ``(-24, 24)`` volts).
     encoder : Encoder, optional
@@ -261,25 +321,31 @@ def simulate(
         Feed-forward input (absolute); default the operating-point input.
     disturbance : callable ``t -> w`` or array (N+1, nq), optional
         Generalized disturbance force on the joints (N·m), held over each period.
+    friction : JointFriction, optional
+        Friction components per joint (pendulab.mechanics.friction), on top of the
+        parameter set's own viscous/Coulomb terms.
     """
     from pendulab.sim.result import SimulationResult
 
     loop = prepare(plant, duration=duration, dt=dt, substeps=substeps, integrator=integrator, rtol=rtol, atol=atol,
                    controller=controller, observer=observer,
-                   feedback=feedback, u_limits=u_limits, encoder=encoder, noise_std=noise_std, u_ff=u_ff,
-                   xhat0=xhat0, disturbance=disturbance, name=name)
+                   feedback=feedback, compensate=compensate, u_limits=u_limits, encoder=encoder,
+                   noise_std=noise_std, u_ff=u_ff, xhat0=xhat0, disturbance=disturbance, friction=friction, name=name)
     x0 = _vector(x0, plant.nx, "initial_state")
     plant.check_state(x0)
     seed = check_seed(seed)
     n1, nx, nu, ny = loop.t.size, plant.nx, plant.nu, loop.Cm.shape[0]
     X, XH, U, Y = np.empty((n1, nx)), np.empty((n1, nx)), np.empty((n1, nu)), np.empty((n1, ny))
-    fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y)
+    GH, VR = np.empty((n1, ny)), np.empty((n1, ny))
+    fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y, GH, VR)
+    has_gamma = loop.obs_kind == 2 and observer.wc > 0
     meta = {**loop.meta, "seed": seed}
     has_obs = observer is not None
     if fail >= 0:
         partial = SimulationResult(t=loop.t[:fail], x=X[:fail], xhat=XH[:fail] if has_obs else None, u=U[:fail],
                                    y=Y[:fail], state_names=tuple(plant.state_names),
-                                   input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta)
+                                   input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta,
+                                   gamma_hat=GH[:fail] if has_gamma else None)
         last = X[max(fail - 1, 0)]
         raise SimulationError(
             f"{plant.name}: simulation stopped near t = {loop.t[max(fail - 1, 0)]:.4g} s: the state became "
@@ -289,4 +355,5 @@ def simulate(
     return SimulationResult(
         t=loop.t, x=X, xhat=XH if has_obs else None, u=U, y=Y, state_names=tuple(plant.state_names),
         input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta,
+        gamma_hat=GH if has_gamma else None, injection=VR if loop.obs_kind == 2 else None,
     )

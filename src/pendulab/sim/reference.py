@@ -1,7 +1,8 @@
 """Reference Python path of the sampled-data loop: the oracle the compiled kernels are tested against.
 
 Same loop as the kernel of ``closed_loop.py`` written plainly with NumPy and the model's
-Python-callable right-hand side: quantization, counter-based noise, observer, state feedback,
+Python-callable right-hand side: quantization, counter-based noise, observers (linear and
+model copy), joint friction with stick–slip solved through M⁻¹ itself, state feedback,
 partial feedback linearization (an independent NumPy implementation of B eqs. 77–85),
 saturation, zero-order hold, RK4 or Dormand–Prince 5(4). It is slow (Python per step) and
 meant for tests and for reading.
@@ -13,6 +14,7 @@ import math
 
 import numpy as np
 
+from pendulab.mechanics.templates import friction
 from pendulab.sim.closed_loop import _vector, check_seed, prepare
 
 MASK = (1 << 64) - 1
@@ -43,12 +45,68 @@ DP_E = np.array([35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 
                  -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40])
 
 
-def _rhs(plant, x, u, w):
-    f = plant.rhs(x, u)
-    if np.any(w) and hasattr(plant, "compiled"):
-        nq = w.size
-        f[nq : 2 * nq] += np.linalg.solve(plant.compiled.mass(x, plant.p), w)
-    return f
+def _rhs(plant, x, u, w, FR):
+    """Plant (and friction-state) derivative; friction holding forces solved with M⁻¹ itself."""
+    nx, nq = plant.nx, w.size
+    f = plant.rhs(x[:nx], u)
+    if not (np.any(w) or FR.size) or not hasattr(plant, "compiled"):
+        return f
+    z = x[nx:]
+    zd = np.zeros(z.size)
+    wf = np.array(w, float)
+    hold, tau = np.zeros(nq), np.zeros(nq)
+    for row in FR:
+        j, slot = int(row[1]), int(row[2])
+        F, rate, level = friction.component_force(int(row[0]), row[3:], x[nq + j], z[slot] if slot >= 0 else 0.0)
+        wf[j] -= F
+        if slot >= 0:
+            zd[slot] = rate
+        if level > 0:
+            hold[j] += level
+            tau[j] = row[8]
+    Minv = np.linalg.inv(plant.compiled.mass(x[:nx], plant.p))
+    acc = f[nq : 2 * nq] + Minv @ wf
+    S = np.flatnonzero(hold > 0)
+    fS = np.zeros(S.size)
+    free = np.ones(S.size, bool)
+    for _ in range(S.size):
+        F_idx, X_idx = np.flatnonzero(free), np.flatnonzero(~free)
+        target = -x[nq + S] / tau[S] - acc[S]
+        b = target[F_idx] - Minv[np.ix_(S[F_idx], S[X_idx])] @ fS[X_idx]
+        fS[F_idx] = np.linalg.solve(Minv[np.ix_(S[F_idx], S[F_idx])], b)
+        ratio = np.abs(fS) / hold[S] * free
+        worst = int(np.argmax(ratio)) if S.size else 0
+        if not ratio[worst] > 1.0:
+            break
+        fS[worst] = np.sign(fS[worst]) * hold[S[worst]]
+        free[worst] = False
+    f[nq : 2 * nq] = acc + Minv[:, S] @ fS
+    return np.concatenate([f, zd])
+
+
+def _observer_rhs(plant, lp, s, y, x, u, e_k):
+    """Model-copy observer derivative: model, ``L e + S sign e``, integral of the injection;
+    ``e_k`` the error held from the sample instant (digital) unless continuous."""
+    nx = plant.nx
+    xh = s[:nx]
+    y = lp.Cm @ x[:nx] if lp.continuous else y
+    e = y - lp.Cm @ xh if lp.continuous else e_k
+    sg = np.sign(e)
+    at = [xh, np.concatenate([y, xh[ny:]]), x[:nx]][lp.model_at]
+    dx = plant.compiled.rhs(at, u, lp.po)
+    if lp.model_at == 2:
+        dx[: nx // 2] = xh[nx // 2 :]
+    return np.concatenate([dx + lp.Lo @ e + lp.So @ sg, lp.c3 * sg])
+
+
+def _rk4(f, x, h, n):
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
 
 
 def _pfl(plant, x, v, pc, act, gamma):
@@ -67,14 +125,17 @@ def _pfl(plant, x, v, pc, act, gamma):
 
 
 def simulate_reference(plant, x0, *, seed=None, **loop):
-    """Run the loop of :func:`pendulab.sim.simulate` in Python; returns ``(t, X, XH, U, Y)``."""
+    """Run the loop of :func:`pendulab.sim.simulate` in Python; returns ``(t, X, XH, U, Y, GH)``."""
     lp = prepare(plant, **loop)
-    x = _vector(x0, plant.nx, "initial_state").copy()
+    nzf = int(np.sum(lp.FR[:, 2] >= 0)) if lp.FR.size else 0
+    x = np.concatenate([_vector(x0, plant.nx, "initial_state"), np.zeros(nzf)])
     seed = check_seed(seed)
     N = lp.t.size - 1
     n, m, ny = plant.nx, plant.nu, lp.Cm.shape[0]
-    X, XH, U, Y = (np.full((N + 1, k), np.nan) for k in (n, n, m, ny))
+    X, XH, U, Y, GH = (np.full((N + 1, k), np.nan) for k in (n, n, m, ny, ny))
     xh = lp.xh0.copy()
+    gamma = lp.gamma
+    xf = np.zeros(2 * ny)
     h_try = lp.dt / 4.0
     for k in range(N + 1):
         y = lp.Cm @ x
@@ -83,40 +144,47 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         y[quant] = lp.q_res[quant] * np.floor(y[quant] / lp.q_res[quant] + 0.5)
         y = y + np.array([lp.std[i] * gaussian(seed, k, i) if lp.std[i] > 0 else 0.0 for i in range(ny)])
         Y[k] = y
-        d = xh.copy() if lp.feedback_estimate else x - lp.x_ref
-        X[k], XH[k] = x, lp.x_ref + xh
+        GH[k] = xf[0::2]
+        gamma = GH[k] if lp.compensate else gamma
+        est = xh[:n] - lp.x_ref if lp.obs_kind == 2 else xh
+        d = est.copy() if lp.feedback_estimate else x[:n] - lp.x_ref
+        X[k], XH[k] = x[:n], lp.x_ref + est
         v = lp.U_ff[k] - lp.K @ d
         if lp.law == 1:
-            v = _pfl(plant, lp.x_ref + d, lp.Lam @ d + lp.Lam3 @ v, lp.pc, lp.act, lp.gamma)
+            v = _pfl(plant, lp.x_ref + d, lp.Lam @ d + lp.Lam3 @ v, lp.pc, lp.act, gamma)
         u = np.minimum(np.maximum(v, lp.lo), lp.hi)
         U[k] = u
         if k == N:
             break
-        if lp.run_observer:
+        if lp.obs_kind == 1:
             xh = lp.Ao @ xh + lp.Bo_u @ (u - lp.u_ref) + lp.Bo_y @ (y - y_eq)
         w = lp.W[k]
-        if lp.substeps > 0:
-            hs = lp.dt / lp.substeps
-            for _ in range(lp.substeps):
-                k1 = _rhs(plant, x, u, w)
-                k2 = _rhs(plant, x + 0.5 * hs * k1, u, w)
-                k3 = _rhs(plant, x + 0.5 * hs * k2, u, w)
-                k4 = _rhs(plant, x + hs * k3, u, w)
-                x = x + hs / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if lp.obs_kind == 2:  # plant and observer in the same RK4 stages
+            nxe = x.size
+            a0 = xh[n:].copy()
+            e_k = y - lp.Cm @ xh[:n]
+            z = _rk4(lambda z, y=y, u=u, w=w: np.concatenate([_rhs(plant, z[:nxe], u, w, lp.FR),
+                                                              _observer_rhs(plant, lp, z[nxe:], y, z[:nxe], u, e_k)]),
+                     np.concatenate([x, xh]), lp.dt / lp.substeps, lp.substeps)
+            x, xh = z[:nxe], z[nxe:]
+            g = -plant.compiled.mass(xh[:n], lp.po) @ (xh[n:] - a0) / lp.dt
+            xf = lp.Af @ xf + lp.Bf @ g
+        elif lp.substeps > 0:
+            x = _rk4(lambda s, u=u, w=w: _rhs(plant, s, u, w, lp.FR), x, lp.dt / lp.substeps, lp.substeps)
         else:
-            x, h_try = _dopri5(plant, x, u, w, lp.dt, h_try, *lp.tol)
-    return lp.t, X, XH, U, Y
+            x, h_try = _dopri5(plant, x, u, w, lp.FR, lp.dt, h_try, *lp.tol)
+    return lp.t, X, XH, U, Y, GH
 
 
-def _dopri5(plant, x, u, w, T, h, rtol, atol):
+def _dopri5(plant, x, u, w, FR, T, h, rtol, atol):
     t = 0.0
-    ks = [_rhs(plant, x, u, w)] + [None] * 6
+    ks = [_rhs(plant, x, u, w, FR)] + [None] * 6
     while t < T:
         last = t + h >= T * (1.0 - 1e-12)
         hh = T - t if last else h
         for st in range(1, 7):
             xt = x + hh * sum(a * ks[j] for j, a in enumerate(DP_A[st]))
-            ks[st] = _rhs(plant, xt, u, w)
+            ks[st] = _rhs(plant, xt, u, w, FR)
         e = hh * sum(DP_E[j] * ks[j] for j in range(7))
         sc = atol + rtol * np.maximum(np.abs(x), np.abs(xt))
         err = math.sqrt(float(np.mean((e / sc) ** 2)))

@@ -45,6 +45,8 @@ class SimulationResult:
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
     meta: dict = field(default_factory=dict)
+    gamma_hat: np.ndarray | None = None  # sliding-mode uncertainty estimate per joint (N·m)
+    injection: np.ndarray | None = None  # model-copy observer: period mean of C3 sign(e1)
 
     @property
     def signals(self) -> dict[str, np.ndarray]:
@@ -55,6 +57,8 @@ class SimulationResult:
             sig.update({f"{n}_hat": self.xhat[:, i] for i, n in enumerate(self.state_names)})
         sig.update({n: self.u[:, i] for i, n in enumerate(self.input_names)})
         sig.update({f"{n}_meas": self.y[:, i] for i, n in enumerate(self.output_names)})
+        if self.gamma_hat is not None:
+            sig.update({f"gamma_hat_{n}": self.gamma_hat[:, i] for i, n in enumerate(self.output_names)})
         return sig
 
     def __getitem__(self, name: str) -> np.ndarray:

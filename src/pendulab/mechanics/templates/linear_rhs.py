@@ -29,3 +29,9 @@ def rhs_ws(x, u, w, p, out, wm, wv):
 def pfl_input(x, v, pc, act, gamma, u):
     """Partial feedback linearization needs a mechanical model; linear plants have none."""
     raise ValueError("partial feedback linearization needs a mechanical (nonlinear) plant model")
+
+
+@njit(cache=True, error_model="numpy")
+def mass(x, p, out):
+    """Uncertainty estimates need a mechanical model's inertia; linear plants have none."""
+    raise ValueError("a sliding-mode uncertainty estimate needs a mechanical (nonlinear) model")

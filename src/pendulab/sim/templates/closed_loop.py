@@ -1,5 +1,6 @@
 # Closed-loop kernels appended to every generated plant module (see pendulab.mechanics.codegen).
-# They use the plant's ``rhs_ws`` and, for partial feedback linearization, ``pfl_input``.
+# They use the plant's ``rhs_ws`` and ``mass``, the friction template's ``component_force`` and,
+# for partial feedback linearization, ``pfl_input``.
 # Nothing here calls back into Python; a rollout that leaves the admissible set stops and
 # reports the sample, so batches never raise inside their parallel loop.
 
@@ -31,19 +32,131 @@ RK4_A = np.array([0.0, 0.5, 0.5, 1.0])  # classical Runge–Kutta: stage offsets
 RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
 
+@njit(cache=True, error_model="numpy")
+def friction_rhs(x, u, w, p, FR, out, wm, wv, fw):
+    """Plant derivative with the joint friction table ``FR`` (pendulab.mechanics.friction).
+
+    ``x = [plant state, friction states]``. Components add ``−F`` to their joint's force;
+    joints inside a Karnopp stick band get the holding force instead: accelerations are
+    affine in the joint forces, so one extra right-hand side per stuck joint gives the
+    columns of M⁻¹ among them, and the forces that make ``q̈_j = −q̇_j / stick_time`` are
+    solved for, each clipped to its breakaway level (a clipped joint breaks away).
+    """
+    nq = w.size
+    wf = fw[:nq]
+    hold = fw[nq : 2 * nq]
+    tau = fw[2 * nq : 3 * nq]
+    for j in range(nq):
+        wf[j] = w[j]
+        hold[j] = 0.0
+    for c in range(FR.shape[0]):
+        j = int(FR[c, 1])
+        s = int(FR[c, 2])
+        f, zd, hd = component_force(int(FR[c, 0]), FR[c, 3:], x[nq + j], x[NX + s] if s >= 0 else 0.0)
+        wf[j] -= f
+        if s >= 0:
+            out[NX + s] = zd
+        if hd > 0.0:
+            hold[j] += hd
+            tau[j] = FR[c, 8]
+    rhs_ws(x, u, wf, p, out, wm, wv)
+    ns = 0
+    for j in range(nq):
+        if hold[j] > 0.0:
+            ns += 1
+    if ns == 0:
+        return
+    S = np.empty(ns, np.int64)
+    k = 0
+    for j in range(nq):
+        if hold[j] > 0.0:
+            S[k] = j
+            k += 1
+    tmp = np.empty(out.size)
+    cols = np.empty((ns, nq))  # cols[i]: accelerations per unit force on joint S[i]
+    for i in range(ns):
+        wf[S[i]] += 1.0
+        rhs_ws(x, u, wf, p, tmp, wm, wv)
+        wf[S[i]] -= 1.0
+        for r in range(nq):
+            cols[i, r] = tmp[nq + r] - out[nq + r]
+    f = np.zeros(ns)
+    free = np.ones(ns, np.bool_)
+    A = np.empty((ns, ns))
+    b = np.empty((ns, 1))
+    piv = np.empty(ns)
+    idx = np.empty(ns, np.int64)
+    for _ in range(ns):
+        nf = 0
+        for i in range(ns):
+            if free[i]:
+                idx[nf] = i
+                nf += 1
+        for a in range(nf):
+            ja = S[idx[a]]
+            rhs_a = -x[nq + ja] / tau[ja] - out[nq + ja]
+            for i in range(ns):
+                if not free[i]:
+                    rhs_a -= cols[i, ja] * f[i]
+            b[a, 0] = rhs_a
+            for c in range(nf):
+                A[a, c] = cols[idx[c], ja]
+        lu_factor(A, piv, nf)
+        lu_solve(A, piv, b, nf, 0, 1)
+        worst = -1
+        ratio = 1.0
+        for a in range(nf):
+            i = idx[a]
+            f[i] = b[a, 0]
+            r = abs(f[i]) / hold[S[i]]
+            if r > ratio:
+                ratio = r
+                worst = i
+        if worst < 0:
+            break
+        f[worst] = hold[S[worst]] if f[worst] > 0.0 else -hold[S[worst]]
+        free[worst] = False
+    for i in range(ns):
+        for r in range(nq):
+            out[nq + r] += cols[i, r] * f[i]
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def rk4_step(x, u, w, p, h, ks, xt, wm, wv):
-    """One classical Runge–Kutta step of length ``h`` with ``u`` and ``w`` held, in place on ``x``.
+def loop_rhs(x, u, w, p, FR, out, wm, wv, fw):
+    """Plant derivative as the loop integrates it: the generated right-hand side, plus friction."""
+    if FR.shape[0] == 0:
+        rhs_ws(x, u, w, p, out, wm, wv)
+    else:
+        friction_rhs(x, u, w, p, FR, out, wm, wv, fw)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rk4_step(x, s, u, w, y, tau, p, FR, om, with_plant, with_obs, h, ks, xt, ko, st, wm, wv, fw, zw, oe, xm):
+    """One classical Runge–Kutta step of length ``h``, in place, of the plant state ``x`` and/or
+    the model-copy observer state ``s`` (one stage sequence for both, so an observer that reads
+    the plant's state sees it at every stage), with ``u``, ``w`` held; the step starts ``tau``
+    seconds after the measurement ``y`` was sampled.
 
     Written as a loop over the tableau's stages so that the right-hand side is inlined once.
     """
-    n = NX  # a compile-time constant: the loops unroll
-    for st in range(4):
+    n = x.size
+    no = s.size
+    for stage in range(4):
+        c = RK4_A[stage] * h
+        if with_plant:
+            for i in range(n):
+                xt[i] = x[i] if stage == 0 else x[i] + c * ks[stage - 1, i]
+            loop_rhs(xt, u, w, p, FR, ks[stage], wm, wv, fw)
+        if with_obs:
+            for i in range(no):
+                st[i] = s[i] if stage == 0 else s[i] + c * ko[stage - 1, i]
+            observer_rhs(st, y, tau + c, xt, u, om, ko[stage], wm, wv, zw, oe, xm)
+    if with_plant:
         for i in range(n):
-            xt[i] = x[i] if st == 0 else x[i] + RK4_A[st] * h * ks[st - 1, i]
-        rhs_ws(xt, u, w, p, ks[st], wm, wv)
-    for i in range(n):
-        x[i] += h * (RK4_B[0] * ks[0, i] + RK4_B[1] * ks[1, i] + RK4_B[2] * ks[2, i] + RK4_B[3] * ks[3, i])
+            x[i] += h * (RK4_B[0] * ks[0, i] + RK4_B[1] * ks[1, i] + RK4_B[2] * ks[2, i] + RK4_B[3] * ks[3, i])
+    if with_obs:
+        for i in range(no):
+            s[i] += h * (RK4_B[0] * ko[0, i] + RK4_B[1] * ko[1, i] + RK4_B[2] * ko[2, i] + RK4_B[3] * ko[3, i])
 
 
 # Dormand–Prince 5(4) tableau (Dormand & Prince 1980), FSAL.
@@ -61,7 +174,7 @@ DP_E = np.array([35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 
 
 
 @njit(cache=True, error_model="numpy")
-def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
+def dopri5_interval(x, u, w, p, FR, T, h, rtol, atol, Ks, xt, wm, wv, fw):
     """Integrate over [0, T] with u, w held by adaptive Dormand–Prince 5(4), landing exactly on T.
 
     ``h`` is the step to try first; returns the step to try next (carried across samples).
@@ -69,7 +182,7 @@ def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
     """
     n = x.size
     t = 0.0
-    rhs_ws(x, u, w, p, Ks[0], wm, wv)
+    loop_rhs(x, u, w, p, FR, Ks[0], wm, wv, fw)
     while t < T:
         last = False
         if t + h >= T * (1.0 - 1e-12):
@@ -83,7 +196,7 @@ def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
                 for j in range(st):
                     s += hh * DP_A[st, j] * Ks[j, i]
                 xt[i] = s
-            rhs_ws(xt, u, w, p, Ks[st], wm, wv)
+            loop_rhs(xt, u, w, p, FR, Ks[st], wm, wv, fw)
         err = 0.0
         for i in range(n):
             e = 0.0
@@ -108,45 +221,222 @@ def dopri5_interval(x, u, w, p, T, h, rtol, atol, Ks, xt, wm, wv):
     return h
 
 
+MODEL_AT_ESTIMATE, MODEL_AT_MEASURED, MODEL_AT_PLANT = 0, 1, 2
+
+
 @njit(cache=True, error_model="numpy")
-def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
-                Cm, q_res, noise_std, seed, run_observer, feedback_estimate,
-                Ao, Bo_u, Bo_y, xh0, law, pc, Lam, Lam3, act, gamma, W, tol, X, XH, U, Y):
+def measurement_track(Y, k, ts, window, ye):
+    """``ye = [y_k, ẏ_k]``: the sample and the slope the observer extends it with between samples,
+    the secant over the last ``window`` periods, ``(y_k − y_{k−window}) / (window ts)`` (0: hold)."""
+    ny = Y.shape[1]
+    back = min(window, k)
+    for i in range(ny):
+        ye[i] = Y[k, i]
+        ye[ny + i] = (Y[k, i] - Y[k - back, i]) / (back * ts) if back > 0 else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def output_error(s, y, Cm, oe):
+    """``oe = [e, sign e]`` with ``e = y − Cm x̂``."""
+    ny = oe.size // 2
+    for i in range(ny):
+        e = y[i]
+        for j in range(Cm.shape[1]):
+            e -= Cm[i, j] * s[j]
+        oe[i] = e
+        oe[ny + i] = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def observer_rhs(s, y, tau, x, u, om, out, wm, wv, zw, oe, xm):
+    """Model-copy observer ``x̂̇ = f(x_m, u; po) + Lo e + So sign(e)``, ``e = y − Cm x̂``.
+
+    ``om = (po, Cm, Lo, So, c3, model_at, continuous)``. The model is evaluated at
+    ``x_m`` = x̂ (``model_at`` 0), at the measured positions with the estimated rates (1,
+    B eq. 91) or at the plant's own state ``x`` (2, B eq. 44 as printed: a simulation-only
+    oracle). ``continuous``: the error is ``Cm x − Cm x̂`` at every stage (an analog
+    observer); otherwise the measurement between samples is ``y = [y_k, ẏ_k]`` extrapolated
+    ``τ`` seconds past its instant, ``y_k + τ ẏ_k`` (a digital observer: a held staircase
+    would bias the estimate by the motion over each period, like extra viscous friction). ``s = [x̂, a]`` with ``ȧ = c3 sign(e)``, whose increments over a period give
+    the period average of the injection. ``So = 0`` gives a nonlinear Luenberger observer;
+    the sliding-mode observer of B eq. 44 has ``Lo = [C1; C2]``, ``So = [0; C3]``.
+    """
+    po, Cm, Lo, So, c3, model_at, continuous = om
+    n = NX
+    ny = oe.size // 2
+    for i in range(ny):
+        yi = y[i] + tau * y[ny + i]
+        if continuous:
+            yi = 0.0
+            for j in range(n):
+                yi += Cm[i, j] * x[j]
+        xm[i] = yi
+    output_error(s, xm, Cm, oe)
+    if model_at == MODEL_AT_ESTIMATE:
+        rhs_ws(s, u, zw, po, out, wm, wv)
+    elif model_at == MODEL_AT_MEASURED:
+        for j in range(ny, n):
+            xm[j] = s[j]
+        rhs_ws(xm, u, zw, po, out, wm, wv)
+    else:
+        rhs_ws(x, u, zw, po, out, wm, wv)
+        for j in range(ny):
+            out[j] = s[n // 2 + j]
+    for r in range(n):
+        a = 0.0
+        for i in range(ny):
+            a += Lo[r, i] * oe[i] + So[r, i] * oe[ny + i]
+        out[r] += a
+    for i in range(ny):
+        out[n + i] = c3[i] * oe[ny + i]
+
+
+@njit(cache=True, error_model="numpy")
+def injection_force(s, a0, ts, po, Mb, g):
+    """Period mean of the injection mapped to joint forces, ``g = −M̂(η̂) · mean(c3 sign e)``
+    (B eq. 50 before its low-pass: filtering forces rather than accelerations keeps the
+    estimate right while M̂ changes along the motion)."""
+    ny = g.size
+    mass(s, po, Mb)
+    for i in range(ny):
+        acc = 0.0
+        for j in range(ny):
+            acc -= Mb[i, j] * (s[NX + j] - a0[j]) / ts
+        g[i] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def filter_step(xf, g, Af, Bf, tmp, out):
+    """One sample of the per-channel Butterworth low-pass (ZOH form); ``out`` its output before the step."""
+    ny = g.size
+    for i in range(ny):
+        out[i] = xf[2 * i]
+    for r in range(xf.size):
+        acc = 0.0
+        for c in range(xf.size):
+            acc += Af[r, c] * xf[c]
+        for c in range(ny):
+            acc += Bf[r, c] * g[c]
+        tmp[r] = acc
+    for r in range(xf.size):
+        xf[r] = tmp[r]
+
+
+@njit(cache=True, error_model="numpy")
+def observe(Y, U, ts, om, nsub, window, s0, Af, Bf, XH, GH, VR):
+    """Run the model-copy observer offline over recorded outputs ``Y`` and inputs ``U`` (rows at
+    ``k·ts``), ``nsub`` RK4 steps per period with the sample held: estimates ``XH``, causal
+    uncertainty estimate ``GH`` (filter ``Af, Bf``) and the injection force ``VR`` of each
+    period (for zero-phase filtering; last row 0). The same code as inside the loop."""
+    N = Y.shape[0] - 1
+    ny = Y.shape[1]
+    s = s0.copy()
+    ko = np.empty((4, s.size))
+    st = np.empty(s.size)
+    x = np.zeros(NX)
+    wm = np.empty(WM_SHAPE)
+    wv = np.empty(NWV)
+    zw = np.zeros(ny)
+    oe = np.empty(2 * ny)
+    xm = np.empty(NX)
+    Mb = np.empty((ny, ny))
+    FR = np.zeros((0, 9))
+    ks = np.empty((4, NX))
+    fw = np.empty(3 * ny)
+    xf = np.zeros(Af.shape[0])
+    tmp = np.empty(Af.shape[0])
+    a0 = np.empty(ny)
+    ye = np.empty(2 * ny)
+    h = ts / nsub
+    for k in range(N + 1):
+        for i in range(NX):
+            XH[k, i] = s[i]
+        if k == N:
+            for i in range(ny):
+                GH[k, i] = xf[2 * i]
+                VR[k, i] = 0.0
+            break
+        for i in range(ny):
+            a0[i] = s[NX + i]
+        measurement_track(Y, k, ts, window, ye)
+        for sub in range(nsub):
+            rk4_step(x, s, U[k], zw, ye, sub * h, om[0], FR, om, False, True, h, ks, x, ko, st, wm, wv, fw, zw, oe,
+                     xm)
+        injection_force(s, a0, ts, om[0], Mb, VR[k])
+        filter_step(xf, VR[k], Af, Bf, tmp, GH[k])
+
+
+@njit(cache=True, error_model="numpy")
+def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, control, X, XH, U, Y, GH, VR):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
+
+    ``plant_in = (W, FR)``: generalized disturbance per sample and the joint friction table;
+    ``sensor = (Cm, q_res, noise_std)``; ``observer = (kind, feedback_estimate, Ao, Bo_u,
+    Bo_y, xh0, om, Af, Bf, window, compensate)`` with ``om`` as in :func:`observer_rhs`,
+    ``Af, Bf`` the sampled uncertainty low-pass and ``window`` the secant of the observer's
+    intersample measurement (:func:`measurement_track`); ``control = (u_ff,
+    x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma)``.
 
     Integration over each period: ``nsub`` ≥ 1 classical RK4 steps, or with ``nsub`` = 0 the
     adaptive Dormand–Prince 5(4) of :func:`dopri5_interval` with ``tol = (rtol, atol)``,
     landing exactly on every sample instant.
 
-    At each instant k: y = Q(Cm x) + noise_std · gaussian(seed, k, ·); deviation estimate
-    d = x̂ (observer) or x − x_ref; v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial
-    feedback linearization with model parameters ``pc``): u = pfl(x_ref + d, Lam d + Lam3 v);
-    u ← clip(u, u_min, u_max); observer predictor update
-    x̂⁺ = Ao x̂ + Bo_u (u − u_ref) + Bo_y (y − Cm x_ref); then ``nsub`` RK4 steps with
-    u and the generalized disturbance W[k] held (zero-order hold). Rows k = 0..N of
-    X, XH, U, Y are written. Returns −1, or the first sample whose state is not finite
-    (rows from there on are left untouched).
+    At each instant k: y = Q(Cm x) + noise_std · gaussian(seed, k, ·); estimate d of the
+    deviation from x_ref: observer ``kind`` 1 (linear, predictor form on deviations)
+    ``x̂⁺ = Ao x̂ + Bo_u (u − u_ref) + Bo_y (y − Cm x_ref)``; ``kind`` 2 the model copy of
+    :func:`observer_rhs` (absolute x̂), integrated in the plant's RK4 stages with y held, and
+    γ̂ = LPF[−M̂ c3 sign e] sampled (:func:`injection_force`, :func:`filter_step`);
+    otherwise d = x − x_ref. v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial
+    feedback linearization with model parameters ``pc``): u = pfl(x_ref + d, Lam d + Lam3 v)
+    compensating ``gamma``, or the observer's γ̂ when ``compensate``; u ← clip(u, u_min,
+    u_max), held with W[k] over the period. Rows k = 0..N of X, XH, U, Y, GH (γ̂) and VR
+    (mean of c3 sign(e) over the period) are written. Returns −1, or the first sample whose
+    state is not finite (rows from there on are left untouched).
     """
+    W, FR = plant_in
+    Cm, q_res, noise_std = sensor
+    kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, om, Af, Bf, window, compensate = observer
+    u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma = control
     n = NX  # compile-time constants of the module
     m = NU
     ny = Y.shape[1]
     na = act.size
+    nzf = 0
+    for c in range(FR.shape[0]):
+        if FR[c, 2] >= 0.0:
+            nzf += 1
     v = np.empty(m)
     vv = np.empty(na)
     xa = np.empty(n)
     N = U.shape[0] - 1
     h = ts / max(nsub, 1)
-    x = x0.copy()
+    x = np.zeros(n + nzf)
+    x[:n] = x0
     xh = xh0.copy()
-    xh_new = np.empty(n)
+    xh_new = np.empty(xh.size)
     d = np.empty(n)
     u = np.empty(m)
+    y = np.empty(ny)
     y_dev = np.empty(ny)
-    ks = np.empty((4, n))
-    xt = np.empty(n)
+    ks = np.empty((4, n + nzf))
+    xt = np.empty(n + nzf)
+    ko = np.empty((4, xh.size))
+    so = np.empty(xh.size)
     wm = np.empty(WM_SHAPE)
     wv = np.empty(NWV)
-    Ks = np.empty((7, n))
+    fw = np.empty(3 * W.shape[1])
+    Ks = np.empty((7, n + nzf))
+    zw = np.zeros(W.shape[1])
+    oe = np.empty(2 * ny)
+    xm = np.empty(n)
+    Mb = np.empty((ny, ny))
+    xf = np.zeros(Af.shape[0])
+    ftmp = np.empty(Af.shape[0])
+    fout = np.empty(ny)
+    a0 = np.empty(ny)
+    ye = np.zeros(2 * ny)  # measurement and its last-interval slope, as the observer extrapolates it
+    gh = gamma.copy()
+    model_copy = kind == 2
     hstep = ts / 4.0
     y_eq = np.empty(ny)
     for i in range(ny):
@@ -159,19 +449,25 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
             if not np.isfinite(x[i]):
                 return k
         for i in range(ny):
-            y = 0.0
+            yi = 0.0
             for j in range(n):
-                y += Cm[i, j] * x[j]
+                yi += Cm[i, j] * x[j]
             if q_res[i] > 0.0:
-                y = q_res[i] * math.floor(y / q_res[i] + 0.5)
+                yi = q_res[i] * math.floor(yi / q_res[i] + 0.5)
             if noise_std[i] > 0.0:
-                y += noise_std[i] * gaussian(seed, k, i)
-            Y[k, i] = y
-            y_dev[i] = y - y_eq[i]
+                yi += noise_std[i] * gaussian(seed, k, i)
+            Y[k, i] = yi
+            y[i] = yi
+            y_dev[i] = yi - y_eq[i]
+        for i in range(ny):
+            GH[k, i] = xf[2 * i] if model_copy else 0.0
+            if compensate:
+                gh[i] = GH[k, i]
         for i in range(n):
-            d[i] = xh[i] if feedback_estimate else x[i] - x_ref[i]
+            e = xh[i] - x_ref[i] if model_copy else xh[i]
+            d[i] = e if feedback_estimate else x[i] - x_ref[i]
             X[k, i] = x[i]
-            XH[k, i] = x_ref[i] + xh[i]
+            XH[k, i] = x_ref[i] + e
         for j in range(m):
             s = u_ff[k, j]
             for i in range(n):
@@ -187,13 +483,17 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                 vv[a] = s
             for i in range(n):
                 xa[i] = x_ref[i] + d[i]
-            pfl_input(xa, vv, pc, act, gamma, v)
+            pfl_input(xa, vv, pc, act, gh, v)
         for j in range(m):
             u[j] = min(max(v[j], u_min[j]), u_max[j])
             U[k, j] = u[j]
+        for i in range(ny):
+            VR[k, i] = 0.0
+            if model_copy:
+                a0[i] = xh[n + i]
         if k == N:
             break
-        if run_observer:
+        if kind == 1:
             for i in range(n):
                 s = 0.0
                 for j in range(n):
@@ -204,18 +504,23 @@ def closed_loop(x0, p, ts, nsub, u_ff, K, x_ref, u_ref, u_min, u_max,
                     s += Bo_y[i, j] * y_dev[j]
                 xh_new[i] = s
             xh, xh_new = xh_new, xh
+        if model_copy:
+            measurement_track(Y, k, ts, window, ye)
         if nsub > 0:
-            for _ in range(nsub):
-                rk4_step(x, u, W[k], p, h, ks, xt, wm, wv)
+            for sub in range(nsub):
+                rk4_step(x, xh, u, W[k], ye, sub * h, p, FR, om, True, model_copy, h, ks, xt, ko, so, wm, wv, fw, zw,
+                         oe, xm)
         else:
-            hstep = dopri5_interval(x, u, W[k], p, ts, hstep, tol[0], tol[1], Ks, xt, wm, wv)
+            hstep = dopri5_interval(x, u, W[k], p, FR, ts, hstep, tol[0], tol[1], Ks, xt, wm, wv, fw)
+        if model_copy:
+            injection_force(xh, a0, ts, om[0], Mb, VR[k])
+            filter_step(xf, VR[k], Af, Bf, ftmp, fout)
     return -1
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, u_max,
-                      Cm, q_res, noise_std, run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
-                      law, Lam, Lam3, act, gamma, W, tol, channel, band, settle_from, threshold, OUT):
+def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, observer, control,
+                      channel, band, settle_from, threshold, OUT):
     """Rollout r of a batch uses initial state X0[r], plant parameters P[r], gain K[r] and model
     parameters PC[r] (partial feedback linearization), noise seed seeds[r]; otherwise as
     :func:`closed_loop`. Each rollout writes OUT[r] = [failed sample (−1 if none), success,
@@ -223,6 +528,12 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, 
     x_ref): success means |deviation| ≤ threshold for t ≥ settle_from; settling is into ±band.
     Rollouts are independent, so the result does not depend on the number of threads.
     """
+    # a parallel loop captures arrays, not tuples of them: unpack here, repack per rollout
+    W, FR = plant_in
+    Cm, q_res, noise_std = sensor
+    kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, om, Af, Bf, window, compensate = observer
+    po, oCm, Lo, So, c3, model_at, continuous = om
+    u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma = control
     R = X0.shape[0]
     N = u_ff.shape[0] - 1
     n = X0.shape[1]
@@ -233,9 +544,12 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, u_ff, x_ref, u_ref, u_min, 
         XH = np.empty((N + 1, n))
         U = np.empty((N + 1, m))
         Y = np.empty((N + 1, ny))
-        fail = closed_loop(X0[r], P[r], ts, nsub, u_ff, K[r], x_ref, u_ref, u_min, u_max, Cm, q_res,
-                           noise_std, seeds[r], run_observer, feedback_estimate, Ao, Bo_u, Bo_y, xh0,
-                           law, PC[r], Lam, Lam3, act, gamma, W, tol, X, XH, U, Y)
+        GH = np.empty((N + 1, ny))
+        VR = np.empty((N + 1, ny))
+        fail = closed_loop(X0[r], P[r], K[r], PC[r], seeds[r], ts, nsub, tol, (W, FR), (Cm, q_res, noise_std),
+                           (kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, (po, oCm, Lo, So, c3, model_at, continuous),
+                            Af, Bf, window, compensate),
+                           (u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma), X, XH, U, Y, GH, VR)
         last = N if fail < 0 else fail - 1
         itae = 0.0
         peak = 0.0
