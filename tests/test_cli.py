@@ -82,3 +82,39 @@ def test_config_typo_error(tmp_path):
 @pytest.mark.parametrize("cmd", ["models", "params", "linearize", "lqr", "simulate", "demo", "bench", "experiments"])
 def test_every_command_has_help(cmd):
     assert "Usage" in cli(cmd, "--help").stdout
+
+
+def test_identify_motor_with_user_files_and_plot(tmp_path):
+    lr = tmp_path / "lr.csv"
+    lr.write_text("# my test\nvoltage_V,current_A\n1,0.1\n2,0.2\n3,0.31\n")
+    st = tmp_path / "st.csv"
+    st.write_text("voltage_V,torque_Nm\n1,0.01\n2,0.02\n")
+    png = tmp_path / "motor.png"
+    d = json.loads(cli("identify", "motor", "--locked-rotor", str(lr), "--static", str(st), "--plot", str(png),
+                       "--json").stdout)
+    assert abs(d["R_ohm"]["value"] - 1.43 / 0.1461) < 1e-9 and abs(d["km_over_R_Nm_per_V"]["value"] - 0.01) < 1e-12
+    assert png.stat().st_size > 1000
+    bad = tmp_path / "bad.csv"
+    bad.write_text("voltage_V,current_A\n1,0.1\n2,x\n")
+    out = cli("identify", "motor", "--locked-rotor", str(bad), check=False)
+    assert out.returncode == 2 and "row 2, column 'current_A'" in out.stderr
+
+
+def test_identify_friction_on_a_recorded_run(tmp_path):
+    """The contract of `pendulab identify friction LOG.csv --model ... --json` on a saved trajectory.csv."""
+    from pendulab import experiment
+
+    run = experiment.run("fivebar-friction-id")
+    run.result.save(tmp_path / "run")
+    d = json.loads(cli("identify", "friction", str(tmp_path / "run" / "trajectory.csv"), "--model", "coulomb-viscous",
+                       "--from", "2", "--to", "8", "--json").stdout)
+    assert set(d) == {"q1", "q5"}
+    for j, item in run.identification.items():
+        for k in ("fc", "fv"):
+            assert abs(d[j]["parameters"][k] - item["fit"].parameters[k]) < 1e-9
+        assert {"stderr", "nrmse", "r_squared", "bounded"} <= set(d[j])
+    b = json.loads(cli("identify", "friction", str(tmp_path / "run" / "trajectory.csv"), "--model", "dahl",
+                       "--bounded", "--from", "2", "--to", "8", "--json").stdout)
+    assert all(b[j]["parameters"]["sigma0"] > 0 for j in b)
+    out = cli("identify", "friction", str(tmp_path / "run" / "trajectory.csv"), "--model", "lugre", check=False)
+    assert out.returncode == 2 and "friction model" in out.stderr

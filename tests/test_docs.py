@@ -88,3 +88,15 @@ def test_light_pendulum_friction_recovers_from_thesis_state():
     r = simulate(plant, [0, 0.1, 0.01, -0.1, 0, 0, 0, 0], duration=10.0, controller=K)
     assert np.abs(r.x[-1, :4]).max() < 1e-2
     assert np.abs(r.u).max() < 2.0
+
+
+def test_observer_tables_are_current():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "docs" / "observers_numbers.py"
+    spec = importlib.util.spec_from_file_location("observers_numbers", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = (Path(__file__).parents[1] / "docs" / "observers.md").read_text()
+    for section in mod.sections():
+        assert section in text

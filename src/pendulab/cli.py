@@ -373,25 +373,89 @@ app.add_typer(identify_app, name="identify")
 
 
 @identify_app.command("motor")
-def identify_motor(json_out: bool = JsonOpt):
-    """DC-motor R and km/R from the thesis F locked-rotor and static-deflection tables."""
-    from pendulab.identification.motor import characterize
+def identify_motor(
+    locked_rotor: Optional[Path] = typer.Option(None, "--locked-rotor", help="CSV with voltage_V,current_A (default: F Table 3.2)."),
+    static: Optional[Path] = typer.Option(None, "--static", help="CSV with voltage_V,torque_Nm[,angle_deg] (default: F Table 3.3)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Write the data and both regressions to this PNG."),
+    json_out: bool = JsonOpt,
+):
+    """DC-motor R and km/R from the locked-rotor and static-deflection tests (thesis F §3.2.1)."""
+    from pendulab.identification.motor import characterize, read_csv
 
-    c = characterize()
+    c = characterize(read_csv(locked_rotor, ("voltage_V", "current_A")) if locked_rotor else None,
+                     read_csv(static, ("voltage_V", "torque_Nm")) if static else None)
     fits = {"R_ohm": c.resistance, "km_over_R_Nm_per_V": c.torque_per_volt,
             "R_ohm_affine": c.resistance_affine, "km_over_R_affine": c.torque_per_volt_affine}
     data = {k: {"value": f.slope, "stderr": f.slope_stderr, "ci95": list(f.slope_ci95), "intercept": f.intercept,
                 "r_squared": f.r_squared, "n": f.n} for k, f in fits.items()}
-    data["derived"] = c.parameters()
+    if static is None:
+        data["derived"] = c.parameters()
+    if plot:
+        from pendulab.viz.plots import plot_motor
+
+        plot_motor(c, plot)
     if json_out:
         return _print_json(data)
-    t = Table(title="motor characterization (thesis F Tables 3.2, 3.3)")
+    t = Table(title="motor characterization" + ("" if locked_rotor or static else " (thesis F Tables 3.2, 3.3)"))
     for col in ("fit", "value", "95 % CI", "intercept", "R²"):
         t.add_column(col)
     for k, f in fits.items():
         t.add_row(k, f"{f.slope:.5g}", f"[{f.slope_ci95[0]:.4g}, {f.slope_ci95[1]:.4g}]", f"{f.intercept:.4g}", f"{f.r_squared:.4f}")
     console.print(t)
-    console.print("derived: " + ", ".join(f"{k} = {v:.5g}" for k, v in data["derived"].items()))
+    if "derived" in data:
+        console.print("derived: " + ", ".join(f"{k} = {v:.5g}" for k, v in data["derived"].items()))
+    if plot:
+        console.print(f"wrote {plot}")
+
+
+@identify_app.command("friction")
+def identify_friction_cmd(
+    log: Path = typer.Argument(..., help="CSV with t, the positions (or <name>_meas) and the inputs, e.g. a trajectory.csv."),
+    model: str = typer.Option("coulomb-viscous", "--model", help="coulomb-viscous | dahl"),
+    bounded: bool = typer.Option(False, "--bounded", help="Non-negative parameters."),
+    system: str = typer.Option("fivebar", "--system", help="Model whose copy the observer runs."),
+    set_name: Optional[str] = typer.Option("cicese2020", "--set", help="Parameter set of that model."),
+    c1: str = typer.Option("100", "--C1", help="Observer gain C1 (diagonal: a number or diag(...))."),
+    c2: str = typer.Option("2500", "--C2", help="Observer gain C2."),
+    c3: str = typer.Option("diag(150, 60)", "--C3", help="Observer gain C3 (B §4.3)."),
+    wc: float = typer.Option(80.0, "--wc", help="Uncertainty filter cut-off, rad/s."),
+    smooth: float = typer.Option(400.0, "--smooth", help="Zero-phase pre-filter of the positions, rad/s (0: off)."),
+    min_speed: float = typer.Option(0.05, "--min-speed", help="Coulomb fits ignore slower samples, rad/s."),
+    t0: Optional[float] = typer.Option(None, "--from", help="Fit window start, s."),
+    t1: Optional[float] = typer.Option(None, "--to", help="Fit window end, s."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Write the fit against the estimate to this PNG."),
+    json_out: bool = JsonOpt,
+):
+    """Friction per joint from a recorded run: sliding-mode observer inside, least squares (thesis B §4.3)."""
+    from pendulab.estimation.model_observer import sliding_mode_observer
+    from pendulab.identification.friction import identify_from_log, read_log
+    from pendulab.io.matrices import parse_matrix
+    from pendulab.systems import resolve
+
+    plant = resolve(system, set_name)
+    zero = {k: 0.0 for k in plant.params.values if k[:2] in ("fv", "fc")}
+    copy = plant.model.plant(plant.params.with_values(**zero))
+    nq = len(plant.output_names)
+    obs = sliding_mode_observer(copy, *(parse_matrix(v, nq, f"--{n}") for n, v in (("C1", c1), ("C2", c2), ("C3", c3))),
+                                wc=wc)
+    t, y, u = read_log(log, plant.output_names, plant.input_names)
+    window = None if t0 is None and t1 is None else (t[0] if t0 is None else t0, t[-1] if t1 is None else t1)
+    res = identify_from_log(obs, t, y, u, model, window=window, bounded=bounded, smooth=smooth, min_speed=min_speed)
+    if plot:
+        from pendulab.viz.plots import plot_friction_fit
+
+        plot_friction_fit(res, res.fits, plot)
+    if json_out:
+        return _print_json(res.as_dict())
+    tab = Table(title=f"{model} friction from {log.name}")
+    for col in ("joint", "parameter", "value", "std. error", "NRMSE", "R²"):
+        tab.add_column(col)
+    for j, f in res.fits.items():
+        for k, v in f.parameters.items():
+            tab.add_row(j, k, f"{v:.5g}", f"{f.stderr[k]:.3g}", f"{f.nrmse:.3f}", f"{f.r_squared:.3f}")
+    console.print(tab)
+    if plot:
+        console.print(f"wrote {plot}")
 
 
 def main() -> None:

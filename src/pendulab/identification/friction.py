@@ -158,6 +158,12 @@ class LogIdentification:
     rates: np.ndarray  # rad/s, zero-phase differentiated positions
     gamma: np.ndarray  # N·m, zero-phase uncertainty estimate
     record: object  # ObserverRecord of the offline sliding-mode observer
+    window: tuple | None = None  # the fit's time window (s)
+
+    @property
+    def in_window(self) -> np.ndarray:
+        w = self.window
+        return np.ones(self.t.size, bool) if w is None else (self.t >= w[0]) & (self.t <= w[1])
 
     def as_dict(self) -> dict:
         return {j: f.as_dict() for j, f in self.fits.items()}
@@ -194,7 +200,7 @@ def identify_from_log(observer, t, y, u, model: str, *, window=None, bounded: bo
         fits = {j: fit_dahl_output_error(t, rates[:, i], gamma[:, i], fits[j], mask=k,
                                          output_filter=lambda f: lowpass.filter(t, f[:, None], zero_phase=True)[:, 0])
                 for i, j in enumerate(joints)}
-    return LogIdentification(fits, t, rates, gamma, record)
+    return LogIdentification(fits, t, rates, gamma, record, None if window is None else tuple(window))
 
 
 def friction_truth(plant, friction, model: str) -> dict:
@@ -212,3 +218,35 @@ def friction_truth(plant, friction, model: str) -> dict:
             dahl = [c for c in comps if c.kind == "dahl"]
             out[j] = {"sigma0": dahl[0].sigma0, "fc": dahl[0].fc} if dahl else None
     return out
+
+
+def read_log(path, positions, inputs):
+    """``(t, y, u)`` from a CSV log with a header: ``t``, each position (``<name>_meas`` preferred,
+    as written by ``SimulationResult.save``) and each input; errors name the column and row."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        text = path.read_text().splitlines()
+    except FileNotFoundError as e:
+        raise ConfigError(f"{path}: file does not exist") from e
+    rows = [ln for ln in text if ln.strip() and not ln.startswith("#")]
+    if len(rows) < 3:
+        raise ConfigError(f"{path}: needs a header and at least 2 rows")
+    header = [h.strip() for h in rows[0].split(",")]
+    names = ["t"] + [f"{p}_meas" if f"{p}_meas" in header else p for p in positions] + list(inputs)
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise ConfigError(f"{path}: missing column(s) {missing}; the header is {header}")
+    data = np.full((len(rows) - 1, len(names)), np.nan)
+    for r, line in enumerate(rows[1:], start=1):
+        cells = line.split(",")
+        for c, n in enumerate(names):
+            try:
+                data[r - 1, c] = float(cells[header.index(n)])
+            except (ValueError, IndexError):
+                pass  # left NaN: check_record names the column and row
+    nq = len(positions)
+    t, y, u = check_record(data[:, 0], data[:, 1 : 1 + nq], data[:, 1 + nq :],
+                           names=(f"positions {names[1:1 + nq]}", f"inputs {list(inputs)}"))
+    return t, y, u

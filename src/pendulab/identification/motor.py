@@ -72,6 +72,9 @@ class MotorCharacterization:
     torque_per_volt: LineFit
     resistance_affine: LineFit
     torque_per_volt_affine: LineFit
+    locked_current: np.ndarray
+    locked_voltage: np.ndarray
+    static_voltage: np.ndarray
     static_angle_deg: np.ndarray
     static_torque: np.ndarray
 
@@ -97,14 +100,48 @@ class MotorCharacterization:
         return {"R": self.R, "km": self.km, "ke": self.ke, "mgl": self.mgl}
 
 
+def read_csv(path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """A user CSV with the named columns (``#`` comments allowed); errors name the file, column and row."""
+    from pathlib import Path
+
+    from pendulab.errors import ConfigError
+
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError as e:
+        raise ConfigError(f"{path}: file does not exist") from e
+    rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+    if not rows:
+        raise ConfigError(f"{path}: no header row")
+    header = [h.strip() for h in rows[0].split(",")]
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise ConfigError(f"{path}: missing column(s) {missing}; the header is {header}")
+    out = {c: np.empty(len(rows) - 1) for c in columns}
+    for r, line in enumerate(rows[1:], start=1):
+        cells = [v.strip() for v in line.split(",")]
+        for c in columns:
+            try:
+                out[c][r - 1] = float(cells[header.index(c)])
+            except (ValueError, IndexError) as e:
+                raise ConfigError(f"{path}, row {r}, column {c!r}: not a number") from e
+    if len(rows) < 3:
+        raise ConfigError(f"{path}: a regression needs at least 2 data rows, found {len(rows) - 1}")
+    return out
+
+
 def characterize(locked_rotor: dict | None = None, static: dict | None = None) -> MotorCharacterization:
     """Fit R and km/R from the locked-rotor and static-deflection tables (default: thesis F's)."""
     lr = locked_rotor or read_table("motor_locked_rotor.csv")
     st = static or read_table("motor_static_deflection.csv")
+    if "torque_Nm" not in st:
+        raise ValueError("static-deflection data need torque_Nm (m g l sin phi)")
     return MotorCharacterization(
         resistance=LineFit.fit(lr["current_A"], lr["voltage_V"]),
         torque_per_volt=LineFit.fit(st["voltage_V"], st["torque_Nm"]),
         resistance_affine=LineFit.fit(lr["current_A"], lr["voltage_V"], through_origin=False),
         torque_per_volt_affine=LineFit.fit(st["voltage_V"], st["torque_Nm"], through_origin=False),
-        static_angle_deg=st["angle_deg"], static_torque=st["torque_Nm"],
+        locked_current=lr["current_A"], locked_voltage=lr["voltage_V"], static_voltage=st["voltage_V"],
+        static_angle_deg=st.get("angle_deg", np.full(st["voltage_V"].size, np.nan)), static_torque=st["torque_Nm"],
     )

@@ -169,8 +169,13 @@ def prepare(
         U_ff = np.tile(u_ref, (N + 1, 1))
     elif callable(u_ff):
         U_ff = np.array([np.broadcast_to(u_ff(tk), (nu,)) for tk in t], dtype=float)
+    elif np.size(u_ff) == nu:  # a constant input
+        U_ff = np.tile(np.asarray(u_ff, float).reshape(nu), (N + 1, 1))
     else:
-        U_ff = np.asarray(u_ff, float).reshape(N + 1, nu)
+        U_ff = np.asarray(u_ff, float)
+        if U_ff.size != (N + 1) * nu:
+            raise ConfigError(f"u_ff has shape {U_ff.shape}: need ({N + 1}, {nu}), {nu} values or a function of t")
+        U_ff = U_ff.reshape(N + 1, nu)
     lo, hi = (np.full(nu, -np.inf), np.full(nu, np.inf)) if u_limits is None else (
         _vector(u_limits[0], nu, "u_min"), _vector(u_limits[1], nu, "u_max"))
     if np.any(lo >= hi):
@@ -317,7 +322,7 @@ def simulate(
         Standard deviation of additive Gaussian measurement noise per output, drawn by the
         compiled loop's counter-based generator from ``seed`` (recorded in the result), so a
         rollout is reproduced exactly by its seed, alone or inside a batch.
-    u_ff : callable ``t -> u`` or array (N+1, nu), optional
+    u_ff : callable ``t -> u``, array (N+1, nu) or (nu,), optional
         Feed-forward input (absolute); default the operating-point input.
     disturbance : callable ``t -> w`` or array (N+1, nq), optional
         Generalized disturbance force on the joints (N·m), held over each period.

@@ -84,15 +84,15 @@ def _rhs(plant, x, u, w, FR):
     return np.concatenate([f, zd])
 
 
-def _observer_rhs(plant, lp, s, y, x, u, e_k):
+def _observer_rhs(plant, lp, s, y, slope, tau, x, u):
     """Model-copy observer derivative: model, ``L e + S sign e``, integral of the injection;
-    ``e_k`` the error held from the sample instant (digital) unless continuous."""
+    the measurement extrapolated ``tau`` past its sample (digital) or the plant's (analog)."""
     nx = plant.nx
     xh = s[:nx]
-    y = lp.Cm @ x[:nx] if lp.continuous else y
-    e = y - lp.Cm @ xh if lp.continuous else e_k
+    y = lp.Cm @ x[:nx] if lp.continuous else y + tau * slope
+    e = y - lp.Cm @ xh
     sg = np.sign(e)
-    at = [xh, np.concatenate([y, xh[ny:]]), x[:nx]][lp.model_at]
+    at = [xh, np.concatenate([y, xh[len(y):]]), x[:nx]][lp.model_at]
     dx = plant.compiled.rhs(at, u, lp.po)
     if lp.model_at == 2:
         dx[: nx // 2] = xh[nx // 2 :]
@@ -100,11 +100,13 @@ def _observer_rhs(plant, lp, s, y, x, u, e_k):
 
 
 def _rk4(f, x, h, n):
-    for _ in range(n):
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
+    """``n`` classical RK4 steps of ``ẋ = f(τ, x)``, τ the time from the start."""
+    for i in range(n):
+        tau = i * h
+        k1 = f(tau, x)
+        k2 = f(tau + 0.5 * h, x + 0.5 * h * k1)
+        k3 = f(tau + 0.5 * h, x + 0.5 * h * k2)
+        k4 = f(tau + h, x + h * k3)
         x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
 
@@ -138,7 +140,7 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
     xf = np.zeros(2 * ny)
     h_try = lp.dt / 4.0
     for k in range(N + 1):
-        y = lp.Cm @ x
+        y = lp.Cm @ x[:n]
         y_eq = lp.Cm @ lp.x_ref
         quant = lp.q_res > 0
         y[quant] = lp.q_res[quant] * np.floor(y[quant] / lp.q_res[quant] + 0.5)
@@ -162,15 +164,16 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         if lp.obs_kind == 2:  # plant and observer in the same RK4 stages
             nxe = x.size
             a0 = xh[n:].copy()
-            e_k = y - lp.Cm @ xh[:n]
-            z = _rk4(lambda z, y=y, u=u, w=w: np.concatenate([_rhs(plant, z[:nxe], u, w, lp.FR),
-                                                              _observer_rhs(plant, lp, z[nxe:], y, z[:nxe], u, e_k)]),
+            back = min(lp.window, k)
+            slope = (Y[k] - Y[k - back]) / (back * lp.dt) if back else np.zeros(ny)
+            z = _rk4(lambda tau, z, y=y, u=u, w=w, slope=slope: np.concatenate(
+                [_rhs(plant, z[:nxe], u, w, lp.FR), _observer_rhs(plant, lp, z[nxe:], y, slope, tau, z[:nxe], u)]),
                      np.concatenate([x, xh]), lp.dt / lp.substeps, lp.substeps)
             x, xh = z[:nxe], z[nxe:]
             g = -plant.compiled.mass(xh[:n], lp.po) @ (xh[n:] - a0) / lp.dt
             xf = lp.Af @ xf + lp.Bf @ g
         elif lp.substeps > 0:
-            x = _rk4(lambda s, u=u, w=w: _rhs(plant, s, u, w, lp.FR), x, lp.dt / lp.substeps, lp.substeps)
+            x = _rk4(lambda tau, s, u=u, w=w: _rhs(plant, s, u, w, lp.FR), x, lp.dt / lp.substeps, lp.substeps)
         else:
             x, h_try = _dopri5(plant, x, u, w, lp.FR, lp.dt, h_try, *lp.tol)
     return lp.t, X, XH, U, Y, GH

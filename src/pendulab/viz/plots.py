@@ -98,3 +98,70 @@ def plot_montecarlo(mc, folder) -> list[Path]:
                  f"success {100 * s['success_rate']:.1f} %")
     fig.tight_layout()
     return [_save(fig, folder / "montecarlo.png")]
+
+
+def plot_motor(c, path) -> Path:
+    """Locked-rotor ``V(i)`` and static-deflection ``τ(V)`` data with both regressions (F Figs. 3.8, 3.9)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for ax, (x, y, origin, affine, xl, yl) in zip(axes, (
+            (c.locked_current, c.locked_voltage, c.resistance, c.resistance_affine, "current [A]", "voltage [V]"),
+            (c.static_voltage, c.static_torque, c.torque_per_volt, c.torque_per_volt_affine, "voltage [V]",
+             "m g l sin φ [N·m]"))):
+        xs = np.linspace(0, x.max() * 1.05, 50)
+        ax.plot(x, y, "o", ms=4, label="thesis F data")
+        ax.plot(xs, origin.slope * xs, label=f"through origin: {origin.slope:.5g}")
+        ax.plot(xs, affine.slope * xs + affine.intercept, "--",
+                label=f"affine: {affine.slope:.5g} x + {affine.intercept:.3g}")
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.legend(fontsize=7)
+    axes[0].set_title("locked rotor: V = R i")
+    axes[1].set_title("static deflection: τ = (km/R) V")
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_uncertainty(t, true, estimate, names, path, t_from: float = 0.0) -> Path:
+    """Induced uncertainty γ and its estimate γ̂ per joint (B Figs. 13, 16)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.2 * len(names)), sharex=True, squeeze=False)
+    for i, (ax, n) in enumerate(zip(axes[:, 0], names)):
+        if true is not None:
+            ax.plot(t, true[:, i], label=f"γ {n}")
+        ax.plot(t, estimate[:, i], label=f"γ̂ {n}", alpha=0.85)
+        ax.set_ylabel("N·m")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("t [s]")
+    if t_from:
+        for ax in axes[:, 0]:
+            ax.axvline(t_from, color="0.5", lw=0.8, ls=":")
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_friction_fit(log, fits, path) -> Path:
+    """Estimated friction γ̂ against the rate and the fitted law per joint (B Figs. 22, 23)."""
+    from pendulab.identification.friction import dahl_force
+
+    plt = _pyplot()
+    joints = list(fits)
+    fig, axes = plt.subplots(1, len(joints), figsize=(4.2 * len(joints), 3.2), squeeze=False)
+    k = log.in_window
+    for i, (ax, j) in enumerate(zip(axes[0], joints)):
+        f = fits[j]
+        v = log.rates[:, i]
+        ax.plot(v[k], log.gamma[k, i], ".", ms=1.5, alpha=0.4, label="γ̂ (zero-phase), fit window")
+        if f.model == "coulomb-viscous":
+            vs = np.linspace(v[k].min(), v[k].max(), 400)
+            ax.plot(vs, f.parameters["fc"] * np.sign(vs) + f.parameters["fv"] * vs, "r",
+                    label=f"fc = {f.parameters['fc']:.4g}, fv = {f.parameters['fv']:.4g}")
+        else:
+            ax.plot(v[k], dahl_force(log.t, v, f.parameters["sigma0"], f.parameters["fc"])[k], "r.", ms=1,
+                    label=f"σ0 = {f.parameters['sigma0']:.4g}, fc = {f.parameters['fc']:.4g}")
+        ax.set_xlabel(f"d{j} [rad/s]")
+        ax.set_ylabel("friction [N·m]")
+        ax.set_title(j)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, Path(path))

@@ -33,6 +33,13 @@ RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
 
 @njit(cache=True, error_model="numpy")
+def plant_rhs(x, u, w, p, out, wm, wv):
+    """The generated right-hand side out of line, for the paths beside the hot loop (stuck
+    joints, model-copy observers): compiled once there instead of inlined at each."""
+    rhs_ws(x, u, w, p, out, wm, wv)
+
+
+@njit(cache=True, error_model="numpy")
 def friction_rhs(x, u, w, p, FR, out, wm, wv, fw):
     """Plant derivative with the joint friction table ``FR`` (pendulab.mechanics.friction).
 
@@ -59,13 +66,10 @@ def friction_rhs(x, u, w, p, FR, out, wm, wv, fw):
         if hd > 0.0:
             hold[j] += hd
             tau[j] = FR[c, 8]
-    rhs_ws(x, u, wf, p, out, wm, wv)
     ns = 0
     for j in range(nq):
         if hold[j] > 0.0:
             ns += 1
-    if ns == 0:
-        return
     S = np.empty(ns, np.int64)
     k = 0
     for j in range(nq):
@@ -74,12 +78,16 @@ def friction_rhs(x, u, w, p, FR, out, wm, wv, fw):
             k += 1
     tmp = np.empty(out.size)
     cols = np.empty((ns, nq))  # cols[i]: accelerations per unit force on joint S[i]
-    for i in range(ns):
-        wf[S[i]] += 1.0
-        rhs_ws(x, u, wf, p, tmp, wm, wv)
-        wf[S[i]] -= 1.0
-        for r in range(nq):
-            cols[i, r] = tmp[nq + r] - out[nq + r]
+    for i in range(-1, ns):  # i = −1: the derivative itself; one call site keeps the inlined code single
+        if i >= 0:
+            wf[S[i]] += 1.0
+        plant_rhs(x, u, wf, p, out if i < 0 else tmp, wm, wv)
+        if i >= 0:
+            wf[S[i]] -= 1.0
+            for r in range(nq):
+                cols[i, r] = tmp[nq + r] - out[nq + r]
+    if ns == 0:
+        return
     f = np.zeros(ns)
     free = np.ones(ns, np.bool_)
     A = np.empty((ns, ns))
@@ -182,7 +190,7 @@ def dopri5_interval(x, u, w, p, FR, T, h, rtol, atol, Ks, xt, wm, wv, fw):
     """
     n = x.size
     t = 0.0
-    loop_rhs(x, u, w, p, FR, Ks[0], wm, wv, fw)
+    first = 0  # stage 0 (the derivative at x) only on entry: FSAL reuses stage 6 afterwards
     while t < T:
         last = False
         if t + h >= T * (1.0 - 1e-12):
@@ -190,13 +198,14 @@ def dopri5_interval(x, u, w, p, FR, T, h, rtol, atol, Ks, xt, wm, wv, fw):
             last = True
         else:
             hh = h
-        for st in range(1, 7):
+        for st in range(1 - first, 7):  # one call site: the right-hand side is inlined once
             for i in range(n):
                 s = x[i]
                 for j in range(st):
                     s += hh * DP_A[st, j] * Ks[j, i]
                 xt[i] = s
             loop_rhs(xt, u, w, p, FR, Ks[st], wm, wv, fw)
+        first = 1
         err = 0.0
         for i in range(n):
             e = 0.0
@@ -272,14 +281,12 @@ def observer_rhs(s, y, tau, x, u, om, out, wm, wv, zw, oe, xm):
                 yi += Cm[i, j] * x[j]
         xm[i] = yi
     output_error(s, xm, Cm, oe)
-    if model_at == MODEL_AT_ESTIMATE:
-        rhs_ws(s, u, zw, po, out, wm, wv)
-    elif model_at == MODEL_AT_MEASURED:
+    if model_at == MODEL_AT_MEASURED:
         for j in range(ny, n):
             xm[j] = s[j]
-        rhs_ws(xm, u, zw, po, out, wm, wv)
-    else:
-        rhs_ws(x, u, zw, po, out, wm, wv)
+    at = s if model_at == MODEL_AT_ESTIMATE else (xm if model_at == MODEL_AT_MEASURED else x)
+    plant_rhs(at, u, zw, po, out, wm, wv)
+    if model_at == MODEL_AT_PLANT:
         for j in range(ny):
             out[j] = s[n // 2 + j]
     for r in range(n):

@@ -1,0 +1,106 @@
+"""Print the observer and identification tables of docs/observers.md (thesis B ch. 3-4, §5.4).
+
+Run: ``.venv/bin/python docs/observers_numbers.py``; ``tests/test_docs.py`` checks that
+docs/observers.md contains exactly this output.
+"""
+
+import numpy as np
+
+from pendulab import experiment
+
+OBSERVER_RUNS = ("fivebar-observer", "fivebar-observer-fast", "fivebar-spherical-lqr-observer",
+                 "fivebar-spherical-pfl-observer", "fivebar-compound-lqr-observer", "fivebar-compound-pfl-observer")
+ID_RUNS = ("fivebar-friction-id", "fivebar-friction-id-dahl")
+
+
+def checks_table() -> str:
+    rows = ["| experiment | check | pendulab | limit |", "|---|---|---|---|"]
+    for name in OBSERVER_RUNS:
+        for c in experiment.run(name).checks:
+            rows.append(f"| {name} | {c.name.replace('|', '∣')} | {c.value:.3g} | {c.limit:.3g} |")
+    return "\n".join(rows)
+
+
+def identification_table() -> str:
+    rows = ["| experiment | joint | parameter | true | identified | std. error | relative error |",
+            "|---|---|---|---|---|---|---|"]
+    for name in ID_RUNS:
+        run = experiment.run(name)
+        for j, item in run.identification.items():
+            fit, truth = item["fit"], item["truth"]
+            for k, v in fit.parameters.items():
+                rows.append(f"| {name} | {j} | {k} | {truth[k]:.4g} | {v:.4g} | {fit.stderr[k]:.2g} | "
+                            f"{abs(v - truth[k]) / truth[k]:.2%} |")
+    return "\n".join(rows)
+
+
+def margin_table() -> str:
+    """Peak of the induced uncertainty M̂⁻¹γ along the fivebar-observer run against C3 (Theorem 1's μ)."""
+    run = experiment.run("fivebar-observer-fast")
+    r, plant = run.result, run.observer.plant
+    gamma = np.column_stack([0.15 * np.sin(2 * np.pi * r.t), 0 * r.t])
+    acc = np.array([np.linalg.solve(plant.compiled.mass(x, plant.p), g) for x, g in zip(r.x, gamma)])
+    peak = np.abs(acc).max(axis=0)
+    rows = ["| channel | peak of M̂⁻¹γ (rad/s²) | C3 |", "|---|---|---|"]
+    for name, p, c in zip(r.output_names, peak, run.observer.c3):
+        rows.append(f"| {name} | {p:.4g} | {c:g} |")
+    return "\n".join(rows)
+
+
+def filter_order_table() -> str:
+    """NRMSE of γ̂ on q1 (t ≥ 1 s) when the low-pass acts on the force (pendulab) or on the
+    acceleration injection before multiplying by M̂ (the thesis's order, B eq. 50), same run."""
+    from pendulab.estimation.sliding_mode import Butterworth2
+
+    rows = ["| experiment | filter the force −M̂ C3 sign e1 (pendulab) | filter C3 sign e1, then × −M̂ (thesis) |",
+            "|---|---|---|"]
+    for name in ("fivebar-observer", "fivebar-observer-fast"):
+        run = experiment.run(name)
+        r, obs = run.result, run.observer
+        M = np.array([obs.plant.compiled.mass(x, obs.p) for x in r.xhat])
+        acc = -np.linalg.solve(M, r.injection[..., None])[..., 0]  # mean C3 sign(e1) per period
+        thesis = -np.einsum("kij,kj->ki", M, Butterworth2(obs.wc, 2).filter(r.t, acc))
+        gamma = 0.15 * np.sin(2 * np.pi * r.t)
+        k = r.t >= 1.0
+
+        def nrmse(g):
+            return np.sqrt(np.mean((g[k, 0] - gamma[k]) ** 2)) / np.ptp(gamma[k])
+        rows.append(f"| {name} | {nrmse(r.gamma_hat):.3f} | {nrmse(thesis):.3f} |")
+    return "\n".join(rows)
+
+
+def ablation_table() -> str:
+    """Largest relative error of the identified parameters when one processing step is left out,
+    on the same recorded runs as above."""
+    from dataclasses import replace
+
+    from pendulab.identification.friction import identify_friction, identify_from_log
+
+    rows = ["| experiment | as shipped | no position pre-smoothing | held samples (no extrapolation) | "
+            "Dahl: equation error only |", "|---|---|---|---|---|"]
+    for name in ID_RUNS:
+        run = experiment.run(name)
+        ident, obs, r = experiment.load(name)["identify"], run.observer, run.result
+        model = ident["model"]
+        truth = {j: it["truth"] for j, it in run.identification.items()}
+
+        def worst(fits):
+            return max(abs(f.parameters[k] - truth[j][k]) / truth[j][k] for j, f in fits.items() for k in truth[j])
+
+        kw = dict(window=ident["window"], smooth=ident["smooth"], min_speed=ident["min_speed"])
+        shipped = identify_from_log(obs, r.t, r.y, r.u, model, **kw)
+        raw = identify_from_log(obs, r.t, r.y, r.u, model, **{**kw, "smooth": 0.0})
+        held = identify_from_log(replace(obs, window=0), r.t, r.y, r.u, model, **kw)
+        eq = "–"
+        if model == "dahl":
+            eq = f"{worst(identify_friction(shipped.t, shipped.rates, shipped.gamma, model, list(truth), window=ident['window'])):.0%}"
+        rows.append(f"| {name} | {worst(shipped.fits):.1%} | {worst(raw.fits):.0%} | {worst(held.fits):.0%} | {eq} |")
+    return "\n".join(rows)
+
+
+def sections() -> list[str]:
+    return [margin_table(), filter_order_table(), checks_table(), identification_table(), ablation_table()]
+
+
+if __name__ == "__main__":
+    print(*sections(), sep="\n\n")
