@@ -32,7 +32,7 @@ def test_kernel_equals_reference_with_observer_and_friction(fivebar, continuous,
               encoder=Encoder(), u_ff=lambda t: [0.05 * np.sin(6 * t), 0.1 * np.cos(4 * t)],
               disturbance=lambda t: -_gamma(np.array([t]))[0])
     r = simulate(fivebar, np.zeros(4), seed=3, **kw)
-    _, X, XH, U, Y, GH = simulate_reference(fivebar, np.zeros(4), seed=3, **kw)
+    _, X, XH, U, Y, GH, _ = simulate_reference(fivebar, np.zeros(4), seed=3, **kw)
     for a, b in ((r.x, X), (r.xhat, XH), (r.y, Y), (r.gamma_hat, GH)):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
 

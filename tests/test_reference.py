@@ -14,7 +14,7 @@ from pendulab.systems import resolve
 
 def compare(plant, x0, **kw):
     r = simulate(plant, x0, seed=11, **kw)
-    t, X, XH, U, Y, _ = simulate_reference(plant, x0, seed=11, **kw)
+    t, X, XH, U, Y, _, _ = simulate_reference(plant, x0, seed=11, **kw)
     np.testing.assert_allclose(r.x, X, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(r.u, U, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(r.y, Y, rtol=1e-10, atol=1e-10)

@@ -56,7 +56,10 @@ SCHEMA = {
     "sensors": {"encoder_ppr": int, "decoding": int, "noise_std": (list, *NUM)},
     "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM,
                "estimation_error_after": NUM, "gamma_nrmse_below": NUM, "gamma_from": NUM,
-               "identified_within": NUM},
+               "identified_within": NUM, "settle_channel": str, "settle_band_deg": NUM, "settled_by": NUM,
+               "bound_channel": str, "bound_below": NUM},
+    "swing_up": {"kE": NUM, "limit": NUM, "kp": NUM, "kd": NUM, "pfl": bool, "rho": NUM, "hysteresis": NUM,
+                 "roa_samples": int, "roa_seed": int, "roa_margin": NUM},
     "uncertainty": {"amplitude": (list, *NUM), "frequency": NUM},
     "excitation": {"type": str, "amplitude": (list, *NUM), "f0": NUM, "f1": NUM, "t0": NUM, "t1": NUM,
                    "method": str},
@@ -219,6 +222,11 @@ def build(config, name: str | None = None) -> Setup:
         raise ConfigError(f"observer.type = {okind!r}: must be 'luenberger', 'nonlinear-luenberger', "
                           "'sliding-mode' or 'none'")
 
+    if "swing_up" in cfg:
+        if controller is None:
+            raise ConfigError("[swing_up] needs a balancing [controller] to hand over to")
+        controller = _supervisor(cfg["swing_up"], plant, controller, dt, cfg.get("actuator", {}))
+
     act = cfg.get("actuator", {})
     limits = None
     if "limit" in act:
@@ -279,6 +287,28 @@ def _identify(setup: Setup, result) -> dict:
                             min_speed=float(ident.get("min_speed", 0.05)))
     truth = friction_truth(setup.sim_plant, setup.loop.get("friction"), model)
     return {j: {"fit": log.fits[j], "truth": truth.get(j), "log": log} for j in log.fits}
+
+
+def _supervisor(su: dict, plant, balance, dt: float, act: dict):
+    """Energy swing-up handing over to ``balance`` inside its estimated region of attraction."""
+    from pendulab.control.swingup import energy_swing_up, estimate_roa, supervisor
+
+    missing = [k for k in ("kE", "limit") if k not in su]
+    if missing:
+        raise ConfigError(f"swing_up needs {', '.join(missing)}")
+    swing = energy_swing_up(plant, kE=float(su["kE"]), limit=float(su["limit"]), kp=float(su.get("kp", 0.0)),
+                            kd=float(su.get("kd", 0.0)), pfl=su.get("pfl", False))
+    sup = supervisor(swing, balance, 1.0, hysteresis=float(su.get("hysteresis", 2.0)))
+    roa = None
+    if "rho" in su:
+        rho = float(su["rho"])
+    else:
+        limits = (-float(act["limit"]), float(act["limit"])) if "limit" in act else None
+        roa = estimate_roa(plant, balance, loop=dict(dt=dt, u_limits=limits), cyclic=sup.cyclic,
+                           samples=su.get("roa_samples", 64), seed=su.get("roa_seed", 0),
+                           margin=float(su.get("roa_margin", 0.8)))
+        rho = roa.rho
+    return supervisor(swing, balance, rho, hysteresis=float(su.get("hysteresis", 2.0)), roa=roa)
 
 
 def _observer_model(plant, obs: dict):
@@ -399,6 +429,20 @@ def _checks(expect: dict, result, setup: Setup, ident: dict | None) -> list[Chec
             if np.ptp(gamma[k, j]) > 0:
                 nrmse = np.sqrt(np.mean((result.gamma_hat[k, j] - gamma[k, j]) ** 2)) / np.ptp(gamma[k, j])
                 checks.append(Check(f"NRMSE of gamma_hat on {name}", float(nrmse), float(expect["gamma_nrmse_below"])))
+    if "settled_by" in expect:
+        ch = expect.get("settle_channel", result.output_names[-1])
+        if ch not in result.state_names:
+            raise ConfigError(f"expect.settle_channel = {ch!r}: must be one of {list(result.state_names)}")
+        from pendulab.sim.result import settling_time
+
+        band = np.deg2rad(float(expect.get("settle_band_deg", 2.0)))
+        ts = settling_time(result.t, result.deviation()[:, result.state_names.index(ch)], band)
+        checks.append(Check(f"time {ch} enters and stays within ±{np.rad2deg(band):g}° (s)", ts, float(expect["settled_by"])))
+    if "bound_below" in expect:
+        ch = expect.get("bound_channel", result.output_names[0])
+        if ch not in result.state_names:
+            raise ConfigError(f"expect.bound_channel = {ch!r}: must be one of {list(result.state_names)}")
+        checks.append(Check(f"max |{ch}|", float(np.abs(result[ch]).max()), float(expect["bound_below"])))
     if "identified_within" in expect:
         if not ident:
             raise ConfigError("expect.identified_within needs an [identify] table")

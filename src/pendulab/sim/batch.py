@@ -20,17 +20,20 @@ from pendulab.sim.closed_loop import prepare
 class BatchMetric:
     """What each rollout reports about state ``channel`` (deviation from the operating point).
 
-    ``success``: |deviation| ≤ ``threshold`` for every t ≥ ``settle_from`` (and no failure);
-    settling time into ±``band``; ITAE ``∫ t |e| dt``.
+    ``success``: |deviation| ≤ ``threshold`` for every t ≥ ``settle_from`` (and no failure,
+    and ``|x[bound_channel]| ≤ bound`` throughout); settling time into ±``band``; ITAE
+    ``∫ t |e| dt``. Deviations of wrapped states (supervised loops) are taken modulo 2π.
     """
 
     channel: str
     threshold: float = float(np.deg2rad(2.0))
     settle_from: float = 5.0
     band: float = float(np.deg2rad(1.0))
+    bound_channel: str | None = None  # success also needs |x[bound_channel]| <= bound throughout
+    bound: float = float("inf")
 
 
-COLUMNS = ("failed_at", "success", "settling_time", "itae", "peak_input", "final_deviation")
+COLUMNS = ("failed_at", "success", "settling_time", "itae", "peak_input", "final_deviation", "peak_bound")
 
 
 @dataclass
@@ -74,8 +77,9 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     R = X0.shape[0]
     if X0.shape[1] != plant.nx:
         raise ConfigError(f"initial states have {X0.shape[1]} columns: {plant.name} has {plant.nx} states")
-    if metric.channel not in plant.state_names:
-        raise ConfigError(f"metric channel {metric.channel!r}: must be one of {list(plant.state_names)}")
+    for ch in (metric.channel, metric.bound_channel or metric.channel):
+        if ch not in plant.state_names:
+            raise ConfigError(f"metric channel {ch!r}: must be one of {list(plant.state_names)}")
     P = _stack(params, np.asarray(plant.p, float), R, "params")
     K = _stack(gains, lp.K, R, "gains")
     PC = _stack(controller_params, lp.pc, R, "controller_params")
@@ -85,5 +89,6 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     out = np.empty((R, len(COLUMNS)))
     plant.code.closed_loop_batch(
         X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), plant.state_names.index(metric.channel),
-        float(metric.band), float(metric.settle_from), float(metric.threshold), out)
+        float(metric.band), float(metric.settle_from), float(metric.threshold),
+        plant.state_names.index(metric.bound_channel or metric.channel), float(metric.bound), out)
     return BatchResult(out, S, metric)

@@ -85,6 +85,7 @@ class Loop:
     Lam3: np.ndarray
     act: np.ndarray
     gamma: np.ndarray
+    sup: tuple  # supervisor (pendulab.control.swingup)
     meta: dict
     output_names: tuple
 
@@ -94,16 +95,16 @@ class Loop:
                 (self.obs_kind, self.feedback_estimate, self.Ao, self.Bo_u, self.Bo_y, self.xh0, self.model_args(),
                  self.Af, self.Bf, self.window, self.compensate),
                 (self.U_ff, self.x_ref, self.u_ref, self.lo, self.hi, self.law, self.Lam, self.Lam3, self.act,
-                 self.gamma))
+                 self.gamma, self.sup))
 
     def model_args(self) -> tuple:
         """The model-copy observer's tuple ``om`` (see the kernel's ``observer_rhs``)."""
         return (self.po, self.Cm, self.Lo, self.So, self.c3, self.model_at, self.continuous)
 
-    def run(self, x0, p, K, pc, seed, X, XH, U, Y, GH, VR) -> int:
-        """One rollout into X, XH, U, Y, GH, VR; returns −1 or the first non-finite sample."""
+    def run(self, x0, p, K, pc, seed, X, XH, U, Y, GH, VR, MODE) -> int:
+        """One rollout into X, XH, U, Y, GH, VR, MODE; returns −1 or the first non-finite sample."""
         return self.plant.code.closed_loop(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol,
-                                           *self.kernel_args(), X, XH, U, Y, GH, VR)
+                                           *self.kernel_args(), X, XH, U, Y, GH, VR, MODE)
 
 
 def prepare(
@@ -129,7 +130,12 @@ def prepare(
     name: str = "simulation",
 ) -> Loop:
     """Validate a loop description and build its kernel arrays (see :func:`simulate`)."""
+    from pendulab.control.swingup import Supervisor, no_supervisor
     from pendulab.estimation.model_observer import ModelObserver
+
+    supervisor = controller if isinstance(controller, Supervisor) else None
+    if supervisor is not None:
+        controller = supervisor.balance
 
     if not duration > 0:
         raise ConfigError(f"duration = {duration!r}: must be > 0 s")
@@ -232,6 +238,15 @@ def prepare(
             gamma = np.asarray(controller.gamma, float)
     else:
         Lam, Lam3, act, pc = np.zeros((0, nx)), np.zeros((0, nu)), np.zeros(0, np.int64), np.asarray(plant.p, float)
+    sup = no_supervisor(nx)
+    if supervisor is not None:
+        if not hasattr(plant, "compiled"):
+            raise ConfigError(f"{plant.name} is a linear model: swing-up needs the nonlinear model")
+        if supervisor.P.shape != (nx, nx):
+            raise ConfigError(f"supervisor P is {supervisor.P.shape}: {plant.name} has {nx} states")
+        sup = supervisor.kernel_args()
+        if not law:
+            pc = supervisor.swing.p  # the swing-up's model (the nominal one), not the simulated plant's
     meta = {
         "name": name,
         "plant": plant.describe(),
@@ -252,7 +267,9 @@ def prepare(
         "friction": None if friction is None else friction.as_dict(),
         "x_ref": x_ref.tolist(),
         "u_ref": u_ref.tolist(),
-        "controller": None if controller is None else controller.as_dict(),
+        "wrap": supervisor.wrap.tolist() if supervisor is not None else None,
+        "controller": supervisor.as_dict() if supervisor is not None else
+        (None if controller is None else controller.as_dict()),
         "observer": None if observer is None else observer.as_dict(),
     }
     same_outputs = observer is None or np.array_equal(observer.C, plant.C)
@@ -261,8 +278,8 @@ def prepare(
     return Loop(plant, t, float(dt), int(substeps) if integrator == "rk4" else 0, np.array([rtol, atol], float), K,
                 np.asarray(pc, float), W, c(FR), Cm, q_res, std, obs_kind, feedback == "estimate", c(Ao), c(Bo_u),
                 c(Bo_y), c(xh0, dtype=float), c(po, dtype=float), c(Lo, dtype=float), c(So, dtype=float),
-                c(c3, dtype=float), c(Af), c(Bf), int(model_at), bool(continuous), int(window), bool(compensate), U_ff, x_ref, u_ref, lo, hi, int(law),
-                c(Lam), c(Lam3), act, gamma, meta, out_names)
+                c(c3, dtype=float), c(Af), c(Bf), int(model_at), bool(continuous), int(window), bool(compensate),
+                U_ff, x_ref, u_ref, lo, hi, int(law), c(Lam), c(Lam3), act, gamma, sup, meta, out_names)
 
 
 def check_seed(seed) -> int:
@@ -341,8 +358,9 @@ def simulate(
     seed = check_seed(seed)
     n1, nx, nu, ny = loop.t.size, plant.nx, plant.nu, loop.Cm.shape[0]
     X, XH, U, Y = np.empty((n1, nx)), np.empty((n1, nx)), np.empty((n1, nu)), np.empty((n1, ny))
-    GH, VR = np.empty((n1, ny)), np.empty((n1, ny))
-    fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y, GH, VR)
+    GH, VR, MODE = np.empty((n1, ny)), np.empty((n1, ny)), np.empty(n1)
+    fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y, GH, VR, MODE)
+    supervised = bool(loop.sup[0])
     has_gamma = loop.obs_kind == 2 and observer.wc > 0
     meta = {**loop.meta, "seed": seed}
     has_obs = observer is not None
@@ -350,7 +368,7 @@ def simulate(
         partial = SimulationResult(t=loop.t[:fail], x=X[:fail], xhat=XH[:fail] if has_obs else None, u=U[:fail],
                                    y=Y[:fail], state_names=tuple(plant.state_names),
                                    input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta,
-                                   gamma_hat=GH[:fail] if has_gamma else None)
+                                   gamma_hat=GH[:fail] if has_gamma else None, mode=MODE[:fail] if supervised else None)
         last = X[max(fail - 1, 0)]
         raise SimulationError(
             f"{plant.name}: simulation stopped near t = {loop.t[max(fail - 1, 0)]:.4g} s: the state became "
@@ -361,4 +379,5 @@ def simulate(
         t=loop.t, x=X, xhat=XH if has_obs else None, u=U, y=Y, state_names=tuple(plant.state_names),
         input_names=tuple(plant.input_names), output_names=loop.output_names, meta=meta,
         gamma_hat=GH if has_gamma else None, injection=VR if loop.obs_kind == 2 else None,
+        mode=MODE if supervised else None,
     )

@@ -127,7 +127,7 @@ def _pfl(plant, x, v, pc, act, gamma):
 
 
 def simulate_reference(plant, x0, *, seed=None, **loop):
-    """Run the loop of :func:`pendulab.sim.simulate` in Python; returns ``(t, X, XH, U, Y, GH)``."""
+    """Run the loop of :func:`pendulab.sim.simulate` in Python; returns ``(t, X, XH, U, Y, GH, MODE)``."""
     lp = prepare(plant, **loop)
     nzf = int(np.sum(lp.FR[:, 2] >= 0)) if lp.FR.size else 0
     x = np.concatenate([_vector(x0, plant.nx, "initial_state"), np.zeros(nzf)])
@@ -135,6 +135,9 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
     N = lp.t.size - 1
     n, m, ny = plant.nx, plant.nu, lp.Cm.shape[0]
     X, XH, U, Y, GH = (np.full((N + 1, k), np.nan) for k in (n, n, m, ny, ny))
+    MODE = np.ones(N + 1)
+    mode = 0
+    anchor = np.zeros(n)
     xh = lp.xh0.copy()
     gamma = lp.gamma
     xf = np.zeros(2 * ny)
@@ -151,8 +154,30 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         est = xh[:n] - lp.x_ref if lp.obs_kind == 2 else xh
         d = est.copy() if lp.feedback_estimate else x[:n] - lp.x_ref
         X[k], XH[k] = x[:n], lp.x_ref + est
+        supervised, P, rho_in, rho_out, wrap, cyclic, su, su_act, su_pend = lp.sup
+        swing = False
+        if supervised:
+            per, cyc = wrap > 0, cyclic > 0
+            d[per] -= wrap[per] * np.floor(d[per] / wrap[per] + 0.5)
+            d[cyc] -= anchor[cyc]
+            dv = np.where(cyc, 0.0, d) if mode == 0 else d
+            V = dv @ P @ dv
+            if mode == 1 and V > rho_out:
+                mode, anchor = 0, np.zeros(n)
+            elif mode == 0 and V < rho_in:
+                mode, anchor = 1, np.where(cyc, d, 0.0)
+                d[cyc] = 0.0
+            MODE[k] = mode
+            swing = mode == 0
         v = lp.U_ff[k] - lp.K @ d
-        if lp.law == 1:
+        if swing:
+            xa = (lp.x_ref + est) if lp.feedback_estimate else x[:n].copy()
+            E = plant.compiled.energy(xa, lp.pc) - 0.5 * su[6] * np.sum(xa[n // 2 + su_act] ** 2)
+            b = plant.compiled.mass(xa, lp.pc)[su_pend, su_act] * xa[n // 2 + su_pend]
+            cmd = su[0] * (E - su[1]) * np.where(b >= 0, 1.0, -1.0) - su[3] * xa[su_act] - su[4] * xa[n // 2 + su_act]
+            cmd = np.clip(cmd, -su[2], su[2])
+            v = _pfl(plant, xa, cmd, lp.pc, su_act, gamma) if su[5] > 0 else lp.u_ref + cmd
+        elif lp.law == 1:
             v = _pfl(plant, lp.x_ref + d, lp.Lam @ d + lp.Lam3 @ v, lp.pc, lp.act, gamma)
         u = np.minimum(np.maximum(v, lp.lo), lp.hi)
         U[k] = u
@@ -176,7 +201,7 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
             x = _rk4(lambda tau, s, u=u, w=w: _rhs(plant, s, u, w, lp.FR), x, lp.dt / lp.substeps, lp.substeps)
         else:
             x, h_try = _dopri5(plant, x, u, w, lp.FR, lp.dt, h_try, *lp.tol)
-    return lp.t, X, XH, U, Y, GH
+    return lp.t, X, XH, U, Y, GH, MODE
 
 
 def _dopri5(plant, x, u, w, FR, T, h, rtol, atol):

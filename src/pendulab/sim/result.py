@@ -46,7 +46,8 @@ class SimulationResult:
     output_names: tuple[str, ...]
     meta: dict = field(default_factory=dict)
     gamma_hat: np.ndarray | None = None  # sliding-mode uncertainty estimate per joint (N·m)
-    injection: np.ndarray | None = None  # model-copy observer: period mean of C3 sign(e1)
+    injection: np.ndarray | None = None  # model-copy observer: injection force over each period (N·m)
+    mode: np.ndarray | None = None  # supervised loops: 0 swing-up, 1 balancing
 
     @property
     def signals(self) -> dict[str, np.ndarray]:
@@ -59,14 +60,21 @@ class SimulationResult:
         sig.update({f"{n}_meas": self.y[:, i] for i, n in enumerate(self.output_names)})
         if self.gamma_hat is not None:
             sig.update({f"gamma_hat_{n}": self.gamma_hat[:, i] for i, n in enumerate(self.output_names)})
+        if self.mode is not None:
+            sig["mode"] = self.mode
         return sig
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
 
     def deviation(self) -> np.ndarray:
-        """``x − x_ref`` (the operating point the loop regulates to)."""
-        return self.x - np.asarray(self.meta.get("x_ref", np.zeros(self.x.shape[1])))
+        """``x − x_ref`` (the operating point the loop regulates to), angles taken modulo their
+        period (``meta["wrap"]``, set by supervised loops whose pendulum may wind)."""
+        d = self.x - np.asarray(self.meta.get("x_ref", np.zeros(self.x.shape[1])))
+        wrap = np.asarray(self.meta.get("wrap") or np.zeros(d.shape[1]))
+        per = wrap > 0
+        d[:, per] -= wrap[per] * np.floor(d[:, per] / wrap[per] + 0.5)
+        return d
 
     def metrics(self, band: float = np.deg2rad(1.0)) -> dict:
         """Per-state ITAE, settling time (into ±``band`` for angles/positions), peaks; input peaks."""

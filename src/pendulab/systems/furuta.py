@@ -88,4 +88,5 @@ SYSTEM = System(
     angle_states=(0, 1),
     sign_conventions="q2 = 0 hanging, q2 = pi upright; q1, q2 counter-clockwise positive",
     options={"inductance": False},
+    arm_inertia=lambda v: v["m1"] * v["lc1"] ** 2 + v["Iyy1"] + v["Jm"],
 )

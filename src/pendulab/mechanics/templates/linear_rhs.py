@@ -35,3 +35,9 @@ def pfl_input(x, v, pc, act, gamma, u):
 def mass(x, p, out):
     """Uncertainty estimates need a mechanical model's inertia; linear plants have none."""
     raise ValueError("a sliding-mode uncertainty estimate needs a mechanical (nonlinear) model")
+
+
+@njit(cache=True, error_model="numpy")
+def energy(x, p):
+    """Swing-up needs a mechanical model's energy; linear plants have none."""
+    raise ValueError("energy swing-up needs a mechanical (nonlinear) model")

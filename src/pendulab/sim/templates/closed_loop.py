@@ -374,7 +374,30 @@ def observe(Y, U, ts, om, nsub, window, s0, Af, Bf, XH, GH, VR):
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, control, X, XH, U, Y, GH, VR):
+def energy_pumping(x, pc, su, act, pend, Mb, v):
+    """Actuated command ``v`` of energy swing-up (Åström & Furuta 2000) at state ``x``.
+
+    ``su = [kE, E0, v_max, kp, kd, pfl, Ja]``: ``E`` is the energy of the unactuated bodies,
+    the model's energy less the actuated link's own kinetic energy ``½ Ja q̇_act²``; with
+    ``b = M[pend, act]`` their inertial coupling, ``dE/dt = −b q̇_pend q̈_act`` up to Coriolis
+    terms, so ``v = sat_{v_max}(kE (E − E0) sign(b q̇_pend) − kp q_act − kd q̇_act)`` drives E
+    to E0 while the arm terms keep ``q_act`` bounded; ``sign(0) = +1`` starts it from rest.
+    """
+    nq = NX // 2
+    E = energy(x, pc)
+    mass(x, pc, Mb)
+    for a in range(act.size):
+        j = act[a]
+        E -= 0.5 * su[6] * x[nq + j] ** 2
+    for a in range(act.size):
+        j = act[a]
+        c = Mb[pend, j] * x[nq + pend]
+        cmd = su[0] * (E - su[1]) * (1.0 if c >= 0.0 else -1.0) - su[3] * x[j] - su[4] * x[nq + j]
+        v[a] = min(max(cmd, -su[2]), su[2])
+
+
+@njit(cache=True, error_model="numpy")
+def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, control, X, XH, U, Y, GH, VR, MODE):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
 
     ``plant_in = (W, FR)``: generalized disturbance per sample and the joint friction table;
@@ -382,7 +405,8 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     Bo_y, xh0, om, Af, Bf, window, compensate)`` with ``om`` as in :func:`observer_rhs`,
     ``Af, Bf`` the sampled uncertainty low-pass and ``window`` the secant of the observer's
     intersample measurement (:func:`measurement_track`); ``control = (u_ff,
-    x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma)``.
+    x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma, sup)`` with the supervisor
+    ``sup = (supervised, P, rho_in, rho_out, wrap, su, su_act, su_pend)``.
 
     Integration over each period: ``nsub`` ≥ 1 classical RK4 steps, or with ``nsub`` = 0 the
     adaptive Dormand–Prince 5(4) of :func:`dopri5_interval` with ``tol = (rtol, atol)``,
@@ -396,14 +420,20 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     otherwise d = x − x_ref. v = u_ff[k] − K d; ``law`` 0: u = v; ``law`` 1 (partial
     feedback linearization with model parameters ``pc``): u = pfl(x_ref + d, Lam d + Lam3 v)
     compensating ``gamma``, or the observer's γ̂ when ``compensate``; u ← clip(u, u_min,
-    u_max), held with W[k] over the period. Rows k = 0..N of X, XH, U, Y, GH (γ̂) and VR
-    (mean of c3 sign(e) over the period) are written. Returns −1, or the first sample whose
+    u_max), held with W[k] over the period. Supervised: deviations are wrapped by ``wrap``
+    (period per state, 0: none); the mode (MODE: 0 swing-up by :func:`energy_pumping`, as
+    the input itself or through the collocated PFL; 1 the balancing law) switches to 1 when
+    ``dᵀ P d < rho_in`` with the ``cyclic`` states (which the dynamics do not depend on, such
+    as the Furuta arm angle) left out, and then balances about their current values; back to
+    0 when ``dᵀ P d > rho_out`` (hysteresis). Rows k = 0..N of X, XH, U, Y, GH (γ̂), VR (the
+    observer's injection force over the period) and MODE are written. Returns −1, or the first sample whose
     state is not finite (rows from there on are left untouched).
     """
     W, FR = plant_in
     Cm, q_res, noise_std = sensor
     kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, om, Af, Bf, window, compensate = observer
-    u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma = control
+    u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma, sup = control
+    supervised, P, rho_in, rho_out, wrap, cyclic, su, su_act, su_pend = sup
     n = NX  # compile-time constants of the module
     m = NU
     ny = Y.shape[1]
@@ -443,6 +473,10 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     a0 = np.empty(ny)
     ye = np.zeros(2 * ny)  # measurement and its last-interval slope, as the observer extrapolates it
     gh = gamma.copy()
+    Ms = np.empty((n // 2, n // 2))
+    va = np.empty(su_act.size)
+    mode = 0
+    anchor = np.zeros(n)
     model_copy = kind == 2
     hstep = ts / 4.0
     y_eq = np.empty(ny)
@@ -475,12 +509,46 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             d[i] = e if feedback_estimate else x[i] - x_ref[i]
             X[k, i] = x[i]
             XH[k, i] = x_ref[i] + e
+        swing = False
+        if supervised:
+            for i in range(n):
+                if wrap[i] > 0.0:
+                    d[i] -= wrap[i] * math.floor(d[i] / wrap[i] + 0.5)
+                if cyclic[i] > 0.0:
+                    d[i] -= anchor[i]
+            V = 0.0
+            for i in range(n):
+                for j in range(n):
+                    V += d[i] * P[i, j] * d[j] * (0.0 if mode == 0 and (cyclic[i] > 0.0 or cyclic[j] > 0.0) else 1.0)
+            if mode == 1 and V > rho_out:
+                mode = 0
+                for i in range(n):
+                    anchor[i] = 0.0
+            elif mode == 0 and V < rho_in:
+                mode = 1
+                for i in range(n):  # balance about the cyclic coordinates where they are now
+                    if cyclic[i] > 0.0:
+                        anchor[i] = d[i]
+                        d[i] = 0.0
+            MODE[k] = mode
+            swing = mode == 0
+        else:
+            MODE[k] = 1.0
         for j in range(m):
             s = u_ff[k, j]
             for i in range(n):
                 s -= K[j, i] * d[i]
             v[j] = s
-        if law == 1:
+        if swing:
+            for i in range(n):
+                xa[i] = (xh[i] if model_copy else x_ref[i] + xh[i]) if feedback_estimate else x[i]
+            energy_pumping(xa, pc, su, su_act, su_pend, Ms, va)
+            if su[5] > 0.0:  # the law commands the actuated accelerations: realize them by collocated PFL
+                pfl_input(xa, va, pc, su_act, gh, v)
+            else:  # the law is the input itself (e.g. volts), about the operating-point input
+                for j in range(m):
+                    v[j] = u_ref[j] + va[j]
+        elif law == 1:
             for a in range(na):
                 s = 0.0
                 for i in range(n):
@@ -527,12 +595,13 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, observer, control,
-                      channel, band, settle_from, threshold, OUT):
+                      channel, band, settle_from, threshold, bound_channel, bound, OUT):
     """Rollout r of a batch uses initial state X0[r], plant parameters P[r], gain K[r] and model
     parameters PC[r] (partial feedback linearization), noise seed seeds[r]; otherwise as
     :func:`closed_loop`. Each rollout writes OUT[r] = [failed sample (−1 if none), success,
-    settling time, ITAE, peak |u|, final |deviation|] of state ``channel`` (deviation from
-    x_ref): success means |deviation| ≤ threshold for t ≥ settle_from; settling is into ±band.
+    settling time, ITAE, peak |u|, final |deviation|, peak |x[bound_channel]|] of state
+    ``channel`` (deviation from x_ref, wrapped when supervised): success means |deviation| ≤
+    threshold for t ≥ settle_from and |x[bound_channel]| ≤ bound throughout; settling is into ±band.
     Rollouts are independent, so the result does not depend on the number of threads.
     """
     # a parallel loop captures arrays, not tuples of them: unpack here, repack per rollout
@@ -540,7 +609,8 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, obse
     Cm, q_res, noise_std = sensor
     kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, om, Af, Bf, window, compensate = observer
     po, oCm, Lo, So, c3, model_at, continuous = om
-    u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma = control
+    u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma, sup = control
+    supervised, Pv, rho_in, rho_out, wrap, cyclic, su, su_act, su_pend = sup
     R = X0.shape[0]
     N = u_ff.shape[0] - 1
     n = X0.shape[1]
@@ -553,18 +623,28 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, obse
         Y = np.empty((N + 1, ny))
         GH = np.empty((N + 1, ny))
         VR = np.empty((N + 1, ny))
+        MODE = np.empty(N + 1)
         fail = closed_loop(X0[r], P[r], K[r], PC[r], seeds[r], ts, nsub, tol, (W, FR), (Cm, q_res, noise_std),
                            (kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, (po, oCm, Lo, So, c3, model_at, continuous),
                             Af, Bf, window, compensate),
-                           (u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma), X, XH, U, Y, GH, VR)
+                           (u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma,
+                            (supervised, Pv, rho_in, rho_out, wrap, cyclic, su, su_act, su_pend)), X, XH, U, Y, GH, VR,
+                           MODE)
         last = N if fail < 0 else fail - 1
         itae = 0.0
         peak = 0.0
         settle = 0.0
         ok = fail < 0
         prev = 0.0
+        pb = 0.0
+        e = np.inf
         for k in range(last + 1):
-            e = abs(X[k, channel] - x_ref[channel])
+            e = X[k, channel] - x_ref[channel]
+            if supervised and wrap[channel] > 0.0:
+                e -= wrap[channel] * math.floor(e / wrap[channel] + 0.5)
+            e = abs(e)
+            if abs(X[k, bound_channel]) > pb:
+                pb = abs(X[k, bound_channel])
             t = k * ts
             f = t * e
             if k > 0:
@@ -584,4 +664,7 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, obse
         OUT[r, 2] = settle
         OUT[r, 3] = itae
         OUT[r, 4] = peak
-        OUT[r, 5] = abs(X[last, channel] - x_ref[channel]) if last >= 0 else np.inf
+        OUT[r, 5] = e if last >= 0 else np.inf
+        OUT[r, 6] = pb
+        if pb > bound:
+            OUT[r, 1] = 0.0

@@ -1,0 +1,209 @@
+"""Energy swing-up, a supervisor that hands over to the balancing loop, and its region of attraction.
+
+Swing-up (Åström & Furuta 2000, "Swinging up a pendulum by energy control", Automatica 36;
+Furuta et al. 1991): with ``E`` the energy of the pendulum — the model's energy less the
+arm's own kinetic energy ``½ Ja q̇1²``, so that the pendulum's motion carried by the arm
+counts — and ``b = M12(q)`` its inertial coupling to the arm, ``dE/dt = −b q̇2 q̈1`` up to
+Coriolis terms. The command
+
+    v = sat_v_max( kE (E − E0) sign(b q̇2) − kp q1 − kd q̇1 )
+
+drives ``E`` to ``E0``, the energy of the upright rest, while ``kp``, ``kd`` keep the arm
+near zero (the arm-angle term of Åström & Furuta §5). Written against the voltage input
+(``pfl = False``, default): ``v`` is the motor voltage about the operating point (V,
+``kE`` in V/J), then saturated at the actuator limit (±24 V). With ``pfl = True`` it is an
+arm acceleration (rad/s²) realized by the model's collocated partial feedback
+linearization (Spong 1994). On the thesis F rig the pendulum is heavy against the arm and
+the motor weak, and cancelling the pendulum's reaction takes most of the ±24 V, so the
+voltage form is the one that swings up. The pendulum-frame energy (arm rates set to zero)
+does not work either: the arm recoils, and that energy reads high at the bottom of every
+swing.
+
+Supervisor: balance when the state enters the estimated region of attraction of the
+balancing loop, ``dᵀ P d < ρ_in`` (``P`` the LQR's Riccati solution, ``d`` the deviation
+from upright with angles wrapped), back to swing-up when ``dᵀ P d > ρ_out = h ρ_in``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pendulab.errors import ConfigError, DesignError
+
+
+@dataclass(frozen=True)
+class EnergySwingUp:
+    """Gains of the energy swing-up; ``E0`` (J) is the upright energy of the model ``p``."""
+
+    p: np.ndarray
+    kE: float  # command per joule of energy error (V/J; rad/(s² J) with pfl)
+    E0: float  # J
+    a_max: float  # command limit (V; rad/s² with pfl)
+    kp: float  # per rad of arm angle
+    kd: float  # per rad/s of arm rate
+    actuated: np.ndarray
+    pendulum: int
+    pfl: bool = False  # True: the command is an arm acceleration realized by collocated PFL
+    Ja: float = 0.0  # the arm's own inertia about its axis (kg m²), excluded from E
+
+    def params(self) -> np.ndarray:
+        return np.array([self.kE, self.E0, self.a_max, self.kp, self.kd, 1.0 if self.pfl else 0.0, self.Ja], float)
+
+    def as_dict(self) -> dict:
+        return {"kE": self.kE, "E0": self.E0, "limit": self.a_max, "kp": self.kp, "kd": self.kd, "pfl": self.pfl,
+                "Ja": self.Ja}
+
+
+def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: float = 0.0, at: str = "upright",
+                    actuated: str | None = None, pendulum: str | None = None, pfl: bool = False,
+                    arm_inertia: float | None = None) -> EnergySwingUp:
+    """Swing-up for ``plant`` (one actuated and one pendulum joint, named by their positions).
+
+    ``arm_inertia`` defaults to the system's own (``System.arm_inertia(params)``, Furuta:
+    ``m1 lc1² + Iyy1 + Jm``)."""
+    if not hasattr(plant, "compiled") or plant.nx != 2 * len(plant.output_names):
+        raise DesignError(f"energy swing-up needs a mechanical model with state [q, q̇]: {plant.name} does not qualify")
+    names = list(plant.output_names)
+    act = names.index(actuated) if actuated else 0
+    pend = names.index(pendulum) if pendulum else (1 if act == 0 else 0)
+    a_max = limit
+    for field_name, value in (("kE", kE), ("limit", limit)):
+        if not value > 0:
+            raise DesignError(f"swing-up {field_name} = {value!r}: must be > 0")
+    for field_name, value in (("kp", kp), ("kd", kd)):
+        if not value >= 0:
+            raise DesignError(f"swing-up {field_name} = {value!r}: must be >= 0")
+    if arm_inertia is None:
+        rule = getattr(plant.model.system, "arm_inertia", None)
+        if rule is None:
+            raise DesignError(f"energy swing-up: pass arm_inertia (kg m²); {plant.name} does not define one")
+        arm_inertia = rule(plant.params.values)
+    x_up, _ = plant.equilibrium(at)
+    return EnergySwingUp(np.asarray(plant.p, float), float(kE), plant.energy(x_up), float(a_max), float(kp),
+                         float(kd), np.array([act], np.int64), int(pend), bool(pfl), float(arm_inertia))
+
+
+@dataclass(frozen=True)
+class Supervisor:
+    """Swing-up until the state is inside ``dᵀ P d < rho_in``, then ``balance``; hysteresis ``rho_out``."""
+
+    swing: EnergySwingUp
+    balance: object  # StateFeedback or PartialFeedbackLinearization
+    P: np.ndarray
+    rho_in: float
+    rho_out: float
+    wrap: np.ndarray  # period per state (2π for angles that may wind), 0 otherwise
+    cyclic: np.ndarray  # 1 for states the dynamics do not depend on (re-anchored at hand-over)
+    roa: object = field(default=None, compare=False)
+
+    @property
+    def x_eq(self):
+        return self.balance.x_eq
+
+    @property
+    def u_eq(self):
+        return self.balance.u_eq
+
+    def kernel_args(self) -> tuple:
+        c = np.ascontiguousarray
+        return (True, c(self.P, dtype=float), float(self.rho_in), float(self.rho_out), c(self.wrap, dtype=float),
+                c(self.cyclic, dtype=float), self.swing.params(), self.swing.actuated, self.swing.pendulum)
+
+    def as_dict(self) -> dict:
+        return {"type": "supervisor", "balance": self.balance.as_dict(), "swing_up": self.swing.as_dict(),
+                "rho_in": self.rho_in, "rho_out": self.rho_out}
+
+
+def no_supervisor(nx: int) -> tuple:
+    """The kernel's supervisor tuple when there is none."""
+    return (False, np.zeros((nx, nx)), 0.0, 0.0, np.zeros(nx), np.zeros(nx), np.zeros(7), np.zeros(0, np.int64), 0)
+
+
+def supervisor(swing: EnergySwingUp, balance, rho: float, *, hysteresis: float = 2.0, P=None, wrap=None,
+               cyclic=None, roa=None) -> Supervisor:
+    """Hand over at ``dᵀ P d < rho`` (``P`` default: the balancing LQR's Riccati solution).
+
+    ``wrap`` default: 2π on every position; ``cyclic`` default: the actuated position (the
+    Furuta arm angle: the dynamics do not depend on it, so the balancing loop takes over
+    wherever the arm is and holds it there).
+    """
+    P = getattr(balance, "S", None) if P is None else np.asarray(P, float)
+    if P is None:
+        raise DesignError("supervisor: pass P (the balancing controller has no Riccati solution)")
+    if not rho > 0:
+        raise DesignError(f"rho = {rho!r}: the hand-over level must be > 0")
+    if not hysteresis >= 1:
+        raise DesignError(f"hysteresis = {hysteresis!r}: must be >= 1 (rho_out = hysteresis · rho_in)")
+    nx = P.shape[0]
+    wrap = np.concatenate([np.full(nx // 2, 2 * np.pi), np.zeros(nx - nx // 2)]) if wrap is None else wrap
+    if cyclic is None:
+        cyclic = np.zeros(nx)
+        cyclic[swing.actuated] = 1.0
+    return Supervisor(swing, balance, P, float(rho), float(hysteresis * rho), np.asarray(wrap, float),
+                      np.asarray(cyclic, float), roa)
+
+
+@dataclass
+class RegionOfAttraction:
+    """``{d : dᵀ P d ≤ rho}``: the largest level whose sampled starts all converged, shrunk by ``margin``."""
+
+    P: np.ndarray
+    rho: float
+    levels: np.ndarray  # tested levels
+    success: np.ndarray  # fraction of converged samples per level
+    margin: float
+    samples: int
+    cyclic: np.ndarray | None = None
+
+    def as_dict(self) -> dict:
+        return {"rho": self.rho, "levels": self.levels.tolist(), "success": self.success.tolist(),
+                "margin": self.margin, "samples_per_level": self.samples}
+
+
+def ellipsoid_samples(P: np.ndarray, rho: float, n: int, rng, surface: bool = True, cyclic=None) -> np.ndarray:
+    """``n`` deviations on (or uniformly inside) ``dᵀ P d = rho``, zero on the ``cyclic`` states."""
+    keep = np.ones(P.shape[0], bool) if cyclic is None else np.asarray(cyclic) == 0
+    L = np.linalg.cholesky(P[np.ix_(keep, keep)])
+    z = rng.standard_normal((n, keep.sum()))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    if not surface:
+        z *= rng.uniform(0, 1, (n, 1)) ** (1.0 / keep.sum())
+    d = np.zeros((n, P.shape[0]))
+    d[:, keep] = np.linalg.solve(L.T, (np.sqrt(rho) * z).T).T
+    return d
+
+
+def estimate_roa(plant, balance, *, loop: dict, P=None, cyclic=None, samples: int = 64, seed: int = 0,
+                 duration: float = 4.0, tolerance_deg: float = 2.0, levels=None, margin: float = 0.8,
+                 progress=None) -> RegionOfAttraction:
+    """Largest sampled-safe level of ``V = dᵀ P d`` for the balancing loop (``loop``: the keywords of
+    ``simulate`` such as ``dt``, ``u_limits``, ``encoder``), by testing ``samples`` starts on each
+    level set's surface with the nonlinear closed loop (the ``cyclic`` states at their reference,
+    as the supervisor hands over); the estimate is ``margin`` times it."""
+    from pendulab.sim.batch import BatchMetric, simulate_batch
+
+    P = getattr(balance, "S", None) if P is None else np.asarray(P, float)
+    if P is None:
+        raise DesignError("estimate_roa: pass P (the balancing controller has no Riccati solution)")
+    if not 0 < margin <= 1:
+        raise ConfigError(f"margin = {margin!r}: must lie in (0, 1]")
+    levels = np.geomspace(1e-2, 1e4, 31) if levels is None else np.asarray(levels, float)
+    rng = np.random.default_rng(seed)
+    pend = plant.state_names[1]
+    metric = BatchMetric(pend, threshold=np.deg2rad(tolerance_deg), settle_from=duration - 1.0, band=np.deg2rad(1.0))
+    x_eq = np.asarray(balance.x_eq, float)
+    ok = []
+    for i, rho in enumerate(levels):
+        X0 = x_eq + ellipsoid_samples(P, rho, samples, rng, cyclic=cyclic)
+        res = simulate_batch(plant, X0, metric=metric, duration=duration, controller=balance, **loop)
+        ok.append(float(res.success.mean()))
+        if progress:
+            progress(i + 1, len(levels))
+    ok = np.array(ok)
+    good = np.flatnonzero(np.cumprod(ok == 1.0))
+    if good.size == 0:
+        raise DesignError(f"no tested level of dᵀPd (from {levels[0]:.3g}) had all {samples} sampled starts converge")
+    return RegionOfAttraction(P, float(margin * levels[good[-1]]), levels, ok, margin, samples,
+                              None if cyclic is None else np.asarray(cyclic, float))

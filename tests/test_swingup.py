@@ -1,0 +1,108 @@
+"""Swing-up and catch (issue 7): energy swing-up, supervisor, region of attraction, robustness."""
+
+import numpy as np
+import pytest
+
+from pendulab import experiment
+from pendulab.control.swingup import ellipsoid_samples, energy_swing_up, estimate_roa, supervisor
+from pendulab.errors import ConfigError, DesignError
+from pendulab.sim import simulate
+from pendulab.sim.batch import BatchMetric, simulate_batch
+from pendulab.sim.montecarlo import MonteCarloSpec, drawn_parameters
+from pendulab.sim.reference import simulate_reference
+
+
+@pytest.fixture(scope="module")
+def swingup():
+    return experiment.build("furuta-swingup")
+
+
+def test_nominal_swing_up_reaches_and_keeps_upright(swingup):
+    run = experiment.run("furuta-swingup")
+    assert run.passed, [(c.name, c.value) for c in run.checks]
+    r = run.result
+    dev = r.deviation()[:, 1]
+    settled = [c.value for c in run.checks if c.name.startswith("time q2")][0]
+    assert settled < 10.0 and np.abs(dev[r.t >= settled]).max() < np.deg2rad(2.0)
+    assert np.abs(r.u).max() <= 24.0 + 1e-12 and np.abs(r.x[:, 0]).max() < np.pi
+    assert r.mode[0] == 0 and r.mode[-1] == 1  # swing-up first, balancing at the end
+
+
+def test_swing_up_pumps_energy_to_the_upright_level(swingup):
+    """Before the hand-over the pendulum energy (model energy less the arm's own kinetic energy)
+    rises from the hanging level to within 10 % of E0."""
+    r = experiment.run("furuta-swingup").result
+    sup = swingup.controller
+    plant = swingup.plant
+    E = np.array([plant.energy(x) - 0.5 * sup.swing.Ja * x[2] ** 2 for x in r.x])
+    k = np.argmax(r.mode > 0.5)
+    assert E[0] == pytest.approx(-sup.swing.E0)
+    assert abs(E[k] - sup.swing.E0) < 0.1 * sup.swing.E0
+
+
+def test_at_least_90_percent_of_200_perturbed_plants_swing_up(swingup):
+    """±20 % masses, inertias and friction (lengths kept), nominal controller and observer."""
+    spec = MonteCarloSpec(n=200, seed=7, spread=0.2)
+    plant = swingup.plant
+    P = np.array([plant.model.plant(drawn_parameters(plant.params, spec, r)).p for r in range(spec.n)])
+    loop = dict(swingup.loop)
+    metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
+    res = simulate_batch(plant, np.zeros((spec.n, 4)), metric=metric, params=P, **loop)
+    rate = res.success.mean()
+    print(f"swing-up success over {spec.n} draws: {100 * rate:.1f} %")
+    assert rate >= 0.9
+    assert res.column("peak_input").max() <= 24.0 + 1e-12
+
+
+def test_region_of_attraction_is_conservative_on_fresh_samples(swingup):
+    """No start sampled inside the estimate (new seed, interior) fails to converge."""
+    sup = swingup.controller
+    roa = sup.roa
+    assert roa is not None and roa.rho == pytest.approx(sup.rho_in)
+    rng = np.random.default_rng(12345)
+    X0 = sup.x_eq + ellipsoid_samples(roa.P, roa.rho, 200, rng, surface=False, cyclic=roa.cyclic)
+    metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=3.0)
+    res = simulate_batch(swingup.plant, X0, metric=metric, duration=4.0, controller=sup.balance, u_limits=(-24, 24))
+    assert res.success.all()
+    # and the level just above the tested one does fail somewhere: the estimate is not vacuous
+    assert (roa.success < 1).any()
+
+
+def test_kernel_equals_reference_with_supervisor(swingup):
+    """To 1e-10 through the hand-over (at 2.9 s); the swing is chaotic enough that rounding
+    differences grow beyond that later, so the comparison stops at 3.2 s."""
+    loop = {**swingup.loop, "duration": 3.2}
+    r = simulate(swingup.plant, np.zeros(4), seed=1, **loop)
+    t, X, XH, U, Y, _, MODE = simulate_reference(swingup.plant, np.zeros(4), seed=1, **loop)
+    np.testing.assert_allclose(r.x, X, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(r.u, U, rtol=1e-10, atol=1e-10)
+    np.testing.assert_array_equal(r.mode, MODE)
+    assert (MODE == 1).any()  # the run includes the hand-over
+
+
+def test_hysteresis_falls_back_to_swing_up(swingup):
+    """A hard knock during balancing drops the state out of rho_out: swing-up resumes, then catches again."""
+    loop = dict(swingup.loop)
+    dt = loop["dt"]
+
+    def knock(t):  # 0.05 N m s on the pendulum over the sample at t = 6 s
+        return [0.0, 0.05 / dt if abs(t - 6.0) < dt / 2 else 0.0]
+
+    r = simulate(swingup.plant, np.zeros(4), seed=1, **{**loop, "duration": 16.0, "disturbance": knock})
+    switches = r.t[np.flatnonzero(np.diff(r.mode)) + 1]
+    assert len(switches) >= 3 and switches[0] < 6.0 < switches[1]
+    assert r.mode[-1] == 1 and abs(r.deviation()[-1, 1]) < np.deg2rad(2.0)
+
+
+def test_bad_swing_up_input(swingup):
+    with pytest.raises(DesignError, match="kE = -1"):
+        energy_swing_up(swingup.plant, kE=-1, limit=12)
+    with pytest.raises(DesignError, match="hysteresis"):
+        supervisor(swingup.controller.swing, swingup.controller.balance, 10.0, hysteresis=0.5)
+    cfg = experiment.load("furuta-swingup")
+    cfg["swing_up"].pop("kE")
+    with pytest.raises(ConfigError, match="swing_up needs kE"):
+        experiment.build(cfg)
+    with pytest.raises(DesignError, match="no tested level"):
+        estimate_roa(swingup.plant, swingup.controller.balance, loop=dict(u_limits=(-0.01, 0.01)), levels=[1e3, 1e4],
+                     samples=8, cyclic=swingup.controller.cyclic)
