@@ -90,13 +90,14 @@ def test_light_pendulum_friction_recovers_from_thesis_state():
     assert np.abs(r.u).max() < 2.0
 
 
-def test_observer_tables_are_current():
+@pytest.mark.parametrize("page", ["observers", "swingup"])
+def test_generated_tables_are_current(page):
     import importlib.util
 
-    path = Path(__file__).parents[1] / "docs" / "observers_numbers.py"
-    spec = importlib.util.spec_from_file_location("observers_numbers", path)
+    path = Path(__file__).parents[1] / "docs" / f"{page}_numbers.py"
+    spec = importlib.util.spec_from_file_location(f"{page}_numbers", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    text = (Path(__file__).parents[1] / "docs" / "observers.md").read_text()
+    text = (Path(__file__).parents[1] / "docs" / f"{page}.md").read_text()
     for section in mod.sections():
         assert section in text

@@ -34,7 +34,8 @@ def test_swing_up_pumps_energy_to_the_upright_level(swingup):
     r = experiment.run("furuta-swingup").result
     sup = swingup.controller
     plant = swingup.plant
-    E = np.array([plant.energy(x) - 0.5 * sup.swing.Ja * x[2] ** 2 for x in r.x])
+    E = np.array([sup.swing.energy(plant, x) for x in r.x])
+    assert E[5] == pytest.approx(plant.energy(r.x[5]) - 0.5 * sup.swing.Ja * r.x[5, 2] ** 2)
     k = np.argmax(r.mode > 0.5)
     assert E[0] == pytest.approx(-sup.swing.E0)
     assert abs(E[k] - sup.swing.E0) < 0.1 * sup.swing.E0

@@ -221,17 +221,21 @@ def experiments(json_out: bool = JsonOpt):
 
 
 @app.command()
-def demo(out: Path = typer.Option(Path("out/demo"), "--out", help="Folder for the result files and plots."),
+def demo(out: Optional[Path] = typer.Option(None, "--out", help="Folder for the result files and plots "
+                                            "(default out/demo, or out/demo-swingup)."),
+         swing_up: bool = typer.Option(False, "--swing-up", help="From hanging at rest: swing up, then catch and balance."),
          json_out: bool = JsonOpt):
     """Main job: Furuta model → linearize at upright → LQR + observer → balance from 10° off upright."""
     from pendulab.demo import run_demo
 
+    out = out or Path("out/demo-swingup" if swing_up else "out/demo")
     with console.status("starting") as status:
-        report = run_demo(out, progress=lambda s: status.update(s) if not json_out else None)
+        report = run_demo(out, progress=lambda s: status.update(s) if not json_out else None, swing_up=swing_up)
     if json_out:
         _print_json({"steps": dict(report.steps), "passed": report.run.passed, "files": [str(f) for f in report.files]})
     else:
-        t = Table(title="pendulab demo: Furuta pendulum balancing (thesis F, set unam2020)")
+        t = Table(title="pendulab demo: Furuta pendulum " + ("swing-up and catch" if swing_up else "balancing")
+                  + " (thesis F, set unam2020)")
         t.add_column("step")
         t.add_column("result")
         for k, v in report.steps:

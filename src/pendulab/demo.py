@@ -27,8 +27,12 @@ class DemoReport:
         self.steps.append((step, value))
 
 
-def run_demo(out: Path | str = "out/demo", progress=None) -> DemoReport:
-    """Run the demo and write its files to ``out``; ``progress(step)`` is called before each step."""
+def run_demo(out: Path | str = "out/demo", progress=None, swing_up: bool = False) -> DemoReport:
+    """Run the demo and write its files to ``out``; ``progress(step)`` is called before each step.
+
+    ``swing_up``: from hanging at rest, swing up and catch (:func:`run_swingup_demo`)."""
+    if swing_up:
+        return run_swingup_demo(out, progress)
     from pendulab import experiment
     from pendulab.analysis.lti import controllability, observability
     from pendulab.systems import get_system
@@ -64,5 +68,35 @@ def run_demo(out: Path | str = "out/demo", progress=None) -> DemoReport:
     report.add("checks", "pass" if run.passed else "FAIL: " + "; ".join(c.name for c in run.checks if not c.passed))
     say("writing trajectory.csv, summary.json, result.mat and plots")
     report.files = res.save(out)
+    report.run = run
+    return report
+
+
+def run_swingup_demo(out: Path | str = "out/demo-swingup", progress=None) -> DemoReport:
+    """Swing-up and catch on the Furuta pendulum (experiment ``furuta-swingup``): region of
+    attraction of the balancing loop, then the supervised run from hanging at rest."""
+    from pendulab import experiment
+    from pendulab.viz.plots import plot_roa, plot_swingup
+
+    say = progress or (lambda s: None)
+    report = DemoReport()
+    say("estimating the balancing loop's region of attraction, then swinging up")
+    t0 = time.perf_counter()
+    run = experiment.run("furuta-swingup")
+    sup, res = run.controller, run.result
+    report.add("region of attraction", f"dᵀPd < {sup.rho_in:.4g} ({sup.roa.samples} sampled starts per level, "
+               f"{sup.roa.margin:g} × the largest level all converged from)")
+    switches = res.t[np.flatnonzero(np.diff(res.mode)) + 1]
+    report.add("hand-overs (s)", ", ".join(f"{t:.3f}" for t in switches) or "none")
+    for c in run.checks:
+        report.add(c.name, f"{c.value:.4g} (limit {c.limit:.4g})")
+    report.add("run time", f"{time.perf_counter() - t0:.2f} s")
+    report.add("checks", "pass" if run.passed else "FAIL: " + "; ".join(c.name for c in run.checks if not c.passed))
+    say("writing trajectory.csv, summary.json, result.mat and plots")
+    out = Path(out)
+    report.files = res.save(out)
+    energy = np.array([sup.swing.energy(run.plant, x) for x in res.x])
+    report.files.append(plot_swingup(res, energy, sup.swing.E0, out / "swingup.png"))
+    report.files.append(plot_roa(sup.roa, out / "region_of_attraction.png"))
     report.run = run
     return report

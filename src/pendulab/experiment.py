@@ -98,6 +98,7 @@ class ExperimentRun:
     observer: object = None
     checks: list[Check] = field(default_factory=list)
     identification: dict | None = None  # joint -> {"fit": FrictionFit, "truth": {...}}
+    plant: object = None  # the nominal plant every design used
 
     @property
     def passed(self) -> bool:
@@ -267,7 +268,7 @@ def run(config, name: str | None = None) -> ExperimentRun:
         result.meta["plant_parameters"] = setup.sim_plant.params.values
     ident = _identify(setup, result) if "identify" in setup.config else None
     return ExperimentRun(setup.name, result, setup.design_model, setup.controller, setup.observer,
-                         _checks(setup.config.get("expect", {}), result, setup, ident), ident)
+                         _checks(setup.config.get("expect", {}), result, setup, ident), ident, setup.plant)
 
 
 def _identify(setup: Setup, result) -> dict:

@@ -48,6 +48,12 @@ class EnergySwingUp:
     pfl: bool = False  # True: the command is an arm acceleration realized by collocated PFL
     Ja: float = 0.0  # the arm's own inertia about its axis (kg m²), excluded from E
 
+    def energy(self, plant, x) -> float:
+        """The energy the law regulates: ``plant``'s energy less the arm's own kinetic energy (J)."""
+        x = np.asarray(x, float)
+        nq = plant.nx // 2
+        return plant.energy(x) - 0.5 * self.Ja * float(np.sum(x[nq + self.actuated] ** 2))
+
     def params(self) -> np.ndarray:
         return np.array([self.kE, self.E0, self.a_max, self.kp, self.kd, 1.0 if self.pfl else 0.0, self.Ja], float)
 
@@ -57,17 +63,23 @@ class EnergySwingUp:
 
 
 def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: float = 0.0, at: str = "upright",
-                    actuated: str | None = None, pendulum: str | None = None, pfl: bool = False,
+                    actuated=None, pendulum: str | None = None, pfl: bool = False,
                     arm_inertia: float | None = None) -> EnergySwingUp:
-    """Swing-up for ``plant`` (one actuated and one pendulum joint, named by their positions).
+    """Swing-up for ``plant``: the ``actuated`` positions (a name or a list; default the first)
+    pump the energy of the ``pendulum`` joint (default: the second position, or the first
+    unactuated one).
 
     ``arm_inertia`` defaults to the system's own (``System.arm_inertia(params)``, Furuta:
     ``m1 lc1² + Iyy1 + Jm``)."""
     if not hasattr(plant, "compiled") or plant.nx != 2 * len(plant.output_names):
         raise DesignError(f"energy swing-up needs a mechanical model with state [q, q̇]: {plant.name} does not qualify")
     names = list(plant.output_names)
-    act = names.index(actuated) if actuated else 0
-    pend = names.index(pendulum) if pendulum else (1 if act == 0 else 0)
+    act_names = [names[0]] if actuated is None else ([actuated] if isinstance(actuated, str) else list(actuated))
+    for a in act_names + ([pendulum] if pendulum else []):
+        if a not in names:
+            raise DesignError(f"swing-up joint {a!r}: must be one of {names}")
+    act = [names.index(a) for a in act_names]
+    pend = names.index(pendulum) if pendulum else next(i for i in range(len(names)) if i not in act)
     a_max = limit
     for field_name, value in (("kE", kE), ("limit", limit)):
         if not value > 0:
@@ -82,7 +94,7 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
         arm_inertia = rule(plant.params.values)
     x_up, _ = plant.equilibrium(at)
     return EnergySwingUp(np.asarray(plant.p, float), float(kE), plant.energy(x_up), float(a_max), float(kp),
-                         float(kd), np.array([act], np.int64), int(pend), bool(pfl), float(arm_inertia))
+                         float(kd), np.array(act, np.int64), int(pend), bool(pfl), float(arm_inertia))
 
 
 @dataclass(frozen=True)

@@ -165,3 +165,37 @@ def plot_friction_fit(log, fits, path) -> Path:
         ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, Path(path))
+
+
+def plot_swingup(result, energy, E0: float, path) -> Path:
+    """Pendulum energy against its upright level, the supervisor's mode, and the pendulum angle."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7, 5.4), sharex=True)
+    axes[0].plot(result.t, energy, lw=1.0, label="pendulum energy E")
+    axes[0].axhline(E0, color="k", ls=":", lw=0.8, label="E0 (upright)")
+    axes[0].set_ylabel("E [J]")
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[1].step(result.t, result.mode, where="post", lw=1.0)
+    axes[1].set_yticks([0, 1], ["swing-up", "balance"])
+    i = result.state_names.index(result.output_names[-1])
+    axes[2].plot(result.t, np.rad2deg(result.deviation()[:, i]), lw=1.0)
+    axes[2].axhspan(-2, 2, color="tab:green", alpha=0.15, label="±2°")
+    axes[2].set_ylabel(f"{result.state_names[i]} − upright [deg]")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(fontsize=7, loc="upper right")
+    fig.suptitle(result.meta.get("name", "swing-up"))
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_roa(roa, path) -> Path:
+    """Fraction of sampled starts on each level set ``dᵀPd = ρ`` that the balancing loop caught."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.semilogx(roa.levels, 100 * roa.success, "o-", ms=3)
+    ax.axvline(roa.rho, color="tab:red", ls="--", lw=1, label=f"estimate ρ = {roa.rho:.3g} ({roa.margin:g} × largest safe level)")
+    ax.set_xlabel("level ρ of dᵀ P d")
+    ax.set_ylabel("starts caught [%]")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, Path(path))

@@ -1,0 +1,83 @@
+"""Print the tables of docs/swingup.md (issue 7: swing-up and catch).
+
+Run: ``.venv/bin/python docs/swingup_numbers.py``; ``tests/test_docs.py`` checks that
+docs/swingup.md contains exactly this output.
+"""
+
+import itertools
+
+import numpy as np
+
+from pendulab import experiment
+
+
+def furuta_table() -> str:
+    run = experiment.run("furuta-swingup")
+    sup, r = run.controller, run.result
+    switches = r.t[np.flatnonzero(np.diff(r.mode)) + 1]
+    rows = ["| quantity | value |", "|---|---|",
+            f"| upright energy E0 (J) | {sup.swing.E0:.4g} |",
+            f"| region of attraction, dᵀPd < ρ | ρ = {sup.rho_in:.4g} |",
+            f"| hand-over to the LQR (s) | {', '.join(f'{t:.3f}' for t in switches)} |"]
+    rows += [f"| {c.name.replace('|', '∣')} | {c.value:.4g} (limit {c.limit:.4g}) |" for c in run.checks]
+    return "\n".join(rows)
+
+
+def roa_table() -> str:
+    sup = experiment.build("furuta-swingup").controller
+    roa = sup.roa
+    rows = ["| level ρ | starts caught |", "|---|---|"]
+    for lv, ok in zip(roa.levels, roa.success):
+        if 1.0 <= lv <= 2e3:
+            rows.append(f"| {lv:.4g} | {100 * ok:.1f} % |")
+    return "\n".join(rows)
+
+
+def robustness_table(n: int = 200, seed: int = 7) -> str:
+    from pendulab.sim.batch import BatchMetric, simulate_batch
+    from pendulab.sim.montecarlo import MonteCarloSpec, drawn_parameters
+
+    setup = experiment.build("furuta-swingup")
+    spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
+    plant = setup.plant
+    P = np.array([plant.model.plant(drawn_parameters(plant.params, spec, r)).p for r in range(n)])
+    metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
+    res = simulate_batch(plant, np.zeros((n, 4)), metric=metric, params=P, **setup.loop)
+    st = res.column("settling_time")
+    ok = res.success
+    return "\n".join(["| draws | success | median time into ±1° (s) | 90th percentile (s) | peak ∣V∣ (V) | peak ∣q1∣ (rad) |",
+                      "|---|---|---|---|---|---|",
+                      f"| {n} (±20 %, seed {seed}) | {100 * ok.mean():.1f} % | {np.median(st[ok]):.3g} | "
+                      f"{np.percentile(st[ok], 90):.3g} | {res.column('peak_input').max():.3g} | "
+                      f"{res.column('peak_bound').max():.3g} |"])
+
+
+def fivebar_table() -> str:
+    """Closest approach to upright of energy pumping on fivebar-compound from (almost) hanging."""
+    from pendulab.analysis.linearize import linearize
+    from pendulab.control import lqr
+    from pendulab.control.swingup import energy_swing_up, supervisor
+    from pendulab.io.matrices import parse_matrix
+    from pendulab.sim import simulate
+    from pendulab.systems import resolve
+
+    plant = resolve("fivebar-compound", "cicese2020-lowfriction")
+    K = lqr(linearize(plant, "upright"), parse_matrix("blockdiag(8 I, 0.2 I)", 6, "Q"), np.eye(2))
+    rows = ["| kE (N m/J) | limit (N m) | kp | kd | closest to upright (deg) | max ∣q1∣ (rad) | max ∣q5∣ (rad) |",
+            "|---|---|---|---|---|---|---|"]
+    for kE, lim, kp, kd in itertools.product((5.0, 20.0), (0.3, 0.7), (0.5, 2.0), (0.2,)):
+        sw = energy_swing_up(plant, kE=kE, limit=lim, kp=kp, kd=kd, actuated=["q1", "q5"], pendulum="q3",
+                             arm_inertia=0.0)
+        r = simulate(plant, [0, np.pi - 0.01, 0, 0, 0, 0], duration=15.0, controller=supervisor(sw, K, 1.0),
+                     u_limits=(-0.7, 0.7))
+        rows.append(f"| {kE:g} | {lim:g} | {kp:g} | {kd:g} | {np.rad2deg(np.abs(r.deviation()[:, 1]).min()):.1f} | "
+                    f"{np.abs(r.x[:, 0]).max():.2f} | {np.abs(r.x[:, 2]).max():.2f} |")
+    return "\n".join(rows)
+
+
+def sections() -> list[str]:
+    return [furuta_table(), roa_table(), robustness_table(), fivebar_table()]
+
+
+if __name__ == "__main__":
+    print(*sections(), sep="\n\n")
