@@ -39,5 +39,7 @@ def mass(x, p, out):
 
 @njit(cache=True, error_model="numpy")
 def energy(x, p):
-    """Swing-up needs a mechanical model's energy; linear plants have none."""
-    raise ValueError("energy swing-up needs a mechanical (nonlinear) model")
+    """Swing-up needs a mechanical model's energy; linear plants have none (the return types the stub)."""
+    if x.size > 0:
+        raise ValueError("energy swing-up needs a mechanical (nonlinear) model")
+    return 0.0
