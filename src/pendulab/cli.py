@@ -372,6 +372,26 @@ def tune(
     console.print(f"wrote {out / 'tune.json'} and {out / 'history.csv'}")
 
 
+@app.command()
+def animate(
+    result_dir: Path = typer.Argument(..., help="A folder written by `pendulab simulate --out` (trajectory.csv, summary.json)."),
+    html: Optional[Path] = typer.Option(None, "--html", help="Self-contained HTML player (slider, play/pause)."),
+    mp4: Optional[Path] = typer.Option(None, "--mp4", help="MP4 movie (ffmpeg from imageio-ffmpeg)."),
+    gif: Optional[Path] = typer.Option(None, "--gif", help="GIF movie."),
+    fps: float = typer.Option(30.0, "--fps", help="Frames per second."),
+):
+    """3D animation of a saved run, drawn from the model's own kinematics."""
+    from pendulab.viz.animation import frames, write_html, write_movie
+
+    if not (html or mp4 or gif):
+        raise ConfigError("animate: give at least one of --html, --mp4, --gif")
+    fr = frames(result_dir, fps=fps)
+    for path in (p for p in (html,) if p):
+        console.print(f"wrote {write_html(fr, path)}")
+    for path in (p for p in (mp4, gif) if p):
+        console.print(f"wrote {write_movie(fr, path, fps=fps)}")
+
+
 identify_app = typer.Typer(help="Identification from test data.", no_args_is_help=True)
 app.add_typer(identify_app, name="identify")
 

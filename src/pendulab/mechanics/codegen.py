@@ -218,7 +218,8 @@ def mechanical_source(model) -> str:
         f"NAME = {model.name!r}\nKIND = 'mechanical'\nNQ = {nq}\nNZ = {nz}\nNX = {n}\nNU = {nu}\nNP = {len(model.params)}\n"
         f"STATE_NAMES = {tuple(names)!r}\nINPUT_NAMES = {tuple(model.inputs)!r}\n"
         f"PARAM_NAMES = {tuple(str(s) for s in model.params)!r}\n"
-        f"INERTIA_LABELS = {tuple(label for label, _ in model.inertias)!r}\n\n"
+        f"INERTIA_LABELS = {tuple(label for label, _ in model.inertias)!r}\n"
+        f"POINT_NAMES = {tuple(name for name, _ in model.points)!r}\n\n"
     )
     H = ParameterHoist(len(model.params))
 
@@ -241,6 +242,8 @@ def mechanical_source(model) -> str:
         fs("zdot_jac", "x, u, p, zx, zu", matrix_targets("zx", Zx) + matrix_targets("zu", Zu)),
         fs("energy", "x, p", [("e", S(model.energy()))], returns="e"),
         fs("inertia_tensors", "p, out", inertia),
+        fs("points", "x, p, out", [(f"out[{k}, {c}]", S(P[c])) for k, (_, P) in enumerate(model.points)
+                                   for c in range(3)]),
     ]
     parts.append(H.source())
     return "\n\n".join(parts)

@@ -32,6 +32,7 @@ class CompiledModel:
         self.input_names: tuple[str, ...] = module.INPUT_NAMES
         self.param_names: tuple[str, ...] = module.PARAM_NAMES
         self.inertia_labels: tuple[str, ...] = module.INERTIA_LABELS
+        self.point_names: tuple[str, ...] = module.POINT_NAMES
         self.n_derived: int = module.NPD
 
     @classmethod
@@ -123,6 +124,12 @@ class CompiledModel:
         self.code.inertia_tensors(self.extend(p), out)
         return out
 
+    def points(self, x, p) -> np.ndarray:
+        """Named points (``point_names``), one 3-vector each, in the base frame (m)."""
+        out = np.empty((len(self.point_names), 3))
+        self.code.points(self._x(x), self.extend(p), out)
+        return out
+
     def jacobians(self, x, u, p) -> tuple[np.ndarray, np.ndarray]:
         """Exact ``A = ∂f/∂x`` and ``B = ∂f/∂u`` at ``(x, u)``.
 
@@ -171,7 +178,6 @@ class ConstrainedCompiledModel(CompiledModel):
         self.nc: int = module.NC
         self.independent: tuple[int, ...] = module.INDEPENDENT
         self.full_names: tuple[str, ...] = module.FULL_NAMES
-        self.point_names: tuple[str, ...] = module.POINT_NAMES
 
     def kinematics(self, x, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``([q, q̇], ρ, ρ̇)`` of the decoupled chain at reduced state ``x``."""

@@ -102,6 +102,7 @@ class MechanicalModel:
     zdot: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 1))
     Qz: sp.Matrix | None = None
     inertias: tuple = ()  # (label, 3×3 Matrix) pairs checked for physical consistency
+    points: tuple = ()  # (name, 3×1 Matrix in q) positions of interest, base frame (m): animation, checks
 
     @classmethod
     def from_energies(
@@ -117,6 +118,7 @@ class MechanicalModel:
         B: sp.Matrix | None = None,
         inputs: tuple[str, ...] = (),
         inertias: tuple = (),
+        points: tuple = (),
         simplify: bool = True,
     ) -> "MechanicalModel":
         """Derive ``M``, ``C``, ``G`` from kinetic energy ``T(q, q̇)`` and potential ``V(q)``."""
@@ -141,6 +143,7 @@ class MechanicalModel:
             V=V,
             Qz=sp.zeros(n, 1),
             inertias=tuple(inertias),
+            points=tuple(points),
         )
 
     @classmethod
@@ -209,4 +212,5 @@ class MechanicalModel:
         parts += [sp.srepr(m) for m in (self.M, self.C, self.G, self.D, self.B, self.zdot, self.Qz)]
         parts += [sp.srepr(self.T), sp.srepr(self.V)]
         parts += [label + sp.srepr(I) for label, I in self.inertias]
+        parts += [name + sp.srepr(P) for name, P in self.points]
         return hashlib.sha256("\n".join(parts).encode()).hexdigest()

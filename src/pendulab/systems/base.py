@@ -66,6 +66,7 @@ class System:
     check_params: Callable | None = None  # (values) -> None, rules that involve several parameters
     params_folder: str | None = None  # folder of params/ holding the sets (default: the id)
     arm_inertia: Callable | None = None  # (values) -> the actuated link's own inertia, kg m² (swing-up)
+    skeleton: tuple = ()  # polylines of named points drawn by the animation
     _models: dict = field(default_factory=dict, repr=False)
 
     def model(self, variant: str | None = None, **options) -> "Model":

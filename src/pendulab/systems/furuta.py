@@ -48,7 +48,7 @@ def build(variant: str = "thesis", inductance: bool = False):
     import sympy as sp
 
     from pendulab.actuators import DCMotor
-    from pendulab.mechanics.kinematics import DHRow
+    from pendulab.mechanics.kinematics import DHRow, dh_chain
     from pendulab.mechanics.lagrange import MechanicalModel, RigidBody
 
     q1, q2, dq1, dq2 = sp.symbols("q1 q2 dq1 dq2")
@@ -69,9 +69,12 @@ def build(variant: str = "thesis", inductance: bool = False):
         RigidBody("arm", m1, (0, 0, lc1), sp.diag(Iyy1, Iyy1, 0)),
         RigidBody("pendulum", m2, (lc2 - l2, 0, 0), pendulum_inertia),
     ]
+    T1, T2 = dh_chain(rows)
+    points = (("base", sp.zeros(3, 1)), ("arm_tip", (T1 * sp.Matrix([0, 0, l1, 1]))[:3, :]),
+              ("pendulum_tip", T2[:3, 3]))
     model = MechanicalModel.from_dh(
         "furuta", (q1, q2), (dq1, dq2), rows, bodies, tuple(params),
-        gravity=(0, 0, -g), D=sp.diag(d1, d2), B=sp.zeros(2, 0),
+        gravity=(0, 0, -g), D=sp.diag(d1, d2), B=sp.zeros(2, 0), points=points,
     )
     return DCMotor(joint=0, input_name="V", inductance=inductance).attach(model)
 
@@ -89,4 +92,5 @@ SYSTEM = System(
     sign_conventions="q2 = 0 hanging, q2 = pi upright; q1, q2 counter-clockwise positive",
     options={"inductance": False},
     arm_inertia=lambda v: v["m1"] * v["lc1"] ** 2 + v["Iyy1"] + v["Jm"],
+    skeleton=(("base", "arm_tip", "pendulum_tip"),),
 )

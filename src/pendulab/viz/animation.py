@@ -1,0 +1,192 @@
+"""3D animation of a saved run: a self-contained HTML player, or an MP4/GIF movie.
+
+The geometry is the model's own compiled kinematics (``CompiledModel.points``, the same
+generated code family as the dynamics), evaluated at every frame of ``trajectory.csv``,
+so the picture cannot disagree with the simulation. The HTML needs no network and no
+library: one canvas, a perspective projection, a time slider and play/pause; drag to orbit.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+
+
+@dataclass
+class Frames:
+    """Named 3D points per frame (m), the polylines that connect them, and the frame times (s)."""
+
+    t: np.ndarray
+    points: np.ndarray  # (frames, points, 3)
+    names: tuple[str, ...]
+    polylines: list[list[int]]
+    title: str
+
+
+def load_run(folder):
+    """``(plant, t, x)`` of a result folder written by ``SimulationResult.save``."""
+    from pendulab.systems import resolve
+
+    folder = Path(folder)
+    summary, traj = folder / "summary.json", folder / "trajectory.csv"
+    for f in (summary, traj):
+        if not f.exists():
+            raise ConfigError(f"{folder}: no {f.name}; pass a folder written by `pendulab simulate --out` or reproduce")
+    meta = json.loads(summary.read_text())["setup"]
+    drawn = meta.get("plant_parameters")  # a perturbed plant records every value it used
+    plant = resolve(meta["model"], None if drawn else meta.get("parameter_set"))
+    if not hasattr(plant, "compiled"):
+        raise ConfigError(f"{meta['model']} is a linear model: there is no geometry to animate")
+    if drawn:
+        plant = plant.model.plant(plant.params.with_values(**drawn))
+    header = traj.open().readline().strip().split(",")
+    data = np.loadtxt(traj, delimiter=",", skiprows=1, ndmin=2)
+    missing = [n for n in plant.state_names if n not in header]
+    if missing:
+        raise ConfigError(f"{traj}: missing state columns {missing}")
+    x = data[:, [header.index(n) for n in plant.state_names]]
+    return plant, data[:, header.index("t")], x, meta
+
+
+def frames(folder, fps: float = 30.0) -> Frames:
+    """The run in ``folder`` sampled at ``fps`` frames per second."""
+    if not fps > 0:
+        raise ConfigError(f"fps = {fps!r}: must be > 0")
+    plant, t, x, meta = load_run(folder)
+    step = max(1, int(round(1.0 / (fps * (t[1] - t[0]))))) if t.size > 1 else 1
+    idx = np.arange(0, t.size, step)
+    P = np.array([plant.compiled.points(x[k], plant.p) for k in idx])
+    names = plant.compiled.point_names
+    skeleton = plant.model.system.skeleton or (tuple(names),)
+    lines = [[names.index(n) for n in line] for line in skeleton]
+    return Frames(t[idx], P, names, lines, f"{meta.get('name', plant.name)} — {plant.describe()}")
+
+
+def write_html(fr: Frames, path) -> Path:
+    """Self-contained player: canvas, slider, play/pause; plays offline."""
+    payload = {"t": np.round(fr.t, 6).tolist(), "p": np.round(fr.points, 6).tolist(), "lines": fr.polylines,
+               "names": list(fr.names), "title": fr.title}
+    html = _PLAYER.replace("__DATA__", json.dumps(payload)).replace("__TITLE__", fr.title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(html)
+    return path
+
+
+def write_movie(fr: Frames, path, fps: float = 30.0) -> Path:
+    """MP4 (ffmpeg from imageio-ffmpeg) or GIF (Pillow) by the file suffix, via Matplotlib 3D."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
+    path = Path(path)
+    if path.suffix not in (".mp4", ".gif"):
+        raise ConfigError(f"{path}: the movie must be .mp4 or .gif")
+    fig = plt.figure(figsize=(5, 5))
+    ax = fig.add_subplot(projection="3d")
+    lo, hi = fr.points.reshape(-1, 3).min(0), fr.points.reshape(-1, 3).max(0)
+    c, r = (lo + hi) / 2, max((hi - lo).max() / 2, 1e-3) * 1.1
+    for i, lim in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
+        lim(c[i] - r, c[i] + r)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    artists = [ax.plot([], [], [], "o-", lw=3, ms=4)[0] for _ in fr.polylines]
+    label = ax.set_title("")
+
+    def draw(k):
+        for art, line in zip(artists, fr.polylines):
+            pts = fr.points[k, line]
+            art.set_data(pts[:, 0], pts[:, 1])
+            art.set_3d_properties(pts[:, 2])
+        label.set_text(f"t = {fr.t[k]:.2f} s")
+        return artists
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(fr.t), interval=1000 / fps, blit=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        anim.save(path, writer=animation.PillowWriter(fps=fps))
+    else:
+        import imageio_ffmpeg
+
+        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        anim.save(path, writer=animation.FFMpegWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+_PLAYER = r"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>__TITLE__</title>
+<style>
+body { font: 14px sans-serif; margin: 12px; background: #fafafa; }
+#view { background: #fff; border: 1px solid #ccc; cursor: grab; }
+#bar { display: flex; gap: 10px; align-items: center; width: 720px; margin-top: 6px; }
+#slider { flex: 1; }
+</style></head><body>
+<div id="title"></div>
+<canvas id="view" width="720" height="540"></canvas>
+<div id="bar"><button id="play">play</button><input id="slider" type="range" min="0" value="0" step="1">
+<span id="time">t = 0.00 s</span></div>
+<script>
+const D = __DATA__;
+const cv = document.getElementById("view"), g = cv.getContext("2d");
+const slider = document.getElementById("slider"), btn = document.getElementById("play");
+document.getElementById("title").textContent = D.title;
+slider.max = D.t.length - 1;
+let az = 0.9, el = 0.45, frame = 0, playing = false, last = null, clock = 0;
+const all = D.p.flat(); const lo = [0, 1, 2].map(i => Math.min(...all.map(p => p[i])));
+const hi = [0, 1, 2].map(i => Math.max(...all.map(p => p[i])));
+const ctr = [0, 1, 2].map(i => (lo[i] + hi[i]) / 2);
+const R = Math.max(1e-3, ...[0, 1, 2].map(i => hi[i] - lo[i])) * 0.75;
+function project(p) {  // orbit camera about the scene centre, z up
+  const x = p[0] - ctr[0], y = p[1] - ctr[1], z = p[2] - ctr[2];
+  const xr = x * Math.cos(az) - y * Math.sin(az), yr = x * Math.sin(az) + y * Math.cos(az);
+  const depth = yr * Math.cos(el) + z * Math.sin(el), up = -yr * Math.sin(el) + z * Math.cos(el);
+  const s = 300 / (3 * R - depth) * R * 1.2;
+  return [cv.width / 2 + s * xr / R * 1.0, cv.height / 2 - s * up / R * 1.0];
+}
+function draw() {
+  g.fillStyle = "#ffffff"; g.fillRect(0, 0, cv.width, cv.height);
+  g.strokeStyle = "#dddddd"; g.lineWidth = 1;  // floor grid at the lowest point
+  for (let i = -4; i <= 4; i++) {
+    const a = project([ctr[0] + i * R / 4, ctr[1] - R, lo[2]]), b = project([ctr[0] + i * R / 4, ctr[1] + R, lo[2]]);
+    const c = project([ctr[0] - R, ctr[1] + i * R / 4, lo[2]]), d = project([ctr[0] + R, ctr[1] + i * R / 4, lo[2]]);
+    g.beginPath(); g.moveTo(...a); g.lineTo(...b); g.moveTo(...c); g.lineTo(...d); g.stroke();
+  }
+  const P = D.p[frame];
+  const colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
+  D.lines.forEach((line, k) => {
+    g.strokeStyle = colors[k % colors.length]; g.lineWidth = 6; g.lineCap = "round";
+    g.beginPath(); line.forEach((i, j) => { const q = project(P[i]); j ? g.lineTo(...q) : g.moveTo(...q); }); g.stroke();
+    g.fillStyle = "#333"; line.forEach(i => { const q = project(P[i]); g.beginPath(); g.arc(q[0], q[1], 4, 0, 6.3); g.fill(); });
+  });
+  document.getElementById("time").textContent = "t = " + D.t[frame].toFixed(2) + " s";
+}
+function show(k) { frame = Math.max(0, Math.min(D.t.length - 1, k)); slider.value = frame; draw(); }
+slider.addEventListener("input", () => show(parseInt(slider.value)));
+btn.addEventListener("click", () => { playing = !playing; btn.textContent = playing ? "pause" : "play"; last = null;
+  clock = D.t[frame]; if (playing) requestAnimationFrame(tick); });
+function tick(ts) {  // real-time playback: a clock advanced by the frame timestamps
+  if (!playing) return;
+  if (last === null) last = ts;
+  clock += (ts - last) / 1000; last = ts;
+  let k = frame; while (k < D.t.length - 1 && D.t[k + 1] <= clock) k++;
+  show(k); if (k >= D.t.length - 1) { playing = false; btn.textContent = "play"; return; }
+  requestAnimationFrame(tick);
+}
+let drag = null;
+cv.addEventListener("mousedown", e => drag = [e.clientX, e.clientY, az, el]);
+window.addEventListener("mouseup", () => drag = null);
+window.addEventListener("mousemove", e => { if (!drag) return;
+  az = drag[2] + (e.clientX - drag[0]) * 0.01; el = Math.max(-1.5, Math.min(1.5, drag[3] + (e.clientY - drag[1]) * 0.01)); draw(); });
+window.pendulab = { show, frames: D.t.length, point: (k, i) => project(D.p[k][i]) };
+draw();
+</script></body></html>
+"""
