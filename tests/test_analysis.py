@@ -7,7 +7,7 @@ from conftest import random_states
 from pendulab.analysis.linearize import linearize
 from pendulab.analysis.lti import controllability, observability
 from pendulab.errors import EquilibriumError
-from pendulab.params import load_linear_model
+from pendulab.params import load_linear_model, printed_matrices
 
 
 def central_differences(plant, x, u, h=1e-6):
@@ -81,17 +81,10 @@ def test_q1_free_family_of_equilibria(furuta):
     np.testing.assert_allclose(lin.A, linearize(furuta, "upright").A, atol=1e-10)
 
 
-# Thesis F eqs. 2.51, 2.53, 2.56, 2.57, as printed. The thesis rounded A, B to 4 decimals before
-# printing them but built its matrices from unrounded values, so printed digits agree to ~2e-5
-# relative. One entry of 2.51 is a typo (decimal point): printed -128.80, the product is -1288.0.
-MC_250 = [[0, 3.8980, -5.0727, -61.2], [0, -3.7399, 10.3980, 246.7],
-          [3.8980, -5.0727, -61.2210, 372.7], [-3.7399, 10.3980, 246.7442, -1288.0]]
-MC_252 = [[0, 3.8980, -5.0727, 80.1], [0, 3.7399, -10.3980, 295.6],
-          [3.8980, -5.0728, 80.1088, -413.1], [3.7399, -10.3980, 295.6235, -1399]]
-MO_250 = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 18.8947, -0.8084, 0.5138],
-          [0, -72.5106, 0.7756, -1.9719], [0, -52.5304, 1.0520, 17.4662], [0, 157.6384, -2.1564, -68.2237]]
-MO_252 = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 18.8947, -0.8084, -0.5138],
-          [0, 72.5106, -0.7756, -1.9719], [0, -52.5304, 1.0520, 20.3232], [0, -157.6360, 2.1564, 76.7973]]
+# Thesis F eqs. 2.51, 2.53, 2.56, 2.57, as printed (one source: pendulab/data/furuta_printed_matrices.toml).
+PRINTED = printed_matrices()
+MC_250, MC_252 = PRINTED["eq_2_51"]["matrix"], PRINTED["eq_2_53"]["matrix"]
+MO_250, MO_252 = PRINTED["eq_2_56"]["matrix"], PRINTED["eq_2_57"]["matrix"]
 
 
 def _printed_digits_tolerance(printed):

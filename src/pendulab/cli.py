@@ -392,6 +392,32 @@ def animate(
         console.print(f"wrote {write_movie(fr, path, fps=fps)}")
 
 
+@app.command()
+def reproduce(
+    case: str = typer.Argument(..., help="A case (e.g. furuta-lqr, fivebar-observer-fast) or 'all'."),
+    out: Path = typer.Option(Path("out/reproduce"), "--out", help="Folder for DIR/CASE/index.html and report.md."),
+):
+    """Run a thesis experiment and write its reproduction report; exit 1 naming any failed check."""
+    from pendulab import reproduce as rp
+
+    cases = list(rp.CASES) if case == "all" else [case]
+    with console.status("starting") as status:
+        reports = rp.run_all(out, cases, progress=lambda i, c: status.update(f"[{i + 1}/{len(cases)}] {c}"))
+    t = Table(title=f"pendulab reproduce {case}")
+    for col in ("case", "result", "report"):
+        t.add_column(col)
+    for r in reports:
+        t.add_row(r.case, "pass" if r.passed else "FAIL", str(Path(out) / r.case / "index.html"))
+    console.print(t)
+    if len(reports) > 1:
+        console.print(f"index: {Path(out) / 'index.html'}")
+    failed = [(r.case, n) for r in reports for n, _, _, ok in r.checks if not ok]
+    for c, n in failed:
+        err_console.print(f"FAILED {c}: {n}", markup=False)
+    if failed:
+        raise typer.Exit(1)
+
+
 identify_app = typer.Typer(help="Identification from test data.", no_args_is_help=True)
 app.add_typer(identify_app, name="identify")
 

@@ -163,3 +163,10 @@ def load_linear_model(name: str):
         state_names=tuple(d["state_names"]), input_names=tuple(d["input_names"]),
         name=name, source=d["source"], system=d.get("system", ""),
     )
+
+
+def printed_matrices() -> dict:
+    """Thesis F's printed controllability and observability matrices of the printed linear
+    models, by equation (``pendulab/data/furuta_printed_matrices.toml``)."""
+    text = resources.files("pendulab.data").joinpath("furuta_printed_matrices.toml").read_text()
+    return tomllib.loads(text)

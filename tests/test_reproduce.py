@@ -1,0 +1,76 @@
+"""Reproduction reports (issue 6): `pendulab reproduce CASE|all --out DIR`."""
+
+import re
+
+import pytest
+from typer.testing import CliRunner
+
+from pendulab import __version__, reproduce
+from pendulab.cli import app
+
+FAST = ["motor-characterization", "furuta-observer", "fivebar-observer-fast"]
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    return out, reproduce.run_all(out, FAST)
+
+
+def test_reports_are_written_and_self_contained(reports):
+    out, reps = reports
+    for rep in reps:
+        page = (out / rep.case / "index.html").read_text()
+        md = (out / rep.case / "report.md").read_text()
+        assert rep.passed and "pass" in page
+        assert __version__ in page and "parameter set" in md or rep.case == "motor-characterization"
+        assert not re.search(r"""(src|href)=["'](?!data:|#)[^"']*//""", page), "the report links outside itself"
+        assert page.count("data:image/png;base64,") == len(rep.figures) >= 1
+        for f in rep.figures:
+            assert f"]({f.name})" in md and (out / rep.case / f.name).exists()
+    index = (out / "index.html").read_text()
+    assert all(f"{c}/index.html" in index for c in FAST) and f"{len(FAST)} of {len(FAST)} cases pass" in index
+
+
+def test_thesis_numbers_sit_next_to_pendulabs(reports):
+    _, reps = reports
+    obs = next(r for r in reps if r.case == "furuta-observer")
+    poles = [r for r in obs.thesis if r.quantity.startswith("observer error pole")]
+    assert len(poles) == 4 and max(r.relative for r in poles) < 1e-6
+    typo = next(r for r in obs.thesis if r.quantity.endswith("2.51[4,4]"))
+    assert typo.thesis == -128.80 and typo.pendulab == pytest.approx(-1288.0, abs=0.05) and "decimal" in typo.note
+    motor = next(r for r in reps if r.case == "motor-characterization")
+    assert all(r.thesis is None and "withheld" in r.note for r in motor.thesis)
+
+
+def test_rerunning_a_case_gives_the_same_numbers(reports, tmp_path):
+    _, reps = reports
+    again = reproduce.run_case("fivebar-observer-fast", tmp_path)
+    first = next(r for r in reps if r.case == "fivebar-observer-fast")
+    for k, v in first.numbers.items():
+        if k != "run time (s)":
+            assert again.numbers[k] == v
+    assert again.setup["seed"] == first.setup["seed"] is not None
+
+
+def test_a_failing_check_exits_nonzero_and_names_it(tmp_path, monkeypatch):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "bad"\n[model]\nname = "furuta"\nparameter_set = "unam2020"\n'
+                   '[simulation]\nduration = 0.2\ninitial_state = [0, 3.0, 0, 0]\n'
+                   '[expect]\nfinal_deviation_below = 1e-9\n')
+    monkeypatch.setitem(reproduce.CASES, "bad-case", (str(bad), None))
+    res = CliRunner().invoke(app, ["reproduce", "bad-case", "--out", str(tmp_path / "out")])
+    assert res.exit_code == 1
+    assert "FAILED bad-case: final |position deviation|" in res.output
+
+
+def test_unknown_case_is_refused(tmp_path):
+    with pytest.raises(Exception, match="did you mean 'furuta-lqr'"):
+        reproduce.run_case("furuta-lq", tmp_path)
+
+
+@pytest.mark.slow
+def test_reproduce_all_is_the_test_of_record(tmp_path):
+    res = CliRunner().invoke(app, ["reproduce", "all", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert f"{len(reproduce.CASES)} of {len(reproduce.CASES)} cases pass" in (tmp_path / "index.html").read_text()
