@@ -1,0 +1,24 @@
+site_name: pendulab
+site_description: From equations to verified controllers for underactuated pendulums
+docs_dir: docs
+nav:
+  - Home: index.md
+  - Tutorials:
+      - Furuta pendulum: tutorials/furuta.md
+      - Five-bar linkage: tutorials/fivebar.md
+  - Reproduction notes:
+      - Furuta (thesis F): furuta.md
+      - Five-bar (thesis B): fivebar.md
+      - Observers and identification: observers.md
+      - Swing-up: swingup.md
+      - Robustness: robustness.md
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            show_source: false
+            docstring_style: numpy

@@ -1,0 +1,37 @@
+"""The user guide (issue 6): tutorial code blocks run as written; the site with its API reference builds."""
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[1]
+
+
+def blocks(page: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "tutorials" / page).read_text(), re.S)
+
+
+@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md"])
+def test_tutorial_runs(page, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = blocks(page)
+    assert len(code) >= 5
+    namespace = {}
+    for i, block in enumerate(code):
+        exec(compile(block, f"{page} block {i + 1}", "exec"), namespace)
+    assert list(tmp_path.glob("out/*/animation.html"))
+
+
+def test_site_builds_with_api_reference(tmp_path):
+    mkdocs = shutil.which("mkdocs", path=str(Path(sys.executable).parent))
+    if mkdocs is None:
+        pytest.skip("mkdocs is not installed (it comes with the test extra)")
+    subprocess.run([mkdocs, "build", "--strict", "-q", "-d", str(tmp_path / "site")], cwd=ROOT, check=True)
+    api = (tmp_path / "site" / "api" / "index.html").read_text()
+    for name in ("sliding_mode_observer", "energy_swing_up", "simulate_batch", "run_case", "JointFriction"):
+        assert name in api
+    assert (tmp_path / "site" / "tutorials" / "furuta" / "index.html").exists()
