@@ -50,6 +50,7 @@ class Report:
     thesis: list[Row]
     figures: list[Path] = field(default_factory=list)
     notes: str = ""
+    animation: Path | None = None  # the 3D player of the run (also embedded in index.html)
 
     @property
     def passed(self) -> bool:
@@ -60,7 +61,7 @@ class Report:
 
 def _experiment_report(case: str, name: str, out: Path, extra=None) -> Report:
     from pendulab import experiment
-    from pendulab.viz.plots import plot_result
+    from pendulab.viz.plots import plot_poles, plot_result
 
     cfg = experiment.load(name)
     run = experiment.run(cfg)
@@ -75,9 +76,17 @@ def _experiment_report(case: str, name: str, out: Path, extra=None) -> Report:
         numbers[f"peak |{u}|"] = v
     if r.xhat is not None:
         numbers.update({f"final estimation error {k}": v for k, v in m["estimation_error_final"].items()})
+    poles = plot_poles(run, out / "poles.png")
+    if poles is not None:
+        figures.append(poles)
     setup = _setup(cfg, run)
     rep = Report(case, cfg.get("description", name), cfg.get("source", ""), setup,
                  [(c.name, c.value, c.limit, c.passed) for c in run.checks], numbers, [], figures)
+    if hasattr(run.plant, "compiled") and run.plant.compiled.point_names:
+        from pendulab.viz.animation import frames_of, write_html
+
+        rep.animation = write_html(frames_of(run.plant, r.t, r.x, f"{case} — {run.plant.describe()}", fps=25),
+                                   out / "animation.html")
     if extra:
         extra(rep, run, out)
     return rep
@@ -286,6 +295,8 @@ def _markdown(rep: Report) -> str:
     if rep.notes:
         lines += ["", rep.notes]
     lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.name})" for f in rep.figures]
+    if rep.animation:
+        lines += ["", f"3D animation of the run: [{rep.animation.name}]({rep.animation.name})"]
     return "\n".join(lines) + "\n"
 
 
@@ -320,7 +331,10 @@ def _html(rep: Report) -> str:
             + _html_table(["check", "value", "limit", "result"],
                           [[n, _fmt(v), _fmt(lim), "pass" if ok else "FAIL"] for n, v, lim, ok in rep.checks])
             + f"<h2>Key numbers</h2>{_html_table(['quantity', 'value'], [[k, _fmt(v)] for k, v in rep.numbers.items()])}"
-            f"<h2>The thesis's numbers</h2>{thesis}<p>{html.escape(rep.notes)}</p><h2>Figures</h2>{figs}</body></html>")
+            f"<h2>The thesis's numbers</h2>{thesis}<p>{html.escape(rep.notes)}</p><h2>Figures</h2>{figs}"
+            + (f"<h2>3D animation</h2><iframe title='animation' width='760' height='640' style='border:0' "
+               f"srcdoc=\"{html.escape(rep.animation.read_text(), quote=True)}\"></iframe>" if rep.animation else "")
+            + "</body></html>")
 
 
 def _index(reports: list[Report]) -> str:

@@ -55,26 +55,35 @@ def load_run(folder):
 
 def frames(folder, fps: float = 30.0) -> Frames:
     """The run in ``folder`` sampled at ``fps`` frames per second."""
+    plant, t, x, meta = load_run(folder)
+    return frames_of(plant, t, x, f"{meta.get('name', plant.name)} — {plant.describe()}", fps)
+
+
+def frames_of(plant, t, x, title: str, fps: float = 30.0) -> Frames:
+    """Frames of the states ``x`` (rows at times ``t``) of ``plant``, at ``fps`` frames per second."""
     if not fps > 0:
         raise ConfigError(f"fps = {fps!r}: must be > 0")
-    plant, t, x, meta = load_run(folder)
     step = max(1, int(round(1.0 / (fps * (t[1] - t[0]))))) if t.size > 1 else 1
     idx = np.arange(0, t.size, step)
     P = np.array([plant.compiled.points(x[k], plant.p) for k in idx])
     names = plant.compiled.point_names
     skeleton = plant.model.system.skeleton or (tuple(names),)
     lines = [[names.index(n) for n in line] for line in skeleton]
-    return Frames(t[idx], P, names, lines, f"{meta.get('name', plant.name)} — {plant.describe()}")
+    return Frames(t[idx], P, names, lines, title)
+
+
+def player_html(fr: Frames) -> str:
+    """The self-contained player page for ``fr``."""
+    payload = {"t": np.round(fr.t, 6).tolist(), "p": np.round(fr.points, 6).tolist(), "lines": fr.polylines,
+               "names": list(fr.names), "title": fr.title}
+    return _PLAYER.replace("__DATA__", json.dumps(payload)).replace("__TITLE__", fr.title)
 
 
 def write_html(fr: Frames, path) -> Path:
     """Self-contained player: canvas, slider, play/pause; plays offline."""
-    payload = {"t": np.round(fr.t, 6).tolist(), "p": np.round(fr.points, 6).tolist(), "lines": fr.polylines,
-               "names": list(fr.names), "title": fr.title}
-    html = _PLAYER.replace("__DATA__", json.dumps(payload)).replace("__TITLE__", fr.title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(html)
+    path.write_text(player_html(fr))
     return path
 
 

@@ -34,8 +34,11 @@ def plot_result(result, folder) -> list[Path]:
     n = len(result.state_names)
     paths = []
     fig, axes = plt.subplots(n, 1, figsize=(7, 1.7 * n + 0.6), sharex=True, squeeze=False)
+    taps = [float(d["t"]) for d in (result.meta.get("experiment") or {}).get("disturbance", [])]
     for i, (ax, name) in enumerate(zip(axes[:, 0], result.state_names)):
         k, unit = _angle_scale(name, angles)
+        for tap in taps:  # impulsive disturbances
+            ax.axvline(tap, color="tab:red", lw=0.8, ls="--", alpha=0.7)
         ax.plot(result.t, k * result.x[:, i], label=name, lw=1.2)
         if result.xhat is not None:
             ax.plot(result.t, k * result.xhat[:, i], "--", label=f"{name} estimate", lw=1.0)
@@ -196,6 +199,32 @@ def plot_roa(roa, path) -> Path:
     ax.axvline(roa.rho, color="tab:red", ls="--", lw=1, label=f"estimate ρ = {roa.rho:.3g} ({roa.margin:g} × largest safe level)")
     ax.set_xlabel("level ρ of dᵀ P d")
     ax.set_ylabel("starts caught [%]")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+def plot_poles(run, path) -> Path | None:
+    """Closed-loop and observer-error eigenvalues of an experiment's designs in the s-plane
+    (discrete designs mapped back by ln(z)/dt); None when the run has neither."""
+    ctrl = getattr(run.controller, "balance", run.controller)  # a supervisor's balancing loop
+    sets = []
+    for label, item, ev in (("closed loop", ctrl, getattr(ctrl, "closed_loop_eigenvalues", None)),
+                            ("observer error", run.observer, run.observer.error_eigenvalues()
+                             if hasattr(run.observer, "error_eigenvalues") else None)):
+        if ev is not None:
+            ev = np.asarray(ev, complex)
+            dt = getattr(item, "dt", None)
+            sets.append((label, np.log(ev) / dt if dt else ev))
+    if not sets:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for (label, ev), marker in zip(sets, ("x", "o")):
+        ax.plot(ev.real, ev.imag, marker, ms=7, mfc="none", label=label)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("Re s [1/s]")
+    ax.set_ylabel("Im s [rad/s]")
     ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, Path(path))

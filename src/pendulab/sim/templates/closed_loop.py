@@ -131,21 +131,34 @@ def friction_rhs(x, u, w, p, FR, out, wm, wv, fw):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def loop_rhs(x, u, w, p, FR, out, wm, wv, fw):
-    """Plant derivative as the loop integrates it: the generated right-hand side, plus friction."""
+    """Plant derivative off the hot path (adaptive steps, friction, observers): out of line."""
     if FR.shape[0] == 0:
-        rhs_ws(x, u, w, p, out, wm, wv)
+        plant_rhs(x, u, w, p, out, wm, wv)
     else:
         friction_rhs(x, u, w, p, FR, out, wm, wv, fw)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def rk4_plant(x, u, w, p, h, ks, xt, wm, wv):
+    """The hot path: one RK4 step of the bare plant (no friction table, no model-copy observer),
+    sized by the compile-time ``NX`` so that the loops unroll and the right-hand side inlines once."""
+    n = NX
+    for st in range(4):
+        for i in range(n):
+            xt[i] = x[i] if st == 0 else x[i] + RK4_A[st] * h * ks[st - 1, i]
+        rhs_ws(xt, u, w, p, ks[st], wm, wv)
+    for i in range(n):
+        x[i] += h * (RK4_B[0] * ks[0, i] + RK4_B[1] * ks[1, i] + RK4_B[2] * ks[2, i] + RK4_B[3] * ks[3, i])
+
+
+@njit(cache=True, error_model="numpy")
 def rk4_step(x, s, u, w, y, tau, p, FR, om, with_plant, with_obs, h, ks, xt, ko, st, wm, wv, fw, zw, oe, xm):
     """One classical Runge–Kutta step of length ``h``, in place, of the plant state ``x`` and/or
     the model-copy observer state ``s`` (one stage sequence for both, so an observer that reads
     the plant's state sees it at every stage), with ``u``, ``w`` held; the step starts ``tau``
     seconds after the measurement ``y`` was sampled.
 
-    Written as a loop over the tableau's stages so that the right-hand side is inlined once.
+    The general path (plant with friction states, observers); :func:`rk4_plant` is the bare one.
     """
     n = x.size
     no = s.size
@@ -198,7 +211,7 @@ def dopri5_interval(x, u, w, p, FR, T, h, rtol, atol, Ks, xt, wm, wv, fw):
             last = True
         else:
             hh = h
-        for st in range(1 - first, 7):  # one call site: the right-hand side is inlined once
+        for st in range(first, 7):  # one call site: the right-hand side is inlined once
             for i in range(n):
                 s = x[i]
                 for j in range(st):
@@ -478,6 +491,7 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     mode = 0
     anchor = np.zeros(n)
     model_copy = kind == 2
+    bare = FR.shape[0] == 0 and not model_copy
     hstep = ts / 4.0
     y_eq = np.empty(ny)
     for i in range(ny):
@@ -581,7 +595,10 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             xh, xh_new = xh_new, xh
         if model_copy:
             measurement_track(Y, k, ts, window, ye)
-        if nsub > 0:
+        if nsub > 0 and bare:
+            for _ in range(nsub):
+                rk4_plant(x, u, W[k], p, h, ks, xt, wm, wv)
+        elif nsub > 0:
             for sub in range(nsub):
                 rk4_step(x, xh, u, W[k], ye, sub * h, p, FR, om, True, model_copy, h, ks, xt, ko, so, wm, wv, fw, zw,
                          oe, xm)
