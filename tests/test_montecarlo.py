@@ -68,6 +68,7 @@ def test_files_and_worst_case_replay(cfg, tmp_path):
     np.testing.assert_allclose(loadmat(tmp_path / "montecarlo.mat")["values"], r.values)
     with h5py.File(tmp_path / "montecarlo.h5") as h:
         np.testing.assert_allclose(h["values"][...], r.values)
+    assert (tmp_path / "montecarlo.png").stat().st_size > 1000 and (tmp_path / "envelope.png").stat().st_size > 1000
     worst = sorted((tmp_path / "worst").iterdir())
     assert len(worst) == 2
     idx = int(worst[0].name.split("sample")[1])

@@ -144,8 +144,9 @@ class MonteCarloResult:
         plant = setup.sim_plant.model.plant(drawn_parameters(setup.sim_plant.params, self.spec, index))
         return simulate(plant, setup.x0, seed=draw_seed(self.spec.seed, index), **{**setup.loop, "name": f"sample {index}"})
 
-    def save(self, out, replay_worst: bool = True) -> list[Path]:
-        """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5``, histograms, worst cases."""
+    def save(self, out, replay_worst: bool = True, envelope: int = 40) -> list[Path]:
+        """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5``, histograms, worst
+        cases, and ``envelope.png``: the channel over the first ``envelope`` samples, replayed."""
         import h5py
         from scipy.io import savemat
 
@@ -173,6 +174,19 @@ class MonteCarloResult:
             h.attrs["summary"] = json.dumps(summary, default=str)
         tmp.replace(paths[3])
         paths += plot_montecarlo(self, out)
+        if envelope and len(self.index):
+            from pendulab.viz.plots import plot_envelope
+
+            runs = []
+            for idx in self.index[:envelope]:
+                try:
+                    runs.append(self.replay(int(idx)))
+                except Exception as e:  # a failed sample: its samples up to the failure
+                    if getattr(e, "partial", None) is None:
+                        raise
+                    runs.append(e.partial)
+            paths.append(plot_envelope(runs, self.spec.channel or runs[0].output_names[-1],
+                                       self.spec.threshold, out / "envelope.png"))
         if replay_worst:
             for rank, idx in enumerate(self.worst_indices()):
                 try:

@@ -228,3 +228,28 @@ def plot_poles(run, path) -> Path | None:
     ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, Path(path))
+
+
+def plot_envelope(runs, channel: str, threshold: float, path) -> Path:
+    """Monte Carlo envelope of ``channel`` (deviation, degrees for angles): every replayed sample,
+    their median and min–max band, and the success threshold."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3))
+    angles = set(runs[0].output_names)
+    k, unit = _angle_scale(channel, angles)
+    n = max(len(r.t) for r in runs)
+    t = next(r.t for r in runs if len(r.t) == n)
+    D = np.full((len(runs), n), np.nan)
+    for i, r in enumerate(runs):
+        D[i, : len(r.t)] = k * r.deviation()[:, r.state_names.index(channel)]
+        ax.plot(r.t, D[i, : len(r.t)], color="0.7", lw=0.5)
+    ax.fill_between(t, np.nanmin(D, 0), np.nanmax(D, 0), color="tab:blue", alpha=0.2, label="min–max")
+    ax.plot(t, np.nanmedian(D, 0), color="tab:blue", lw=1.2, label="median")
+    for sgn in (-1, 1):
+        ax.axhline(sgn * k * threshold, color="tab:red", ls=":", lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{channel} deviation [{unit}]" if unit else f"{channel} deviation")
+    ax.set_title(f"{len(runs)} Monte Carlo samples")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return _save(fig, Path(path))
