@@ -410,6 +410,33 @@ def energy_pumping(x, pc, su, act, pend, Mb, v):
 
 
 @njit(cache=True, error_model="numpy")
+def supervise(d, P, rho_in, rho_out, wrap, cyclic, anchor, mode):
+    """The supervisor's step (see :func:`closed_loop`): wrap ``d`` in place, re-anchor the
+    cyclic states, switch on ``dᵀ P d`` with hysteresis; returns the new mode."""
+    n = d.size
+    for i in range(n):
+        if wrap[i] > 0.0:
+            d[i] -= wrap[i] * math.floor(d[i] / wrap[i] + 0.5)
+        if cyclic[i] > 0.0:
+            d[i] -= anchor[i]
+    V = 0.0
+    for i in range(n):
+        for j in range(n):
+            V += d[i] * P[i, j] * d[j] * (0.0 if mode == 0 and (cyclic[i] > 0.0 or cyclic[j] > 0.0) else 1.0)
+    if mode == 1 and V > rho_out:
+        for i in range(n):
+            anchor[i] = 0.0
+        return 0
+    if mode == 0 and V < rho_in:
+        for i in range(n):  # balance about the cyclic coordinates where they are now
+            if cyclic[i] > 0.0:
+                anchor[i] = d[i]
+                d[i] = 0.0
+        return 1
+    return mode
+
+
+@njit(cache=True, error_model="numpy")
 def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, control, X, XH, U, Y, GH, VR, MODE):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
 
@@ -492,6 +519,9 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     anchor = np.zeros(n)
     model_copy = kind == 2
     bare = FR.shape[0] == 0 and not model_copy
+    GH[:, :] = 0.0  # rows the loop does not reach stay zero, as for loops without these signals
+    VR[:, :] = 0.0
+    MODE[:] = 0.0 if supervised else 1.0
     hstep = ts / 4.0
     y_eq = np.empty(ny)
     for i in range(ny):
@@ -514,10 +544,11 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             Y[k, i] = yi
             y[i] = yi
             y_dev[i] = yi - y_eq[i]
-        for i in range(ny):
-            GH[k, i] = xf[2 * i] if model_copy else 0.0
-            if compensate:
-                gh[i] = GH[k, i]
+        if model_copy:
+            for i in range(ny):
+                GH[k, i] = xf[2 * i]
+                if compensate:
+                    gh[i] = GH[k, i]
         for i in range(n):
             e = xh[i] - x_ref[i] if model_copy else xh[i]
             d[i] = e if feedback_estimate else x[i] - x_ref[i]
@@ -525,29 +556,9 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             XH[k, i] = x_ref[i] + e
         swing = False
         if supervised:
-            for i in range(n):
-                if wrap[i] > 0.0:
-                    d[i] -= wrap[i] * math.floor(d[i] / wrap[i] + 0.5)
-                if cyclic[i] > 0.0:
-                    d[i] -= anchor[i]
-            V = 0.0
-            for i in range(n):
-                for j in range(n):
-                    V += d[i] * P[i, j] * d[j] * (0.0 if mode == 0 and (cyclic[i] > 0.0 or cyclic[j] > 0.0) else 1.0)
-            if mode == 1 and V > rho_out:
-                mode = 0
-                for i in range(n):
-                    anchor[i] = 0.0
-            elif mode == 0 and V < rho_in:
-                mode = 1
-                for i in range(n):  # balance about the cyclic coordinates where they are now
-                    if cyclic[i] > 0.0:
-                        anchor[i] = d[i]
-                        d[i] = 0.0
+            mode = supervise(d, P, rho_in, rho_out, wrap, cyclic, anchor, mode)
             MODE[k] = mode
             swing = mode == 0
-        else:
-            MODE[k] = 1.0
         for j in range(m):
             s = u_ff[k, j]
             for i in range(n):
@@ -576,9 +587,8 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
         for j in range(m):
             u[j] = min(max(v[j], u_min[j]), u_max[j])
             U[k, j] = u[j]
-        for i in range(ny):
-            VR[k, i] = 0.0
-            if model_copy:
+        if model_copy:
+            for i in range(ny):
                 a0[i] = xh[n + i]
         if k == N:
             break
