@@ -35,12 +35,12 @@ def roa_table() -> str:
 
 def robustness_table(n: int = 200, seed: int = 7) -> str:
     from pendulab.sim.batch import BatchMetric, simulate_batch
-    from pendulab.sim.montecarlo import MonteCarloSpec, drawn_parameters
+    from pendulab.sim.montecarlo import MonteCarloSpec, drawn_plants
 
     setup = experiment.build("furuta-swingup")
     spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
     plant = setup.plant
-    P = np.array([plant.model.plant(drawn_parameters(plant.params, spec, r)).p for r in range(n)])
+    P, _ = drawn_plants(setup, spec, range(n))
     metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
     res = simulate_batch(plant, np.zeros((n, 4)), metric=metric, params=P, **setup.loop)
     st = res.column("settling_time")

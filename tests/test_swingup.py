@@ -8,7 +8,7 @@ from pendulab.control.swingup import ellipsoid_samples, energy_swing_up, estimat
 from pendulab.errors import ConfigError, DesignError
 from pendulab.sim import simulate
 from pendulab.sim.batch import BatchMetric, simulate_batch
-from pendulab.sim.montecarlo import MonteCarloSpec, drawn_parameters
+from pendulab.sim.montecarlo import MonteCarloSpec, drawn_plants
 from pendulab.sim.reference import simulate_reference
 
 
@@ -45,7 +45,7 @@ def test_at_least_90_percent_of_200_perturbed_plants_swing_up(swingup):
     """±20 % masses, inertias and friction (lengths kept), nominal controller and observer."""
     spec = MonteCarloSpec(n=200, seed=7, spread=0.2)
     plant = swingup.plant
-    P = np.array([plant.model.plant(drawn_parameters(plant.params, spec, r)).p for r in range(spec.n)])
+    P, _ = drawn_plants(swingup, spec, range(spec.n))
     loop = dict(swingup.loop)
     metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
     res = simulate_batch(plant, np.zeros((spec.n, 4)), metric=metric, params=P, **loop)

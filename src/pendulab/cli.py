@@ -430,10 +430,11 @@ def identify_motor(
     json_out: bool = JsonOpt,
 ):
     """DC-motor R and km/R from the locked-rotor and static-deflection tests (thesis F §3.2.1)."""
-    from pendulab.identification.motor import characterize, read_csv
+    from pendulab.identification.motor import characterize
+    from pendulab.identification.records import read_columns
 
-    c = characterize(read_csv(locked_rotor, ("voltage_V", "current_A")) if locked_rotor else None,
-                     read_csv(static, ("voltage_V", "torque_Nm")) if static else None)
+    c = characterize(read_columns(locked_rotor, ("voltage_V", "current_A")) if locked_rotor else None,
+                     read_columns(static, ("voltage_V", "torque_Nm")) if static else None)
     fits = {"R_ohm": c.resistance, "km_over_R_Nm_per_V": c.torque_per_volt,
             "R_ohm_affine": c.resistance_affine, "km_over_R_affine": c.torque_per_volt_affine}
     data = {k: {"value": f.slope, "stderr": f.slope_stderr, "ci95": list(f.slope_ci95), "intercept": f.intercept,
@@ -477,14 +478,13 @@ def identify_friction_cmd(
     json_out: bool = JsonOpt,
 ):
     """Friction per joint from a recorded run: sliding-mode observer inside, least squares (thesis B §4.3)."""
-    from pendulab.estimation.model_observer import sliding_mode_observer
+    from pendulab.estimation.model_observer import sliding_mode_observer, without_friction
     from pendulab.identification.friction import identify_from_log, read_log
     from pendulab.io.matrices import parse_matrix
     from pendulab.systems import resolve
 
     plant = resolve(system, set_name)
-    zero = {k: 0.0 for k in plant.params.values if k[:2] in ("fv", "fc")}
-    copy = plant.model.plant(plant.params.with_values(**zero))
+    copy = without_friction(plant)
     nq = len(plant.output_names)
     obs = sliding_mode_observer(copy, *(parse_matrix(v, nq, f"--{n}") for n, v in (("C1", c1), ("C2", c2), ("C3", c3))),
                                 wc=wc)

@@ -299,13 +299,12 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
         raise ConfigError(f"swing_up needs {', '.join(missing)}")
     swing = energy_swing_up(plant, kE=float(su["kE"]), limit=float(su["limit"]), kp=float(su.get("kp", 0.0)),
                             kd=float(su.get("kd", 0.0)), pfl=su.get("pfl", False))
-    sup = supervisor(swing, balance, 1.0, hysteresis=float(su.get("hysteresis", 2.0)))
     roa = None
     if "rho" in su:
         rho = float(su["rho"])
     else:
         limits = (-float(act["limit"]), float(act["limit"])) if "limit" in act else None
-        roa = estimate_roa(plant, balance, loop=dict(dt=dt, u_limits=limits), cyclic=sup.cyclic,
+        roa = estimate_roa(plant, balance, loop=dict(dt=dt, u_limits=limits), cyclic=swing.cyclic(plant.nx),
                            samples=su.get("roa_samples", 64), seed=su.get("roa_seed", 0),
                            margin=float(su.get("roa_margin", 0.8)))
         rho = roa.rho
@@ -313,12 +312,10 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
 
 
 def _observer_model(plant, obs: dict):
-    """The plant an observer copies: the nominal one, or without its friction (``model_friction = false``),
-    so that the uncertainty estimate is the friction itself (B §4.3)."""
-    if obs.get("model_friction", True):
-        return plant
-    zero = {k: 0.0 for k in plant.params.values if k[:2] in ("fv", "fc")}
-    return plant.model.plant(plant.params.with_values(**zero))
+    """The plant an observer copies: the nominal one, or without its friction (``model_friction = false``)."""
+    from pendulab.estimation.model_observer import without_friction
+
+    return plant if obs.get("model_friction", True) else without_friction(plant)
 
 
 def _sliding_mode(plant, obs: dict):

@@ -48,6 +48,12 @@ class EnergySwingUp:
     pfl: bool = False  # True: the command is an arm acceleration realized by collocated PFL
     Ja: float = 0.0  # the arm's own inertia about its axis (kg m²), excluded from E
 
+    def cyclic(self, nx: int) -> np.ndarray:
+        """1 on the actuated positions: the dynamics do not depend on them (the Furuta arm angle)."""
+        c = np.zeros(nx)
+        c[self.actuated] = 1.0
+        return c
+
     def energy(self, plant, x) -> float:
         """The energy the law regulates: ``plant``'s energy less the arm's own kinetic energy (J)."""
         x = np.asarray(x, float)
@@ -150,9 +156,7 @@ def supervisor(swing: EnergySwingUp, balance, rho: float, *, hysteresis: float =
         raise DesignError(f"hysteresis = {hysteresis!r}: must be >= 1 (rho_out = hysteresis · rho_in)")
     nx = P.shape[0]
     wrap = np.concatenate([np.full(nx // 2, 2 * np.pi), np.zeros(nx - nx // 2)]) if wrap is None else wrap
-    if cyclic is None:
-        cyclic = np.zeros(nx)
-        cyclic[swing.actuated] = 1.0
+    cyclic = swing.cyclic(nx) if cyclic is None else cyclic
     return Supervisor(swing, balance, P, float(rho), float(hysteresis * rho), np.asarray(wrap, float),
                       np.asarray(cyclic, float), roa)
 

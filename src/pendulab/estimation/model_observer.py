@@ -103,6 +103,12 @@ class ModelObserver:
                 "model_at": self.model_at, "continuous": self.continuous, "window": self.window, "model": self.plant.describe(), **self.info}
 
 
+def without_friction(plant):
+    """``plant`` with its parameter set's friction (``fv*``, ``fc*``) set to zero: the model an
+    observer copies when its uncertainty estimate is to be the friction itself (B §4.3)."""
+    return plant.model.plant(plant.params.with_values(**{k: 0.0 for k in plant.params.values if k[:2] in ("fv", "fc")}))
+
+
 def _mechanical(plant, what: str):
     if not hasattr(plant, "compiled"):
         raise DesignError(f"{what} copies a nonlinear model: {plant.name} is a linear model")

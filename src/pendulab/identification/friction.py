@@ -223,30 +223,13 @@ def friction_truth(plant, friction, model: str) -> dict:
 def read_log(path, positions, inputs):
     """``(t, y, u)`` from a CSV log with a header: ``t``, each position (``<name>_meas`` preferred,
     as written by ``SimulationResult.save``) and each input; errors name the column and row."""
-    from pathlib import Path
+    from pendulab.identification.records import read_columns
 
-    path = Path(path)
-    try:
-        text = path.read_text().splitlines()
-    except FileNotFoundError as e:
-        raise ConfigError(f"{path}: file does not exist") from e
-    rows = [ln for ln in text if ln.strip() and not ln.startswith("#")]
-    if len(rows) < 3:
-        raise ConfigError(f"{path}: needs a header and at least 2 rows")
-    header = [h.strip() for h in rows[0].split(",")]
-    names = ["t"] + [f"{p}_meas" if f"{p}_meas" in header else p for p in positions] + list(inputs)
-    missing = [n for n in names if n not in header]
+    cols = read_columns(path, ("t", *inputs))
+    names = [f"{p}_meas" if f"{p}_meas" in cols else p for p in positions]
+    missing = [n for n in names if n not in cols]
     if missing:
-        raise ConfigError(f"{path}: missing column(s) {missing}; the header is {header}")
-    data = np.full((len(rows) - 1, len(names)), np.nan)
-    for r, line in enumerate(rows[1:], start=1):
-        cells = line.split(",")
-        for c, n in enumerate(names):
-            try:
-                data[r - 1, c] = float(cells[header.index(n)])
-            except (ValueError, IndexError):
-                pass  # left NaN: check_record names the column and row
-    nq = len(positions)
-    t, y, u = check_record(data[:, 0], data[:, 1 : 1 + nq], data[:, 1 + nq :],
-                           names=(f"positions {names[1:1 + nq]}", f"inputs {list(inputs)}"))
-    return t, y, u
+        raise ConfigError(f"{path}: missing column(s) {missing}; the header is {list(cols)}")
+    return check_record(cols["t"], np.column_stack([cols[n] for n in names]),
+                        np.column_stack([cols[n] for n in inputs]),
+                        names=(f"positions {names}", f"inputs {list(inputs)}"))

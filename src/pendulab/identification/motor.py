@@ -53,15 +53,9 @@ class LineFit:
 
 def read_table(name: str) -> dict[str, np.ndarray]:
     """A shipped CSV table (comment lines start with ``#``) as named columns."""
-    text = resources.files("pendulab.data").joinpath(name).read_text()
-    return load_columns(text.splitlines())
+    from pendulab.identification.records import parse_columns
 
-
-def load_columns(lines: list[str]) -> dict[str, np.ndarray]:
-    rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
-    header = [h.strip() for h in rows[0].split(",")]
-    data = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
-    return {h: data[:, i] for i, h in enumerate(header)}
+    return parse_columns(resources.files("pendulab.data").joinpath(name).read_text().splitlines(), name)
 
 
 @dataclass(frozen=True)
@@ -98,37 +92,6 @@ class MotorCharacterization:
     def parameters(self) -> dict[str, float]:
         """Values used by parameter sets that say ``from = "motor-characterization"``."""
         return {"R": self.R, "km": self.km, "ke": self.ke, "mgl": self.mgl}
-
-
-def read_csv(path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """A user CSV with the named columns (``#`` comments allowed); errors name the file, column and row."""
-    from pathlib import Path
-
-    from pendulab.errors import ConfigError
-
-    path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError as e:
-        raise ConfigError(f"{path}: file does not exist") from e
-    rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
-    if not rows:
-        raise ConfigError(f"{path}: no header row")
-    header = [h.strip() for h in rows[0].split(",")]
-    missing = [c for c in columns if c not in header]
-    if missing:
-        raise ConfigError(f"{path}: missing column(s) {missing}; the header is {header}")
-    out = {c: np.empty(len(rows) - 1) for c in columns}
-    for r, line in enumerate(rows[1:], start=1):
-        cells = [v.strip() for v in line.split(",")]
-        for c in columns:
-            try:
-                out[c][r - 1] = float(cells[header.index(c)])
-            except (ValueError, IndexError) as e:
-                raise ConfigError(f"{path}, row {r}, column {c!r}: not a number") from e
-    if len(rows) < 3:
-        raise ConfigError(f"{path}: a regression needs at least 2 data rows, found {len(rows) - 1}")
-    return out
 
 
 def characterize(locked_rotor: dict | None = None, static: dict | None = None) -> MotorCharacterization:

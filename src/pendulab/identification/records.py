@@ -37,3 +37,38 @@ def check_record(t, *columns, names: tuple[str, ...] | None = None):
             raise ConfigError(f"{name}, row {int(bad[0][0])}: value {float(c[tuple(bad[0])])!r} is not a finite number")
         out.append(c)
     return (t, *out)
+
+
+def parse_columns(lines, where: str, required=()) -> dict[str, np.ndarray]:
+    """Named float columns from CSV ``lines`` (a header row; ``#`` comment lines skipped).
+
+    Errors name ``where``, the row and the column: a missing column, a cell that is not a number.
+    """
+    rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+    if len(rows) < 3:
+        raise ConfigError(f"{where}: needs a header and at least 2 data rows, found {max(len(rows) - 1, 0)}")
+    header = [h.strip() for h in rows[0].split(",")]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise ConfigError(f"{where}: missing column(s) {missing}; the header is {header}")
+    data = np.empty((len(rows) - 1, len(header)))
+    for r, line in enumerate(rows[1:], start=1):
+        cells = [v.strip() for v in line.split(",")]
+        for c, name in enumerate(header):
+            try:
+                data[r - 1, c] = float(cells[c])
+            except (ValueError, IndexError) as e:
+                raise ConfigError(f"{where}, row {r}, column {name!r}: not a number") from e
+    return {h: data[:, i] for i, h in enumerate(header)}
+
+
+def read_columns(path, required=()) -> dict[str, np.ndarray]:
+    """:func:`parse_columns` of a CSV file."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError as e:
+        raise ConfigError(f"{path}: file does not exist") from e
+    return parse_columns(lines, str(path), required)

@@ -291,34 +291,14 @@ def check_seed(seed) -> int:
     return int(seed)
 
 
-def simulate(
-    plant,
-    x0,
-    *,
-    duration: float,
-    dt: float = 1e-3,
-    substeps: int = 1,
-    integrator: str = "rk4",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    controller=None,
-    observer=None,
-    feedback: str | None = None,
-    compensate: bool = False,
-    u_limits=None,
-    encoder: Encoder | None = None,
-    noise_std=0.0,
-    seed: int | None = None,
-    u_ff=None,
-    xhat0=None,
-    disturbance=None,
-    friction=None,
-    name: str = "simulation",
-):
-    """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` for ``duration`` seconds.
+def simulate(plant, x0, *, seed: int | None = None, **loop):
+    """Simulate ``plant`` (a Plant or LinearModel) from ``x0``; ``loop`` are the keywords of
+    :func:`prepare` (``duration`` required).
 
     Parameters
     ----------
+    duration, dt
+        Run length and sample period (s).
     substeps, integrator, rtol, atol
         ``integrator="rk4"``: ``substeps`` classical RK4 steps per period; ``"dopri5"``:
         adaptive Dormand–Prince 5(4) with tolerances ``rtol``, ``atol``, landing exactly on
@@ -349,10 +329,8 @@ def simulate(
     """
     from pendulab.sim.result import SimulationResult
 
-    loop = prepare(plant, duration=duration, dt=dt, substeps=substeps, integrator=integrator, rtol=rtol, atol=atol,
-                   controller=controller, observer=observer,
-                   feedback=feedback, compensate=compensate, u_limits=u_limits, encoder=encoder,
-                   noise_std=noise_std, u_ff=u_ff, xhat0=xhat0, disturbance=disturbance, friction=friction, name=name)
+    loop = prepare(plant, **loop)
+    has_obs = loop.obs_kind > 0
     x0 = _vector(x0, plant.nx, "initial_state")
     plant.check_state(x0)
     seed = check_seed(seed)
@@ -361,9 +339,8 @@ def simulate(
     GH, VR, MODE = np.empty((n1, ny)), np.empty((n1, ny)), np.empty(n1)
     fail = loop.run(x0, np.asarray(plant.p, float), loop.K, loop.pc, seed, X, XH, U, Y, GH, VR, MODE)
     supervised = bool(loop.sup[0])
-    has_gamma = loop.obs_kind == 2 and observer.wc > 0
+    has_gamma = loop.obs_kind == 2 and loop.meta["observer"]["wc"] > 0
     meta = {**loop.meta, "seed": seed}
-    has_obs = observer is not None
     if fail >= 0:
         partial = SimulationResult(t=loop.t[:fail], x=X[:fail], xhat=XH[:fail] if has_obs else None, u=U[:fail],
                                    y=Y[:fail], state_names=tuple(plant.state_names),
