@@ -38,6 +38,9 @@ def _vector(value, size: int, field: str) -> np.ndarray:
     return v
 
 
+NO_SCORE = (0, 0.0, 0.0, 0.0, 0, 0.0)  # the kernel's metric tuple when a rollout is recorded, not scored
+
+
 @dataclass
 class Loop:
     """A prepared sampled-data loop: every array the compiled kernel takes besides the
@@ -104,7 +107,7 @@ class Loop:
     def run(self, x0, p, K, pc, seed, X, XH, U, Y, GH, VR, MODE) -> int:
         """One rollout into X, XH, U, Y, GH, VR, MODE; returns −1 or the first non-finite sample."""
         return self.plant.code.closed_loop(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol,
-                                           *self.kernel_args(), X, XH, U, Y, GH, VR, MODE)
+                                           *self.kernel_args(), X, XH, U, Y, GH, VR, MODE, NO_SCORE, np.empty(0))
 
 
 def prepare(

@@ -28,6 +28,7 @@ def gaussian(seed, k, i):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
+BIG = 1.7976931348623157e308  # the largest float: |v| <= BIG is false for inf and NaN alone
 RK4_A = np.array([0.0, 0.5, 0.5, 1.0])  # classical Runge–Kutta: stage offsets and weights
 RK4_B = np.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
@@ -141,14 +142,21 @@ def loop_rhs(x, u, w, p, FR, out, wm, wv, fw):
 @njit(cache=True, inline="always", error_model="numpy")
 def rk4_plant(x, u, w, p, h, ks, xt, wm, wv):
     """The hot path: one RK4 step of the bare plant (no friction table, no model-copy observer),
-    sized by the compile-time ``NX`` so that the loops unroll and the right-hand side inlines once."""
+    sized by the compile-time ``NX`` and written out stage by stage, as a hand-written kernel would be."""
     n = NX
-    for st in range(4):
-        for i in range(n):
-            xt[i] = x[i] if st == 0 else x[i] + RK4_A[st] * h * ks[st - 1, i]
-        rhs_ws(xt, u, w, p, ks[st], wm, wv)
+    k1, k2, k3, k4 = ks[0], ks[1], ks[2], ks[3]
+    rhs_ws(x, u, w, p, k1, wm, wv)
     for i in range(n):
-        x[i] += h * (RK4_B[0] * ks[0, i] + RK4_B[1] * ks[1, i] + RK4_B[2] * ks[2, i] + RK4_B[3] * ks[3, i])
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    rhs_ws(xt, u, w, p, k2, wm, wv)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    rhs_ws(xt, u, w, p, k3, wm, wv)
+    for i in range(n):
+        xt[i] = x[i] + h * k3[i]
+    rhs_ws(xt, u, w, p, k4, wm, wv)
+    for i in range(n):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -436,8 +444,25 @@ def supervise(d, P, rho_in, rho_out, wrap, cyclic, anchor, mode):
     return mode
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def measure(x, Cm, q_res, noise_std, seed, k, Y):
+    """Sample k of the sensors: ``Y[k] = Q(Cm x) + noise_std · gaussian(seed, k, ·)``, with Q the
+    rounding to the resolution ``q_res`` (0: none). The row is indexed, not sliced: a view per
+    sample would cost reference counting in the hot loop."""
+    for i in range(Cm.shape[0]):
+        yi = 0.0
+        for j in range(Cm.shape[1]):
+            yi += Cm[i, j] * x[j]
+        if q_res[i] > 0.0:
+            yi = q_res[i] * math.floor(yi / q_res[i] + 0.5)
+        if noise_std[i] > 0.0:
+            yi += noise_std[i] * gaussian(seed, k, i)
+        Y[k, i] = yi
+
+
 @njit(cache=True, error_model="numpy")
-def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, control, X, XH, U, Y, GH, VR, MODE):
+def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, control, X, XH, U, Y, GH, VR, MODE,
+                metric, score):
     """Sampled-data loop at period ``ts``: sample, quantize, add noise, estimate, control, hold.
 
     ``plant_in = (W, FR)``: generalized disturbance per sample and the joint friction table;
@@ -465,9 +490,13 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     the input itself or through the collocated PFL; 1 the balancing law) switches to 1 when
     ``dᵀ P d < rho_in`` with the ``cyclic`` states (which the dynamics do not depend on, such
     as the Furuta arm angle) left out, and then balances about their current values; back to
-    0 when ``dᵀ P d > rho_out`` (hysteresis). Rows k = 0..N of X, XH, U, Y, GH (γ̂), VR (the
-    observer's injection force over the period) and MODE are written. Returns −1, or the first sample whose
-    state is not finite (rows from there on are left untouched).
+    0 when ``dᵀ P d > rho_out`` (hysteresis).
+
+    Records: rows k = 0..N of X, XH, U, Y, GH (γ̂), VR (the observer's injection force over the
+    period) and MODE are written. Given one row, X, XH, U, GH, VR and MODE keep only the latest
+    sample (batch rollouts, which need the score alone); Y always has N + 1 rows. A non-empty
+    ``score`` is filled on the fly as :func:`score_sample` describes, for ``metric``. Returns −1,
+    or the first sample whose state is not finite (rows from there on are left untouched).
     """
     W, FR = plant_in
     Cm, q_res, noise_std = sensor
@@ -485,7 +514,7 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     v = np.empty(m)
     vv = np.empty(na)
     xa = np.empty(n)
-    N = U.shape[0] - 1
+    N = u_ff.shape[0] - 1
     h = ts / max(nsub, 1)
     x = np.zeros(n + nzf)
     x[:n] = x0
@@ -503,7 +532,9 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     wv = np.empty(NWV)
     fw = np.empty(3 * W.shape[1])
     Ks = np.empty((7, n + nzf))
-    zw = np.zeros(W.shape[1])
+    nq = W.shape[1]
+    wk = np.empty(nq)
+    zw = np.zeros(nq)
     oe = np.empty(2 * ny)
     xm = np.empty(n)
     Mb = np.empty((ny, ny))
@@ -522,6 +553,9 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     GH[:, :] = 0.0  # rows the loop does not reach stay zero, as for loops without these signals
     VR[:, :] = 0.0
     MODE[:] = 0.0 if supervised else 1.0
+    rows = X.shape[0]
+    scoring = score.size > 0
+    sc = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.inf)  # the running score (score_sample)
     hstep = ts / 4.0
     y_eq = np.empty(ny)
     for i in range(ny):
@@ -529,35 +563,38 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
         for j in range(n):
             s += Cm[i, j] * x_ref[j]
         y_eq[i] = s
+    fail = -1
     for k in range(N + 1):
+        total = 0.0  # finite iff every state is (or it overflowed): one test per sample in the common case
         for i in range(n):
-            if not np.isfinite(x[i]):
-                return k
-        for i in range(ny):
-            yi = 0.0
-            for j in range(n):
-                yi += Cm[i, j] * x[j]
-            if q_res[i] > 0.0:
-                yi = q_res[i] * math.floor(yi / q_res[i] + 0.5)
-            if noise_std[i] > 0.0:
-                yi += noise_std[i] * gaussian(seed, k, i)
-            Y[k, i] = yi
-            y[i] = yi
-            y_dev[i] = yi - y_eq[i]
+            total += x[i]
+        if not abs(total) <= BIG:
+            for i in range(n):
+                if not abs(x[i]) <= BIG:
+                    fail = k
+            if fail >= 0:
+                break
+        r = min(k, rows - 1)
+        for i in range(n):
+            X[r, i] = x[i]
+        if kind > 0:  # without an observer nothing in the loop reads y: it is sampled after the run
+            measure(x, Cm, q_res, noise_std, seed, k, Y)
+            for i in range(ny):
+                y[i] = Y[k, i]
+                y_dev[i] = Y[k, i] - y_eq[i]
         if model_copy:
             for i in range(ny):
-                GH[k, i] = xf[2 * i]
+                GH[r, i] = xf[2 * i]
                 if compensate:
-                    gh[i] = GH[k, i]
+                    gh[i] = xf[2 * i]
         for i in range(n):
             e = xh[i] - x_ref[i] if model_copy else xh[i]
             d[i] = e if feedback_estimate else x[i] - x_ref[i]
-            X[k, i] = x[i]
-            XH[k, i] = x_ref[i] + e
+            XH[r, i] = x_ref[i] + e
         swing = False
         if supervised:
             mode = supervise(d, P, rho_in, rho_out, wrap, cyclic, anchor, mode)
-            MODE[k] = mode
+            MODE[r] = mode
             swing = mode == 0
         for j in range(m):
             s = u_ff[k, j]
@@ -586,7 +623,9 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             pfl_input(xa, vv, pc, act, gh, v)
         for j in range(m):
             u[j] = min(max(v[j], u_min[j]), u_max[j])
-            U[k, j] = u[j]
+            U[r, j] = u[j]
+        if scoring:
+            sc = score_sample(sc, k, ts, x, x_ref, u, wrap, metric)
         if model_copy:
             for i in range(ny):
                 a0[i] = xh[n + i]
@@ -602,22 +641,32 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
                 for j in range(ny):
                     s += Bo_y[i, j] * y_dev[j]
                 xh_new[i] = s
-            xh, xh_new = xh_new, xh
+            for i in range(n):  # copied, not swapped: rebinding arrays in the loop costs reference counting
+                xh[i] = xh_new[i]
         if model_copy:
             measurement_track(Y, k, ts, window, ye)
+        for i in range(nq):  # the period's disturbance, copied rather than viewed (no reference counting)
+            wk[i] = W[k, i]
         if nsub > 0 and bare:
             for _ in range(nsub):
-                rk4_plant(x, u, W[k], p, h, ks, xt, wm, wv)
+                rk4_plant(x, u, wk, p, h, ks, xt, wm, wv)
         elif nsub > 0:
             for sub in range(nsub):
-                rk4_step(x, xh, u, W[k], ye, sub * h, p, FR, om, True, model_copy, h, ks, xt, ko, so, wm, wv, fw, zw,
+                rk4_step(x, xh, u, wk, ye, sub * h, p, FR, om, True, model_copy, h, ks, xt, ko, so, wm, wv, fw, zw,
                          oe, xm)
         else:
-            hstep = dopri5_interval(x, u, W[k], p, FR, ts, hstep, tol[0], tol[1], Ks, xt, wm, wv, fw)
+            hstep = dopri5_interval(x, u, wk, p, FR, ts, hstep, tol[0], tol[1], Ks, xt, wm, wv, fw)
         if model_copy:
-            injection_force(xh, a0, ts, om[0], Mb, VR[k])
-            filter_step(xf, VR[k], Af, Bf, ftmp, fout)
-    return -1
+            injection_force(xh, a0, ts, om[0], Mb, VR[r])
+            filter_step(xf, VR[r], Af, Bf, ftmp, fout)
+    if kind == 0 and rows > N:
+        for k in range(N + 1 if fail < 0 else fail):
+            for i in range(n):
+                xm[i] = X[k, i]
+            measure(xm, Cm, q_res, noise_std, seed, k, Y)
+    if scoring:
+        score_final(sc, fail, N, ts, metric, score)
+    return fail
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -625,11 +674,10 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, obse
                       channel, band, settle_from, threshold, bound_channel, bound, OUT):
     """Rollout r of a batch uses initial state X0[r], plant parameters P[r], gain K[r] and model
     parameters PC[r] (partial feedback linearization), noise seed seeds[r]; otherwise as
-    :func:`closed_loop`. Each rollout writes OUT[r] = [failed sample (−1 if none), success,
-    settling time, ITAE, peak |u|, final |deviation|, peak |x[bound_channel]|] of state
-    ``channel`` (deviation from x_ref, wrapped when supervised): success means |deviation| ≤
-    threshold for t ≥ settle_from and |x[bound_channel]| ≤ bound throughout; settling is into ±band.
-    Rollouts are independent, so the result does not depend on the number of threads.
+    :func:`closed_loop`. Each rollout is scored on the fly into OUT[r] (:func:`score_final`) for
+    state ``channel``: success means |deviation| ≤ threshold for t ≥ settle_from and
+    |x[bound_channel]| ≤ bound throughout; settling is into ±band. Rollouts are independent, so
+    the result does not depend on the number of threads or on the chunking.
     """
     # a parallel loop captures arrays, not tuples of them: unpack here, repack per rollout
     W, FR = plant_in
@@ -643,55 +691,66 @@ def closed_loop_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, obse
     n = X0.shape[1]
     m = u_ff.shape[1]
     ny = Cm.shape[0]
-    for r in prange(R):
-        X = np.empty((N + 1, n))
-        XH = np.empty((N + 1, n))
-        U = np.empty((N + 1, m))
-        Y = np.empty((N + 1, ny))
-        GH = np.empty((N + 1, ny))
-        VR = np.empty((N + 1, ny))
-        MODE = np.empty(N + 1)
-        fail = closed_loop(X0[r], P[r], K[r], PC[r], seeds[r], ts, nsub, tol, (W, FR), (Cm, q_res, noise_std),
-                           (kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, (po, oCm, Lo, So, c3, model_at, continuous),
-                            Af, Bf, window, compensate),
-                           (u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma,
-                            (supervised, Pv, rho_in, rho_out, wrap, cyclic, su, su_act, su_pend)), X, XH, U, Y, GH, VR,
-                           MODE)
-        last = N if fail < 0 else fail - 1
-        itae = 0.0
-        peak = 0.0
-        settle = 0.0
-        ok = fail < 0
-        prev = 0.0
-        pb = 0.0
-        e = np.inf
-        for k in range(last + 1):
-            e = X[k, channel] - x_ref[channel]
-            if supervised and wrap[channel] > 0.0:
-                e -= wrap[channel] * math.floor(e / wrap[channel] + 0.5)
-            e = abs(e)
-            if abs(X[k, bound_channel]) > pb:
-                pb = abs(X[k, bound_channel])
-            t = k * ts
-            f = t * e
-            if k > 0:
-                itae += 0.5 * (f + prev) * ts
-            prev = f
-            if e > band:
-                settle = (k + 1) * ts
-            if t >= settle_from and e > threshold:
-                ok = False
-            for j in range(m):
-                if abs(U[k, j]) > peak:
-                    peak = abs(U[k, j])
-        if fail >= 0 or settle > last * ts:
-            settle = np.inf
-        OUT[r, 0] = fail
-        OUT[r, 1] = 1.0 if ok else 0.0
-        OUT[r, 2] = settle
-        OUT[r, 3] = itae
-        OUT[r, 4] = peak
-        OUT[r, 5] = e if last >= 0 else np.inf
-        OUT[r, 6] = pb
-        if pb > bound:
-            OUT[r, 1] = 0.0
+    chunk = 16  # rollouts per task: the scratch records are allocated once per task, not per rollout
+    for c in prange((R + chunk - 1) // chunk):
+        X = np.empty((1, n))  # the score is formed on the fly: records keep only the latest sample
+        XH = np.empty((1, n))
+        U = np.empty((1, m))
+        Y = np.empty((N + 1, ny))  # a model-copy observer reads back its measurement window
+        GH = np.empty((1, ny))
+        VR = np.empty((1, ny))
+        MODE = np.empty(1)
+        for r in range(c * chunk, min(R, (c + 1) * chunk)):
+            closed_loop(X0[r], P[r], K[r], PC[r], seeds[r], ts, nsub, tol, (W, FR), (Cm, q_res, noise_std),
+                        (kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0, (po, oCm, Lo, So, c3, model_at, continuous),
+                         Af, Bf, window, compensate),
+                        (u_ff, x_ref, u_ref, u_min, u_max, law, Lam, Lam3, act, gamma,
+                         (supervised, Pv, rho_in, rho_out, wrap, cyclic, su, su_act, su_pend)),
+                        X, XH, U, Y, GH, VR, MODE, (channel, band, settle_from, threshold, bound_channel, bound),
+                        OUT[r])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def score_sample(sc, k, ts, x, x_ref, u, wrap, metric):
+    """The running score ``sc = (ITAE, t·|e| of the previous sample, peak |u|, settling time, ok,
+    peak |x[bound_channel]|, |e|)`` after sample k, for ``metric = (channel, band, settle_from,
+    threshold, bound_channel, bound)``: e is the deviation of state ``channel`` from x_ref, taken
+    modulo its ``wrap`` period when it has one; ok (1 at the start) drops to 0 once |e| >
+    threshold at t ≥ settle_from; the settling time is the end of the last period with |e| > band.
+    A tuple, not an array: it stays in registers through the loop."""
+    itae, prev, peak, settle, ok, pb, e = sc
+    channel, band, settle_from, threshold, bound_channel, bound = metric
+    e = x[channel] - x_ref[channel]
+    if wrap[channel] > 0.0:
+        e -= wrap[channel] * math.floor(e / wrap[channel] + 0.5)
+    e = abs(e)
+    t = k * ts
+    f = t * e
+    if k > 0:
+        itae += 0.5 * (f + prev) * ts
+    if abs(x[bound_channel]) > pb:
+        pb = abs(x[bound_channel])
+    if e > band:
+        settle = (k + 1) * ts
+    if t >= settle_from and e > threshold:
+        ok = 0.0
+    for j in range(u.size):
+        if abs(u[j]) > peak:
+            peak = abs(u[j])
+    return itae, f, peak, settle, ok, pb, e
+
+
+@njit(cache=True, error_model="numpy")
+def score_final(sc, fail, N, ts, metric, out):
+    """``out`` = [failed sample (−1 if none), success, settling time (inf if never settled or
+    failed), ITAE, peak |u|, final |e|, peak |x[bound_channel]|] from the running score
+    (:func:`score_sample`); success also needs no failure and the bound kept throughout."""
+    itae, prev, peak, settle, ok, pb, e = sc
+    last = N if fail < 0 else fail - 1
+    out[0] = fail
+    out[1] = 1.0 if fail < 0 and ok > 0.5 and pb <= metric[5] else 0.0
+    out[2] = np.inf if fail >= 0 or settle > last * ts else settle
+    out[3] = itae
+    out[4] = peak
+    out[5] = e if last >= 0 else np.inf
+    out[6] = pb
