@@ -155,22 +155,57 @@ class ParameterHoist:
         return f"NPD = {len(self.exprs)}\n\n\n" + function_source("derive", "p", targets)
 
 
-HOT_INLINE = {"mass_force", "phi_jac", "phi_dot_qd", "damping", "coulomb", "input_matrix"}
+class TrigTable:
+    """Sines and cosines shared by several generated functions, computed once per evaluation.
+
+    Each distinct argument ``a`` gets the slots ``T[2k] = sin a`` and ``T[2k + 1] = cos a``;
+    functions generated with the table read those slots instead of calling sin/cos again (a
+    closed chain's constraint Jacobian, its rate and the dynamics all need the same angles).
+    """
+
+    def __init__(self):
+        self.args: list = []
+        self.index: dict = {}
+
+    def _slot(self, e):
+        import sympy as sp
+
+        a = e.args[0]
+        if a not in self.index:
+            self.index[a] = len(self.args)
+            self.args.append(a)
+        return sp.Symbol(f"T[{2 * self.index[a] + (0 if isinstance(e, sp.sin) else 1)}]")
+
+    def __call__(self, e):
+        import sympy as sp
+
+        return e.replace(lambda s: isinstance(s, (sp.sin, sp.cos)), self._slot)
+
+    def targets(self) -> list:
+        import sympy as sp
+
+        return [t for k, a in enumerate(self.args) for t in ((f"T[{2 * k}]", sp.sin(a)), (f"T[{2 * k + 1}]", sp.cos(a)))]
+
+
+HOT_INLINE = {"mass_force", "phi_jac", "phi_dot_qd", "damping", "coulomb", "input_matrix", "closure_trig"}
 
 
 def function_source(name: str, args: str, targets: list[tuple[str, object]], returns: str | None = None,
-                    hoist: ParameterHoist | None = None) -> str:
+                    hoist: ParameterHoist | None = None, trig: TrigTable | None = None) -> str:
     """Source of one ``@njit`` function assigning ``expr`` to each ``target`` after CSE.
 
     Small functions on the integration hot path (``HOT_INLINE``) are inlined at Numba IR level:
     no call overhead, no reference counting of the array arguments. ``error_model="numpy"``:
-    a division by zero gives inf/NaN (which the loop reports) instead of raising.
+    a division by zero gives inf/NaN (which the loop reports) instead of raising. With ``trig``,
+    sines and cosines are read from the shared table ``T`` (:class:`TrigTable`).
     """
     import sympy as sp
     from sympy.printing.pycode import PythonCodePrinter
 
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     exprs = [sp.sympify(e) for _, e in targets]
+    if trig is not None:
+        exprs = [trig(e) for e in exprs]
     if hoist is not None:
         exprs = [hoist(e) for e in exprs]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), optimizations="basic")
@@ -261,11 +296,14 @@ def constrained_source(cm) -> str:
     """Model-specific source for a :class:`~pendulab.mechanics.constraints.ConstrainedModel`.
 
     Emits the decoupled pieces on the full coordinates (``xq = [q, q̇]``): ``mass_q``,
-    ``mass_jac_q``, ``coriolis_q``, ``dynamics_q`` (M, C q̇ and G in one CSE block for the hot path), ``gravity_q``, ``gravity_jac_q``, ``potential_q``, the constraint
+    ``mass_jac_q``, ``coriolis_q``, ``dynamics_q`` (M, C q̇ and G in one CSE block for the hot
+    path), ``gravity_q``, ``gravity_jac_q``, ``potential_q``, the constraint
     ``phi_q`` with its Jacobian rows ``jpsi``, their rate ``jpsi_dot`` and second
-    derivatives ``phi_hess``, the closed-form ``closure`` (η → q), and the reduced
-    constants ``damping``, ``coulomb``, ``input_matrix``; the ``constrained`` template
-    assembles M̂, Ĉ, Ĝ and the right-hand side from them.
+    derivatives ``phi_hess``, the closed-form ``closure`` (η → q), ``closure_trig`` (the
+    closure and the sines and cosines that ``phi_jac``, ``phi_dot_qd`` and ``dynamics_q`` read
+    from a shared :class:`TrigTable`), and the reduced constants ``damping``, ``coulomb``,
+    ``input_matrix``; the ``constrained`` template assembles M̂, Ĉ, Ĝ and the right-hand side
+    from them.
     """
     import sympy as sp
 
@@ -306,6 +344,7 @@ def constrained_source(cm) -> str:
         f"POINT_NAMES = {tuple(name for name, _ in cm.points)!r}\n\n"
     )
     H = ParameterHoist(len(cm.params))
+    T = TrigTable()
 
     def fs(*args, **kw):
         return function_source(*args, hoist=H, **kw)
@@ -317,16 +356,17 @@ def constrained_source(cm) -> str:
         fs("mass_jac_q", "xq, p, out", [(f"out[{k}, {i}, {j}]", S(dec.M[i, j].diff(q[k])))
                                                       for k in range(n) for i in range(n) for j in range(n)]),
         fs("gravity_q", "xq, p, out", [(f"out[{i}]", S(dec.G[i])) for i in range(n)]),
-        fs("dynamics_q", "xq, p, M, h, G", mat("M", dec.M)
-                        + [(f"h[{i}]", S(hq[i])) for i in range(n)] + [(f"G[{i}]", S(dec.G[i])) for i in range(n)]),
+        fs("dynamics_q", "xq, T, p, M, h, G", mat("M", dec.M)
+           + [(f"h[{i}]", S(hq[i])) for i in range(n)] + [(f"G[{i}]", S(dec.G[i])) for i in range(n)], trig=T),
         fs("gravity_jac_q", "xq, p, out", mat("out", Gq)),
         fs("potential_q", "xq, p", [("v", S(dec.V))], returns="v"),
         fs("phi_q", "xq, p, out", [(f"out[{i}]", S(cm.phi[i])) for i in range(nc)]),
         fs("jpsi", "xq, p, out", mat("out", Jphi.col_join(sp.zeros(ne, n)))
                         + [(f"out[{nc + j}, {i}]", 1) for j, i in enumerate(cm.independent)]),
         fs("jpsi_dot", "xq, p, out", mat("out", Jphi_dot.col_join(sp.zeros(ne, n)))),
-        fs("phi_jac", "xq, p, out", mat("out", Jphi)),
-        fs("phi_dot_qd", "xq, p, out", [(f"out[{r}]", S((Jphi_dot * sp.Matrix(qd))[r])) for r in range(nc)]),
+        fs("phi_jac", "xq, T, p, out", mat("out", Jphi), trig=T),
+        fs("phi_dot_qd", "xq, T, p, out", [(f"out[{r}]", S((Jphi_dot * sp.Matrix(qd))[r])) for r in range(nc)],
+           trig=T),
         fs("phi_hess", "xq, p, out", hess),
         fs("closure", "x, p, xq", closure),
         fs("damping", "x, p, out", mat("out", cm.D)),
@@ -335,5 +375,9 @@ def constrained_source(cm) -> str:
         fs("points_q", "xq, p, out", points),
         fs("inertia_tensors", "p, out", inertia),
     ]
-    parts.append(H.source())
+    # the hot path's closure also fills the table: one CSE block shares the closure's own angles
+    positions = {sp.Symbol(t): e for t, e in closure}
+    parts += [f"NTRIG = {2 * len(T.args)}\n",
+              fs("closure_trig", "x, p, xq, T", closure + [(t, e.xreplace(positions)) for t, e in T.targets()]),
+              H.source()]
     return "\n\n".join(parts)

@@ -1,10 +1,11 @@
 # Template appended to generated closed-chain models (see pendulab.mechanics.constraints).
-# Reduced state x = [η, η̇]; uses closure, jpsi, jpsi_dot, mass_q, coriolis_q, gravity_q, damping,
-# coulomb, input_matrix, potential_q and the linalg template. The hot path (rhs_ws) allocates
-# nothing: matrices live in the scratch stack ``wm`` and vectors in ``wv``.
+# Reduced state x = [η, η̇]; uses closure, closure_trig, phi_jac, phi_dot_qd, dynamics_q, jpsi,
+# jpsi_dot, mass_q, coriolis_q, gravity_q, damping, coulomb, input_matrix, potential_q and the
+# linalg template. The hot path (rhs_ws) allocates nothing: matrices live in the scratch stack
+# ``wm`` and vectors in ``wv``.
 
 WM_SHAPE = (12, NQF, NQF)  # J, dJ/dt, M, C, ρ, ρ̇, Mρ, Mρ̇ + Cρ, M̂, Ĉ, D, B (top-left blocks used)
-NWV = 2 * NQF + NQF + NQF + 3 * NQ  # xq, G, pivots, Ĝ, F̂, Coulomb levels
+NWV = 2 * NQF + NQF + NQF + 3 * NQ + NTRIG  # xq, G, pivots, Ĝ, F̂, Coulomb levels, trig table
 
 
 @njit(cache=True, error_model="numpy")
@@ -131,8 +132,9 @@ def rhs_ws(x, u, w, p, out, wm, wv):
     R = wm[3]  # columns 0..NQ-1: −φ_i, column NQ: −(dφ_q/dt) q̇; solved in place by φ_d
     h = wm[6, 0]
     G = wm[6, 1]
-    closure(x, p, xq)
-    phi_jac(xq, p, Jf)
+    T = wv[4 * NQF + 3 * NQ :]
+    closure_trig(x, p, xq, T)  # with every sine and cosine the three calls below need, once
+    phi_jac(xq, T, p, Jf)
     for r in range(NC):
         for j in range(NC):
             Ad[r, j] = Jf[r, DEPENDENT[j]]
@@ -148,7 +150,7 @@ def rhs_ws(x, u, w, p, out, wm, wv):
             s += R[r, j] * x[NQ + j]
         xq[NQF + DEPENDENT[r]] = s
     c = wv[4 * NQF : 4 * NQF + NQ]  # scratch for dφ/dt q̇ (NC ≤ NQ entries)
-    phi_dot_qd(xq, p, c)
+    phi_dot_qd(xq, T, p, c)
     for r in range(NC):
         R[r, NQ] = -c[r]
     lu_solve(Ad, piv, R, NC, NQ, NQ + 1)
@@ -156,7 +158,7 @@ def rhs_ws(x, u, w, p, out, wm, wv):
         a[i] = 0.0
     for r in range(NC):
         a[DEPENDENT[r]] = R[r, NQ]
-    dynamics_q(xq, p, Mq, h, G)
+    dynamics_q(xq, T, p, Mq, h, G)
     MR = wm[7]
     for i in range(NQF):  # h ← M a + C q̇ + G (a is zero on the independent rows); MR = M ρ, ρ sparse
         s = h[i] + G[i]
