@@ -119,13 +119,24 @@ class MechanicalModel:
         inputs: tuple[str, ...] = (),
         inertias: tuple = (),
         points: tuple = (),
-        simplify: bool = True,
+        simplify: bool | str = True,
     ) -> "MechanicalModel":
-        """Derive ``M``, ``C``, ``G`` from kinetic energy ``T(q, q̇)`` and potential ``V(q)``."""
+        """Derive ``M``, ``C``, ``G`` from kinetic energy ``T(q, q̇)`` and potential ``V(q)``.
+
+        ``simplify``: True tidies every entry (:func:`_tidy`); ``"inertia"`` trig-simplifies M
+        and G only and takes C from the simplified M (for chains whose Coriolis entries are too
+        large to simplify themselves: the spherical five-bar's shrink from 21 930 to 1 082
+        operations this way); False keeps the raw derivatives.
+        """
         n = len(q)
-        M = sp.hessian(T, qd).applyfunc(lambda e: _tidy(e, simplify))
-        C = christoffel_coriolis(M, q, qd).applyfunc(lambda e: _tidy(e, simplify))
-        G = sp.Matrix([_tidy(sp.diff(V, qi), simplify) for qi in q])
+        if simplify == "inertia":
+            M = sp.hessian(T, qd).applyfunc(sp.trigsimp)
+            C = christoffel_coriolis(M, q, qd)
+            G = sp.Matrix([sp.trigsimp(sp.diff(V, qi)) for qi in q])
+        else:
+            M = sp.hessian(T, qd).applyfunc(lambda e: _tidy(e, simplify))
+            C = christoffel_coriolis(M, q, qd).applyfunc(lambda e: _tidy(e, simplify))
+            G = sp.Matrix([_tidy(sp.diff(V, qi), simplify) for qi in q])
         u = tuple(sp.Symbol(f"u_{s}") for s in inputs)
         return cls(
             name=name,

@@ -122,7 +122,9 @@ def build(system_id: str, branch: str = "thesis"):
         Tb = translation(P.l2) * sp.Matrix([[1, 0, 0, 0], [0, sp.cos(q3), sp.sin(q3), 0],
                                             [0, -sp.sin(q3), sp.cos(q3), 0], [0, 0, 0, 1]])
         Ta = rot_y(q4) if spherical else sp.eye(4)
-        T3 = Td * Tc * Tb * Ta
+        # Td·Tc is link 2's frame; simplified first, so that the dynamics carry cos q2 rather than
+        # cos q1 cos(q2 − q1) − sin q1 sin(q2 − q1) (a third fewer operations in the generated code)
+        T3 = (Td * Tc).applyfunc(sp.trigsimp) * Tb * Ta
         rr = P.r1**2 + P.r2**2
         Ixx = P.m3 * (rr / 4 + P.l3**2 / 12)
         bodies.insert(2, (RigidBody("pendulum", P.m3, (0, 0, P.l3 / 2), sp.diag(Ixx, Ixx, P.m3 * rr / 2)), T3))
@@ -138,7 +140,7 @@ def build(system_id: str, branch: str = "thesis"):
     decoupled_params = tuple(sym[n] for n in names)
     decoupled = MechanicalModel.from_bodies(
         f"{system_id}-decoupled", tuple(q), tuple(qd), bodies, decoupled_params,
-        gravity=(0, 0, -sym["g"]) if pendulum else (0, 0, 0), simplify=False,
+        gravity=(0, 0, -sym["g"]) if pendulum else (0, 0, 0), simplify="inertia",
     )
     phi = sp.Matrix([
         P.l1 * sp.cos(q1) + P.l2 * sp.cos(q2) - P.l5 * sp.cos(q5) - P.l6 * sp.cos(q6) + P.cx,
