@@ -12,6 +12,7 @@ nav:
       - Observers and identification: observers.md
       - Swing-up: swingup.md
       - Robustness: robustness.md
+  - Performance: performance.md
   - API reference: api.md
 plugins:
   - search

@@ -263,3 +263,23 @@ def test_named_points_follow_the_loop(spherical, rng):
         tip = pts["pendulum_tip"] - U
         assert np.linalg.norm(tip) == pytest.approx(v["l3"], rel=1e-12)
         assert tip[2] == pytest.approx(v["l3"] * math.cos(q3) * math.cos(q4), rel=1e-9)
+
+
+def test_simplified_spherical_dynamics_equal_the_raw_derivatives(rng):
+    """The trig-simplified M (and C taken from it) equal the raw Hessian of T and its
+    Christoffel C at random points, and C is more than ten times smaller."""
+    import sympy as sp
+
+    from pendulab.mechanics.lagrange import christoffel_coriolis
+    from pendulab.systems.fivebar import build
+
+    d = build("fivebar-spherical").decoupled
+    M_raw = sp.hessian(d.T, d.qd)
+    C_raw = christoffel_coriolis(M_raw, d.q, d.qd)
+    assert sum(map(sp.count_ops, C_raw)) > 10 * sum(map(sp.count_ops, d.C))
+    args = (*d.q, *d.qd, *d.params)
+    raw = sp.lambdify(args, [*M_raw, *C_raw], "math")
+    tidy = sp.lambdify(args, [*d.M, *d.C], "math")
+    for _ in range(5):
+        v = np.concatenate([rng.uniform(-3, 3, 2 * len(d.q)), rng.uniform(0.05, 1.0, len(d.params))])
+        np.testing.assert_allclose(tidy(*v), raw(*v), rtol=1e-9, atol=1e-12)

@@ -125,8 +125,8 @@ class MechanicalModel:
 
         ``simplify``: True tidies every entry (:func:`_tidy`); ``"inertia"`` trig-simplifies M
         and G only and takes C from the simplified M (for chains whose Coriolis entries are too
-        large to simplify themselves: the spherical five-bar's shrink from 21 930 to 1 082
-        operations this way); False keeps the raw derivatives.
+        large to simplify themselves: the spherical five-bar's become more than ten times
+        smaller this way); False keeps the raw derivatives.
         """
         n = len(q)
         if simplify == "inertia":
