@@ -522,7 +522,6 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     xh_new = np.empty(xh.size)
     d = np.empty(n)
     u = np.empty(m)
-    y = np.empty(ny)
     y_dev = np.empty(ny)
     ks = np.empty((4, n + nzf))
     xt = np.empty(n + nzf)
@@ -580,7 +579,6 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
         if kind > 0:  # without an observer nothing in the loop reads y: it is sampled after the run
             measure(x, Cm, q_res, noise_std, seed, k, Y)
             for i in range(ny):
-                y[i] = Y[k, i]
                 y_dev[i] = Y[k, i] - y_eq[i]
         if model_copy:
             for i in range(ny):
