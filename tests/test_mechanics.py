@@ -135,3 +135,47 @@ def test_inductance_option_adds_current_state(rng):
     x[4] = 12.0 / v["R"]
     quasi = get_system("furuta").model("thesis").plant("unam2020")
     np.testing.assert_allclose(plant.rhs(x, [12.0])[:4], quasi.rhs(x[:4], [12.0]), rtol=1e-12)
+
+
+def test_sincos_lanes_equal_the_single_argument_call_within_4_ulp(rng):
+    """A rollout's sines are the same bits alone (lane 0) or in a batch (any lane), and close to glibc's."""
+    from numba import njit
+
+    from pendulab.mechanics import vecmath
+
+    @njit
+    def single(a):
+        s, c = np.empty(a.size), np.empty(a.size)
+        for j in range(a.size):
+            s[j], c[j] = vecmath.sincos(a[j])
+        return s, c
+
+    @njit
+    def lanes(a):
+        T = np.empty(2 * a.size)
+        vecmath.sincos_lanes(a, 0, T, 0, a.size, a.size)
+        return T[: a.size], T[a.size:]
+
+    huge = rng.choice([-1.0, 1.0], 996) * 10.0 ** rng.uniform(-300, 300, 996)
+    a = np.concatenate([rng.uniform(-10, 10, 4000), rng.uniform(-1e6, 1e6, 1000), huge, [np.nan, np.inf, -np.inf, 0.0]])
+    rng.shuffle(a)
+    s1, c1 = single(a)
+    s2, c2 = lanes(a)
+    np.testing.assert_array_equal(s1, s2)
+    np.testing.assert_array_equal(c1, c2)
+    ok = np.isfinite(a)
+    assert np.all(np.isnan(s1[~ok])) and np.all(np.isnan(c1[~ok]))
+    for mine, ref in ((s1[ok], np.sin(a[ok])), (c1[ok], np.cos(a[ok]))):
+        assert np.max(np.abs(mine - ref) / np.spacing(np.abs(ref))) <= 4.0
+
+
+def test_sincos_falls_back_to_math_when_asked():
+    code = ("import math, numpy as np\nfrom numba import njit\nfrom pendulab.mechanics import vecmath\n"
+            "assert vecmath.WIDTH == 1\n"
+            "@njit\ndef f(a):\n    T = np.empty(2 * a.size)\n    vecmath.sincos_lanes(a, 0, T, 0, a.size, a.size)\n"
+            "    return T, vecmath.sincos(a[0])\n"
+            "a = np.linspace(-7.0, 7.0, 9)\nT, one = f(a)\n"
+            "assert T.tolist() == [math.sin(v) for v in a] + [math.cos(v) for v in a]\n"
+            "assert one == (math.sin(a[0]), math.cos(a[0]))\n")
+    env = {**os.environ, "PENDULAB_SINCOS": "scalar"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)

@@ -1,27 +1,42 @@
 # Template appended to every generated mechanical model (see pendulab.mechanics.codegen).
-# It uses the generated functions ``mass``, ``force`` and ``zdot``, the constants NQ, NZ and the linalg template.
+# It uses the generated functions ``trig_args``, ``mass_force_t`` and ``zdot``, the constants
+# NQ, NZ, NANGLE and the linalg template.
 
 
 WM_SHAPE = (NQ, NQ)  # matrix scratch of rhs_ws (the mass matrix)
-NWV = NQ + NZ  # vector scratch of rhs_ws
+NWV = NQ + NZ + 3 * NANGLE  # vector scratch of rhs_ws: forces, ż, the angles and their sines and cosines
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def rhs_ws(x, u, w, p, out, wm, wv):
     """State derivative ``[q̇, M⁻¹ (F + w), ż]`` of ``x = [q, q̇, z]``; ``wm``, ``wv`` are scratch."""
+    a = NQ + NZ  # the angles, then their table
+    trig_args(x, p, wv, a, 0, 1)
+    for k in range(NANGLE):
+        s, c = sincos(wv[a + k])
+        wv[a + NANGLE + 2 * k] = s
+        wv[a + NANGLE + 2 * k + 1] = c
+    rhs_table(x, wv, a + NANGLE, 0, 1, u, w, p, out, wm, wv)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rhs_table(x, T, t, l, S, u, w, p, out, wm, wv):
+    """:func:`rhs_ws` for lane ``l`` of ``x``, ``u``, ``p`` and ``out``, which hold ``S``
+    rollouts side by side (element i of lane l at ``l + i S``), with the sines and cosines of
+    ``trig_args`` read from lane ``t`` of the table ``T``; ``wm`` and ``wv[:NQ + NZ]`` are scratch."""
     F = wv
-    mass_force(x, u, p, wm, F)
+    mass_force_t(x, T, t, l, S, u, p, wm, F)
     for i in range(NQ):
         F[i] += w[i]
     solve_spd(wm, F, NQ)
     for i in range(NQ):
-        out[i] = x[NQ + i]
-        out[NQ + i] = F[i]
+        out[l + i * S] = x[l + (NQ + i) * S]
+        out[l + (NQ + i) * S] = F[i]
     if NZ > 0:
         zd = wv[NQ:]
-        zdot(x, u, p, zd)
+        zdot(x, u, p, l, S, zd)
         for i in range(NZ):
-            out[2 * NQ + i] = zd[i]
+            out[l + (2 * NQ + i) * S] = zd[i]
 
 
 @njit(cache=True, error_model="numpy")
