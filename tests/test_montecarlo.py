@@ -105,3 +105,46 @@ def test_tuning_rejects_non_lqr_experiments():
 
     with pytest.raises(ConfigError, match="controller.type = 'lqr'"):
         tune(experiment.load("furuta-drop"), n=2, iterations=2)
+
+
+def _batch_both_ways(plant, X0, P, seeds, **loop):
+    """The same batch through the general kernel and the lock-step one."""
+    from pendulab.sim.closed_loop import prepare
+
+    lp = prepare(plant, **loop)
+    assert lp.bare
+    R = X0.shape[0]
+    K = np.ascontiguousarray(np.broadcast_to(lp.K, (R, *lp.K.shape)))
+    PC = np.ascontiguousarray(np.broadcast_to(lp.pc, (R, *lp.pc.shape)))
+    metric = (1, np.deg2rad(1.0), 1.0, np.deg2rad(2.0), 0, 50.0)
+    outs = []
+    for kernel in (plant.code.closed_loop_batch, plant.code.closed_loop_lanes_batch):
+        out = np.full((R, 7), -7.0)
+        kernel(X0, P, K, PC, seeds, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), *metric, out)
+        outs.append(out)
+    return outs
+
+
+@pytest.mark.parametrize("with_observer", [False, True])
+def test_lock_step_lanes_equal_the_general_batch_kernel(cfg, with_observer):
+    """Bit for bit, for a batch that is not a multiple of the lanes, with diverging rollouts among them."""
+    import numba
+
+    setup = experiment.build(cfg)
+    spec = mc.spec_from_config(cfg, n=37)
+    P, seeds = mc.drawn_plants(setup, spec, range(37))
+    X0 = np.tile(setup.x0, (37, 1))
+    X0[5, 3] = 1e200  # overflows within the first period
+    X0[11, 2] = np.inf  # fails at the first sample
+    loop = dict(setup.loop, duration=1.5, noise_std=1e-3 if with_observer else 0.0)
+    if not with_observer:
+        loop.update(observer=None, encoder=None, xhat0=None)
+    general, lanes = _batch_both_ways(setup.sim_plant, X0, P, seeds, **loop)
+    np.testing.assert_array_equal(general, lanes)
+    assert general[11, 0] == 0 and general[5, 0] > 0 and np.sum(general[:, 0] < 0) == 35
+    numba.set_num_threads(1)
+    try:
+        _, one_thread = _batch_both_ways(setup.sim_plant, X0, P, seeds, **loop)
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    np.testing.assert_array_equal(one_thread, lanes)

@@ -1,9 +1,12 @@
 """Batch rollouts: ensembles of plant parameters × initial states × gains, in one compiled call.
 
-Every rollout runs the same kernel as :func:`pendulab.sim.simulate` (same arithmetic, same
-counter-based noise), in parallel over the cores (Numba ``prange``). Rollouts are independent,
-so the results do not depend on the number of threads or on how a batch is split into chunks;
-each is reproduced exactly by ``simulate`` with its parameters, gain and seed.
+Every rollout runs the arithmetic of :func:`pendulab.sim.simulate`'s kernel (same counter-based
+noise), in parallel over the cores (Numba ``prange``). Bare loops of open chains (RK4, no joint
+friction table, no supervisor, linear feedback, at most a linear observer) advance 16 rollouts
+in lock-step, so that one SIMD call gives the sines of several (``closed_loop_lanes``); other
+loops run one rollout at a time. Rollouts are independent, so the results do not depend on the
+number of threads or on how a batch is split into chunks; each is reproduced bit for bit by
+``simulate`` with its parameters, gain and seed.
 """
 
 from __future__ import annotations
@@ -87,7 +90,10 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     if S.shape != (R,):
         raise ConfigError(f"seeds has shape {S.shape}: need ({R},)")
     out = np.empty((R, len(COLUMNS)))
-    plant.code.closed_loop_batch(
+    code = plant.code
+    # bare loops of open chains advance LANES rollouts in lock-step, sines by SIMD: same results
+    kernel = code.closed_loop_lanes_batch if lp.bare and hasattr(code, "trig_args") else code.closed_loop_batch
+    kernel(
         X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), plant.state_names.index(metric.channel),
         float(metric.band), float(metric.settle_from), float(metric.threshold),
         plant.state_names.index(metric.bound_channel or metric.channel), float(metric.bound), out)

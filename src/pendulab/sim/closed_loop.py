@@ -92,6 +92,13 @@ class Loop:
     meta: dict
     output_names: tuple
 
+    @property
+    def bare(self) -> bool:
+        """RK4 substeps, no joint friction table, no supervisor, linear feedback and at most the
+        linear observer: the loops whose batches run in lock-step (``closed_loop_lanes``)."""
+        return (self.substeps > 0 and self.FR.shape[0] == 0 and self.obs_kind in (0, 1) and not self.sup[0]
+                and self.law == 0)
+
     def kernel_args(self) -> tuple:
         """``(plant_in, sensor, observer, control)`` as the compiled kernel takes them."""
         return ((self.W, self.FR), (self.Cm, self.q_res, self.std),

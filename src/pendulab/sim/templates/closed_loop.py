@@ -445,10 +445,10 @@ def supervise(d, P, rho_in, rho_out, wrap, cyclic, anchor, mode):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def measure(x, Cm, q_res, noise_std, seed, k, Y):
-    """Sample k of the sensors: ``Y[k] = Q(Cm x) + noise_std · gaussian(seed, k, ·)``, with Q the
-    rounding to the resolution ``q_res`` (0: none). The row is indexed, not sliced: a view per
-    sample would cost reference counting in the hot loop."""
+def measure(x, Cm, q_res, noise_std, seed, k, Y, row):
+    """Sample k of the sensors: ``Y[row] = Q(Cm x) + noise_std · gaussian(seed, k, ·)``, with Q
+    the rounding to the resolution ``q_res`` (0: none). The row is indexed, not sliced: a view
+    per sample would cost reference counting in the hot loop."""
     for i in range(Cm.shape[0]):
         yi = 0.0
         for j in range(Cm.shape[1]):
@@ -457,7 +457,40 @@ def measure(x, Cm, q_res, noise_std, seed, k, Y):
             yi = q_res[i] * math.floor(yi / q_res[i] + 0.5)
         if noise_std[i] > 0.0:
             yi += noise_std[i] * gaussian(seed, k, i)
-        Y[k, i] = yi
+        Y[row, i] = yi
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def linear_feedback(u_ff, k, K, d, v):
+    """``v = u_ff[k] − K d``."""
+    for j in range(NU):
+        s = u_ff[k, j]
+        for i in range(NX):
+            s -= K[j, i] * d[i]
+        v[j] = s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def saturate(v, u_min, u_max, u):
+    """``u = clip(v, u_min, u_max)``."""
+    for j in range(NU):
+        u[j] = min(max(v[j], u_min[j]), u_max[j])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def luenberger_update(Ao, Bo_u, Bo_y, xh, u, u_ref, y_dev, xh_new):
+    """The linear observer's step on deviations, ``x̂ ← Ao x̂ + Bo_u (u − u_ref) + Bo_y y_dev``."""
+    for i in range(NX):
+        s = 0.0
+        for j in range(NX):
+            s += Ao[i, j] * xh[j]
+        for j in range(NU):
+            s += Bo_u[i, j] * (u[j] - u_ref[j])
+        for j in range(y_dev.size):
+            s += Bo_y[i, j] * y_dev[j]
+        xh_new[i] = s
+    for i in range(NX):  # copied, not swapped: rebinding arrays in the loop costs reference counting
+        xh[i] = xh_new[i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -577,7 +610,7 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
         for i in range(n):
             X[r, i] = x[i]
         if kind > 0:  # without an observer nothing in the loop reads y: it is sampled after the run
-            measure(x, Cm, q_res, noise_std, seed, k, Y)
+            measure(x, Cm, q_res, noise_std, seed, k, Y, k)
             for i in range(ny):
                 y_dev[i] = Y[k, i] - y_eq[i]
         if model_copy:
@@ -594,11 +627,7 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             mode = supervise(d, P, rho_in, rho_out, wrap, cyclic, anchor, mode)
             MODE[r] = mode
             swing = mode == 0
-        for j in range(m):
-            s = u_ff[k, j]
-            for i in range(n):
-                s -= K[j, i] * d[i]
-            v[j] = s
+        linear_feedback(u_ff, k, K, d, v)
         if swing:
             for i in range(n):
                 xa[i] = (xh[i] if model_copy else x_ref[i] + xh[i]) if feedback_estimate else x[i]
@@ -619,8 +648,8 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
             for i in range(n):
                 xa[i] = x_ref[i] + d[i]
             pfl_input(xa, vv, pc, act, gh, v)
+        saturate(v, u_min, u_max, u)
         for j in range(m):
-            u[j] = min(max(v[j], u_min[j]), u_max[j])
             U[r, j] = u[j]
         if scoring:
             sc = score_sample(sc, k, ts, x, x_ref, u, wrap, metric)
@@ -630,17 +659,7 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
         if k == N:
             break
         if kind == 1:
-            for i in range(n):
-                s = 0.0
-                for j in range(n):
-                    s += Ao[i, j] * xh[j]
-                for j in range(m):
-                    s += Bo_u[i, j] * (u[j] - u_ref[j])
-                for j in range(ny):
-                    s += Bo_y[i, j] * y_dev[j]
-                xh_new[i] = s
-            for i in range(n):  # copied, not swapped: rebinding arrays in the loop costs reference counting
-                xh[i] = xh_new[i]
+            luenberger_update(Ao, Bo_u, Bo_y, xh, u, u_ref, y_dev, xh_new)
         if model_copy:
             measurement_track(Y, k, ts, window, ye)
         for i in range(nq):  # the period's disturbance, copied rather than viewed (no reference counting)
@@ -661,7 +680,7 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
         for k in range(N + 1 if fail < 0 else fail):
             for i in range(n):
                 xm[i] = X[k, i]
-            measure(xm, Cm, q_res, noise_std, seed, k, Y)
+            measure(xm, Cm, q_res, noise_std, seed, k, Y, k)
     if scoring:
         score_final(sc, fail, N, ts, metric, score)
     return fail
@@ -752,3 +771,158 @@ def score_final(sc, fail, N, ts, metric, out):
     out[4] = peak
     out[5] = e if last >= 0 else np.inf
     out[6] = pb
+
+
+LANES = 16  # rollouts that closed_loop_lanes advances in lock-step (a multiple of the SIMD WIDTH)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def lanes_stage(X, Kp, c, first, Xt, P, U, w, A, T, Ko, wm, wv):
+    """One RK4 stage of ``LANES`` rollouts side by side (:func:`rk4_plant`'s arithmetic):
+    ``Ko = f(X + c Kp)``, the angles of every lane, their sines ``WIDTH`` lanes per SIMD call,
+    then every lane's right-hand side from that table."""
+    L = LANES
+    for j in range(NX * L):
+        Xt[j] = X[j] if first else X[j] + c * Kp[j]
+    for l in range(L):
+        trig_args(Xt, P, A, l, l, L)
+    for a in range(NANGLE):
+        sincos_lanes(A, a * L, T, 2 * a * L, (2 * a + 1) * L, L)
+    for l in range(L):
+        rhs_table(Xt, T, l, l, L, U, w, P, Ko, wm, wv)
+
+
+@njit(cache=True, error_model="numpy")
+def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, control, metric, OUT):
+    """Rollouts ``rows`` (``LANES`` of them, repeats allowed) of a bare loop in lock-step, each
+    scored into ``OUT[rows[l]]`` as :func:`closed_loop` scores it, to the last bit;
+    ``observer = (kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0)``, ``control = (u_ff, x_ref,
+    u_ref, u_min, u_max, wrap)``, the rest as in :func:`closed_loop_batch`.
+
+    Bare: RK4 substeps, no joint friction table, no supervisor, linear feedback, at most the
+    linear observer (``kind`` 1). Per sample, each lane does what :func:`closed_loop` does;
+    the plant is integrated by :func:`lanes_stage`, on states, inputs and parameters stored
+    lane by lane (element i of lane l at ``l + i LANES``). A lane whose state stops being
+    finite is frozen at zero state and input, so its neighbours never compute with NaN.
+    """
+    Cm, q_res, noise_std = sensor
+    kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0 = observer
+    u_ff, x_ref, u_ref, u_min, u_max, wrap = control
+    L = LANES
+    n = NX
+    m = NU
+    ny = Cm.shape[0]
+    nq = W.shape[1]
+    N = u_ff.shape[0] - 1
+    h = ts / nsub
+    X = np.empty(n * L)
+    PL = np.empty(P.shape[1] * L)
+    XH = np.empty((L, n))
+    UL = np.zeros(m * L)
+    SC = np.empty((L, 7))
+    fail = np.full(L, -1, np.int64)
+    for l in range(L):
+        for i in range(n):
+            X[l + i * L] = X0[rows[l], i]
+            XH[l, i] = xh0[i]
+        for i in range(P.shape[1]):
+            PL[l + i * L] = P[rows[l], i]
+        SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6] = 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.inf
+    x = np.empty(n)
+    xh = np.empty(n)
+    xh_new = np.empty(n)
+    d = np.empty(n)
+    v = np.empty(m)
+    u = np.empty(m)
+    Y = np.empty((1, ny))
+    y_dev = np.empty(ny)
+    y_eq = np.empty(ny)
+    for i in range(ny):
+        s = 0.0
+        for j in range(n):
+            s += Cm[i, j] * x_ref[j]
+        y_eq[i] = s
+    wk = np.empty(nq)
+    K1 = np.empty(n * L)
+    K2 = np.empty(n * L)
+    K3 = np.empty(n * L)
+    K4 = np.empty(n * L)
+    Xt = np.empty(n * L)
+    A = np.empty(NANGLE * L)  # angle k of lane l at A[l + k L]
+    T = np.empty(2 * NANGLE * L)  # their sines and cosines, as rhs_table reads them
+    wm = np.empty(WM_SHAPE)
+    wv = np.empty(NWV)
+    for k in range(N + 1):
+        for l in range(L):
+            if fail[l] >= 0:
+                continue
+            total = 0.0
+            for i in range(n):
+                x[i] = X[l + i * L]
+                total += x[i]
+            if not abs(total) <= BIG:
+                bad = False
+                for i in range(n):
+                    bad = bad or not abs(x[i]) <= BIG
+                if bad:
+                    fail[l] = k
+                    for i in range(n):
+                        X[l + i * L] = 0.0
+                    for j in range(m):
+                        UL[l + j * L] = 0.0
+                    continue
+            for i in range(n):
+                xh[i] = XH[l, i]
+            if kind > 0:
+                measure(x, Cm, q_res, noise_std, seeds[rows[l]], k, Y, 0)
+                for i in range(ny):
+                    y_dev[i] = Y[0, i] - y_eq[i]
+            for i in range(n):
+                d[i] = xh[i] if feedback_estimate else x[i] - x_ref[i]
+            linear_feedback(u_ff, k, K[rows[l]], d, v)
+            saturate(v, u_min, u_max, u)
+            sc = score_sample((SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6]), k, ts, x, x_ref,
+                              u, wrap, metric)
+            SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6] = sc
+            for j in range(m):
+                UL[l + j * L] = u[j]
+            if kind == 1 and k < N:
+                luenberger_update(Ao, Bo_u, Bo_y, xh, u, u_ref, y_dev, xh_new)
+                for i in range(n):
+                    XH[l, i] = xh[i]
+        if k == N:
+            break
+        for i in range(nq):
+            wk[i] = W[k, i]
+        for _ in range(nsub):
+            lanes_stage(X, K1, 0.0, True, Xt, PL, UL, wk, A, T, K1, wm, wv)
+            lanes_stage(X, K1, 0.5 * h, False, Xt, PL, UL, wk, A, T, K2, wm, wv)
+            lanes_stage(X, K2, 0.5 * h, False, Xt, PL, UL, wk, A, T, K3, wm, wv)
+            lanes_stage(X, K3, h, False, Xt, PL, UL, wk, A, T, K4, wm, wv)
+            for j in range(n * L):
+                X[j] += h / 6.0 * (K1[j] + 2.0 * K2[j] + 2.0 * K3[j] + K4[j])
+    for l in range(L):
+        score_final((SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6]), fail[l], N, ts, metric,
+                    OUT[rows[l]])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def closed_loop_lanes_batch(X0, P, K, PC, seeds, ts, nsub, tol, plant_in, sensor, observer, control,
+                            channel, band, settle_from, threshold, bound_channel, bound, OUT):
+    """:func:`closed_loop_batch` for bare loops (see :func:`closed_loop_lanes`), with the same
+    arguments and, rollout for rollout, the same results; ``LANES`` rollouts per task, the
+    last task padded by repeating the last rollout."""
+    W = plant_in[0]
+    Cm, q_res, noise_std = sensor
+    kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0 = observer[0], observer[1], observer[2], observer[3], observer[4], \
+        observer[5]
+    u_ff, x_ref, u_ref, u_min, u_max = control[0], control[1], control[2], control[3], control[4]
+    wrap = control[10][4]
+    R = X0.shape[0]
+    for c in prange((R + LANES - 1) // LANES):
+        rows = np.empty(LANES, np.int64)
+        for l in range(LANES):
+            rows[l] = min(c * LANES + l, R - 1)
+        closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, (Cm, q_res, noise_std),
+                          (kind, feedback_estimate, Ao, Bo_u, Bo_y, xh0), (u_ff, x_ref, u_ref, u_min, u_max, wrap),
+                          (channel, band, settle_from, threshold, bound_channel, bound), OUT)
