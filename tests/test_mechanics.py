@@ -179,3 +179,23 @@ def test_sincos_falls_back_to_math_when_asked():
             "assert one == (math.sin(a[0]), math.cos(a[0]))\n")
     env = {**os.environ, "PENDULAB_SINCOS": "scalar"}
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
+
+
+def test_staged_sines_are_taken_after_the_angles_they_need(rng):
+    from pendulab.mechanics import codegen
+
+    x = [sp.Symbol(f"x[{i}]") for i in range(5)]
+    inner = sp.atan2(sp.sin(x[0]) + x[2], sp.cos(x[1]))  # needs the sines of stage 0
+    outer = sp.cos(x[4] - inner)  # stage 1 (SymPy writes sin(inner) algebraically)
+    exprs = [sp.sin(x[0]) * sp.cos(x[3]), outer + sp.sin(x[1]), sp.sin(inner) * sp.cos(x[2] + sp.sin(outer))]
+    source = codegen.function_source("f", "x, out", [(f"out[{i}]", e) for i, e in enumerate(exprs)], staged=True)
+    # stages x3, x0, x1 | x4 − inner | outer (for sin outer) | x2 + sin outer: one call each
+    assert source.count("sincos4(") == 4 and "math.sin" not in source and "math.cos" not in source
+    namespace = {}
+    exec(codegen.HEADER.format(version="test", name="staged", key="-") + source.replace("cache=True", "cache=False"),
+         namespace)
+    f = sp.lambdify([x], exprs, "numpy")
+    out = np.empty(3)
+    for xv in rng.uniform(-3.0, 3.0, (20, 5)):
+        namespace["f"](xv, out)
+        np.testing.assert_allclose(out, f(list(xv)), rtol=0, atol=1e-14)

@@ -80,6 +80,24 @@ if WIDTH > 1:
         return sig, codegen
 
     @intrinsic
+    def sincos4(typingctx, a0, a1, a2, a3):
+        """``(sin a0, …, sin a3, cos a0, …, cos a3)`` in 4 / ``WIDTH`` calls of the vector routines."""
+        sig = types.UniTuple(types.float64, 8)(types.float64, types.float64, types.float64, types.float64)
+
+        def codegen(context, builder, signature, args):
+            sines, cosines = [], []
+            for g in range(0, 4, WIDTH):
+                v = ir.Constant(_VEC, [0.0] * WIDTH)
+                for j in range(WIDTH):
+                    v = builder.insert_element(v, args[g + j], ir.Constant(_I32, j))
+                s, c = _vsin(builder, v), _vcos(builder, v)
+                sines += [builder.extract_element(s, ir.Constant(_I32, j)) for j in range(WIDTH)]
+                cosines += [builder.extract_element(c, ir.Constant(_I32, j)) for j in range(WIDTH)]
+            return context.make_tuple(builder, signature.return_type, sines + cosines)
+
+        return sig, codegen
+
+    @intrinsic
     def _sincos_block(typingctx, A, ia, T, isin, icos):
         """``T[isin + j] = sin A[ia + j]``, ``T[icos + j] = cos A[ia + j]`` for j < WIDTH (contiguous 1-D arrays)."""
         sig = types.void(A, ia, T, isin, icos)
@@ -107,6 +125,12 @@ else:
     def sincos(a):
         """``(sin a, cos a)``."""
         return math.sin(a), math.cos(a)
+
+    @njit(cache=True, inline="always", error_model="numpy")
+    def sincos4(a0, a1, a2, a3):
+        """``(sin a0, …, sin a3, cos a0, …, cos a3)``."""
+        return (math.sin(a0), math.sin(a1), math.sin(a2), math.sin(a3),
+                math.cos(a0), math.cos(a1), math.cos(a2), math.cos(a3))
 
     @njit(cache=True, inline="always", error_model="numpy")
     def sincos_lanes(A, ia, T, isin, icos, n):
