@@ -112,7 +112,7 @@ def _batch_both_ways(plant, X0, P, seeds, **loop):
     from pendulab.sim.closed_loop import prepare
 
     lp = prepare(plant, **loop)
-    assert lp.bare
+    assert lp.lock_step
     R = X0.shape[0]
     K = np.ascontiguousarray(np.broadcast_to(lp.K, (R, *lp.K.shape)))
     PC = np.ascontiguousarray(np.broadcast_to(lp.pc, (R, *lp.pc.shape)))

@@ -92,7 +92,7 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     out = np.empty((R, len(COLUMNS)))
     code = plant.code
     # bare loops of open chains advance LANES rollouts in lock-step, sines by SIMD: same results
-    kernel = code.closed_loop_lanes_batch if lp.bare and hasattr(code, "trig_args") else code.closed_loop_batch
+    kernel = code.closed_loop_lanes_batch if lp.lock_step and hasattr(code, "trig_args") else code.closed_loop_batch
     kernel(
         X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), plant.state_names.index(metric.channel),
         float(metric.band), float(metric.settle_from), float(metric.threshold),

@@ -93,7 +93,7 @@ class Loop:
     output_names: tuple
 
     @property
-    def bare(self) -> bool:
+    def lock_step(self) -> bool:
         """RK4 substeps, no joint friction table, no supervisor, linear feedback and at most the
         linear observer: the loops whose batches run in lock-step (``closed_loop_lanes``)."""
         return (self.substeps > 0 and self.FR.shape[0] == 0 and self.obs_kind in (0, 1) and not self.sup[0]
