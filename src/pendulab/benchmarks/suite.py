@@ -59,6 +59,9 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     sec["first_call_compile_or_cache_load"] = time.perf_counter() - t0
     sec["W1_engine"] = median_time(w1, repeat)
     sec["W2_engine_bare"] = median_time(w2, repeat)
+    # what a call costs besides the loop (checks, records, result): a one-sample rollout
+    sec["W2_engine_call_overhead"] = median_time(
+        lambda: simulate(plant, x0, duration=1e-3, controller=ctrl, u_limits=sat, seed=0), repeat)
     sec["W2_engine_full_loop"] = median_time(w2f, repeat)
 
     say("W2: hand-written limit kernel")
@@ -103,6 +106,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
+    r["W2_bare_loop_only_vs_limit"] = (sec["W2_engine_bare"] - sec["W2_engine_call_overhead"]) / sec["W2_limit_kernel"]
     for name in ("student", "python_control", "mujoco"):
         for w in ("W1", "W2"):
             key = f"{w}_{name}"
