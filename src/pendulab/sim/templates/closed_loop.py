@@ -460,6 +460,34 @@ def measure(x, Cm, q_res, noise_std, seed, k, Y, row):
         Y[row, i] = yi
 
 
+SCORE_START = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.inf)  # the running score before sample 0 (score_sample)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def finite_state(x):
+    """Whether the first ``NX`` entries of ``x`` are finite: one test through their sum in the
+    common case (a sum is finite unless an entry is not, or it overflowed)."""
+    total = 0.0
+    for i in range(NX):
+        total += x[i]
+    if abs(total) <= BIG:
+        return True
+    for i in range(NX):
+        if not abs(x[i]) <= BIG:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def linear_output(Cm, x, y):
+    """``y = Cm x``."""
+    for i in range(y.size):
+        s = 0.0
+        for j in range(NX):
+            s += Cm[i, j] * x[j]
+        y[i] = s
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def linear_feedback(u_ff, k, K, d, v):
     """``v = u_ff[k] − K d``."""
@@ -587,25 +615,15 @@ def closed_loop(x0, p, K, pc, seed, ts, nsub, tol, plant_in, sensor, observer, c
     MODE[:] = 0.0 if supervised else 1.0
     rows = X.shape[0]
     scoring = score.size > 0
-    sc = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.inf)  # the running score (score_sample)
+    sc = SCORE_START
     hstep = ts / 4.0
     y_eq = np.empty(ny)
-    for i in range(ny):
-        s = 0.0
-        for j in range(n):
-            s += Cm[i, j] * x_ref[j]
-        y_eq[i] = s
+    linear_output(Cm, x_ref, y_eq)
     fail = -1
     for k in range(N + 1):
-        total = 0.0  # finite iff every state is (or it overflowed): one test per sample in the common case
-        for i in range(n):
-            total += x[i]
-        if not abs(total) <= BIG:
-            for i in range(n):
-                if not abs(x[i]) <= BIG:
-                    fail = k
-            if fail >= 0:
-                break
+        if not finite_state(x):
+            fail = k
+            break
         r = min(k, rows - 1)
         for i in range(n):
             X[r, i] = x[i]
@@ -792,6 +810,18 @@ def lanes_stage(X, Kp, c, first, Xt, P, U, w, A, T, Ko, wm, wv):
         rhs_table(Xt, T, l, l, L, U, w, P, Ko, wm, wv)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def score_of(SC, l):
+    """Lane ``l``'s running score (:func:`score_sample`) from its row of ``SC``."""
+    return SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def store_score(SC, l, sc):
+    """Write lane ``l``'s running score into its row of ``SC``."""
+    SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6] = sc
+
+
 @njit(cache=True, error_model="numpy")
 def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, control, metric, OUT):
     """Rollouts ``rows`` (``LANES`` of them, repeats allowed) of a bare loop in lock-step, each
@@ -827,7 +857,7 @@ def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, cont
             XH[l, i] = xh0[i]
         for i in range(P.shape[1]):
             PL[l + i * L] = P[rows[l], i]
-        SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6] = 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.inf
+        store_score(SC, l, SCORE_START)
     x = np.empty(n)
     xh = np.empty(n)
     xh_new = np.empty(n)
@@ -837,11 +867,7 @@ def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, cont
     Y = np.empty((1, ny))
     y_dev = np.empty(ny)
     y_eq = np.empty(ny)
-    for i in range(ny):
-        s = 0.0
-        for j in range(n):
-            s += Cm[i, j] * x_ref[j]
-        y_eq[i] = s
+    linear_output(Cm, x_ref, y_eq)
     wk = np.empty(nq)
     K1 = np.empty(n * L)
     K2 = np.empty(n * L)
@@ -856,21 +882,15 @@ def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, cont
         for l in range(L):
             if fail[l] >= 0:
                 continue
-            total = 0.0
             for i in range(n):
                 x[i] = X[l + i * L]
-                total += x[i]
-            if not abs(total) <= BIG:
-                bad = False
+            if not finite_state(x):
+                fail[l] = k
                 for i in range(n):
-                    bad = bad or not abs(x[i]) <= BIG
-                if bad:
-                    fail[l] = k
-                    for i in range(n):
-                        X[l + i * L] = 0.0
-                    for j in range(m):
-                        UL[l + j * L] = 0.0
-                    continue
+                    X[l + i * L] = 0.0
+                for j in range(m):
+                    UL[l + j * L] = 0.0
+                continue
             for i in range(n):
                 xh[i] = XH[l, i]
             if kind > 0:
@@ -881,9 +901,7 @@ def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, cont
                 d[i] = xh[i] if feedback_estimate else x[i] - x_ref[i]
             linear_feedback(u_ff, k, K[rows[l]], d, v)
             saturate(v, u_min, u_max, u)
-            sc = score_sample((SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6]), k, ts, x, x_ref,
-                              u, wrap, metric)
-            SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6] = sc
+            store_score(SC, l, score_sample(score_of(SC, l), k, ts, x, x_ref, u, wrap, metric))
             for j in range(m):
                 UL[l + j * L] = u[j]
             if kind == 1 and k < N:
@@ -902,8 +920,7 @@ def closed_loop_lanes(rows, X0, P, K, seeds, ts, nsub, W, sensor, observer, cont
             for j in range(n * L):
                 X[j] += h / 6.0 * (K1[j] + 2.0 * K2[j] + 2.0 * K3[j] + K4[j])
     for l in range(L):
-        score_final((SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6]), fail[l], N, ts, metric,
-                    OUT[rows[l]])
+        score_final(score_of(SC, l), fail[l], N, ts, metric, OUT[rows[l]])
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
