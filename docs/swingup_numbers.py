@@ -35,7 +35,7 @@ def roa_table() -> str:
 
 def robustness_table(n: int = 200, seed: int = 7) -> str:
     from pendulab.sim.batch import BatchMetric, simulate_batch
-    from pendulab.sim.montecarlo import MonteCarloSpec, drawn_plants
+    from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
 
     setup = experiment.build("furuta-swingup")
     spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)

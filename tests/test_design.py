@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are, solve_discrete_are
 
-from pendulab.analysis.linearize import LinearModel, linearize
+from pendulab.analysis.linearize import linearize
+from pendulab.plants import LinearModel
 from pendulab.control import dlqr, lqr, place
 from pendulab.control.statefeedback import discretize
 from pendulab.errors import DesignError

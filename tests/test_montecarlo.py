@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pendulab import experiment
-from pendulab.sim import montecarlo as mc
+from pendulab.experiment import montecarlo as mc
 from pendulab.sim import simulate
 from pendulab.sim.batch import BatchMetric, simulate_batch
 
@@ -89,7 +89,7 @@ def test_dask_local_cluster_equals_local_run(cfg):
 
 
 def test_tuning_lowers_the_ensemble_itae_deterministically(cfg):
-    from pendulab.sim.tuning import tune
+    from pendulab.experiment.tuning import tune
 
     a = tune(cfg, n=8, iterations=12)
     b = tune(cfg, n=8, iterations=12)
@@ -101,7 +101,7 @@ def test_tuning_lowers_the_ensemble_itae_deterministically(cfg):
 
 def test_tuning_rejects_non_lqr_experiments():
     from pendulab.errors import ConfigError
-    from pendulab.sim.tuning import tune
+    from pendulab.experiment.tuning import tune
 
     with pytest.raises(ConfigError, match="controller.type = 'lqr'"):
         tune(experiment.load("furuta-drop"), n=2, iterations=2)

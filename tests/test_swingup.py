@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from pendulab import experiment
-from pendulab.control.swingup import ellipsoid_samples, energy_swing_up, estimate_roa, supervisor
+from pendulab.analysis.roa import ellipsoid_samples, estimate_roa
+from pendulab.control.swingup import energy_swing_up, supervisor
 from pendulab.errors import ConfigError, DesignError
 from pendulab.sim import simulate
-from pendulab.sim.batch import BatchMetric, simulate_batch
-from pendulab.sim.montecarlo import MonteCarloSpec, drawn_plants
+from pendulab.sim.batch import BatchMetric, converges, simulate_batch
+from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
 from pendulab.sim.reference import simulate_reference
 
 
@@ -105,5 +106,6 @@ def test_bad_swing_up_input(swingup):
     with pytest.raises(ConfigError, match="swing_up needs kE"):
         experiment.build(cfg)
     with pytest.raises(DesignError, match="no tested level"):
-        estimate_roa(swingup.plant, swingup.controller.balance, loop=dict(u_limits=(-0.01, 0.01)), levels=[1e3, 1e4],
-                     samples=8, cyclic=swingup.controller.cyclic)
+        balance = swingup.controller.balance
+        estimate_roa(balance.S, balance.x_eq, converges(swingup.plant, balance, u_limits=(-0.01, 0.01)),
+                     levels=[1e3, 1e4], samples=8, cyclic=swingup.controller.cyclic)

@@ -1,3 +1,3 @@
 """pendulab: from equations to verified controllers for underactuated pendulum mechanisms."""
 
-__version__ = "0.1.0"
+from pendulab.version import __version__

@@ -298,7 +298,7 @@ def montecarlo(
     from rich.progress import Progress
 
     from pendulab import experiment
-    from pendulab.sim import montecarlo as mc
+    from pendulab.experiment import montecarlo as mc
 
     cfg = experiment.load(config)
     spec = mc.spec_from_config(cfg, n=n, spread=spread, seed=seed)
@@ -342,9 +342,9 @@ def tune(
     from rich.progress import Progress
 
     from pendulab import experiment
-    from pendulab.sim import montecarlo as mc
+    from pendulab.experiment import montecarlo as mc
     from pendulab.sim.result import atomic_write, to_json
-    from pendulab.sim.tuning import tune as run_tune
+    from pendulab.experiment.tuning import tune as run_tune
 
     cfg = experiment.load(config)
     client = mc.connect(dask) if dask else None
@@ -431,7 +431,7 @@ def identify_motor(
 ):
     """DC-motor R and km/R from the locked-rotor and static-deflection tests (thesis F §3.2.1)."""
     from pendulab.identification.motor import characterize
-    from pendulab.identification.records import read_columns
+    from pendulab.io.records import read_columns
 
     c = characterize(read_columns(locked_rotor, ("voltage_V", "current_A")) if locked_rotor else None,
                      read_columns(static, ("voltage_V", "torque_Nm")) if static else None)

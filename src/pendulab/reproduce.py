@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulab import __version__
+from pendulab.version import __version__
 from pendulab.errors import ConfigError, unknown_key_error
 
 

@@ -1,4 +1,4 @@
-"""Linearization with exact derivatives, and the :class:`LinearModel` it returns.
+"""Linearization with exact derivatives; returns a :class:`~pendulab.plants.LinearModel`.
 
 ``δẋ = A δx + B δu``, ``y = C x`` about ``(x_eq, u_eq)``. A point that is not an
 equilibrium is refused unless ``affine=True``; the affine form then carries the
@@ -7,86 +7,9 @@ drift ``f0 = f(x0, u0)``: ``ẋ ≈ f0 + A δx + B δu``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import cached_property
-
 import numpy as np
 
-from pendulab.mechanics import codegen
-
-
-@dataclass(frozen=True, eq=False)
-class LinearModel:
-    """Continuous-time LTI model about an operating point; also usable as a simulation plant."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    x_eq: np.ndarray
-    u_eq: np.ndarray
-    state_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    name: str = "linear"
-    source: str = ""
-    system: str = ""
-    f0: np.ndarray | None = None  # drift of an affine linearization (None at an equilibrium)
-    params: object = field(default=None, repr=False)
-
-    @property
-    def nx(self) -> int:
-        return self.A.shape[0]
-
-    @property
-    def nu(self) -> int:
-        return self.B.shape[1]
-
-    @property
-    def output_names(self) -> tuple[str, ...]:
-        return tuple(
-            self.state_names[int(np.argmax(row))] if np.count_nonzero(row) == 1 else f"y{i + 1}"
-            for i, row in enumerate(self.C)
-        )
-
-    def describe(self) -> str:
-        return f"linear model {self.name!r} ({self.source})"
-
-    # --- plant interface ---------------------------------------------------------------
-
-    @cached_property
-    def code(self):
-        n, m = self.nx, self.nu
-        material = f"linear:{n}:{m}:{self.state_names}:{self.input_names}"
-        return codegen.load_or_generate(
-            f"linear{n}x{m}", material, ("linalg", "linear", "friction", "loop"),
-            lambda: codegen.linear_source(f"linear{n}x{m}", n, m, self.state_names, self.input_names),
-        )
-
-    @cached_property
-    def p(self) -> np.ndarray:
-        return np.concatenate([self.A.ravel(), self.B.ravel(), self.x_eq, self.u_eq]).astype(float)
-
-    def rhs(self, x, u=None) -> np.ndarray:
-        u = self.u_eq if u is None else np.asarray(u, float)
-        drift = 0.0 if self.f0 is None else self.f0
-        return drift + self.A @ (np.asarray(x, float) - self.x_eq) + self.B @ (u - self.u_eq)
-
-    def jacobians(self, x=None, u=None) -> tuple[np.ndarray, np.ndarray]:
-        return self.A, self.B
-
-    def check_state(self, x) -> None:
-        """Every state is admissible for a linear model."""
-
-    def equilibrium(self, at=None) -> tuple[np.ndarray, np.ndarray]:
-        """A linear model has one operating point: its own."""
-        return self.x_eq, self.u_eq
-
-    @property
-    def equilibria(self) -> dict[str, np.ndarray]:
-        return {"operating point": self.x_eq}
-
-    def eigenvalues(self) -> np.ndarray:
-        return np.linalg.eigvals(self.A)
+from pendulab.plants import LinearModel, check_equilibrium
 
 
 def linearize(plant, at="upright", *, affine: bool = False, C: np.ndarray | None = None) -> LinearModel:
@@ -103,8 +26,6 @@ def linearize(plant, at="upright", *, affine: bool = False, C: np.ndarray | None
         x0, u0 = (np.asarray(v, float) for v in at)
         plant.check_state(x0)
         if not affine:
-            from pendulab.systems.base import check_equilibrium
-
             check_equilibrium(plant, x0, u0)
     elif affine and not isinstance(at, str):
         x0, u0 = np.asarray(at, float), np.zeros(plant.nu)

@@ -20,8 +20,10 @@ does not work either: the arm recoils, and that energy reads high at the bottom 
 swing.
 
 Supervisor: balance when the state enters the estimated region of attraction of the
-balancing loop, ``dᵀ P d < ρ_in`` (``P`` the LQR's Riccati solution, ``d`` the deviation
-from upright with angles wrapped), back to swing-up when ``dᵀ P d > ρ_out = h ρ_in``.
+balancing loop (:mod:`pendulab.analysis.roa`), ``dᵀ P d < ρ_in`` (``P`` the LQR's Riccati
+solution, ``d`` the deviation from upright with angles wrapped), back to swing-up when
+``dᵀ P d > ρ_out = h ρ_in``. The loop runs them as the swing-up block
+(:mod:`pendulab.sim.blocks.swing_up`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pendulab.errors import ConfigError, DesignError
+from pendulab.errors import DesignError
 
 
 @dataclass(frozen=True)
@@ -159,67 +161,3 @@ def supervisor(swing: EnergySwingUp, balance, rho: float, *, hysteresis: float =
     cyclic = swing.cyclic(nx) if cyclic is None else cyclic
     return Supervisor(swing, balance, P, float(rho), float(hysteresis * rho), np.asarray(wrap, float),
                       np.asarray(cyclic, float), roa)
-
-
-@dataclass
-class RegionOfAttraction:
-    """``{d : dᵀ P d ≤ rho}``: the largest level whose sampled starts all converged, shrunk by ``margin``."""
-
-    P: np.ndarray
-    rho: float
-    levels: np.ndarray  # tested levels
-    success: np.ndarray  # fraction of converged samples per level
-    margin: float
-    samples: int
-    cyclic: np.ndarray | None = None
-
-    def as_dict(self) -> dict:
-        return {"rho": self.rho, "levels": self.levels.tolist(), "success": self.success.tolist(),
-                "margin": self.margin, "samples_per_level": self.samples}
-
-
-def ellipsoid_samples(P: np.ndarray, rho: float, n: int, rng, surface: bool = True, cyclic=None) -> np.ndarray:
-    """``n`` deviations on (or uniformly inside) ``dᵀ P d = rho``, zero on the ``cyclic`` states."""
-    keep = np.ones(P.shape[0], bool) if cyclic is None else np.asarray(cyclic) == 0
-    L = np.linalg.cholesky(P[np.ix_(keep, keep)])
-    z = rng.standard_normal((n, keep.sum()))
-    z /= np.linalg.norm(z, axis=1, keepdims=True)
-    if not surface:
-        z *= rng.uniform(0, 1, (n, 1)) ** (1.0 / keep.sum())
-    d = np.zeros((n, P.shape[0]))
-    d[:, keep] = np.linalg.solve(L.T, (np.sqrt(rho) * z).T).T
-    return d
-
-
-def estimate_roa(plant, balance, *, loop: dict, P=None, cyclic=None, samples: int = 64, seed: int = 0,
-                 duration: float = 4.0, tolerance_deg: float = 2.0, levels=None, margin: float = 0.8,
-                 progress=None) -> RegionOfAttraction:
-    """Largest sampled-safe level of ``V = dᵀ P d`` for the balancing loop (``loop``: the keywords of
-    ``simulate`` such as ``dt``, ``u_limits``, ``encoder``), by testing ``samples`` starts on each
-    level set's surface with the nonlinear closed loop (the ``cyclic`` states at their reference,
-    as the supervisor hands over); the estimate is ``margin`` times it."""
-    from pendulab.sim.batch import BatchMetric, simulate_batch
-
-    P = getattr(balance, "S", None) if P is None else np.asarray(P, float)
-    if P is None:
-        raise DesignError("estimate_roa: pass P (the balancing controller has no Riccati solution)")
-    if not 0 < margin <= 1:
-        raise ConfigError(f"margin = {margin!r}: must lie in (0, 1]")
-    levels = np.geomspace(1e-2, 1e4, 31) if levels is None else np.asarray(levels, float)
-    rng = np.random.default_rng(seed)
-    pend = plant.state_names[1]
-    metric = BatchMetric(pend, threshold=np.deg2rad(tolerance_deg), settle_from=duration - 1.0, band=np.deg2rad(1.0))
-    x_eq = np.asarray(balance.x_eq, float)
-    ok = []
-    for i, rho in enumerate(levels):
-        X0 = x_eq + ellipsoid_samples(P, rho, samples, rng, cyclic=cyclic)
-        res = simulate_batch(plant, X0, metric=metric, duration=duration, controller=balance, **loop)
-        ok.append(float(res.success.mean()))
-        if progress:
-            progress(i + 1, len(levels))
-    ok = np.array(ok)
-    good = np.flatnonzero(np.cumprod(ok == 1.0))
-    if good.size == 0:
-        raise DesignError(f"no tested level of dᵀPd (from {levels[0]:.3g}) had all {samples} sampled starts converge")
-    return RegionOfAttraction(P, float(margin * levels[good[-1]]), levels, ok, margin, samples,
-                              None if cyclic is None else np.asarray(cyclic, float))

@@ -177,7 +177,7 @@ class ObserverRecord:
 
 def observe(observer: ModelObserver, t, y, u, xhat0=None) -> ObserverRecord:
     """Run ``observer`` over recorded outputs ``y`` and inputs ``u`` sampled at ``t`` (uniform)."""
-    from pendulab.identification.records import check_record
+    from pendulab.io.records import check_record
 
     t, y, u = check_record(t, y, u, names=("y", "u"))
     y, u = (np.ascontiguousarray(np.reshape(a, (t.size, -1)), float) for a in (y, u))

@@ -110,7 +110,7 @@ class Butterworth2:
         """Filter samples ``u`` (rows at times ``t``, uniform spacing) causally, or forward and
         backward (``zero_phase``: no delay, squared magnitude; for offline identification, where
         the thesis shifted the filtered signals by hand)."""
-        from pendulab.identification.records import check_record
+        from pendulab.io.records import check_record
 
         t, u = check_record(t, u)
         dt = float(t[1] - t[0])

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.identification.records import check_record
+from pendulab.io.records import check_record
 
 MAX_CONDITION = 1e10
 
@@ -223,7 +223,7 @@ def friction_truth(plant, friction, model: str) -> dict:
 def read_log(path, positions, inputs):
     """``(t, y, u)`` from a CSV log with a header: ``t``, each position (``<name>_meas`` preferred,
     as written by ``SimulationResult.save``) and each input; errors name the column and row."""
-    from pendulab.identification.records import read_columns
+    from pendulab.io.records import read_columns
 
     cols = read_columns(path, ("t", *inputs))
     names = [f"{p}_meas" if f"{p}_meas" in cols else p for p in positions]

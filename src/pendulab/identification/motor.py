@@ -53,7 +53,7 @@ class LineFit:
 
 def read_table(name: str) -> dict[str, np.ndarray]:
     """A shipped CSV table (comment lines start with ``#``) as named columns."""
-    from pendulab.identification.records import parse_columns
+    from pendulab.io.records import parse_columns
 
     return parse_columns(resources.files("pendulab.data").joinpath(name).read_text().splitlines(), name)
 

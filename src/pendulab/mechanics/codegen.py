@@ -25,7 +25,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Callable
 
-from pendulab import __version__
+from pendulab.version import __version__
 from pendulab.mechanics import vecmath
 
 TEMPLATES = {
@@ -388,9 +388,9 @@ def mechanical_source(model) -> str:
 
 
 def linear_source(name: str, n: int, m: int, state_names, input_names) -> str:
-    """Constants for the linear-plant template (``p = [vec A, vec B, x_eq, u_eq]``, row-major)."""
+    """Constants for the linear-plant template (``p = [vec A, vec B, x_eq, u_eq, f0]``, row-major)."""
     return (
-        f"NAME = {name!r}\nNQ = 0\nNZ = 0\nNX = {n}\nNU = {m}\nNP = {n * n + n * m + n + m}\n"
+        f"NAME = {name!r}\nNQ = 0\nNZ = 0\nNX = {n}\nNU = {m}\nNP = {n * n + n * m + 2 * n + m}\n"
         f"STATE_NAMES = {tuple(state_names)!r}\nINPUT_NAMES = {tuple(input_names)!r}\n"
     )
 

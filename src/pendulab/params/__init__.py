@@ -20,6 +20,7 @@ from importlib import resources
 import numpy as np
 
 from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
+from pendulab.plants import LinearModel
 
 
 @dataclass(frozen=True)
@@ -151,8 +152,6 @@ def linear_model_names() -> list[str]:
 
 def load_linear_model(name: str):
     """A printed linear model shipped in ``params/linear/<name>.toml`` as a LinearModel."""
-    from pendulab.analysis.linearize import LinearModel
-
     if name not in linear_model_names():
         raise unknown_key_error(ModelError, "linear model", name, linear_model_names())
     d = _read_toml(__name__, f"linear/{name}.toml")

@@ -98,3 +98,19 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
         float(metric.band), float(metric.settle_from), float(metric.threshold),
         plant.state_names.index(metric.bound_channel or metric.channel), float(metric.bound), out)
     return BatchResult(out, S, metric)
+
+
+def converges(plant, controller, *, duration: float = 4.0, tolerance_deg: float = 2.0, channel: str | None = None,
+              **loop):
+    """``X0 -> success per start``: the nonlinear closed loop of ``controller`` (``loop``: the
+    keywords of ``simulate`` such as ``dt``, ``u_limits``, ``encoder``) run from each row of
+    ``X0`` for ``duration`` s; a start converges when ``channel`` (default: the second state, the
+    pendulum) stays within ``tolerance_deg`` of the reference over the last second. The
+    ``converged`` argument of :func:`pendulab.analysis.roa.estimate_roa`."""
+    metric = BatchMetric(channel or plant.state_names[1], threshold=float(np.deg2rad(tolerance_deg)),
+                         settle_from=duration - 1.0, band=float(np.deg2rad(1.0)))
+
+    def run(X0):
+        return simulate_batch(plant, X0, metric=metric, duration=duration, controller=controller, **loop).success
+
+    return run

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from pendulab.errors import ModelError, unknown_key_error
-from pendulab.systems.base import Model, ParamSpec, Plant, System
+from pendulab.plants import Plant
+from pendulab.systems.base import Model, ParamSpec, System
 from pendulab.systems.fivebar import FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL
 from pendulab.systems.furuta import SYSTEM as FURUTA
 from pendulab.systems.pendulum import SYSTEM as PENDULUM

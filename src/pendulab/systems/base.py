@@ -4,24 +4,24 @@
   knows how to derive its symbolic model, per variant.
 - :class:`Model` is a system's compiled model plus metadata (outputs,
   equilibria). It holds no values.
-- :class:`Plant` binds a model to a :class:`~pendulab.params.ParameterSet`:
-  it is what analysis, design and simulation take. A
-  :class:`~pendulab.analysis.linearize.LinearModel` offers the same interface.
+- :class:`~pendulab.plants.Plant` (``Model.plant``) binds a model to a
+  :class:`~pendulab.params.ParameterSet`: it is what analysis, design and simulation take.
 """
 
 from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from functools import cached_property
 from importlib import resources
 from typing import Callable
 
 import numpy as np
 
-from pendulab import __version__
-from pendulab.errors import EquilibriumError, ModelError, unknown_key_error
+from pendulab.errors import ModelError, unknown_key_error
 from pendulab.mechanics.compiled import CompiledModel
+from pendulab.params import load_parameter_set
+from pendulab.plants import Plant
+from pendulab.version import __version__
 
 
 @dataclass(frozen=True)
@@ -154,8 +154,6 @@ class Model:
 
     def parameters(self, name: str | None = None):
         """Load a shipped parameter set by name (default: the system's first for this variant)."""
-        from pendulab.params import load_parameter_set
-
         if name is None:
             names = [n for n, v in self.system.parameter_sets.items() if v == self.variant]
             if not names:
@@ -163,95 +161,8 @@ class Model:
             name = names[0]
         return load_parameter_set(self.system, name)
 
-    def plant(self, params=None) -> "Plant":
+    def plant(self, params=None) -> Plant:
         """Bind parameter values (a ParameterSet, a set name, or None for the default set)."""
         if params is None or isinstance(params, str):
             params = self.parameters(params)
         return Plant(self, params)
-
-
-class Plant:
-    """A compiled model bound to validated parameter values ``p``.
-
-    Interface shared with :class:`~pendulab.analysis.linearize.LinearModel`:
-    ``state_names``, ``input_names``, ``output_names``, ``C``, ``code`` (generated
-    module with ``rhs`` and ``closed_loop``), ``p``, ``rhs``, ``jacobians``,
-    ``equilibrium``.
-    """
-
-    def __init__(self, model: Model, params):
-        self.model = model
-        self.params = params
-        self.p = model.compiled.extend(params.vector(model))
-        self.compiled = model.compiled
-        self.code = model.compiled.code
-        self.state_names = model.state_names
-        self.input_names = model.input_names
-        self.C = model.output_matrix()
-        self.output_names = tuple(self.state_names[i] for i in range(self.C.shape[0]))
-        self.name = model.name
-
-    @property
-    def nx(self) -> int:
-        return self.compiled.nx
-
-    @property
-    def nu(self) -> int:
-        return self.compiled.nu
-
-    def describe(self) -> str:
-        return f"{self.model.name} ({self.model.variant}) with parameter set {self.params.name!r}"
-
-    def rhs(self, x, u=None) -> np.ndarray:
-        return self.compiled.rhs(x, u, self.p)
-
-    def check_state(self, x) -> None:
-        """Raise if ``x`` is not an admissible state of this mechanism (e.g. outside a workspace)."""
-        if self.model.system.check_state is not None:
-            self.model.system.check_state(self, np.asarray(x, float))
-
-    def jacobians(self, x, u=None) -> tuple[np.ndarray, np.ndarray]:
-        return self.compiled.jacobians(x, u, self.p)
-
-    def energy(self, x) -> float:
-        return self.compiled.energy(x, self.p)
-
-    @cached_property
-    def equilibria(self) -> dict[str, np.ndarray]:
-        return {name: f(self.nx) for name, f in self.model.system.equilibria.items()}
-
-    def equilibrium(self, at) -> tuple[np.ndarray, np.ndarray]:
-        """``(x_eq, u_eq)`` for a named equilibrium or a state vector.
-
-        For a state vector the input is the least-squares solution of ``f(x, u) = 0``;
-        raises :class:`EquilibriumError` when no input makes ``x`` an equilibrium.
-        """
-        if isinstance(at, str):
-            if at not in self.equilibria:
-                raise unknown_key_error(EquilibriumError, f"equilibrium of {self.name}", at, list(self.equilibria))
-            x = self.equilibria[at]
-        else:
-            x = np.asarray(at, dtype=float).reshape(-1)
-            if x.shape != (self.nx,):
-                raise EquilibriumError(
-                    f"--at has {x.size} values but {self.name} has {self.nx} states {list(self.state_names)}"
-                )
-        self.check_state(x)
-        u = np.zeros(self.nu)
-        f0 = self.rhs(x, u)
-        if self.nu and np.linalg.norm(f0) > 0:
-            _, B = self.jacobians(x, u)
-            u = np.linalg.lstsq(B, -f0, rcond=None)[0]
-        check_equilibrium(self, x, u)
-        return x, u
-
-
-def check_equilibrium(plant, x, u, tol: float = 1e-9) -> None:
-    """Raise :class:`EquilibriumError` unless ``‖f(x, u)‖ ≤ tol (1 + ‖x‖)``."""
-    r = plant.rhs(x, u)
-    if not np.linalg.norm(r) <= tol * (1.0 + np.linalg.norm(x)):
-        raise EquilibriumError(
-            f"x = {np.round(x, 6).tolist()}: not an equilibrium of {plant.name} "
-            f"(‖f(x, u)‖ = {np.linalg.norm(r):.3g} with the best input u = {np.round(u, 6).tolist()}); "
-            "pass affine=True (CLI: --affine) for the affine linearization at a non-equilibrium point"
-        )

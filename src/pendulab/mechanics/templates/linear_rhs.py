@@ -1,4 +1,5 @@
-# Template for linear plants ``ẋ = A (x − x_eq) + B (u − u_eq)``; ``p = [vec A, vec B, x_eq, u_eq]``.
+# Template for linear plants ``ẋ = f0 + A (x − x_eq) + B (u − u_eq)``; ``p = [vec A, vec B, x_eq, u_eq, f0]``
+# (``f0``: the drift of an affine linearization, zero at an equilibrium).
 
 
 @njit(cache=True, error_model="numpy")
@@ -6,8 +7,9 @@ def rhs(x, u, p, out):
     """State derivative of the linear plant whose matrices are packed in ``p``."""
     na = NX * NX
     nb = NX * NU
+    nf = na + nb + NX + NU
     for i in range(NX):
-        s = 0.0
+        s = p[nf + i]
         for j in range(NX):
             s += p[i * NX + j] * (x[j] - p[na + nb + j])
         for j in range(NU):

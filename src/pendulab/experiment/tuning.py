@@ -16,7 +16,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pendulab.errors import ConfigError, DesignError
-from pendulab.sim import montecarlo as mc
+from pendulab.experiment import montecarlo as mc
+from pendulab.experiment import runner
 
 FAILURE_PENALTY = 1000.0
 
@@ -43,10 +44,9 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     """Tune the diagonal Q/R of the experiment's LQR (``[tune]`` table gives defaults)."""
     from scipy.optimize import minimize
 
-    from pendulab import experiment
     from pendulab.control import lqr
 
-    cfg = config if isinstance(config, dict) else experiment.load(config)
+    cfg = config if isinstance(config, dict) else runner.load(config)
     if cfg.get("controller", {}).get("type") != "lqr":
         raise ConfigError("tune needs controller.type = 'lqr' in the experiment file")
     t = cfg.get("tune", {})
@@ -56,7 +56,7 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     if quantile is not None and not 0 < quantile <= 1:
         raise ConfigError(f"quantile = {quantile!r}: must be in (0, 1]")
     spec = mc.spec_from_config(cfg, n=n, seed=seed if seed is not None else t.get("seed"), spread=t.get("spread"))
-    setup = experiment.build(cfg)
+    setup = runner.build(cfg)
     spec = replace(spec, channel=spec.metric(setup).channel, settle_from=spec.metric(setup).settle_from)
     lin = setup.design_model
     nx, nu = lin.nx, lin.nu

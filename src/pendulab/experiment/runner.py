@@ -292,7 +292,9 @@ def _identify(setup: Setup, result) -> dict:
 
 def _supervisor(su: dict, plant, balance, dt: float, act: dict):
     """Energy swing-up handing over to ``balance`` inside its estimated region of attraction."""
-    from pendulab.control.swingup import energy_swing_up, estimate_roa, supervisor
+    from pendulab.analysis.roa import estimate_roa
+    from pendulab.control.swingup import energy_swing_up, supervisor
+    from pendulab.sim.batch import converges
 
     missing = [k for k in ("kE", "limit") if k not in su]
     if missing:
@@ -304,9 +306,12 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
         rho = float(su["rho"])
     else:
         limits = (-float(act["limit"]), float(act["limit"])) if "limit" in act else None
-        roa = estimate_roa(plant, balance, loop=dict(dt=dt, u_limits=limits), cyclic=swing.cyclic(plant.nx),
-                           samples=su.get("roa_samples", 64), seed=su.get("roa_seed", 0),
-                           margin=float(su.get("roa_margin", 0.8)))
+        if getattr(balance, "S", None) is None:
+            raise ConfigError("swing_up without rho needs an LQR balancing controller: its Riccati solution P "
+                              "measures the region of attraction")
+        roa = estimate_roa(balance.S, balance.x_eq, converges(plant, balance, dt=dt, u_limits=limits),
+                           cyclic=swing.cyclic(plant.nx), samples=su.get("roa_samples", 64),
+                           seed=su.get("roa_seed", 0), margin=float(su.get("roa_margin", 0.8)))
         rho = roa.rho
     return supervisor(swing, balance, rho, hysteresis=float(su.get("hysteresis", 2.0)), roa=roa)
 

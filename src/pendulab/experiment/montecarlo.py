@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.experiment import runner
+from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
 
 INERTIAL = ("kg", "kg m^2")
@@ -82,9 +84,7 @@ def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.n
 
 def run_chunk(config: dict, spec: MonteCarloSpec, indices, gains=None) -> np.ndarray:
     """Rows (``COLUMNS``) of the rollouts ``indices``; a pure function of its arguments (Dask task)."""
-    from pendulab import experiment
-
-    setup = experiment.build(config)
+    setup = runner.build(config)
     P, seeds = drawn_plants(setup, spec, indices)
     X0 = np.tile(setup.x0, (len(indices), 1))
     G = None if gains is None else np.broadcast_to(gains, (len(indices), *np.shape(gains)))
@@ -137,10 +137,7 @@ class MonteCarloResult:
 
     def replay(self, index: int):
         """Full trajectory of sample ``index`` (identical to its batch rollout)."""
-        from pendulab import experiment
-        from pendulab.sim import simulate
-
-        setup = experiment.build(self.config)
+        setup = runner.build(self.config)
         plant = setup.sim_plant.model.plant(drawn_parameters(setup.sim_plant.params, self.spec, index))
         return simulate(plant, setup.x0, seed=draw_seed(self.spec.seed, index), **{**setup.loop, "name": f"sample {index}"})
 
@@ -205,10 +202,8 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
     ``progress(done, total)`` is called as chunks finish. Ctrl-C stops after the chunks in
     flight and returns the finished samples with ``interrupted=True``.
     """
-    from pendulab import experiment
-
-    cfg = config if isinstance(config, dict) else experiment.load(config)
-    setup = experiment.build(cfg)
+    cfg = config if isinstance(config, dict) else runner.load(config)
+    setup = runner.build(cfg)
     if not hasattr(setup.sim_plant, "params") or setup.sim_plant.params is None:
         raise ConfigError("montecarlo needs a nonlinear system with a parameter set (model.name, model.parameter_set)")
     metric = spec.metric(setup)

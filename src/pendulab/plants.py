@@ -1,0 +1,183 @@
+"""Plants: what analysis, design and simulation take.
+
+- :class:`Plant` binds a system's compiled model (:class:`pendulab.systems.base.Model`) to
+  validated parameter values ``p``.
+- :class:`LinearModel` is a continuous-time LTI model about an operating point: a
+  linearization, or a printed model; it offers the same plant interface, and ``ss()`` gives
+  the python-control ``StateSpace``.
+
+Shared interface: ``state_names``, ``input_names``, ``output_names``, ``C``, ``nx``,
+``nu``, ``code`` (the generated module with ``rhs``), ``p``, ``rhs``, ``jacobians``,
+``equilibrium``, ``check_state``, ``describe``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from pendulab.errors import EquilibriumError, unknown_key_error
+from pendulab.mechanics import codegen
+
+
+class Plant:
+    """A compiled model bound to validated parameter values ``p``.
+
+    Interface shared with :class:`LinearModel` (see the module docstring).
+    """
+
+    def __init__(self, model, params):
+        self.model = model
+        self.params = params
+        self.p = model.compiled.extend(params.vector(model))
+        self.compiled = model.compiled
+        self.code = model.compiled.code
+        self.state_names = model.state_names
+        self.input_names = model.input_names
+        self.C = model.output_matrix()
+        self.output_names = tuple(self.state_names[i] for i in range(self.C.shape[0]))
+        self.name = model.name
+
+    @property
+    def nx(self) -> int:
+        return self.compiled.nx
+
+    @property
+    def nu(self) -> int:
+        return self.compiled.nu
+
+    def describe(self) -> str:
+        return f"{self.model.name} ({self.model.variant}) with parameter set {self.params.name!r}"
+
+    def rhs(self, x, u=None) -> np.ndarray:
+        return self.compiled.rhs(x, u, self.p)
+
+    def check_state(self, x) -> None:
+        """Raise if ``x`` is not an admissible state of this mechanism (e.g. outside a workspace)."""
+        if self.model.system.check_state is not None:
+            self.model.system.check_state(self, np.asarray(x, float))
+
+    def jacobians(self, x, u=None) -> tuple[np.ndarray, np.ndarray]:
+        return self.compiled.jacobians(x, u, self.p)
+
+    def energy(self, x) -> float:
+        return self.compiled.energy(x, self.p)
+
+    @cached_property
+    def equilibria(self) -> dict[str, np.ndarray]:
+        return {name: f(self.nx) for name, f in self.model.system.equilibria.items()}
+
+    def equilibrium(self, at) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_eq, u_eq)`` for a named equilibrium or a state vector.
+
+        For a state vector the input is the least-squares solution of ``f(x, u) = 0``;
+        raises :class:`EquilibriumError` when no input makes ``x`` an equilibrium.
+        """
+        if isinstance(at, str):
+            if at not in self.equilibria:
+                raise unknown_key_error(EquilibriumError, f"equilibrium of {self.name}", at, list(self.equilibria))
+            x = self.equilibria[at]
+        else:
+            x = np.asarray(at, dtype=float).reshape(-1)
+            if x.shape != (self.nx,):
+                raise EquilibriumError(
+                    f"--at has {x.size} values but {self.name} has {self.nx} states {list(self.state_names)}"
+                )
+        self.check_state(x)
+        u = np.zeros(self.nu)
+        f0 = self.rhs(x, u)
+        if self.nu and np.linalg.norm(f0) > 0:
+            _, B = self.jacobians(x, u)
+            u = np.linalg.lstsq(B, -f0, rcond=None)[0]
+        check_equilibrium(self, x, u)
+        return x, u
+
+
+def check_equilibrium(plant, x, u, tol: float = 1e-9) -> None:
+    """Raise :class:`EquilibriumError` unless ``‖f(x, u)‖ ≤ tol (1 + ‖x‖)``."""
+    r = plant.rhs(x, u)
+    if not np.linalg.norm(r) <= tol * (1.0 + np.linalg.norm(x)):
+        raise EquilibriumError(
+            f"x = {np.round(x, 6).tolist()}: not an equilibrium of {plant.name} "
+            f"(‖f(x, u)‖ = {np.linalg.norm(r):.3g} with the best input u = {np.round(u, 6).tolist()}); "
+            "pass affine=True (CLI: --affine) for the affine linearization at a non-equilibrium point"
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class LinearModel:
+    """Continuous-time LTI model about an operating point; also usable as a simulation plant."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    x_eq: np.ndarray
+    u_eq: np.ndarray
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    name: str = "linear"
+    source: str = ""
+    system: str = ""
+    f0: np.ndarray | None = None  # drift of an affine linearization (None at an equilibrium)
+    params: object = field(default=None, repr=False)
+
+    @property
+    def nx(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def nu(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(
+            self.state_names[int(np.argmax(row))] if np.count_nonzero(row) == 1 else f"y{i + 1}"
+            for i, row in enumerate(self.C)
+        )
+
+    def describe(self) -> str:
+        return f"linear model {self.name!r} ({self.source})"
+
+    # --- plant interface ---------------------------------------------------------------
+
+    @cached_property
+    def code(self):
+        n, m = self.nx, self.nu
+        material = f"linear:{n}:{m}:{self.state_names}:{self.input_names}"
+        return codegen.load_or_generate(
+            f"linear{n}x{m}", material, ("linalg", "linear", "friction", "loop"),
+            lambda: codegen.linear_source(f"linear{n}x{m}", n, m, self.state_names, self.input_names),
+        )
+
+    @cached_property
+    def p(self) -> np.ndarray:
+        """The generated module's parameter vector ``[vec A, vec B, x_eq, u_eq, f0]`` (row-major;
+        ``f0`` zero at an equilibrium)."""
+        f0 = np.zeros(self.nx) if self.f0 is None else self.f0
+        return np.concatenate([self.A.ravel(), self.B.ravel(), self.x_eq, self.u_eq, f0]).astype(float)
+
+    def rhs(self, x, u=None) -> np.ndarray:
+        u = self.u_eq if u is None else np.asarray(u, float)
+        drift = 0.0 if self.f0 is None else self.f0
+        return drift + self.A @ (np.asarray(x, float) - self.x_eq) + self.B @ (u - self.u_eq)
+
+    def jacobians(self, x=None, u=None) -> tuple[np.ndarray, np.ndarray]:
+        return self.A, self.B
+
+    def check_state(self, x) -> None:
+        """Every state is admissible for a linear model."""
+
+    def equilibrium(self, at=None) -> tuple[np.ndarray, np.ndarray]:
+        """A linear model has one operating point: its own."""
+        return self.x_eq, self.u_eq
+
+    @property
+    def equilibria(self) -> dict[str, np.ndarray]:
+        return {"operating point": self.x_eq}
+
+    def eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
