@@ -50,7 +50,7 @@ def margin_table() -> str:
 def filter_order_table() -> str:
     """NRMSE of γ̂ on q1 (t ≥ 1 s) when the low-pass acts on the force (pendulab) or on the
     acceleration injection before multiplying by M̂ (the thesis's order, B eq. 50), same run."""
-    from pendulab.estimation.sliding_mode import Butterworth2
+    from pendulab.estimation.filters import Butterworth
 
     rows = ["| experiment | filter the force −M̂ C3 sign e1 (pendulab) | filter C3 sign e1, then × −M̂ (thesis) |",
             "|---|---|---|"]
@@ -59,7 +59,8 @@ def filter_order_table() -> str:
         r, obs = run.result, run.observer
         M = np.array([obs.plant.compiled.mass(x, obs.p) for x in r.xhat])
         acc = -np.linalg.solve(M, r.injection[..., None])[..., 0]  # mean C3 sign(e1) per period
-        thesis = -np.einsum("kij,kj->ki", M, Butterworth2(obs.wc, 2).filter(r.t, acc))
+        low = Butterworth(obs.wc).filter(r.t, acc)  # row k: after the input of period k, as γ̂ at k + 1
+        thesis = -np.einsum("kij,kj->ki", M, np.vstack([np.zeros((1, acc.shape[1])), low[:-1]]))
         gamma = 0.15 * np.sin(2 * np.pi * r.t)
         k = r.t >= 1.0
 

@@ -16,7 +16,7 @@ ARTIFACTS = Path(__file__).parents[1] / "out" / "test-artifacts"
 @pytest.fixture(scope="module")
 def furuta_run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("drop")
-    experiment.run("furuta-drop").result.save(folder, plots=False)
+    experiment.run("furuta-drop").result.save(folder)
     return folder
 
 
@@ -32,7 +32,7 @@ def test_frames_follow_the_kinematics(furuta_run):
 
 
 def test_closed_chain_frames_keep_the_loop_closed(tmp_path):
-    experiment.run("fivebar-compound-lqr").result.save(tmp_path, plots=False)
+    experiment.run("fivebar-compound-lqr").result.save(tmp_path)
     fr = frames(tmp_path, fps=10)
     e1, e5, end = (fr.names.index(n) for n in ("elbow1", "elbow5", "end_effector"))
     assert np.allclose(np.linalg.norm(fr.points[:, end] - fr.points[:, e1], axis=1), 0.455, atol=1e-9)

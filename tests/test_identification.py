@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from pendulab.errors import ConfigError, DesignError
-from pendulab.estimation.sliding_mode import Butterworth2, check_c3, check_gain, gains_from_pole, theorem1_bound
+from pendulab.estimation.filters import Butterworth
+from pendulab.estimation.sliding_mode import check_c3, check_gain, gains_from_pole, theorem1_bound
 from pendulab.identification.excitation import chirp, multisine, prbs
 from pendulab.identification.friction import fit_coulomb_viscous, fit_dahl
 
@@ -34,11 +35,11 @@ def test_gain_design_and_checks():
 
 def test_butterworth_dc_gain_nyquist_and_zero_phase():
     t = np.arange(0, 4, 1e-3)
-    f = Butterworth2(wc=50.0, channels=1)
+    f = Butterworth(wc=50.0)
     y = f.filter(t, np.ones((t.size, 1)))
     assert y[-1, 0] == pytest.approx(1.0, abs=1e-9)
     with pytest.raises(DesignError, match="below the Nyquist rate"):
-        Butterworth2(wc=4000.0, channels=1).sampled(1e-3)
+        Butterworth(wc=4000.0).sos(1e-3)
     u = np.sin(2 * np.pi * 2.0 * t)[:, None]
     causal, zp = f.filter(t, u)[:, 0], f.filter(t, u, zero_phase=True)[:, 0]
     lag = lambda y: np.argmax(np.correlate(y[1000:3000], u[1000:3000, 0], "full")) - 1999  # noqa: E731

@@ -9,6 +9,7 @@ from pendulab import experiment
 from pendulab.experiment import montecarlo as mc
 from pendulab.sim import simulate
 from pendulab.sim.batch import BatchMetric, simulate_batch
+from pendulab.viz.plots import plot_montecarlo, plot_result
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,8 @@ def test_files_and_worst_case_replay(cfg, tmp_path):
     from scipy.io import loadmat
 
     r = mc.run(cfg, mc.spec_from_config(cfg, n=20, worst=2))
-    r.save(tmp_path)
+    r.save(tmp_path, with_replay=plot_result)
+    plot_montecarlo(r, tmp_path)
     rows = np.loadtxt(tmp_path / "samples.csv", delimiter=",", skiprows=1)
     assert rows.shape[0] == 20
     header = (tmp_path / "samples.csv").read_text().splitlines()[0].split(",")
@@ -108,21 +110,14 @@ def test_tuning_rejects_non_lqr_experiments():
 
 
 def _batch_both_ways(plant, X0, P, seeds, **loop):
-    """The same batch through the general kernel and the lock-step one."""
-    from pendulab.sim.closed_loop import prepare
+    """The same batch one rollout at a time and in lock-step lanes."""
+    from pendulab.sim.loop import prepare
 
-    lp = prepare(plant, **loop)
-    assert lp.lock_step
-    R = X0.shape[0]
-    K = np.ascontiguousarray(np.broadcast_to(lp.K, (R, *lp.K.shape)))
-    PC = np.ascontiguousarray(np.broadcast_to(lp.pc, (R, *lp.pc.shape)))
-    metric = (1, np.deg2rad(1.0), 1.0, np.deg2rad(2.0), 0, 50.0)
-    outs = []
-    for kernel in (plant.code.closed_loop_batch, plant.code.closed_loop_lanes_batch):
-        out = np.full((R, 7), -7.0)
-        kernel(X0, P, K, PC, seeds, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), *metric, out)
-        outs.append(out)
-    return outs
+    assert prepare(plant, **loop).config.lock_step
+    metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=1.0, band=np.deg2rad(1.0), bound_channel="q1",
+                         bound=50.0)
+    return [simulate_batch(plant, X0, metric=metric, params=P, seeds=seeds, lock_step=lanes, **loop).values
+            for lanes in (False, True)]
 
 
 @pytest.mark.parametrize("with_observer", [False, True])

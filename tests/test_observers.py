@@ -7,9 +7,9 @@ import pytest
 from pendulab import experiment
 from pendulab.analysis.linearize import linearize
 from pendulab.errors import ConfigError, DesignError
-from pendulab.estimation.model_observer import nonlinear_luenberger, observe, sliding_mode_observer
+from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer
 from pendulab.mechanics.friction import Coulomb, Dahl, JointFriction
-from pendulab.sim import Encoder, simulate
+from pendulab.sim import Encoder, observe, simulate
 from pendulab.sim.reference import simulate_reference
 from pendulab.systems import resolve
 
@@ -32,8 +32,8 @@ def test_kernel_equals_reference_with_observer_and_friction(fivebar, continuous,
               encoder=Encoder(), u_ff=lambda t: [0.05 * np.sin(6 * t), 0.1 * np.cos(4 * t)],
               disturbance=lambda t: -_gamma(np.array([t]))[0])
     r = simulate(fivebar, np.zeros(4), seed=3, **kw)
-    _, X, XH, U, Y, GH, _ = simulate_reference(fivebar, np.zeros(4), seed=3, **kw)
-    for a, b in ((r.x, X), (r.xhat, XH), (r.y, Y), (r.gamma_hat, GH)):
+    ref = simulate_reference(fivebar, np.zeros(4), seed=3, **kw)
+    for a, b in ((r.x, ref.x), (r.xhat, ref.xhat), (r.y, ref.y), (r.gamma_hat, ref.gamma_hat)):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
 
 

@@ -14,12 +14,12 @@ from pendulab.systems import resolve
 
 def compare(plant, x0, **kw):
     r = simulate(plant, x0, seed=11, **kw)
-    t, X, XH, U, Y, _, _ = simulate_reference(plant, x0, seed=11, **kw)
-    np.testing.assert_allclose(r.x, X, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(r.u, U, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(r.y, Y, rtol=1e-10, atol=1e-10)
+    ref = simulate_reference(plant, x0, seed=11, **kw)
+    np.testing.assert_allclose(r.x, ref.x, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(r.u, ref.u, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(r.y, ref.y, rtol=1e-10, atol=1e-10)
     if r.xhat is not None:
-        np.testing.assert_allclose(r.xhat, XH, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(r.xhat, ref.xhat, rtol=1e-10, atol=1e-10)
     return r
 
 

@@ -13,6 +13,7 @@ from pendulab.errors import ConfigError
 from pendulab.estimation import luenberger
 from pendulab.params import load_linear_model
 from pendulab.sim import Encoder, simulate
+from pendulab.viz.plots import plot_result
 
 Q_THESIS = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
 
@@ -76,7 +77,7 @@ def test_result_files(furuta, design, tmp_path):
     lin, ctrl, obs = design
     r = simulate(furuta, lin.x_eq + [0, -0.1, 0, 0], duration=0.3, controller=ctrl, observer=obs,
                  u_limits=(-24, 24), encoder=Encoder(), seed=5, name="files")
-    files = {p.name for p in r.save(tmp_path)}
+    files = {p.name for p in r.save(tmp_path) + plot_result(r, tmp_path)}
     assert {"trajectory.csv", "summary.json", "result.mat", "states.png", "input.png", "estimation_error.png"} <= files
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert header == ["t", "q1", "q2", "dq1", "dq2", "q1_hat", "q2_hat", "dq1_hat", "dq2_hat", "V", "q1_meas", "q2_meas"]

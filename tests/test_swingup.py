@@ -75,11 +75,11 @@ def test_kernel_equals_reference_with_supervisor(swingup):
     differences grow beyond that later, so the comparison stops at 3.2 s."""
     loop = {**swingup.loop, "duration": 3.2}
     r = simulate(swingup.plant, np.zeros(4), seed=1, **loop)
-    t, X, XH, U, Y, _, MODE = simulate_reference(swingup.plant, np.zeros(4), seed=1, **loop)
-    np.testing.assert_allclose(r.x, X, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(r.u, U, rtol=1e-10, atol=1e-10)
-    np.testing.assert_array_equal(r.mode, MODE)
-    assert (MODE == 1).any()  # the run includes the hand-over
+    ref = simulate_reference(swingup.plant, np.zeros(4), seed=1, **loop)
+    np.testing.assert_allclose(r.x, ref.x, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(r.u, ref.u, rtol=1e-10, atol=1e-10)
+    np.testing.assert_array_equal(r.mode, ref.mode)
+    assert (ref.mode == 1).any()  # the run includes the hand-over
 
 
 def test_hysteresis_falls_back_to_swing_up(swingup):

@@ -191,7 +191,11 @@ def simulate(
     from pendulab import experiment
 
     run = experiment.run(experiment.load(config))
-    files = run.result.save(out, plots=not no_plots)
+    files = run.result.save(out)
+    if not no_plots:
+        from pendulab.viz.plots import plot_result
+
+        files += plot_result(run.result, out)
     checks = [{"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed} for c in run.checks]
     if json_out:
         _print_json({**run.result.summary(), "checks": checks, "files": [str(f) for f in files]})
@@ -310,7 +314,9 @@ def montecarlo(
     finally:
         if client is not None:
             client.close()
-    files = result.save(out)
+    from pendulab.viz.plots import plot_montecarlo, plot_result
+
+    files = result.save(out, with_replay=plot_result) + plot_montecarlo(result, out)
     s = result.summary()
     if json_out:
         return _print_json({**s, "files": [str(f) for f in files]})

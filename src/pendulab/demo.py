@@ -14,6 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from pendulab import experiment
+from pendulab.analysis.lti import controllability, observability
+from pendulab.systems import get_system
+from pendulab.viz.plots import plot_result, plot_roa, plot_swingup
+
 
 @dataclass
 class DemoReport:
@@ -33,10 +38,6 @@ def run_demo(out: Path | str = "out/demo", progress=None, swing_up: bool = False
     ``swing_up``: from hanging at rest, swing up and catch (:func:`run_swingup_demo`)."""
     if swing_up:
         return run_swingup_demo(out, progress)
-    from pendulab import experiment
-    from pendulab.analysis.lti import controllability, observability
-    from pendulab.systems import get_system
-
     say = progress or (lambda s: None)
     report = DemoReport()
     say("loading the Furuta model (derived and compiled on first use, then cached)")
@@ -67,7 +68,7 @@ def run_demo(out: Path | str = "out/demo", progress=None, swing_up: bool = False
     report.add("ITAE q2", f"{q2['itae']:.4g} rad s^2")
     report.add("checks", "pass" if run.passed else "FAIL: " + "; ".join(c.name for c in run.checks if not c.passed))
     say("writing trajectory.csv, summary.json, result.mat and plots")
-    report.files = res.save(out)
+    report.files = res.save(out) + plot_result(res, out)
     report.run = run
     return report
 
@@ -75,9 +76,6 @@ def run_demo(out: Path | str = "out/demo", progress=None, swing_up: bool = False
 def run_swingup_demo(out: Path | str = "out/demo-swingup", progress=None) -> DemoReport:
     """Swing-up and catch on the Furuta pendulum (experiment ``furuta-swingup``): region of
     attraction of the balancing loop, then the supervised run from hanging at rest."""
-    from pendulab import experiment
-    from pendulab.viz.plots import plot_roa, plot_swingup
-
     say = progress or (lambda s: None)
     report = DemoReport()
     say("estimating the balancing loop's region of attraction, then swinging up")
@@ -94,7 +92,7 @@ def run_swingup_demo(out: Path | str = "out/demo-swingup", progress=None) -> Dem
     report.add("checks", "pass" if run.passed else "FAIL: " + "; ".join(c.name for c in run.checks if not c.passed))
     say("writing trajectory.csv, summary.json, result.mat and plots")
     out = Path(out)
-    report.files = res.save(out)
+    report.files = res.save(out) + plot_result(res, out)
     energy = np.array([sup.swing.energy(run.plant, x) for x in res.x])
     report.files.append(plot_swingup(res, energy, sup.swing.E0, out / "swingup.png"))
     report.files.append(plot_roa(sup.roa, out / "region_of_attraction.png"))

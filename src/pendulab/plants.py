@@ -149,7 +149,7 @@ class LinearModel:
         n, m = self.nx, self.nu
         material = f"linear:{n}:{m}:{self.state_names}:{self.input_names}"
         return codegen.load_or_generate(
-            f"linear{n}x{m}", material, ("linalg", "linear", "friction", "loop"),
+            f"linear{n}x{m}", material, ("linalg", "linear", "friction"),
             lambda: codegen.linear_source(f"linear{n}x{m}", n, m, self.state_names, self.input_names),
         )
 

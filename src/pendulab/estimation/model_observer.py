@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pendulab.errors import ConfigError, DesignError
-from pendulab.estimation.sliding_mode import Butterworth2, check_c3, check_gain
+from pendulab.estimation.filters import Butterworth
+from pendulab.estimation.sliding_mode import check_c3, check_gain
 
 
 MODEL_AT = ("estimate", "measured", "plant")  # order: the kernel's MODEL_AT_* codes
@@ -78,25 +79,10 @@ class ModelObserver:
         """Observer state size: x̂ and the integral of the injection (one per channel)."""
         return self.plant.nx + self.C.shape[0]
 
-    def sampled_filter(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """ZOH Butterworth ``(Af, Bf)`` of the uncertainty estimate at period ``dt`` (zeros if ``wc`` = 0);
+    def filter_sections(self, dt: float) -> np.ndarray:
+        """Second-order sections of the uncertainty low-pass at period ``dt`` (none when ``wc`` = 0);
         refuses a cut-off at or above the Nyquist rate."""
-        ny = self.C.shape[0]
-        if self.wc == 0:
-            return np.zeros((2 * ny, 2 * ny)), np.zeros((2 * ny, ny))
-        Af, Bf, _ = Butterworth2(self.wc, ny).sampled(dt)
-        return np.ascontiguousarray(Af), np.ascontiguousarray(Bf)
-
-    def initial_state(self, xhat0) -> np.ndarray:
-        s = np.zeros(self.n_states)
-        s[: self.plant.nx] = xhat0
-        return s
-
-    def kernel_model(self) -> tuple:
-        """``om`` of the kernel's ``observer_rhs``."""
-        c = np.ascontiguousarray
-        return (self.p, c(self.C, dtype=float), c(self.L, dtype=float), c(self.S, dtype=float), c(self.c3, dtype=float),
-                self.model_code, bool(self.continuous))
+        return Butterworth(self.wc).sos(dt) if self.wc > 0 else np.zeros((0, 6))
 
     def as_dict(self) -> dict:
         return {"type": self.kind, "L": self.L.tolist(), "S": self.S.tolist(), "wc": self.wc,
@@ -158,46 +144,3 @@ def nonlinear_luenberger(plant, lin, poles, *, C=None, substeps: int = 4, contin
     ny = lo.C.shape[0]
     return ModelObserver("luenberger", plant, lo.C, lo.L, np.zeros_like(lo.L), np.zeros(ny), 0.0, int(substeps),
                          "estimate", bool(continuous), info={"poles": [complex(p).real if complex(p).imag == 0 else str(p) for p in lo.poles]})
-
-
-@dataclass
-class ObserverRecord:
-    """An offline observer run: estimates, uncertainty estimate and the injection force."""
-
-    t: np.ndarray
-    xhat: np.ndarray
-    gamma_hat: np.ndarray  # causal: the low-pass as run in the loop
-    injection: np.ndarray  # −M̂(η̂) · mean of C3 sign(e1) over each period (N·m)
-    wc: float
-
-    def gamma_zero_phase(self) -> np.ndarray:
-        """The injection low-passed forward and backward: ``γ̂`` without the filter's delay."""
-        return Butterworth2(self.wc, self.injection.shape[1]).filter(self.t, self.injection, zero_phase=True)
-
-
-def observe(observer: ModelObserver, t, y, u, xhat0=None) -> ObserverRecord:
-    """Run ``observer`` over recorded outputs ``y`` and inputs ``u`` sampled at ``t`` (uniform)."""
-    from pendulab.io.records import check_record
-
-    t, y, u = check_record(t, y, u, names=("y", "u"))
-    y, u = (np.ascontiguousarray(np.reshape(a, (t.size, -1)), float) for a in (y, u))
-    ny, nx = observer.C.shape
-    if y.shape[1] != ny:
-        raise ConfigError(f"y has {y.shape[1]} columns: the observer measures {ny} outputs")
-    if u.shape[1] != observer.plant.nu:
-        raise ConfigError(f"u has {u.shape[1]} columns: {observer.plant.name} has {observer.plant.nu} inputs")
-    dt = float(t[1] - t[0])
-    if not np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-12):
-        raise ConfigError("t: the observer needs uniformly sampled records")
-    Af, Bf = observer.sampled_filter(dt)
-    if observer.model_at == "plant" or observer.continuous:
-        raise ConfigError(f"observer model_at = {observer.model_at!r}, continuous = {observer.continuous}: "
-                          "a recorded run has only its samples (use model_at 'estimate' or 'measured')")
-    x0 = np.linalg.pinv(observer.C) @ y[0] if xhat0 is None else np.asarray(xhat0, float)
-    if x0.shape != (nx,):
-        raise ConfigError(f"xhat0 has {x0.size} values: the observer has {nx} states")
-    n1 = t.size
-    XH, GH, VR = np.empty((n1, nx)), np.empty((n1, ny)), np.empty((n1, ny))
-    observer.plant.code.observe(y, u, dt, observer.kernel_model(), observer.substeps, observer.window,
-                                observer.initial_state(x0), Af, Bf, XH, GH, VR)
-    return ObserverRecord(t, XH, GH, VR, observer.wc)

@@ -7,14 +7,14 @@ channel the error obeys ``ë1 = −c2 e1 − c1 ė1 − c3 sign(e1) + ξ`` (B eq
 - ``c1, c2`` place the linear error poles: ``s² + c1 s + c2`` with a double pole at λ gives
   ``c1 = −2λ``, ``c2 = λ²`` (λ = −5 ⇒ C1 = 10 I, C2 = 25 I; λ = −50 ⇒ 100 I, 2500 I);
 - Theorem 1 (B eq. 42) bounds ``c3`` from below for a disturbance bound ``|ξ| ≤ μ``;
-- the equivalent control, averaged by a second-order Butterworth low-pass (B eqs. 51–53),
-  estimates the uncertainty: ``γ̂ = −M̂(η) · LPF[C3 sign(e1)]`` (B eq. 50).
+- the equivalent control, averaged by a second-order Butterworth low-pass (B eqs. 51–53;
+  :class:`pendulab.estimation.filters.Butterworth`), estimates the uncertainty:
+  ``γ̂ = −M̂(η) · LPF[C3 sign(e1)]`` (B eq. 50).
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -74,55 +74,3 @@ def check_c3(C1, C2, C3, mu, theta: float = 0.5) -> np.ndarray:
                       f"{np.round(bounds[low], 4).tolist()} (c3 = {np.diag(C3)[low].tolist()}, mu = {mu[low].tolist()}, "
                       f"theta = {theta}): convergence is not guaranteed", stacklevel=2)
     return bounds
-
-
-@dataclass(frozen=True)
-class Butterworth2:
-    """Second-order Butterworth low-pass per channel in state space (B eqs. 51–53).
-
-    ``A = I ⊗ [[0, 1], [−ωc², −√2 ωc]]``, ``B = I ⊗ [0; ωc²]``, ``C = I ⊗ [1, 0]``; ``ωc`` in rad/s.
-    """
-
-    wc: float
-    channels: int
-
-    def __post_init__(self):
-        if not self.wc > 0:
-            raise DesignError(f"wc = {self.wc!r}: the cut-off must be > 0 rad/s")
-
-    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        I = np.eye(self.channels)
-        Af = np.array([[0.0, 1.0], [-self.wc**2, -np.sqrt(2.0) * self.wc]])
-        return np.kron(I, Af), np.kron(I, np.array([[0.0], [self.wc**2]])), np.kron(I, np.array([[1.0, 0.0]]))
-
-    def sampled(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """ZOH discretization at ``dt``; refuses a cut-off at or above the Nyquist rate π/dt."""
-        from pendulab.control.statefeedback import discretize
-
-        if not self.wc < np.pi / dt:
-            raise DesignError(f"wc = {self.wc} rad/s: must be below the Nyquist rate pi/dt = {np.pi / dt:.4g} rad/s "
-                              f"of the sample period dt = {dt} s")
-        A, B, C = self.matrices()
-        Ad, Bd = discretize(A, B, dt)
-        return Ad, Bd, C
-
-    def filter(self, t: np.ndarray, u: np.ndarray, zero_phase: bool = False) -> np.ndarray:
-        """Filter samples ``u`` (rows at times ``t``, uniform spacing) causally, or forward and
-        backward (``zero_phase``: no delay, squared magnitude; for offline identification, where
-        the thesis shifted the filtered signals by hand)."""
-        from pendulab.io.records import check_record
-
-        t, u = check_record(t, u)
-        dt = float(t[1] - t[0])
-        Ad, Bd, C = self.sampled(dt)
-        y = _run(Ad, Bd, C, u)
-        return _run(Ad, Bd, C, y[::-1])[::-1] if zero_phase else y
-
-
-def _run(Ad, Bd, C, u):
-    x = np.zeros(Ad.shape[0])
-    out = np.empty_like(u)
-    for k in range(u.shape[0]):
-        out[k] = C @ x
-        x = Ad @ x + Bd @ u[k]
-    return out

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulab.errors import ConfigError
+from pendulab.errors import ConfigError, SimulationError
 from pendulab.experiment import runner
 from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
@@ -141,14 +141,14 @@ class MonteCarloResult:
         plant = setup.sim_plant.model.plant(drawn_parameters(setup.sim_plant.params, self.spec, index))
         return simulate(plant, setup.x0, seed=draw_seed(self.spec.seed, index), **{**setup.loop, "name": f"sample {index}"})
 
-    def save(self, out, replay_worst: bool = True, envelope: int = 40) -> list[Path]:
-        """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5``, histograms, worst
-        cases, and ``envelope.png``: the channel over the first ``envelope`` samples, replayed."""
+    def save(self, out, replay_worst: bool = True, with_replay=None) -> list[Path]:
+        """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5`` and, replayed, the worst
+        cases in ``worst/RANK-sampleINDEX/`` (``with_replay(result, folder)`` may add files there, e.g.
+        plots; it returns their paths)."""
         import h5py
         from scipy.io import savemat
 
         from pendulab.sim.result import atomic_write, to_json
-        from pendulab.viz.plots import plot_montecarlo
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -170,30 +170,21 @@ class MonteCarloResult:
                 h.create_dataset(k, data=np.asarray(v).astype("S") if k == "columns" else v)
             h.attrs["summary"] = json.dumps(summary, default=str)
         tmp.replace(paths[3])
-        paths += plot_montecarlo(self, out)
-        if envelope and len(self.index):
-            from pendulab.viz.plots import plot_envelope
-
-            runs = []
-            for idx in self.index[:envelope]:
-                try:
-                    runs.append(self.replay(int(idx)))
-                except Exception as e:  # a failed sample: its samples up to the failure
-                    if getattr(e, "partial", None) is None:
-                        raise
-                    runs.append(e.partial)
-            paths.append(plot_envelope(runs, self.spec.channel or runs[0].output_names[-1],
-                                       self.spec.threshold, out / "envelope.png"))
         if replay_worst:
             for rank, idx in enumerate(self.worst_indices()):
-                try:
-                    res = self.replay(int(idx))
-                except Exception as e:  # a failed sample: keep what it computed
-                    res = getattr(e, "partial", None)
-                    if res is None:
-                        raise
-                paths += res.save(out / "worst" / f"{rank + 1:02d}-sample{int(idx)}")
+                res = self.replay_or_partial(int(idx))
+                folder = out / "worst" / f"{rank + 1:02d}-sample{int(idx)}"
+                paths += res.save(folder)
+                if with_replay is not None:
+                    paths += with_replay(res, folder)
         return paths
+
+    def replay_or_partial(self, index: int):
+        """:meth:`replay`, or for a sample that failed, the samples it computed up to the failure."""
+        try:
+            return self.replay(index)
+        except SimulationError as e:
+            return e.partial
 
 
 def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCarloResult:

@@ -32,6 +32,8 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import read_toml, validate
+from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.loop import BLOCK_KEYWORDS
 
 NUM = (int, float)
 VALUE = (str, int, float, list)
@@ -52,8 +54,8 @@ SCHEMA = {
                  "pole": NUM, "C1": VALUE, "C2": VALUE, "C3": VALUE, "wc": NUM, "mu": (list, *NUM),
                  "model_at": str, "continuous": bool, "window": int, "model_friction": bool,
                  "compensate": bool},
-    "actuator": {"limit": NUM, "u_min": (list, *NUM), "u_max": (list, *NUM)},
-    "sensors": {"encoder_ppr": int, "decoding": int, "noise_std": (list, *NUM)},
+    "actuator": {},
+    "sensors": {},
     "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM,
                "estimation_error_after": NUM, "gamma_nrmse_below": NUM, "gamma_from": NUM,
                "identified_within": NUM, "settle_channel": str, "settle_band_deg": NUM, "settled_by": NUM,
@@ -71,6 +73,9 @@ SCHEMA = {
     "tune": {"n": int, "seed": int, "spread": NUM, "iterations": int, "quantile": NUM, "q_bounds": list,
              "r_bounds": list},
 }
+for _block in REGISTRY:  # each block declares the experiment-file entries that configure it
+    for _table, _keys in _block.schema.items():
+        SCHEMA[_table].update(_keys)
 DISTURBANCE = {"t": NUM, "joint": str, "impulse": NUM}
 
 
@@ -161,7 +166,6 @@ def build(config, name: str | None = None) -> Setup:
     from pendulab.estimation.model_observer import nonlinear_luenberger
     from pendulab.io.matrices import parse_matrix
     from pendulab.mechanics.friction import JointFriction
-    from pendulab.sim import Encoder
 
     cfg = config if isinstance(config, dict) else load(config)
     name = name or cfg.get("name", "experiment")
@@ -228,14 +232,6 @@ def build(config, name: str | None = None) -> Setup:
             raise ConfigError("[swing_up] needs a balancing [controller] to hand over to")
         controller = _supervisor(cfg["swing_up"], plant, controller, dt, cfg.get("actuator", {}))
 
-    act = cfg.get("actuator", {})
-    limits = None
-    if "limit" in act:
-        limits = (-float(act["limit"]), float(act["limit"]))
-    elif "u_min" in act or "u_max" in act:
-        limits = (act.get("u_min", -np.inf), act.get("u_max", np.inf))
-    sens = cfg.get("sensors", {})
-    encoder = Encoder(sens["encoder_ppr"], sens.get("decoding", 4)) if "encoder_ppr" in sens else None
     xhat0 = None
     if "initial_estimate" in obs_cfg:
         xhat0 = _angles_to_rad(plant, obs_cfg["initial_estimate"], unit, "observer.initial_estimate")
@@ -249,11 +245,16 @@ def build(config, name: str | None = None) -> Setup:
     loop = dict(
         duration=duration, dt=dt, substeps=sim.get("substeps", 1), controller=controller,
         observer=None if offline else observer,
-        feedback=None if offline else obs_cfg.get("feedback"), compensate=obs_cfg.get("compensate", False), u_limits=limits,
-        encoder=encoder, noise_std=sens.get("noise_std", 0.0), xhat0=xhat0, disturbance=W,
-        u_ff=_excitation(cfg["excitation"], plant, t) if "excitation" in cfg else None,
+        feedback=None if offline else obs_cfg.get("feedback"), compensate=obs_cfg.get("compensate", False),
+        xhat0=xhat0, u_ff=_excitation(cfg["excitation"], plant, t) if "excitation" in cfg else None,
         friction=JointFriction.from_config(cfg["friction"]) if "friction" in cfg else None, name=name,
     )
+    for block in REGISTRY:  # sensors, actuators: each block reads its own entries
+        if block.keyword in BLOCK_KEYWORDS:
+            value = block.from_config(cfg)
+            if value is not None:
+                loop[block.keyword] = value
+    loop["disturbance"] = W
     return Setup(name, cfg, plant, sim_plant, x0, sim.get("seed"), loop, design_model, controller, observer)
 
 

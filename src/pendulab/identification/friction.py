@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.io.records import check_record
+from pendulab.estimation.filters import Butterworth
+from pendulab.io.records import check_record, read_columns
+from pendulab.sim.replay import observe
 
 MAX_CONDITION = 1e10
 
@@ -181,21 +183,19 @@ def identify_from_log(observer, t, y, u, model: str, *, window=None, bounded: bo
     4. per joint, least squares (:func:`identify_friction`); Dahl continues by output error
        (:func:`fit_dahl_output_error`) from the thesis's trapezoidal equation-error fit.
     """
-    from pendulab.estimation.model_observer import observe
-    from pendulab.estimation.sliding_mode import Butterworth2
 
     t, y, u = check_record(t, y, u, names=("positions", "inputs"))
     y = y.reshape(t.size, -1)
     if smooth < 0:
         raise ConfigError(f"smooth = {smooth!r}: the position pre-filter cut-off must be >= 0 rad/s (0: off)")
-    ys = Butterworth2(smooth, y.shape[1]).filter(t, y, zero_phase=True) if smooth > 0 else y
+    ys = Butterworth(smooth).filter(t, y, zero_phase=True) if smooth > 0 else y
     record = observe(observer, t, ys, u)
     gamma = record.gamma_zero_phase()
-    rates = Butterworth2(observer.wc, y.shape[1]).filter(t, np.gradient(ys, t, axis=0), zero_phase=True)
+    rates = Butterworth(observer.wc).filter(t, np.gradient(ys, t, axis=0), zero_phase=True)
     joints = observer.plant.output_names
     fits = identify_friction(t, rates, gamma, model, joints, window=window, bounded=bounded, min_speed=min_speed)
     if model == "dahl":  # the equation error regresses on the smoothed γ̂ itself: refine by output error
-        lowpass = Butterworth2(observer.wc, 1)
+        lowpass = Butterworth(observer.wc)
         k = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
         fits = {j: fit_dahl_output_error(t, rates[:, i], gamma[:, i], fits[j], mask=k,
                                          output_filter=lambda f: lowpass.filter(t, f[:, None], zero_phase=True)[:, 0])
@@ -223,8 +223,6 @@ def friction_truth(plant, friction, model: str) -> dict:
 def read_log(path, positions, inputs):
     """``(t, y, u)`` from a CSV log with a header: ``t``, each position (``<name>_meas`` preferred,
     as written by ``SimulationResult.save``) and each input; errors name the column and row."""
-    from pendulab.io.records import read_columns
-
     cols = read_columns(path, ("t", *inputs))
     names = [f"{p}_meas" if f"{p}_meas" in cols else p for p in positions]
     missing = [n for n in names if n not in cols]

@@ -18,7 +18,7 @@ from pendulab.mechanics import codegen
 class CompiledModel:
     """Compiled ``M``, ``C``, ``G``, ``D``, ``B``, right-hand side and exact Jacobians."""
 
-    TEMPLATES = ("linalg", "mechanical", "pfl", "friction", "loop")
+    TEMPLATES = ("linalg", "mechanical", "pfl", "friction")
     SOURCE = staticmethod(codegen.mechanical_source)
 
     def __init__(self, module: ModuleType):
@@ -169,7 +169,7 @@ class ConstrainedCompiledModel(CompiledModel):
     differentiated at ``η̇ = 0``. Away from rest they fall back to central differences.
     """
 
-    TEMPLATES = ("linalg", "constrained", "pfl", "friction", "loop")
+    TEMPLATES = ("linalg", "constrained", "pfl", "friction")
     SOURCE = staticmethod(codegen.constrained_source)
 
     def __init__(self, module: ModuleType):

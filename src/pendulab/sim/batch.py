@@ -1,10 +1,10 @@
 """Batch rollouts: ensembles of plant parameters × initial states × gains, in one compiled call.
 
-Every rollout runs the arithmetic of :func:`pendulab.sim.simulate`'s kernel (same counter-based
-noise), in parallel over the cores (Numba ``prange``). Bare loops of open chains (RK4, no joint
-friction table, no supervisor, linear feedback, at most a linear observer) advance 16 rollouts
-in lock-step, so that one SIMD call gives the sines of several (``closed_loop_lanes``); other
-loops run one rollout at a time. Rollouts are independent, so the results do not depend on the
+Every rollout runs the arithmetic of :func:`pendulab.sim.simulate`'s loop (same counter-based
+noise), in parallel over the cores (Numba ``prange``). Loops of open chains with a fixed-step
+integrator, no joint friction and no continuous block state (a model-copy observer) advance
+16 rollouts in lock-step, so that one SIMD call gives the sines of several (the generated
+``lanes``); other loops run one rollout at a time. Rollouts are independent, so the results do not depend on the
 number of threads or on how a batch is split into chunks; each is reproduced bit for bit by
 ``simulate`` with its parameters, gain and seed.
 """
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.sim.closed_loop import prepare
+from pendulab.sim.loop import prepare
 
 
 @dataclass(frozen=True)
@@ -68,12 +68,13 @@ def _stack(value, default: np.ndarray, R: int, field: str) -> np.ndarray:
 
 
 def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, controller_params=None,
-                   seeds=None, **loop) -> BatchResult:
+                   seeds=None, lock_step: bool = True, **loop) -> BatchResult:
     """Run ``len(x0s)`` rollouts of the loop described by ``loop`` (the keywords of ``simulate``).
 
     ``params`` (R × n_p) replaces the plant's parameter vector per rollout, ``gains``
     (R × n_u × n_x) the controller's gain, ``controller_params`` the model parameters of a
     partial-feedback-linearization controller, ``seeds`` the noise seeds (default 0..R−1).
+    ``lock_step=False`` runs one rollout at a time even where lanes could (same results).
     """
     lp = prepare(plant, **loop)
     X0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0s, float)))
@@ -90,13 +91,12 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     if S.shape != (R,):
         raise ConfigError(f"seeds has shape {S.shape}: need ({R},)")
     out = np.empty((R, len(COLUMNS)))
-    code = plant.code
-    # bare loops of open chains advance LANES rollouts in lock-step, sines by SIMD: same results
-    kernel = code.closed_loop_lanes_batch if lp.lock_step and hasattr(code, "trig_args") else code.closed_loop_batch
-    kernel(
-        X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, *lp.kernel_args(), plant.state_names.index(metric.channel),
-        float(metric.band), float(metric.settle_from), float(metric.threshold),
-        plant.state_names.index(metric.bound_channel or metric.channel), float(metric.bound), out)
+    code = lp.module
+    kernel = code.lanes_batch if lock_step and lp.config.lock_step else code.batch
+    names = plant.state_names
+    score = (names.index(metric.channel), float(metric.band), float(metric.settle_from), float(metric.threshold),
+             names.index(metric.bound_channel or metric.channel), float(metric.bound))
+    kernel(X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, lp.FR, lp.L, *lp.block_arguments(), score, out)
     return BatchResult(out, S, metric)
 
 

@@ -2,8 +2,8 @@
 
 Files (``SimulationResult.save(DIR)``): ``trajectory.csv`` (header ``t`` then one
 column per named signal: states, estimates ``<name>_hat``, inputs, measured outputs
-``<name>_meas``), ``summary.json`` (setup and metrics), ``result.mat`` (the same
-arrays for MATLAB/Octave) and PNG plots.
+``<name>_meas``), ``summary.json`` (setup and metrics) and ``result.mat`` (the same
+arrays for MATLAB/Octave); :func:`pendulab.viz.plots.plot_result` draws the PNG plots.
 """
 
 from __future__ import annotations
@@ -106,8 +106,8 @@ class SimulationResult:
     def summary(self) -> dict:
         return {"setup": self.meta, "metrics": self.metrics()}
 
-    def save(self, folder, plots: bool = True) -> list[Path]:
-        """Write ``trajectory.csv``, ``summary.json``, ``result.mat`` and plots into ``folder``.
+    def save(self, folder) -> list[Path]:
+        """Write ``trajectory.csv``, ``summary.json`` and ``result.mat`` into ``folder``.
 
         Each file is written to a temporary name and renamed, so an interrupted run
         never leaves a truncated file.
@@ -135,10 +135,6 @@ class SimulationResult:
             mat["xhat"] = self.xhat
         atomic_write(path, lambda f: savemat(f, mat, do_compression=True))
         paths.append(path)
-        if plots:
-            from pendulab.viz.plots import plot_result
-
-            paths += plot_result(self, folder)
         return paths
 
 

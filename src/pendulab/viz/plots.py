@@ -83,10 +83,16 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_montecarlo(mc, folder) -> list[Path]:
-    """``montecarlo.png``: histograms of ITAE, settling time and peak input, success rate in the title."""
+def plot_montecarlo(mc, folder, envelope: int = 40) -> list[Path]:
+    """``montecarlo.png``: histograms of ITAE, settling time and peak input, success rate in the title;
+    ``envelope.png``: the channel over the first ``envelope`` samples, replayed (0: none)."""
     plt = _pyplot()
     folder = Path(folder)
+    paths = []
+    if envelope and len(mc.index):
+        runs = [mc.replay_or_partial(int(i)) for i in mc.index[:envelope]]
+        paths.append(plot_envelope(runs, mc.spec.channel or runs[0].output_names[-1], mc.spec.threshold,
+                                   folder / "envelope.png"))
     fig, axes = plt.subplots(1, 3, figsize=(10, 3))
     for ax, (name, label) in zip(axes, (("itae", "ITAE [rad s²]"), ("settling_time", "settling time [s]"),
                                         ("peak_input", "peak |u|"))):
@@ -100,7 +106,7 @@ def plot_montecarlo(mc, folder) -> list[Path]:
     fig.suptitle(f"{s['experiment']}: {s['completed']} samples, ±{100 * s['spread']:.0f} %, "
                  f"success {100 * s['success_rate']:.1f} %")
     fig.tight_layout()
-    return [_save(fig, folder / "montecarlo.png")]
+    return [_save(fig, folder / "montecarlo.png"), *paths]
 
 
 def plot_motor(c, path) -> Path:

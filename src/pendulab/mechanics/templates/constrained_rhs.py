@@ -203,6 +203,13 @@ def rhs_ws(x, u, w, p, out, wm, wv):
 
 
 @njit(cache=True, error_model="numpy")
+def plant_rhs(x, u, w, p, out, wm, wv):
+    """:func:`rhs_ws` out of line: compiled once with the model, for the loops that call it at
+    several places (stages of an adaptive step, joint friction, model-copy observers)."""
+    rhs_ws(x, u, w, p, out, wm, wv)
+
+
+@njit(cache=True, error_model="numpy")
 def rhs(x, u, p, out):
     """Reduced state derivative without disturbance (allocating convenience)."""
     rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))

@@ -28,20 +28,7 @@ def rhs_ws(x, u, w, p, out, wm, wv):
 
 
 @njit(cache=True, error_model="numpy")
-def pfl_input(x, v, pc, act, gamma, u):
-    """Partial feedback linearization needs a mechanical model; linear plants have none."""
-    raise ValueError("partial feedback linearization needs a mechanical (nonlinear) plant model")
-
-
-@njit(cache=True, error_model="numpy")
-def mass(x, p, out):
-    """Uncertainty estimates need a mechanical model's inertia; linear plants have none."""
-    raise ValueError("a sliding-mode uncertainty estimate needs a mechanical (nonlinear) model")
-
-
-@njit(cache=True, error_model="numpy")
-def energy(x, p):
-    """Swing-up needs a mechanical model's energy; linear plants have none (the return types the stub)."""
-    if x.size > 0:
-        raise ValueError("energy swing-up needs a mechanical (nonlinear) model")
-    return 0.0
+def plant_rhs(x, u, w, p, out, wm, wv):
+    """:func:`rhs_ws` out of line: compiled once with the model, for the loops that call it at
+    several places (stages of an adaptive step, joint friction, model-copy observers)."""
+    rhs_ws(x, u, w, p, out, wm, wv)

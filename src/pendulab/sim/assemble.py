@@ -1,0 +1,463 @@
+"""Generate the compiled loop of one configuration from its block list (cached on disk).
+
+A configuration is a plant module, an ordered list of blocks and an integrator. Its loop
+module holds the kernels (:mod:`pendulab.sim.kernels`, the blocks' hooks), the integrator
+step written out from its tableau (:mod:`pendulab.sim.integrators`), and four drivers:
+
+- ``run``: one rollout, recording every sample (or, with one-row records, scoring it);
+- ``batch``: rollouts in parallel over the cores (Numba ``prange``), each scored on the fly;
+- ``lanes`` / ``lanes_batch``: for open chains with a fixed-step integrator, no joint
+  friction and no continuous block state, ``LANES`` rollouts advanced in lock-step, the
+  sines of their angles by SIMD; per rollout the same arithmetic as ``run``, bit for bit;
+- ``observe`` (observer-only configurations, :mod:`pendulab.sim.replay`): the observer over
+  a recorded run.
+
+A configuration pays only for its blocks: the drivers call each block's hooks in the order
+of :mod:`pendulab.sim.blocks.base`, sized by compile-time constants. The module's file is
+named by a hash of its own source, so any change to a block, a kernel, the generator or the
+plant's code regenerates it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import os
+import sys
+import tempfile
+import typing
+from dataclasses import dataclass, field
+from types import ModuleType
+
+import numpy as np
+
+from pendulab.mechanics.codegen import cache_root
+from pendulab.sim import kernels
+from pendulab.sim.blocks.base import PHASES, ROLES, Block, hook_arguments, kernel_source
+from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines, stage_argument
+from pendulab.version import __version__
+
+LOOP_NAMES = {"k", "r", "ts", "seed", "x", "y", "e", "xh", "d", "v", "u", "w", "gh", "L", "p", "K", "pc", "wm", "wv"}
+STAGE_NAMES = {"xt", "tau", "out", "S"}
+
+
+@dataclass
+class Configuration:
+    """What fixes a loop's code: the plant module, the blocks (in registry order), the integrator."""
+
+    code: ModuleType  # the plant's generated module
+    blocks: tuple  # Block instances
+    tableau: Tableau
+    nxp: int  # integrated plant states: NX plus the joint-friction states
+    friction: bool  # joint friction table present
+    ny: int
+    observe_only: bool = False  # the observer alone, over recorded runs (pendulab.sim.replay)
+    injected: dict = field(default_factory=dict)  # user functions bound into the module
+
+    def signature(self) -> tuple:
+        """What the generated source depends on besides the code of pendulab itself."""
+        return (self.code.__name__, tuple(b.signature() for b in self.blocks), self.tableau.name, self.nxp,
+                self.friction, self.ny, self.observe_only)
+
+    def by_role(self, role: str) -> list:
+        return [b for b in self.blocks if b.role == role]
+
+    @property
+    def observer(self):
+        obs = self.by_role("observer")
+        return obs[0] if obs else None
+
+    @property
+    def continuous(self) -> list:
+        return [b for b in self.blocks if b.continuous.size]
+
+    @property
+    def consumes_y(self) -> bool:
+        """Whether a block other than the sensors reads the measurement during the run."""
+        return any("y" in hook_arguments(f) for b in self.blocks if b.role != "sensor" for f in b.hooks.values())
+
+    @property
+    def lock_step(self) -> bool:
+        """Whether batches of this configuration can advance in lock-step lanes."""
+        return (self.tableau.error is None and hasattr(self.code, "trig_args") and not self.friction
+                and not self.continuous and all(isinstance(b.state, np.ndarray) for b in self.blocks)
+                and not self.observe_only)
+
+
+# --- naming ---------------------------------------------------------------------------------
+
+
+def _arg(block: Block, name: str, stage: dict | None = None) -> str:
+    """The generated expression passed for a hook parameter ``name`` of ``block``."""
+    if name == "P":
+        return f"P_{block.key}"
+    if name == "Z":
+        return f"Z_{block.key}"
+    if stage is not None and name in stage:
+        return stage[name]
+    if name == "S":
+        return f"S_{block.key}"
+    if name in block.records or name in LOOP_NAMES or name in STAGE_NAMES:
+        return name
+    raise ValueError(f"block {block.key}: hook parameter {name!r} is not a loop signal "
+                     f"({', '.join(sorted(LOOP_NAMES | STAGE_NAMES))}) nor one of its records")
+
+
+def _call(block: Block, phase: str, stage: dict | None = None) -> str:
+    f = block.hooks[phase]
+    return f"{f.__name__}({', '.join(_arg(block, a, stage) for a in hook_arguments(f))})"
+
+
+def block_args(cfg: Configuration) -> list[str]:
+    """The drivers' arguments for the blocks: parameters, initial discrete and continuous states."""
+    out = []
+    for b in cfg.blocks:
+        out += [f"P_{b.key}", f"Z0_{b.key}"] + ([f"S0_{b.key}"] if b.continuous.size else [])
+    return out
+
+
+def record_names(cfg: Configuration) -> list[str]:
+    """Records of ``run`` after X: XH (with an observer), U, Y, then the blocks' own."""
+    names = ["X"] + (["XH"] if cfg.observer is not None else []) + ["U", "Y"]
+    for b in cfg.blocks:
+        names += list(b.records)
+    return names
+
+
+def record_widths(cfg: Configuration, nx: int, nu: int, nq: int) -> dict[str, int]:
+    sizes = {"NX": nx, "NU": nu, "NY": cfg.ny, "NQ": nq}
+    widths = {"X": nx, "XH": nx, "U": nu, "Y": cfg.ny}
+    for b in cfg.blocks:
+        widths.update({k: sizes.get(v, v) for k, v in b.records.items()})
+    return widths
+
+
+def _stateful(cfg: Configuration) -> list:
+    """The blocks whose hooks read or write a discrete state."""
+    return [b for b in cfg.blocks if any("Z" in hook_arguments(f) for f in b.hooks.values())]
+
+
+def _copy_state(name: str, value) -> str:
+    """Source copying an initial state (an array, or a NamedTuple of arrays) into a rollout's own."""
+    if isinstance(value, tuple):
+        fields = ", ".join(f"{name.replace('Z_', 'Z0_')}.{f}.copy()" for f in value._fields)
+        return f"{name} = {type(value).__name__}({fields})"
+    return f"{name} = {name.replace('Z_', 'Z0_').replace('S_', 'S0_')}.copy()"
+
+
+def _indent(lines, n: int) -> list[str]:
+    return [" " * n + ln for ln in lines]
+
+
+# --- the phases of a sample -----------------------------------------------------------------
+
+
+def sample_lines(cfg: Configuration) -> list[str]:
+    """Sample and command phases at sample ``k`` into record row ``r``: measurement, estimate,
+    deviation, supervisor, controller, actuators; records X, Y, XH, U."""
+    lines = ["for i in range(NX):", "    X[r, i] = x[i]"]
+    if cfg.consumes_y:
+        lines += ["linear_output(L.Cm, x, y)"] + [_call(b, "sample") for b in cfg.by_role("sensor")]
+        lines += ["for i in range(NY):", "    Y[r, i] = y[i]"]
+    obs = cfg.observer
+    if obs is not None:
+        lines += [_call(obs, "sample"), "for i in range(NX):", "    XH[r, i] = xh[i]",
+                  "    d[i] = e[i] if L.feedback_estimate else x[i] - L.x_ref[i]"]
+    else:
+        lines += ["for i in range(NX):", "    d[i] = x[i] - L.x_ref[i]"]
+    for b in cfg.by_role("supervisor"):
+        lines.append(_call(b, "sample"))
+    ctrl = cfg.by_role("controller")
+    lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
+    lines += [_call(b, "command") for b in cfg.by_role("supervisor") if "command" in b.hooks]
+    lines += ["for j in range(NU):", "    u[j] = v[j]"]
+    lines += [_call(b, "command") for b in cfg.by_role("actuator")]
+    lines += ["for j in range(NU):", "    U[r, j] = u[j]"]
+    return lines
+
+
+def phase_lines(cfg: Configuration, phase: str) -> list[str]:
+    return [_call(b, phase) for role in ROLES for b in cfg.by_role(role) if phase in b.hooks]
+
+
+def _stage_derivative_source(cfg: Configuration, cache: bool) -> tuple[str, list[str]]:
+    """An out-of-line function evaluating the plant (with friction) and every continuous block at
+    one stage; returns its source and its parameter list (for the call)."""
+    params = ["xt"] + [f"st_{b.key}" for b in cfg.continuous] + ["tau", "u", "w", "p", "FR"]
+    body = ["loop_rhs(xt, u, w, p, FR, kx, wm, wv, fw)"]
+    extra = []
+    for b in cfg.continuous:
+        stage = {"S": f"st_{b.key}", "out": f"k_{b.key}"}
+        body.append(_call(b, "derivative", stage))
+        for a in hook_arguments(b.hooks["derivative"]):
+            name = _arg(b, a, stage)
+            if name not in params and name not in extra and name not in ("kx", "wm", "wv", "fw", f"k_{b.key}"):
+                extra.append(name)
+    params += extra + ["kx"] + [f"k_{b.key}" for b in cfg.continuous] + ["wm", "wv", "fw"]
+    src = "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def stage_derivative({', '.join(params)}):",
+                     '    """The plant and the continuous block states at one integrator stage."""',
+                     *_indent(body, 4)]) + "\n"
+    return src, params
+
+
+def integration_lines(cfg: Configuration, params: list[str] | None) -> list[str]:
+    """One sample period of the plant (and the continuous block states)."""
+    tb = cfg.tableau
+    if tb.error is not None:
+        ks = ", ".join(f"K{j + 1}" for j in range(tb.stages))
+        return [f"hstep = adaptive_interval(x, ts, hstep, tol[0], tol[1], u, w, p, FR, wm, wv, fw, {ks}, xt)"]
+    states = [("x", "NXP", "xt", "kx{}")] + [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")
+                                              for b in cfg.continuous]
+    if params is None:  # the bare plant: open chains inline their right-hand side at every stage (the hot
+        # path); closed chains call the model's own compiled one, which every configuration shares
+        rhs = "rhs_ws" if getattr(cfg.code, "KIND", "") == "mechanical" else "plant_rhs"
+
+        def derivative(j, args, ks, tau):
+            return f"{rhs}({args[0]}, u, w, p, {ks[0]}, wm, wv)"
+    else:
+        def derivative(j, args, ks, tau):
+            names = dict(zip(["xt"] + [f"st_{b.key}" for b in cfg.continuous], args))
+            names["tau"] = tau
+            names["kx"] = ks[0]
+            names.update({f"k_{b.key}": k for b, k in zip(cfg.continuous, ks[1:])})
+            return f"stage_derivative({', '.join(names.get(a, a) for a in params)})"
+    return ["for sub in range(nsub):", "    tau = sub * h",
+            *_indent(fixed_step_lines(tb, states, derivative), 4)]
+
+
+def _scratch_lines(cfg: Configuration) -> list[str]:
+    tb = cfg.tableau
+    lines = ["xt = np.empty(NXP)"]
+    if tb.error is not None:
+        lines += [f"K{j + 1} = np.empty(NXP)" for j in range(tb.stages)] + ["hstep = ts / 4.0"]
+        return lines
+    lines += [f"kx{j + 1} = np.empty(NXP)" for j in range(tb.stages)]
+    for b in cfg.continuous:
+        lines += [f"st_{b.key} = np.empty(S_{b.key}.size)"]
+        lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(tb.stages)]
+    return lines
+
+
+def _signals_lines() -> list[str]:
+    return ["y = np.zeros(NY)", "e = np.zeros(NX)", "xh = np.zeros(NX)", "d = np.empty(NX)", "v = np.empty(NU)",
+            "u = np.empty(NU)", "w = np.zeros(NQ)", "gh = np.zeros(NQ)", "wm = np.empty(WM_SHAPE)",
+            "wv = np.empty(NWV)", "fw = np.empty(3 * NQ)"]
+
+
+def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str:
+    blocks = block_args(cfg)
+    records = record_names(cfg)
+    sig = ["x0", "p", "K", "pc", "seed", "ts", "nsub", "tol", "FR", "L", *blocks, *records, "metric", "score"]
+    body = ["N = L.u_ff.shape[0] - 1", "h = ts / max(nsub, 1)", "x = np.zeros(NXP)", "for i in range(NX):",
+            "    x[i] = x0[i]", *_signals_lines()]
+    body += [_copy_state(f"Z_{b.key}", b.state) for b in _stateful(cfg)]
+    body += [_copy_state(f"S_{b.key}", b.continuous) for b in cfg.continuous]
+    body += _scratch_lines(cfg)
+    body += [f"{name}[:, :] = 0.0  # rows the loop does not reach stay zero" for b in cfg.blocks for name in b.records]
+    body += ["rows = X.shape[0]", "scoring = score.size > 0", "sc = SCORE_START", "fail = -1",
+             "for k in range(N + 1):", "    if not finite_state(x):", "        fail = k", "        break",
+             "    r = min(k, rows - 1)"]
+    loop = sample_lines(cfg)
+    loop += ["if scoring:", "    sc = score_sample(sc, k, ts, x, L.x_ref, u, L.wrap, metric)", "if k == N:", "    break"]
+    loop += phase_lines(cfg, "update") + integration_lines(cfg, params) + phase_lines(cfg, "after")
+    body += _indent(loop, 4)
+    if not cfg.consumes_y:  # nothing in the loop reads y: the sensors run after it, over the recorded states
+        body += ["if rows > N:", "    for k in range(N + 1 if fail < 0 else fail):", "        for i in range(NX):",
+                 "            x[i] = X[k, i]", "        linear_output(L.Cm, x, y)",
+                 *_indent([_call(b, "sample") for b in cfg.by_role("sensor")], 8),
+                 "        for i in range(NY):", "            Y[k, i] = y[i]"]
+    body += ["if scoring:", "    score_final(sc, fail, N, ts, metric, score)", "return fail"]
+    doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
+           'records every sample (one-row records: the latest only, scored into score). Returns -1 or the '
+           'first sample whose state is not finite."""')
+    return "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def run({', '.join(sig)}):", "    " + doc,
+                      *_indent(body, 4)]) + "\n"
+
+
+def batch_source(cfg: Configuration, cache: bool) -> str:
+    blocks = block_args(cfg)
+    records = record_names(cfg)
+    widths = {"X": "NX", "XH": "NX", "U": "NU", "Y": "NY"}
+    for b in cfg.blocks:
+        widths.update(b.records)
+    alloc = [f"{name} = np.empty((1, {widths[name]}))" for name in records]
+    sig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
+    call = ["X0[r]", "P[r]", "K[r]", "PC[r]", "seeds[r]", "ts", "nsub", "tol", "FR", "L", *blocks, *records,
+            "metric", "OUT[r]"]
+    return "\n".join([
+        f'@njit(cache={cache}, parallel=True, error_model="numpy")',
+        f"def batch({', '.join(sig)}):",
+        '    """Rollout r: X0[r], P[r], K[r], PC[r], seeds[r], scored into OUT[r] (score_final). Rollouts are',
+        '    independent: the result does not depend on the number of threads or on the chunking."""',
+        "    R = X0.shape[0]",
+        "    chunk = 16  # rollouts per task: the one-row records are allocated once per task",
+        "    for c in prange((R + chunk - 1) // chunk):",
+        *_indent(alloc, 8),
+        "        for r in range(c * chunk, min(R, (c + 1) * chunk)):",
+        f"            run({', '.join(call)})",
+    ]) + "\n"
+
+
+def lanes_source(cfg: Configuration, cache: bool) -> str:
+    """``lanes`` (LANES rollouts in lock-step) and ``lanes_batch`` (same arguments and results as ``batch``)."""
+    blocks = block_args(cfg)
+    records = record_names(cfg)
+    widths = {"X": "NX", "XH": "NX", "U": "NU", "Y": "NY"}
+    for b in cfg.blocks:
+        widths.update(b.records)
+    keys = [b.key for b in _stateful(cfg)]
+    uses_p = any("p" in hook_arguments(f) for b in cfg.blocks for f in b.hooks.values())
+    body = ["LN = LANES", "N = L.u_ff.shape[0] - 1", "h = ts / nsub", "XL = np.empty(NX * LN)",
+            "PL = np.empty(P.shape[1] * LN)", "UL = np.zeros(NU * LN)", "SC = np.empty((LN, 7))",
+            "fail = np.full(LN, -1, np.int64)"]
+    body += [f"ZL_{k} = np.empty((LN, Z0_{k}.size))" for k in keys]
+    body += ["for l in range(LN):", "    for i in range(NX):", "        XL[l + i * LN] = X0[rows[l], i]",
+             "    for i in range(P.shape[1]):", "        PL[l + i * LN] = P[rows[l], i]",
+             *[f"    ZL_{k}[l, :] = Z0_{k}" for k in keys], "    store_score(SC, l, SCORE_START)",
+             "x = np.empty(NX)", *_signals_lines(), *[f"Z_{k} = np.empty(Z0_{k}.size)" for k in keys],
+             *[f"{name} = np.empty((1, {widths[name]}))" for name in records], "r = 0",
+             *[f"kx{j + 1} = np.empty(NX * LN)" for j in range(cfg.tableau.stages)], "Xt = np.empty(NX * LN)",
+             "A = np.empty(NANGLE * LN)  # angle a of lane l at A[l + a LN]",
+             "T = np.empty(2 * NANGLE * LN)  # their sines and cosines, as rhs_table reads them"]
+    lane = ["if fail[l] >= 0:", "    continue", "for i in range(NX):", "    x[i] = XL[l + i * LN]",
+            "if not finite_state(x):", "    fail[l] = k", "    for i in range(NX):", "        XL[l + i * LN] = 0.0",
+            "    for j in range(NU):", "        UL[l + j * LN] = 0.0", "    continue",
+            *[ln for k in keys for ln in (f"for i in range(Z_{k}.size):", f"    Z_{k}[i] = ZL_{k}[l, i]")],
+            "K = KR[rows[l]]", "pc = PC[rows[l]]", "seed = seeds[rows[l]]"] + (["p = P[rows[l]]"] if uses_p else [])
+    lane += sample_lines(cfg)
+    lane += ["store_score(SC, l, score_sample(score_of(SC, l), k, ts, x, L.x_ref, u, L.wrap, metric))",
+             "for j in range(NU):", "    UL[l + j * LN] = u[j]"]
+    update = phase_lines(cfg, "update")
+    lane += (["if k < N:", *_indent(update, 4)] if update else []) + [
+             *[ln for k in keys for ln in (f"for i in range(Z_{k}.size):", f"    ZL_{k}[l, i] = Z_{k}[i]")]]
+    states = [("XL", "NX * LN", "Xt", "kx{}")]
+
+    def derivative(j, args, ks, tau):
+        return f"lanes_rhs({args[0]}, PL, UL, w, A, T, {ks[0]}, wm, wv)"
+
+    step = fixed_step_lines(cfg.tableau, states, derivative)
+    body += ["for k in range(N + 1):", "    for l in range(LN):", *_indent(lane, 8), "    if k == N:", "        break",
+             "    for _ in range(nsub):", *_indent(step, 8),
+             "for l in range(LN):", "    score_final(score_of(SC, l), fail[l], N, ts, metric, OUT[rows[l]])"]
+    sig = ["rows", "X0", "P", "KR", "PC", "seeds", "ts", "nsub", "L", *blocks, "metric", "OUT"]
+    lanes = "\n".join([
+        f'@njit(cache={cache}, error_model="numpy")', f"def lanes({', '.join(sig)}):",
+        '    """Rollouts rows (LANES of them, repeats allowed) in lock-step, scored into OUT[rows[l]] as run scores',
+        "    them, to the last bit: per sample each lane runs the same phases as run; the plant is integrated on",
+        "    states, inputs and parameters stored lane by lane (element i of lane l at l + i LANES). A lane whose",
+        '    state stops being finite is frozen at zero state and input, so its neighbours never compute with NaN."""',
+        *_indent(body, 4)]) + "\n"
+    bsig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
+    batch = "\n".join([
+        f'@njit(cache={cache}, parallel=True, error_model="numpy")', f"def lanes_batch({', '.join(bsig)}):",
+        '    """batch in lock-step: LANES rollouts per task, the last task padded by repeating the last rollout."""',
+        "    R = X0.shape[0]", "    for c in prange((R + LANES - 1) // LANES):", "        rows = np.empty(LANES, np.int64)",
+        "        for l in range(LANES):", "            rows[l] = min(c * LANES + l, R - 1)",
+        f"        lanes(rows, X0, P, K, PC, seeds, ts, nsub, L, {', '.join(blocks)}{', ' if blocks else ''}metric, OUT)",
+    ]) + "\n"
+    return lanes + "\n\n" + batch
+
+
+def observe_source(cfg: Configuration, cache: bool) -> str:
+    """``observe(Y, U, ts, nsub, P_obs, Z0_obs, S0_obs, XH, GH, VR)``: the observer alone over a recorded
+    run (rows at ``k ts``), its continuous state integrated by ``nsub`` steps per period, the
+    measurement and input held."""
+    obs = cfg.observer
+    tb = cfg.tableau
+    key = obs.key
+    states = [(f"S_{key}", f"S_{key}.size", f"st_{key}", f"k_{key}{{}}")]
+    stage = {"xt": "x", "u": "u"}
+
+    def derivative(j, args, ks, tau):
+        return _call(obs, "derivative", {**stage, "S": args[0], "out": ks[0], "tau": tau})
+
+    rec = ", ".join(obs.records)
+    body = ["N = Y.shape[0] - 1", "h = ts / nsub", "x = np.zeros(NX)", *_signals_lines(),
+            _copy_state(f"Z_{key}", obs.state), _copy_state(f"S_{key}", obs.continuous),
+            f"st_{key} = np.empty(S_{key}.size)", *[f"k_{key}{j + 1} = np.empty(S_{key}.size)" for j in range(tb.stages)],
+            *[f"{name}[:, :] = 0.0" for name in obs.records],
+            "for k in range(N + 1):", "    r = k", "    for i in range(NY):", "        y[i] = Y[k, i]",
+            f"    {_call(obs, 'sample')}", "    for i in range(NX):", "        XH[k, i] = xh[i]", "    if k == N:",
+            "        break", "    for j in range(NU):", "        u[j] = U[k, j]", f"    {_call(obs, 'update')}",
+            "    for sub in range(nsub):", "        tau = sub * h", *_indent(fixed_step_lines(tb, states, derivative), 8),
+            f"    {_call(obs, 'after')}"]
+    return "\n".join([f'@njit(cache={cache}, error_model="numpy")',
+                      f"def observe(Y, U, ts, nsub, L, P_{key}, Z0_{key}, S0_{key}, XH, {rec}):",
+                      '    """The observer over recorded measurements Y and inputs U."""', *_indent(body, 4)]) + "\n"
+
+
+def module_source(cfg: Configuration, cache: bool = True) -> str:
+    """The loop module of ``cfg``."""
+    imports = {}
+    for b in cfg.blocks:
+        for v in (b.params, b.state):
+            if isinstance(v, tuple):
+                imports.setdefault(type(v).__module__, set()).add(type(v).__name__)
+        consts = [n for n, val in vars(sys.modules[type(b).__module__]).items()
+                  if n.isupper() and isinstance(val, (int, float)) and not isinstance(val, bool)]
+        if consts:
+            imports.setdefault(type(b).__module__, set()).update(consts)
+    lines = [f'"""Generated by pendulab {__version__}: the loop of {[b.key for b in cfg.blocks]} on '
+             f'{cfg.code.__name__} ({cfg.tableau.name}). Do not edit."""',
+             "import math", "import numpy as np", "from numba import njit, prange",
+             f"from {cfg.code.__name__} import *",
+             f"from pendulab.sim.kernels import {', '.join(kernels.CONSTANTS)}"]
+    lines += [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(imports.items())]
+    lines += [f"NXP = {cfg.nxp}", f"NY = {cfg.ny}", ""]
+    parts = ["\n".join(lines)]
+    seen = set()
+    for f in kernels.KERNELS + tuple(h for b in cfg.blocks for h in (*b.helpers, *b.hooks.values())):
+        if f.__name__ not in seen:
+            seen.add(f.__name__)
+            parts.append(kernel_source(f, cache))
+    if cfg.observe_only:
+        parts.append(observe_source(cfg, cache))
+        return "\n\n".join(parts)
+    params = None
+    if cfg.friction or cfg.continuous:
+        src, params = _stage_derivative_source(cfg, cache)
+        parts.append(src)
+    if cfg.tableau.error is not None:
+        parts.append(adaptive_interval_source(cfg.tableau, "adaptive_interval",
+                                              "loop_rhs({x}, u, w, p, FR, {k}, wm, wv, fw)", "u, w, p, FR, wm, wv, fw")
+                     .replace("cache=True", f"cache={cache}"))
+    parts += [run_source(cfg, cache, params), batch_source(cfg, cache)]
+    if cfg.lock_step:
+        parts.append(lanes_source(cfg, cache))
+    return "\n\n".join(parts)
+
+
+_LOADED: dict[str, ModuleType] = {}
+
+
+def load(cfg: Configuration) -> ModuleType:
+    """The loop module of ``cfg``: from this process, from the disk cache, or generated now.
+
+    A configuration with user functions is compiled in memory, without the disk cache (the
+    functions are bound into the module's namespace)."""
+    if cfg.injected:
+        source = module_source(cfg, cache=False)
+        module = ModuleType(f"pendulab_loop_user_{id(cfg)}")
+        module.__dict__.update(cfg.injected)
+        exec(compile(source, module.__name__, "exec"), module.__dict__)
+        return module
+    if cfg.signature() in _LOADED:
+        return _LOADED[cfg.signature()]
+    source = module_source(cfg)
+    key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
+    folder = cache_root() / "loops" / key
+    path = folder / "loop.py"
+    if not path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(source)
+        os.replace(tmp, path)
+    name = f"pendulab_loop_{key}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    _LOADED[cfg.signature()] = module
+    return module

@@ -1,0 +1,39 @@
+"""The loop's blocks, registered in chain order: the one place where a block is added.
+
+Within a role, blocks run in the order they are listed here (measurements are quantized,
+then noise is added, then delayed; inputs are saturated, then delayed). A new block is one
+module (its parameters, state, compiled hooks, reference hooks, ``simulate`` keyword and
+experiment-file entries; see :mod:`pendulab.sim.blocks.base`) and one line below.
+"""
+
+from pendulab.sim.blocks.base import Block, Context, LoopParams, kernel
+from pendulab.sim.blocks.disturbance import Disturbance
+from pendulab.sim.blocks.input_delay import InputDelay
+from pendulab.sim.blocks.luenberger import Luenberger
+from pendulab.sim.blocks.measurement_delay import MeasurementDelay
+from pendulab.sim.blocks.model_copy import ModelCopy
+from pendulab.sim.blocks.noise import Noise
+from pendulab.sim.blocks.pfl import Pfl
+from pendulab.sim.blocks.quantizer import Encoder, Quantizer
+from pendulab.sim.blocks.saturation import Saturation
+from pendulab.sim.blocks.state_feedback import StateFeedback
+from pendulab.sim.blocks.swing_up import SwingUp
+from pendulab.sim.blocks.user import UserController, UserControllerBlock, UserObserver, UserObserverBlock
+
+REGISTRY: tuple[type[Block], ...] = (
+    Quantizer,
+    Noise,
+    MeasurementDelay,
+    Luenberger,
+    ModelCopy,
+    UserObserverBlock,
+    SwingUp,
+    StateFeedback,
+    Pfl,
+    UserControllerBlock,
+    Saturation,
+    InputDelay,
+    Disturbance,
+)
+
+__all__ = ["REGISTRY", "Block", "Context", "LoopParams", "kernel", "Encoder", "UserController", "UserObserver"]

@@ -1,0 +1,187 @@
+"""The block contract of the sampled-data loop.
+
+A block is one piece of the loop: a sensor, an actuator, an observer, a controller, a
+supervisor or a disturbance. It declares
+
+- its **parameters**: a ``typing.NamedTuple`` of named, typed fields (arrays, floats, ints),
+  which the compiled loop reads by name (``P.u_max``);
+- its **discrete state** ``Z`` (a float vector, or a NamedTuple of arrays, updated at the
+  samples) and, for a block
+  integrated with the plant between samples (a model-copy observer), its **continuous
+  state** ``S``;
+- its **hooks**: small compiled functions (:func:`kernel`) that the loop calls at fixed
+  phases of every sample; a hook's parameter names say which loop signals it reads and
+  writes (:data:`SIGNALS`), so the generator knows what to pass;
+- the same hooks written with NumPy for the reference path (``ref_*`` methods), and the
+  ``simulate`` keyword and experiment-file entries that configure it.
+
+Phases of sample ``k`` (:mod:`pendulab.sim.assemble` emits them in this order):
+
+1. ``sample``: sensors (in chain order) turn ``y = C x`` into the measurement; the
+   observer forms ``xh`` and ``e``; the loop sets ``d = e`` (or ``x − x_ref``); the
+   supervisor adjusts ``d``; the controller writes ``v`` (without one: ``v = u_ff[k]``);
+2. ``command``: the supervisor may replace ``v``; the loop sets ``u = v`` and the actuators
+   (in chain order) transform ``u``, the input applied over the coming period;
+3. ``update`` (not after the last sample): discrete state updates, the period's disturbance;
+4. ``derivative``: continuous states, integrated with the plant in the same stages;
+5. ``after``: what needs the state at the end of the period.
+
+Kernels may use the compile-time constants of the generated module: ``NX`` (plant
+states without friction states), ``NU``, ``NQ``, ``NY``, and the plant module's functions
+(``plant_rhs``, ``mass``, ``energy``, ``pfl_input``, ...).
+"""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+
+from pendulab.sim.kernels import hook_arguments, kernel, kernel_source  # noqa: F401 (the block API)
+
+ROLES = ("sensor", "observer", "supervisor", "controller", "actuator", "disturbance")
+PHASES = ("sample", "command", "update", "derivative", "after")
+
+SIGNALS = {
+    "k": "sample index",
+    "r": "record row of sample k (0 in batches, which keep the latest sample only)",
+    "ts": "sample period, s",
+    "seed": "noise seed of the rollout",
+    "x": "plant state [q, q̇, actuator states] (then friction states)",
+    "y": "measurement, NY values in the units of the measured states",
+    "xh": "state estimate, absolute (NX)",
+    "e": "estimate minus the operating point x_ref (NX)",
+    "d": "the deviation the controller feeds back (NX)",
+    "v": "controller command (NU), before the actuator chain",
+    "u": "input applied over the period (NU), after the actuator chain",
+    "w": "generalized disturbance force on the joints over the period (NQ), N·m",
+    "gh": "uncertainty estimate on the joints (NQ), N·m",
+    "L": "the loop's own parameters (LoopParams)",
+    "p": "plant parameter vector of the rollout",
+    "K": "controller gain of the rollout (NU × NX)",
+    "pc": "parameters of the controller's own model of the plant (PFL, swing-up)",
+    "wm": "plant scratch matrix",
+    "wv": "plant scratch vector",
+    "xt": "plant state at an integrator stage (derivative hooks)",
+    "tau": "time since the sample instant, s (derivative hooks)",
+    "out": "derivative of S (derivative hooks)",
+    "P": "the block's parameters",
+    "Z": "the block's discrete state",
+    "S": "the block's continuous state",
+}
+
+
+class LoopParams(typing.NamedTuple):
+    """What every loop has: operating point, feed-forward input, output map."""
+
+    x_ref: np.ndarray  # operating point the loop regulates to (NX)
+    u_ref: np.ndarray  # its input (NU)
+    u_ff: np.ndarray  # feed-forward input per sample, absolute ((N + 1) × NU)
+    Cm: np.ndarray  # measured outputs y = Cm x (NY × NX)
+    y_eq: np.ndarray  # Cm x_ref
+    feedback_estimate: bool  # the controller feeds back the estimate (else the true state)
+    wrap: np.ndarray  # period per state of the deviations the batch score takes (2π for winding angles; 0: none)
+
+
+def record(cls, **values):
+    """A ``cls`` (NamedTuple) with every value converted to its annotated type: float arrays
+    contiguous ``float64`` (``IntArray`` fields ``int64``), floats, ints, bools."""
+    hints = typing.get_type_hints(cls)
+    out = {}
+    for name, kind in hints.items():
+        v = values[name]
+        if kind is np.ndarray:
+            v = np.ascontiguousarray(v, dtype=float)
+        elif kind is IntArray:
+            v = np.ascontiguousarray(v, dtype=np.int64)
+        elif kind in (float, int, bool):
+            v = kind(v)
+        out[name] = v
+    unknown = set(values) - set(hints)
+    if unknown:
+        raise TypeError(f"{cls.__name__}: no fields {sorted(unknown)}")
+    return cls(**out)
+
+
+class IntArray(np.ndarray):
+    """Annotation of an integer array field (indices) in a block's parameters."""
+
+
+@dataclass
+class Context:
+    """What a block's ``build`` may read: the plant and the loop being prepared."""
+
+    plant: object
+    dt: float
+    t: np.ndarray  # sample instants, s
+    nx: int
+    nu: int
+    nq: int  # generalized coordinates (disturbance channels)
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    ny: int = 0
+    controller: object = None  # the balancing controller (a supervisor's, or the controller itself)
+    observer: object = None
+    notes: dict = field(default_factory=dict)  # what earlier blocks tell later ones (e.g. "gamma_hat")
+
+
+class Block:
+    """A configured block: its parameters, initial states and what it records in the result.
+
+    Subclasses set the class attributes below and implement :meth:`build` and the ``ref_*``
+    hooks of the phases they take part in.
+    """
+
+    key: typing.ClassVar[str]  # registry name, also the prefix of its arguments in the generated loop
+    role: typing.ClassVar[str]  # one of ROLES
+    keyword: typing.ClassVar[str | None] = None  # the keyword of pendulab.sim.simulate that configures it
+    schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: type}}
+    hooks: typing.ClassVar[dict] = {}  # phase -> kernel
+    helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
+    records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)
+
+    def __init__(self, params, state=None, continuous=None, meta: dict | None = None):
+        self.params = params
+        if state is None:
+            state = np.zeros(0)
+        self.state = state if isinstance(state, tuple) else np.ascontiguousarray(state, dtype=float)
+        self.continuous = np.zeros(0) if continuous is None else np.ascontiguousarray(continuous, dtype=float)
+        self.meta = meta or {}
+
+    @classmethod
+    def build(cls, value, ctx: Context) -> "Block | None":
+        """The block for keyword ``value``, or None when the value means "absent"."""
+        raise NotImplementedError
+
+    @classmethod
+    def from_config(cls, cfg: dict):
+        """The keyword value an experiment file gives (its ``schema`` entries), or None."""
+        return None
+
+    def signature(self) -> tuple:
+        """What fixes the generated code besides the plant: the block and the shapes of its states."""
+        shapes = tuple(np.shape(a) for a in self.state) if isinstance(self.state, tuple) else self.state.shape
+        return self.key, shapes, self.continuous.shape
+
+    # reference path (NumPy): ``s`` holds the loop's signals by name (and ``s.rec``, the records
+    # by name); ``z`` is the block's own state, made by ref_start
+    def ref_start(self):
+        """The block's reference-path state (default: ``z.Z``, ``z.S`` copies of the initial states)."""
+        return SimpleNamespace(Z=self.state.copy(), S=self.continuous.copy())
+
+    def ref_sample(self, z, s) -> None:
+        pass
+
+    def ref_command(self, z, s) -> None:
+        pass
+
+    def ref_update(self, z, s) -> None:
+        pass
+
+    def ref_derivative(self, z, S, s, tau, xt) -> np.ndarray:
+        raise NotImplementedError
+
+    def ref_after(self, z, s) -> None:
+        pass

@@ -1,0 +1,54 @@
+"""Actuator block: transport delay of ``n`` samples on the input.
+
+The input applied over period ``k`` is the one decided at sample ``k − n`` (after the
+actuators before it in the chain, e.g. saturation); over the first ``n`` periods it is the
+operating-point input ``u_ref``, as if the plant had rested there. ``Z`` holds the inputs
+in flight, slot ``k mod n`` the one decided ``n`` samples ago.
+"""
+
+from __future__ import annotations
+
+import typing
+
+import numpy as np
+
+from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.measurement_delay import DelayParams, check_delay
+
+
+@kernel
+def delay_input(P, Z, k, u):
+    """``u ← u_{k−n}``."""
+    slot = (k % P.n) * NU
+    for j in range(NU):
+        old = Z[slot + j]
+        Z[slot + j] = u[j]
+        u[j] = old
+
+
+class InputDelay(Block):
+    key = "input_delay"
+    role = "actuator"
+    keyword = "input_delay"
+    schema = {"actuator": {"delay_samples": int}}
+    hooks = {"command": delay_input}
+
+    @classmethod
+    def build(cls, n, ctx):
+        n = check_delay(0 if n is None else n, "input_delay")
+        if n == 0:
+            return None
+        return cls(record(DelayParams, n=n), state=np.tile(ctx.u_ref, n), meta={"input_delay_samples": n})
+
+    @classmethod
+    def from_config(cls, cfg):
+        return cfg.get("actuator", {}).get("delay_samples")
+
+    def ref_start(self):
+        from collections import deque
+
+        return deque(self.state.reshape(self.params.n, -1).copy())
+
+    def ref_command(self, z, s):
+        z.append(s.u.copy())
+        s.u[:] = z.popleft()

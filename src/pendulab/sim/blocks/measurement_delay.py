@@ -1,0 +1,71 @@
+"""Sensor block: transport delay of ``n`` samples on the measurement.
+
+The reading the loop uses at sample ``k`` is the one taken at ``k − n`` (after
+quantization and noise); before the first ``n`` samples have passed it is the first
+reading, as if the plant had rested at its initial state. ``Z`` holds the last ``n``
+readings, slot ``k mod n`` the one taken ``n`` samples ago.
+"""
+
+from __future__ import annotations
+
+import typing
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.blocks.base import Block, kernel, record
+
+
+class DelayParams(typing.NamedTuple):
+    n: int  # delay in samples (>= 1)
+
+
+@kernel
+def delay_measurement(P, Z, k, y):
+    """``y ← y_{k−n}``; ``Z[slot·NY + i]`` holds channel i of the readings in flight."""
+    slot = (k % P.n) * NY
+    if k == 0:
+        for j in range(P.n):
+            for i in range(NY):
+                Z[j * NY + i] = y[i]
+    for i in range(NY):
+        old = Z[slot + i]
+        Z[slot + i] = y[i]
+        y[i] = old
+
+
+def check_delay(value, field: str) -> int:
+    """A delay in samples: a whole number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ConfigError(f"{field} = {value!r}: must be a whole number of samples >= 0")
+    return int(value)
+
+
+class MeasurementDelay(Block):
+    key = "measurement_delay"
+    role = "sensor"
+    keyword = "measurement_delay"
+    schema = {"sensors": {"delay_samples": int}}
+    hooks = {"sample": delay_measurement}
+
+    @classmethod
+    def build(cls, n, ctx):
+        n = check_delay(0 if n is None else n, "measurement_delay")
+        if n == 0:
+            return None
+        return cls(record(DelayParams, n=n), state=np.zeros(n * ctx.ny), meta={"measurement_delay_samples": n})
+
+    @classmethod
+    def from_config(cls, cfg):
+        return cfg.get("sensors", {}).get("delay_samples")
+
+    def ref_start(self):
+        from collections import deque
+
+        return deque()
+
+    def ref_sample(self, z, s):
+        if s.k == 0:
+            z.extend([s.y.copy()] * self.params.n)
+        z.append(s.y.copy())
+        s.y[:] = z.popleft()

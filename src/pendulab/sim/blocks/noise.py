@@ -1,0 +1,58 @@
+"""Sensor block: additive Gaussian measurement noise.
+
+``y_i ← y_i + σ_i · n(seed, k, i)``, ``n`` the loop's counter-based standard normal draw
+(:func:`pendulab.sim.kernels.gaussian`): the same for a rollout alone or inside a batch, in
+any process or thread. ``σ`` per channel in the units of ``y``; channels with ``σ = 0``
+draw nothing.
+"""
+
+from __future__ import annotations
+
+import typing
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.kernels import reference_gaussian
+
+
+class NoiseParams(typing.NamedTuple):
+    std: np.ndarray  # standard deviation per channel
+
+
+@kernel
+def add_noise(P, seed, k, y):
+    """``y ← y + σ n(seed, k, ·)``."""
+    for i in range(NY):
+        if P.std[i] > 0.0:
+            y[i] += P.std[i] * gaussian(seed, k, i)
+
+
+class Noise(Block):
+    key = "noise"
+    role = "sensor"
+    keyword = "noise_std"
+    schema = {"sensors": {"noise_std": (list, int, float)}}
+    hooks = {"sample": add_noise}
+
+    @classmethod
+    def build(cls, noise_std, ctx):
+        std = np.asarray(noise_std if noise_std is not None else 0.0, float)
+        std = np.full(ctx.ny, float(std)) if std.ndim == 0 else std
+        if std.shape != (ctx.ny,):
+            raise ConfigError(f"noise_std = {np.asarray(noise_std).tolist()}: needs {ctx.ny} values")
+        if not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ConfigError(f"noise_std = {std.tolist()}: must be finite and >= 0")
+        if not np.any(std > 0):
+            return None
+        return cls(record(NoiseParams, std=std), meta={"noise_std": std.tolist()})
+
+    @classmethod
+    def from_config(cls, cfg):
+        return cfg.get("sensors", {}).get("noise_std")
+
+    def ref_sample(self, z, s):
+        for i, sd in enumerate(self.params.std):
+            if sd > 0:
+                s.y[i] += sd * reference_gaussian(s.seed, s.k, i)

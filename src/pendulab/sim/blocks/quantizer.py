@@ -1,0 +1,77 @@
+"""Sensor block: quantization of the measurement, as an incremental encoder reads a position.
+
+``y ← q · floor(y / q + ½)`` per channel: the reading rounded to the nearest count, ``q`` the
+resolution in the units of ``y`` (rad for an encoder: ``2π / (ppr · decoding)``); channels
+with ``q = 0`` pass unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.blocks.base import Block, kernel, record
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """Quadrature encoder: ``ppr`` pulses per revolution, ×``decoding`` edge counting.
+
+    Resolution ``2π / (ppr · decoding)`` rad; readings are rounded to the nearest count.
+    """
+
+    ppr: int = 2000
+    decoding: int = 4
+
+    def __post_init__(self):
+        for name in ("ppr", "decoding"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f"encoder {name} = {value!r}: must be a whole number >= 1")
+
+    @property
+    def resolution(self) -> float:
+        return 2.0 * np.pi / (self.ppr * self.decoding)
+
+
+class QuantizerParams(typing.NamedTuple):
+    q: np.ndarray  # resolution per channel (0: not quantized)
+
+
+@kernel
+def quantize(P, y):
+    """``y ← q round(y / q)`` where ``q > 0``."""
+    for i in range(NY):
+        if P.q[i] > 0.0:
+            y[i] = P.q[i] * math.floor(y[i] / P.q[i] + 0.5)
+
+
+class Quantizer(Block):
+    key = "quantizer"
+    role = "sensor"
+    keyword = "encoder"
+    schema = {"sensors": {"encoder_ppr": int, "decoding": int}}
+    hooks = {"sample": quantize}
+
+    @classmethod
+    def build(cls, encoder, ctx):
+        if encoder is None:
+            return None
+        if not isinstance(encoder, Encoder):
+            raise ConfigError(f"encoder = {encoder!r}: must be pendulab.sim.Encoder(ppr, decoding)")
+        return cls(record(QuantizerParams, q=np.full(ctx.ny, encoder.resolution)),
+                   meta={"encoder_resolution": encoder.resolution})
+
+    @classmethod
+    def from_config(cls, cfg):
+        sens = cfg.get("sensors", {})
+        return Encoder(sens["encoder_ppr"], sens.get("decoding", 4)) if "encoder_ppr" in sens else None
+
+    def ref_sample(self, z, s):
+        q = self.params.q
+        on = q > 0
+        s.y[on] = q[on] * np.floor(s.y[on] / q[on] + 0.5)

@@ -1,0 +1,61 @@
+"""Actuator block: saturation, ``u ← clip(u, u_min, u_max)`` per input (units of the input, e.g. V)."""
+
+from __future__ import annotations
+
+import typing
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.blocks.base import Block, kernel, record
+
+
+class SaturationParams(typing.NamedTuple):
+    u_min: np.ndarray
+    u_max: np.ndarray
+
+
+@kernel
+def saturate(P, u):
+    """``u ← min(max(u, u_min), u_max)``."""
+    for j in range(NU):
+        u[j] = min(max(u[j], P.u_min[j]), P.u_max[j])
+
+
+def _limits(value, size: int, field: str) -> np.ndarray:
+    v = np.asarray(value, float)
+    v = np.full(size, float(v)) if v.ndim == 0 else v
+    if v.shape != (size,):
+        raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs {size} values")
+    if np.any(np.isnan(v)):
+        raise ConfigError(f"{field} = {v.tolist()}: must be numbers (±inf for no limit)")
+    return v
+
+
+class Saturation(Block):
+    key = "saturation"
+    role = "actuator"
+    keyword = "u_limits"
+    schema = {"actuator": {"limit": (int, float), "u_min": (list, int, float), "u_max": (list, int, float)}}
+    hooks = {"command": saturate}
+
+    @classmethod
+    def build(cls, limits, ctx):
+        if limits is None:
+            return None
+        lo, hi = _limits(limits[0], ctx.nu, "u_min"), _limits(limits[1], ctx.nu, "u_max")
+        if np.any(lo >= hi):
+            raise ConfigError(f"actuator limits u_min = {lo.tolist()}, u_max = {hi.tolist()}: need u_min < u_max")
+        return cls(record(SaturationParams, u_min=lo, u_max=hi), meta={"u_min": lo.tolist(), "u_max": hi.tolist()})
+
+    @classmethod
+    def from_config(cls, cfg):
+        act = cfg.get("actuator", {})
+        if "limit" in act:
+            return -float(act["limit"]), float(act["limit"])
+        if "u_min" in act or "u_max" in act:
+            return act.get("u_min", -np.inf), act.get("u_max", np.inf)
+        return None
+
+    def ref_command(self, z, s):
+        s.u[:] = np.minimum(np.maximum(s.u, self.params.u_min), self.params.u_max)

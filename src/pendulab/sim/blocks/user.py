@@ -1,0 +1,159 @@
+"""User blocks: a controller or an observer written by the user, in Python or with Numba.
+
+Controller: ``controller(t, x, y, z, u)`` writes the command ``u`` (NU values, before the
+actuator chain) at the sample instant ``t`` (s) from ``x``, the state the loop feeds back
+(the observer's estimate, or the plant's state without one; absolute, with the
+supervisor's wrapping if there is one), and the measurement ``y``; ``z`` is the
+controller's own memory (``memory`` values, zeros at ``t = 0``, kept between calls).
+
+Observer: ``observer(t, y, u, xhat)`` updates the estimate ``xhat`` (absolute, NX values,
+kept between calls; ``initial_estimate`` at ``t = 0``) from the measurement ``y`` at ``t``
+and the input ``u`` applied over the period before (zeros at ``t = 0``).
+
+A plain Python function runs in the reference loop (:func:`pendulab.sim.simulate` switches
+to it and says so); a ``numba.njit`` function with the same signature runs in the compiled
+loop, which is then generated for it (and compiled once per process).
+"""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.blocks.base import Block, kernel
+
+
+@dataclass(frozen=True)
+class UserController:
+    """A controller function (see the module docstring) and the size of its memory ``z``."""
+
+    step: typing.Callable
+    memory: int = 0
+
+    def __post_init__(self):
+        if not callable(self.step):
+            raise ConfigError(f"controller = {self.step!r}: must be a function (t, x, y, z, u)")
+        if isinstance(self.memory, bool) or not isinstance(self.memory, (int, np.integer)) or self.memory < 0:
+            raise ConfigError(f"memory = {self.memory!r}: must be a whole number >= 0")
+
+
+@dataclass(frozen=True)
+class UserObserver:
+    """An observer function (see the module docstring)."""
+
+    step: typing.Callable
+
+    def __post_init__(self):
+        if not callable(self.step):
+            raise ConfigError(f"observer = {self.step!r}: must be a function (t, y, u, xhat)")
+
+
+def compiled(fn) -> bool:
+    """Whether ``fn`` is a Numba-compiled function (runs in the compiled loop)."""
+    try:
+        from numba.core.registry import CPUDispatcher
+    except ImportError:  # pragma: no cover
+        return False
+    return isinstance(fn, CPUDispatcher)
+
+
+class UserControllerState(typing.NamedTuple):
+    z: np.ndarray  # the controller's memory
+    xs: np.ndarray  # scratch: the fed-back state, absolute
+
+
+class UserObserverState(typing.NamedTuple):
+    xhat: np.ndarray
+    u_prev: np.ndarray
+
+
+class NoParams(typing.NamedTuple):
+    pass
+
+
+@kernel
+def user_controller_command(Z, L, k, ts, d, y, v):
+    """``user_controller(k ts, x_ref + d, y, z, v)``."""
+    for i in range(NX):
+        Z.xs[i] = L.x_ref[i] + d[i]
+    user_controller(k * ts, Z.xs, y, Z.z, v)
+
+
+@kernel
+def user_observer_estimate(Z, L, k, ts, y, e, xh):
+    """``user_observer(k ts, y, u_prev, x̂)``, then ``e = x̂ − x_ref``."""
+    user_observer(k * ts, y, Z.u_prev, Z.xhat)
+    for i in range(NX):
+        xh[i] = Z.xhat[i]
+        e[i] = Z.xhat[i] - L.x_ref[i]
+
+
+@kernel
+def user_observer_input(Z, u):
+    """Keep the input applied over the coming period for the next estimate."""
+    for j in range(NU):
+        Z.u_prev[j] = u[j]
+
+
+class UserControllerBlock(Block):
+    key = "user_controller"
+    role = "controller"
+    keyword = "controller"
+    hooks = {"sample": user_controller_command}
+    globals = ("user_controller",)
+
+    @classmethod
+    def build(cls, controller, ctx):
+        if callable(controller):
+            controller = UserController(controller)
+        if not isinstance(controller, UserController):
+            return None
+        block = cls(NoParams(), state=UserControllerState(np.zeros(controller.memory), np.zeros(ctx.nx)),
+                    meta={"controller": {"type": "user", "function": getattr(controller.step, "__name__", "?"),
+                                         "memory": controller.memory}})
+        block.function = controller.step
+        return block
+
+    def ref_start(self):
+        return np.zeros(self.state.z.size)
+
+    def ref_sample(self, z, s):
+        v = np.zeros_like(s.v)
+        self.function(s.k * s.ts, s.L.x_ref + s.d, s.y.copy(), z, v)
+        s.v[:] = v
+
+
+class UserObserverBlock(Block):
+    key = "user_observer"
+    role = "observer"
+    keyword = "observer"
+    hooks = {"sample": user_observer_estimate, "update": user_observer_input}
+    globals = ("user_observer",)
+
+    @classmethod
+    def build(cls, observer, ctx):
+        if callable(observer):
+            observer = UserObserver(observer)
+        if not isinstance(observer, UserObserver):
+            return None
+        xh0 = ctx.notes.get("xhat0")
+        block = cls(NoParams(), state=UserObserverState(ctx.x_ref.copy() if xh0 is None else xh0.copy(), np.zeros(ctx.nu)),
+                    meta={"observer": {"type": "user", "function": getattr(observer.step, "__name__", "?")}})
+        block.function = observer.step
+        return block
+
+    def ref_start(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(xhat=self.state.xhat.copy(), u_prev=np.zeros(self.state.u_prev.size))
+
+    def ref_sample(self, z, s):
+        self.function(s.k * s.ts, s.y.copy(), z.u_prev.copy(), z.xhat)
+        s.xh[:] = z.xhat
+        s.e[:] = z.xhat - s.x_ref
+
+    def ref_update(self, z, s):
+        z.u_prev = s.u.copy()

@@ -1,0 +1,346 @@
+"""The sampled-data closed loop: continuous plant, digital blocks, zero-order hold.
+
+At each sample instant ``t_k = k·dt`` the sensors measure the plant, the observer estimates
+its state, the controller (under its supervisor, if any) computes a command, the actuators
+shape it into the input ``u``, which is held (zero-order hold) while the plant is integrated
+over the period: ``substeps`` steps of the classical RK4, or adaptive Dormand–Prince 5(4)
+landing on every sample. :func:`prepare` turns the keywords of :func:`simulate` into blocks
+(:mod:`pendulab.sim.blocks`); :mod:`pendulab.sim.assemble` generates the compiled loop of
+that block list, which runs without Python per step.
+"""
+
+from __future__ import annotations
+
+import difflib
+import warnings
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from pendulab.control.swingup import Supervisor
+from pendulab.errors import ConfigError, SimulationError
+from pendulab.estimation.luenberger import LuenbergerObserver
+from pendulab.estimation.model_observer import ModelObserver
+from pendulab.sim import assemble
+from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.blocks.base import Context, LoopParams
+from pendulab.sim.blocks.user import compiled
+from pendulab.sim.integrators import TABLEAUS
+from pendulab.sim.result import SimulationResult
+
+ROLE_KEYWORDS = ("controller", "observer")  # keywords that several blocks compete for (by the design's type)
+BLOCK_KEYWORDS = tuple(dict.fromkeys(b.keyword for b in REGISTRY if b.keyword not in ROLE_KEYWORDS))
+NO_METRIC = (0, 0.0, 0.0, 0.0, 0, 0.0)  # the metric tuple of a rollout that is recorded, not scored
+
+
+def vector(value, size: int, field: str) -> np.ndarray:
+    """``value`` as ``size`` finite floats (a scalar is repeated)."""
+    v = np.asarray(value, float)
+    v = np.full(size, float(v)) if v.ndim == 0 else v
+    if v.shape != (size,):
+        raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs {size} values")
+    if not np.all(np.isfinite(v)):
+        raise ConfigError(f"{field} = {v.tolist()}: every value must be finite")
+    return v
+
+
+def check_seed(seed) -> int:
+    """A recorded seed: the given one, or a fresh one from the operating system."""
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % 2**32)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**63:
+        raise ConfigError(f"seed = {seed!r}: must be an integer in [0, 2**63)")
+    return int(seed)
+
+
+@dataclass
+class Loop:
+    """A prepared loop: its blocks, the arrays every rollout shares, and its compiled module."""
+
+    plant: object
+    t: np.ndarray
+    dt: float
+    substeps: int  # fixed steps per period (0 for the adaptive integrator)
+    tol: np.ndarray  # (rtol, atol) of the adaptive integrator
+    FR: np.ndarray  # joint friction table (pendulab.mechanics.friction), one row per component
+    L: LoopParams
+    K: np.ndarray  # the controller's gain (zeros without a linear one)
+    pc: np.ndarray  # the controller's model parameters (PFL, swing-up)
+    config: assemble.Configuration
+    meta: dict
+    output_names: tuple
+    notes: dict = field(default_factory=dict)
+
+    @property
+    def blocks(self) -> tuple:
+        return self.config.blocks
+
+    @property
+    def reference_only(self) -> bool:
+        """A user block written in plain Python: only the reference loop can run it."""
+        return any(not compiled(f) for f in self.config.injected.values())
+
+    @cached_property
+    def module(self):
+        """The compiled loop of this configuration (generated and cached on first use)."""
+        if self.reference_only:
+            names = [k for k, f in self.config.injected.items() if not compiled(f)]
+            raise ConfigError(f"{', '.join(names)} is a plain Python function: it runs in the reference loop "
+                              "(pendulab.sim.simulate_reference); decorate it with numba.njit to compile it")
+        return assemble.load(self.config)
+
+    def block_arguments(self) -> list:
+        """The drivers' block arguments, in the order of :func:`pendulab.sim.assemble.block_args`."""
+        out = []
+        for b in self.blocks:
+            out += [b.params, b.state] + ([b.continuous] if b.continuous.size else [])
+        return out
+
+    def records(self, rows: int) -> dict[str, np.ndarray]:
+        """Record arrays of ``run`` with ``rows`` rows, by name."""
+        widths = assemble.record_widths(self.config, self.plant.nx, self.plant.nu, self.notes["nq"])
+        return {name: np.empty((rows, widths[name])) for name in assemble.record_names(self.config)}
+
+    def run(self, x0, p, K, pc, seed: int, records: dict, metric=NO_METRIC, score=None) -> int:
+        """One rollout into ``records``; returns −1 or the first sample whose state is not finite."""
+        return self.module.run(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol, self.FR, self.L,
+                               *self.block_arguments(), *records.values(), metric,
+                               np.empty(0) if score is None else score)
+
+
+def _block_values(loop_keywords: dict) -> dict:
+    unknown = [k for k in loop_keywords if k not in BLOCK_KEYWORDS]
+    if unknown:
+        allowed = sorted(set(BLOCK_KEYWORDS) | set(PREPARE_KEYWORDS))
+        hint = difflib.get_close_matches(unknown[0], allowed, n=1)
+        raise ConfigError(f"simulate: unknown keyword {unknown[0]!r}" + (f"; did you mean {hint[0]!r}?" if hint else "")
+                          + f" (allowed: {', '.join(allowed)})")
+    return loop_keywords
+
+
+def _build_role(role_keyword: str, value, ctx: Context, roles: tuple) -> list:
+    """The blocks a design object becomes (at most one per role)."""
+    if value is None:
+        return []
+    for cls in REGISTRY:
+        if cls.keyword == role_keyword and cls.role in roles:
+            block = cls.build(value, ctx)
+            if block is not None:
+                return [block]
+    kinds = {"controller": "StateFeedback, PartialFeedbackLinearization, Supervisor, UserController or a function",
+             "observer": "LuenbergerObserver, ModelObserver, UserObserver or a function"}
+    raise ConfigError(f"{role_keyword} = {type(value).__name__}: not something the loop can run ({kinds[role_keyword]})")
+
+
+def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, integrator: str = "rk4",
+            rtol: float = 1e-8, atol: float = 1e-10, controller=None, observer=None, feedback: str | None = None,
+            compensate: bool = False, xhat0=None, u_ff=None, friction=None, name: str = "simulation",
+            **block_keywords) -> Loop:
+    """Validate a loop description (the keywords of :func:`simulate`) and build its blocks."""
+    _block_values(block_keywords)
+    for field_name, value in (("duration", duration), ("dt", dt)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not (np.isfinite(value) and value > 0):
+            raise ConfigError(f"{field_name} = {value!r}: must be a finite number > 0 s")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ConfigError(f"substeps = {substeps!r}: must be a whole number >= 1")
+    if integrator not in TABLEAUS:
+        raise ConfigError(f"integrator = {integrator!r}: must be 'rk4' (fixed steps) or 'dopri5' (adaptive)")
+    if not (rtol > 0 and atol > 0):
+        raise ConfigError(f"rtol = {rtol!r}, atol = {atol!r}: tolerances must be > 0")
+    tableau = TABLEAUS[integrator]
+    nx, nu = plant.nx, plant.nu
+    N = int(round(duration / dt))
+    if N < 1:
+        raise ConfigError(f"duration = {duration!r} s: shorter than one sample period dt = {dt} s")
+    t = np.arange(N + 1) * dt
+    mechanical = hasattr(plant, "compiled")
+    nq = plant.compiled.nq if mechanical else 0
+
+    balance = controller.balance if isinstance(controller, Supervisor) else controller
+    design = balance if hasattr(balance, "x_eq") else None
+    ref = design or (observer if isinstance(observer, LuenbergerObserver) else None)
+    x_ref = np.asarray(ref.x_eq, float) if ref is not None else np.zeros(nx)
+    u_ref = np.asarray(ref.u_eq, float) if ref is not None else np.zeros(nu)
+    if design is not None and isinstance(observer, LuenbergerObserver):
+        if not (np.allclose(design.x_eq, observer.x_eq) and np.allclose(design.u_eq, observer.u_eq)):
+            raise ConfigError("controller and observer were designed about different operating points")
+    if getattr(design, "dt", None) is not None and abs(design.dt - dt) > 1e-12 * dt:
+        raise ConfigError(f"controller designed for dt = {design.dt} s used at dt = {dt} s")
+    if feedback is None:
+        feedback = "estimate" if observer is not None else "state"
+    if feedback not in ("state", "estimate"):
+        raise ConfigError(f"feedback = {feedback!r}: must be 'state' or 'estimate'")
+    if feedback == "estimate" and observer is None:
+        raise ConfigError("feedback = 'estimate' needs an observer")
+
+    if u_ff is None:
+        U_ff = np.tile(u_ref, (N + 1, 1))
+    elif callable(u_ff):
+        U_ff = np.array([np.broadcast_to(u_ff(tk), (nu,)) for tk in t], dtype=float)
+    elif np.size(u_ff) == nu:  # a constant input
+        U_ff = np.tile(np.asarray(u_ff, float).reshape(nu), (N + 1, 1))
+    else:
+        U_ff = np.asarray(u_ff, float)
+        if U_ff.size != (N + 1) * nu:
+            raise ConfigError(f"u_ff has shape {U_ff.shape}: need ({N + 1}, {nu}), {nu} values or a function of t")
+        U_ff = U_ff.reshape(N + 1, nu)
+    if not np.all(np.isfinite(U_ff)):
+        raise ConfigError("u_ff: every feed-forward input must be finite")
+
+    Cm = np.asarray(observer.C if isinstance(observer, (LuenbergerObserver, ModelObserver)) else plant.C, float)
+    ctx = Context(plant, float(dt), t, nx, nu, nq, x_ref, u_ref, ny=Cm.shape[0], controller=balance, observer=observer)
+    if xhat0 is not None:
+        ctx.notes["xhat0"] = vector(xhat0, nx, "initial_estimate")
+    ctx.notes["compensate"] = bool(compensate)
+
+    blocks = _build_role("observer", observer, ctx, ("observer",))
+    blocks += _build_role("controller", controller, ctx, ("supervisor",)) if isinstance(controller, Supervisor) else []
+    blocks += _build_role("controller", balance, ctx, ("controller",))
+    for cls in REGISTRY:
+        if cls.keyword in BLOCK_KEYWORDS and block_keywords.get(cls.keyword) is not None:
+            block = cls.build(block_keywords[cls.keyword], ctx)
+            blocks += [block] if block is not None else []
+    order = {cls: i for i, cls in enumerate(REGISTRY)}
+    blocks.sort(key=lambda b: order[type(b)])
+    if compensate and not any(b.key == "pfl" for b in blocks):
+        raise ConfigError("compensate = true needs a partial-feedback-linearization controller and a sliding-mode "
+                          "observer with an uncertainty filter (wc > 0)")
+    continuous = [b for b in blocks if b.continuous.size]
+    if continuous and tableau.error is not None:
+        raise ConfigError(f"a model-copy observer runs in the plant's fixed-step stages: use integrator = 'rk4', "
+                          f"not {integrator!r}")
+
+    FR = np.zeros((0, 9))
+    if friction is not None:
+        if not mechanical:
+            raise ConfigError(f"{plant.name} is a linear model: joint friction needs a mechanical plant")
+        FR = np.ascontiguousarray(friction.table(list(plant.output_names)))
+    nzf = int(np.sum(FR[:, 2] >= 0)) if FR.size else 0
+    wrap = ctx.notes.get("wrap", np.zeros(nx))
+    L = LoopParams(np.ascontiguousarray(x_ref), np.ascontiguousarray(u_ref), np.ascontiguousarray(U_ff),
+                   np.ascontiguousarray(Cm), np.ascontiguousarray(Cm @ x_ref), feedback == "estimate",
+                   np.ascontiguousarray(wrap, dtype=float))
+    injected = {g: b.function for b in blocks for g in getattr(b, "globals", ())}
+    config = assemble.Configuration(plant.code, tuple(blocks), tableau, nx + nzf, FR.shape[0] > 0, Cm.shape[0],
+                                    injected=injected)
+    K = np.ascontiguousarray(getattr(balance, "K", np.zeros((nu, nx))), dtype=float)
+    pc = np.asarray(ctx.notes.get("pc", plant.p), float)
+    meta = {
+        "name": name,
+        "plant": plant.describe(),
+        "model": plant.name,
+        "parameter_set": getattr(getattr(plant, "params", None), "name", None),
+        "dt": float(dt),
+        "substeps": int(substeps),
+        "integrator": integrator,
+        "tolerances": [rtol, atol] if tableau.error is not None else None,
+        "duration": float(N * dt),
+        "noise_std": [0.0] * Cm.shape[0],
+        "encoder_resolution": 0.0,
+        "u_min": [-np.inf] * nu,
+        "u_max": [np.inf] * nu,
+        "feedback": feedback,
+        "compensate": bool(compensate),
+        "disturbance_peak": 0.0,
+        "friction": None if friction is None else friction.as_dict(),
+        "x_ref": x_ref.tolist(),
+        "u_ref": u_ref.tolist(),
+        "wrap": wrap.tolist() if isinstance(controller, Supervisor) else None,
+        "controller": None,
+        "observer": None,
+        "blocks": [b.key for b in blocks],
+    }
+    for b in blocks:
+        meta.update(b.meta)
+    if isinstance(controller, Supervisor):
+        meta["controller"] = meta.pop("supervisor")
+    same_outputs = np.array_equal(Cm, plant.C)
+    out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(Cm.shape[0]))
+    return Loop(plant, t, float(dt), int(substeps) if tableau.error is None else 0, np.array([rtol, atol], float),
+                FR, L, K, pc, config, meta, out_names, {**ctx.notes, "nq": nq})
+
+
+PREPARE_KEYWORDS = ("duration", "dt", "substeps", "integrator", "rtol", "atol", "controller", "observer", "feedback",
+                    "compensate", "xhat0", "u_ff", "friction", "name")
+
+
+def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
+    """The result of a rollout whose records hold ``rows`` samples."""
+    plant = loop.plant
+    gamma = rec["GH"][:rows] if loop.notes.get("gamma_hat") else None
+    return SimulationResult(
+        t=loop.t[:rows], x=rec["X"][:rows], xhat=rec["XH"][:rows] if "XH" in rec else None, u=rec["U"][:rows],
+        y=rec["Y"][:rows], state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
+        output_names=loop.output_names, meta=meta, gamma_hat=gamma,
+        injection=rec["VR"][:rows] if "VR" in rec else None,
+        mode=rec["MODE"][:rows, 0] if "MODE" in rec else None)
+
+
+def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
+    """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` in the sampled-data loop.
+
+    Parameters
+    ----------
+    duration, dt
+        Run length and sample period (s).
+    substeps, integrator, rtol, atol
+        ``integrator="rk4"``: ``substeps`` classical RK4 steps per period; ``"dopri5"``:
+        adaptive Dormand–Prince 5(4) with tolerances ``rtol``, ``atol``, landing exactly on
+        every sample instant.
+    controller : StateFeedback, PartialFeedbackLinearization, Supervisor, UserController or function, optional
+        ``u = u_ff − K (x̂ − x_eq)`` (or the PFL law, or swing-up under its supervisor); a
+        function ``f(t, x, y, z, u)`` is a user controller (:mod:`pendulab.sim.blocks.user`);
+        without one ``u = u_ff``.
+    observer : LuenbergerObserver, ModelObserver, UserObserver or function, optional
+        Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
+        A sliding-mode observer with a filter also records the uncertainty estimate γ̂.
+    xhat0 : array, optional
+        The observer's initial estimate (default: the operating point).
+    compensate : bool
+        Feed the sliding-mode observer's γ̂ to a partial-feedback-linearization controller
+        (thesis B §5.4).
+    u_limits : (u_min, u_max), optional
+        Actuator saturation (e.g. ``(-24, 24)`` volts).
+    input_delay, measurement_delay : int, optional
+        Transport delay of the input and of the measurement, in samples.
+    encoder : Encoder, optional
+        Quantizes every measured output.
+    noise_std : float or array
+        Standard deviation of additive Gaussian measurement noise per output, drawn by the
+        compiled loop's counter-based generator from ``seed`` (recorded in the result), so a
+        rollout is reproduced exactly by its seed, alone or inside a batch.
+    u_ff : callable ``t -> u``, array (N+1, nu) or (nu,), optional
+        Feed-forward input (absolute); default the operating-point input.
+    disturbance : callable ``t -> w`` or array (N+1, nq), optional
+        Generalized disturbance force on the joints (N·m), held over each period.
+    friction : JointFriction, optional
+        Friction components per joint (pendulab.mechanics.friction), on top of the
+        parameter set's own viscous/Coulomb terms.
+    name : str
+        Recorded in the result's ``meta``.
+
+    A user block written in plain Python runs in the reference loop (slowly, with a
+    warning); everything else in the compiled one.
+    """
+    lp = prepare(plant, **loop)
+    if lp.reference_only:
+        from pendulab.sim.reference import simulate_reference
+
+        warnings.warn("a user block is a plain Python function: running the NumPy reference loop (about a thousand "
+                      "times slower); decorate it with numba.njit to run it compiled", stacklevel=2)
+        return simulate_reference(plant, x0, seed=seed, **loop)
+    x0 = vector(x0, plant.nx, "initial_state")
+    plant.check_state(x0)
+    seed = check_seed(seed)
+    rec = lp.records(lp.t.size)
+    fail = lp.run(x0, np.asarray(plant.p, float), lp.K, lp.pc, seed, rec)
+    meta = {**lp.meta, "seed": seed}
+    if fail >= 0:
+        last = rec["X"][max(fail - 1, 0)]
+        raise SimulationError(
+            f"{plant.name}: simulation stopped near t = {lp.t[max(fail - 1, 0)]:.4g} s: the state became "
+            f"non-finite after x = {np.round(last, 4).tolist()} (a closed chain reaching a singular or "
+            f"non-closing configuration, or a diverging loop); the {fail} samples before are in .partial",
+            result_of(lp, rec, fail, meta))
+    return result_of(lp, rec, lp.t.size, meta)
