@@ -6,6 +6,7 @@ nav:
   - Tutorials:
       - Furuta pendulum: tutorials/furuta.md
       - Five-bar linkage: tutorials/fivebar.md
+      - Your own controller, observer and blocks: tutorials/blocks.md
   - Reproduction notes:
       - Furuta (thesis F): furuta.md
       - Five-bar (thesis B): fivebar.md

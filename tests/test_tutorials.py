@@ -15,7 +15,7 @@ def blocks(page: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "tutorials" / page).read_text(), re.S)
 
 
-@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md"])
+@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md", "blocks.md"])
 def test_tutorial_runs(page, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code = blocks(page)
@@ -23,7 +23,8 @@ def test_tutorial_runs(page, tmp_path, monkeypatch):
     namespace = {}
     for i, block in enumerate(code):
         exec(compile(block, f"{page} block {i + 1}", "exec"), namespace)
-    assert list(tmp_path.glob("out/*/animation.html"))
+    if page != "blocks.md":
+        assert list(tmp_path.glob("out/*/animation.html"))
 
 
 def test_site_builds_with_api_reference(tmp_path):

@@ -28,7 +28,7 @@ AtOpt = typer.Option("upright", "--at", help="Operating point: a named equilibri
 
 
 def _print_json(obj) -> None:
-    from pendulab.sim.result import to_json
+    from pendulab.sim.result import to_json  # deferred: CLI start-up
 
     typer.echo(to_json(obj))
 
@@ -40,16 +40,14 @@ def _parse_at(at: str, deg: bool, plant):
         x = np.array([float(v) for v in at.split(",")])
     except ValueError as e:
         raise ConfigError(f"--at = {at!r}: expected a named equilibrium or comma-separated numbers") from e
-    if deg:
-        angles = set(plant.output_names)
-        mask = np.array([n in angles or n.removeprefix("d") in angles for n in plant.state_names][: x.size])
-        x = np.where(mask, np.deg2rad(x), x) if mask.size == x.size else x
+    if deg and x.size == plant.nx:
+        x = np.where(plant.angular, np.deg2rad(x), x)
     return x
 
 
 def _linear(model: str, set_name: Optional[str], at: str, deg: bool, affine: bool):
-    from pendulab.analysis.linearize import linearize
-    from pendulab.systems import resolve
+    from pendulab.analysis.linearize import linearize  # deferred: CLI start-up
+    from pendulab.systems import resolve  # deferred: CLI start-up
 
     plant = resolve(model, set_name)
     return plant, linearize(plant, _parse_at(at, deg, plant), affine=affine)
@@ -58,12 +56,13 @@ def _linear(model: str, set_name: Optional[str], at: str, deg: bool, affine: boo
 @app.command()
 def models(json_out: bool = JsonOpt):
     """List systems, their variants and parameter sets, and the shipped linear models."""
-    from pendulab.params import linear_model_names, load_linear_model
-    from pendulab.systems import SYSTEMS
+    from pendulab.params import linear_model_names, load_linear_model  # deferred: CLI start-up
+    from pendulab.systems import SYSTEMS  # deferred: CLI start-up
 
     data = {
         "systems": [{"id": s.id, "title": s.title, "source": s.source, "variants": s.variants,
-                     "parameter_sets": s.parameter_sets, "equilibria": list(s.equilibria)} for s in SYSTEMS.values()],
+                     "parameter_sets": s.parameter_sets, "equilibria": list(s.equilibria),
+                     "sign_conventions": s.sign_conventions} for s in SYSTEMS.values()],
         "linear_models": [{"id": n, "source": load_linear_model(n).source} for n in linear_model_names()],
     }
     if json_out:
@@ -87,11 +86,11 @@ def models(json_out: bool = JsonOpt):
 def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set_name: Optional[str] = SetOpt,
            json_out: bool = JsonOpt):
     """Parameter values with units and sources."""
-    from pendulab.systems import get_system
+    from pendulab.systems import get_system  # deferred: CLI start-up
 
     system = get_system(model)
     set_name = set_name or next(iter(system.parameter_sets))
-    from pendulab.params import load_parameter_set
+    from pendulab.params import load_parameter_set  # deferred: CLI start-up
 
     ps = load_parameter_set(system, set_name)
     rows = [{"name": k, "value": v, "unit": ps.units[k], "description": system.spec(k).description,
@@ -117,8 +116,8 @@ def linearize(
     json_out: bool = JsonOpt,
 ):
     """Linearize at an equilibrium (exact derivatives); controllability and observability."""
-    from pendulab.analysis.lti import controllability, observability
-    from pendulab.control.statefeedback import eig_pairs
+    from pendulab.analysis.lti import controllability, observability  # deferred: CLI start-up
+    from pendulab.control.statefeedback import eig_pairs  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, affine)
     ct, ob = controllability(lin.A, lin.B), observability(lin.A, lin.C)
@@ -153,8 +152,9 @@ def lqr(
     json_out: bool = JsonOpt,
 ):
     """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
-    from pendulab.control import dlqr, lqr as design
-    from pendulab.io.matrices import parse_matrix
+    from pendulab.control import dlqr  # deferred: CLI start-up
+    from pendulab.control import lqr as design  # deferred: CLI start-up
+    from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, False)
     Qm, Rm = parse_matrix(Q, lin.nx, "--Q"), parse_matrix(R, lin.nu, "--R")
@@ -188,12 +188,12 @@ def simulate(
     json_out: bool = JsonOpt,
 ):
     """Run an experiment file; write the result files; exit 1 if a check in [expect] fails."""
-    from pendulab import experiment
+    from pendulab import experiment  # deferred: CLI start-up
 
     run = experiment.run(experiment.load(config))
     files = run.result.save(out)
     if not no_plots:
-        from pendulab.viz.plots import plot_result
+        from pendulab.viz.plots import plot_result  # deferred: CLI start-up
 
         files += plot_result(run.result, out)
     checks = [{"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed} for c in run.checks]
@@ -211,7 +211,7 @@ def simulate(
 @app.command()
 def experiments(json_out: bool = JsonOpt):
     """List the shipped experiment files."""
-    from pendulab import experiment
+    from pendulab import experiment  # deferred: CLI start-up
 
     rows = [{"name": n, "description": experiment.load(n).get("description", "")} for n in experiment.shipped_experiments()]
     if json_out:
@@ -230,7 +230,7 @@ def demo(out: Optional[Path] = typer.Option(None, "--out", help="Folder for the 
          swing_up: bool = typer.Option(False, "--swing-up", help="From hanging at rest: swing up, then catch and balance."),
          json_out: bool = JsonOpt):
     """Main job: Furuta model → linearize at upright → LQR + observer → balance from 10° off upright."""
-    from pendulab.demo import run_demo
+    from pendulab.demo import run_demo  # deferred: CLI start-up
 
     out = out or Path("out/demo-swingup" if swing_up else "out/demo")
     with console.status("starting") as status:
@@ -257,7 +257,7 @@ def bench(
     json_out: bool = JsonOpt,
 ):
     """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo."""
-    from pendulab.benchmarks import loading, suite
+    from pendulab.benchmarks import loading, suite  # deferred: CLI start-up
 
     with console.status("benchmarking") as status:
         load = loading.run(max(repeat, 5), progress=lambda s: status.update(s))
@@ -299,10 +299,10 @@ def montecarlo(
     json_out: bool = JsonOpt,
 ):
     """Monte Carlo robustness over plants drawn around the nominal one; Ctrl-C keeps finished samples."""
-    from rich.progress import Progress
+    from rich.progress import Progress  # deferred: CLI start-up
 
-    from pendulab import experiment
-    from pendulab.experiment import montecarlo as mc
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.experiment import montecarlo as mc  # deferred: CLI start-up
 
     cfg = experiment.load(config)
     spec = mc.spec_from_config(cfg, n=n, spread=spread, seed=seed)
@@ -314,7 +314,7 @@ def montecarlo(
     finally:
         if client is not None:
             client.close()
-    from pendulab.viz.plots import plot_montecarlo, plot_result
+    from pendulab.viz.plots import plot_montecarlo, plot_result  # deferred: CLI start-up
 
     files = result.save(out, with_replay=plot_result) + plot_montecarlo(result, out)
     s = result.summary()
@@ -345,12 +345,12 @@ def tune(
     json_out: bool = JsonOpt,
 ):
     """Search diagonal Q/R (log-space) minimizing the ensemble ITAE under the actuator limits."""
-    from rich.progress import Progress
+    from rich.progress import Progress  # deferred: CLI start-up
 
-    from pendulab import experiment
-    from pendulab.experiment import montecarlo as mc
-    from pendulab.sim.result import atomic_write, to_json
-    from pendulab.experiment.tuning import tune as run_tune
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.experiment import montecarlo as mc  # deferred: CLI start-up
+    from pendulab.experiment.tuning import tune as run_tune  # deferred: CLI start-up
+    from pendulab.sim.result import atomic_write, to_json  # deferred: CLI start-up
 
     cfg = experiment.load(config)
     client = mc.connect(dask) if dask else None
@@ -387,7 +387,7 @@ def animate(
     fps: float = typer.Option(30.0, "--fps", help="Frames per second."),
 ):
     """3D animation of a saved run, drawn from the model's own kinematics."""
-    from pendulab.viz.animation import frames, write_html, write_movie
+    from pendulab.viz.animation import frames, write_html, write_movie  # deferred: CLI start-up
 
     if not (html or mp4 or gif):
         raise ConfigError("animate: give at least one of --html, --mp4, --gif")
@@ -404,7 +404,7 @@ def reproduce(
     out: Path = typer.Option(Path("out/reproduce"), "--out", help="Folder for DIR/CASE/index.html and report.md."),
 ):
     """Run a thesis experiment and write its reproduction report; exit 1 naming any failed check."""
-    from pendulab import reproduce as rp
+    from pendulab import reproduce as rp  # deferred: CLI start-up
 
     cases = list(rp.CASES) if case == "all" else [case]
     with console.status("starting") as status:
@@ -436,8 +436,8 @@ def identify_motor(
     json_out: bool = JsonOpt,
 ):
     """DC-motor R and km/R from the locked-rotor and static-deflection tests (thesis F §3.2.1)."""
-    from pendulab.identification.motor import characterize
-    from pendulab.io.records import read_columns
+    from pendulab.identification.motor import characterize  # deferred: CLI start-up
+    from pendulab.io.records import read_columns  # deferred: CLI start-up
 
     c = characterize(read_columns(locked_rotor, ("voltage_V", "current_A")) if locked_rotor else None,
                      read_columns(static, ("voltage_V", "torque_Nm")) if static else None)
@@ -448,7 +448,7 @@ def identify_motor(
     if static is None:
         data["derived"] = c.parameters()
     if plot:
-        from pendulab.viz.plots import plot_motor
+        from pendulab.viz.plots import plot_motor  # deferred: CLI start-up
 
         plot_motor(c, plot)
     if json_out:
@@ -484,10 +484,10 @@ def identify_friction_cmd(
     json_out: bool = JsonOpt,
 ):
     """Friction per joint from a recorded run: sliding-mode observer inside, least squares (thesis B §4.3)."""
-    from pendulab.estimation.model_observer import sliding_mode_observer, without_friction
-    from pendulab.identification.friction import identify_from_log, read_log
-    from pendulab.io.matrices import parse_matrix
-    from pendulab.systems import resolve
+    from pendulab.estimation.model_observer import sliding_mode_observer, without_friction  # deferred: CLI start-up
+    from pendulab.identification.friction import identify_from_log, read_log  # deferred: CLI start-up
+    from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
+    from pendulab.systems import resolve  # deferred: CLI start-up
 
     plant = resolve(system, set_name)
     copy = without_friction(plant)
@@ -498,7 +498,7 @@ def identify_friction_cmd(
     window = None if t0 is None and t1 is None else (t[0] if t0 is None else t0, t[-1] if t1 is None else t1)
     res = identify_from_log(obs, t, y, u, model, window=window, bounded=bounded, smooth=smooth, min_speed=min_speed)
     if plot:
-        from pendulab.viz.plots import plot_friction_fit
+        from pendulab.viz.plots import plot_friction_fit  # deferred: CLI start-up
 
         plot_friction_fit(res, res.fits, plot)
     if json_out:

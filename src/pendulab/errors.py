@@ -40,11 +40,6 @@ class ModelError(PendulabError, ValueError):
     """A model, system or parameter set is unknown or inconsistent."""
 
 
-def field_error(cls: type[PendulabError], field: str, value: object, rule: str) -> PendulabError:
-    """Build ``cls`` with the standard message ``field = value: rule``."""
-    return cls(f"{field} = {value!r}: {rule}")
-
-
 def unknown_key_error(
     cls: type[PendulabError], where: str, key: str, allowed: list[str] | tuple[str, ...]
 ) -> PendulabError:

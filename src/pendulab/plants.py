@@ -7,8 +7,9 @@
   the python-control ``StateSpace``.
 
 Shared interface: ``state_names``, ``input_names``, ``output_names``, ``C``, ``nx``,
-``nu``, ``code`` (the generated module with ``rhs``), ``p``, ``rhs``, ``jacobians``,
-``equilibrium``, ``check_state``, ``describe``.
+``nu``, ``angular`` (which states are angles or angular rates), ``code`` (the generated
+module with ``rhs``), ``p``, ``rhs``, ``jacobians``, ``equilibrium``, ``check_state``,
+``describe``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from functools import cached_property
 
 import numpy as np
 
-from pendulab.errors import EquilibriumError, unknown_key_error
+from pendulab.errors import DesignError, EquilibriumError, unknown_key_error
 from pendulab.mechanics import codegen
 
 
@@ -43,6 +44,11 @@ class Plant:
     @property
     def nx(self) -> int:
         return self.compiled.nx
+
+    @property
+    def angular(self) -> np.ndarray:
+        """Which states are angles or angular rates (rad, rad/s): the system's declared angles."""
+        return angular_mask(self.model.system.angles, self.compiled.nq, self.nx)
 
     @property
     def nu(self) -> int:
@@ -95,6 +101,14 @@ class Plant:
         return x, u
 
 
+def angular_mask(angles, nq: int, nx: int) -> np.ndarray:
+    """States that are angles: the coordinates ``angles`` and their rates (``x = [q, q̇, ...]``)."""
+    mask = np.zeros(nx, bool)
+    for i in angles:
+        mask[i] = mask[nq + i] = True
+    return mask
+
+
 def check_equilibrium(plant, x, u, tol: float = 1e-9) -> None:
     """Raise :class:`EquilibriumError` unless ``‖f(x, u)‖ ≤ tol (1 + ‖x‖)``."""
     r = plant.rhs(x, u)
@@ -123,6 +137,7 @@ class LinearModel:
     system: str = ""
     f0: np.ndarray | None = None  # drift of an affine linearization (None at an equilibrium)
     params: object = field(default=None, repr=False)
+    angles: tuple[int, ...] = ()  # the coordinates that are angles (their rates are angular rates)
 
     @property
     def nx(self) -> int:
@@ -131,6 +146,11 @@ class LinearModel:
     @property
     def nu(self) -> int:
         return self.B.shape[1]
+
+    @property
+    def angular(self) -> np.ndarray:
+        """Which states are angles or angular rates (``x = [q, q̇]`` with ``angles`` among the q)."""
+        return angular_mask(self.angles, self.nx // 2, self.nx)
 
     @property
     def output_names(self) -> tuple[str, ...]:
@@ -181,3 +201,45 @@ class LinearModel:
 
     def eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.A)
+
+    # --- python-control -------------------------------------------------------------------
+
+    def ss(self):
+        """The model as a ``control.StateSpace`` in deviations ``δx = x − x_eq``, ``δu = u − u_eq``,
+        with named states, inputs and outputs (so ``control.step_response``, ``initial_response``,
+        ``bode_plot`` and ``feedback`` work on it). The drift ``f0`` of an affine model is left out."""
+        import control  # deferred: python-control takes about 1 s to import
+
+        return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_names),
+                          inputs=list(self.input_names), outputs=list(self.output_names), name=self.name)
+
+    def closed_loop(self, controller, observer=None) -> "LinearModel":
+        """This model under ``u = u_eq + r − K (x̂ − x_eq)``: a continuous-time state feedback
+        (``controller.K``; LQR, pole placement) with the true state, or with the estimate of a
+        continuous Luenberger ``observer`` (``x̂̇ = A x̂ + B δu + L (y − C x̂)``).
+
+        Input: the reference ``r`` added to the command (named like the inputs). States:
+        ``x`` alone (eigenvalues of ``A − B K``), or ``[x, x̂]`` (the controller's and the
+        observer's eigenvalues: the separation principle). Outputs: ``y = C x``.
+        """
+        if getattr(controller, "dt", None) is not None or getattr(observer, "dt", None) is not None:
+            raise DesignError("closed_loop: a discrete design closes a discrete loop; sample the plant first "
+                              "(control.c2d(lin.ss(), dt)) and use control.feedback")
+        K = np.asarray(controller.K, float)
+        if K.shape != (self.nu, self.nx):
+            raise DesignError(f"controller K has shape {K.shape}: this model needs {(self.nu, self.nx)}")
+        A, B, C = self.A, self.B, self.C
+        names = tuple(self.state_names)
+        if observer is None:
+            Acl, Bcl, Ccl = A - B @ K, B, C
+        else:
+            L, Co = np.asarray(observer.L, float), np.asarray(observer.C, float)
+            Acl = np.block([[A, -B @ K], [L @ Co, A - B @ K - L @ Co]])
+            Bcl, Ccl = np.vstack([B, B]), np.hstack([C, np.zeros_like(C)])
+            names += tuple(f"{n}_hat" for n in self.state_names)
+        x_eq = self.x_eq if observer is None else np.concatenate([self.x_eq, self.x_eq])
+        return LinearModel(A=Acl, B=Bcl, C=Ccl, D=np.zeros((Ccl.shape[0], self.nu)), x_eq=x_eq, u_eq=self.u_eq,
+                           state_names=names, input_names=tuple(self.input_names), name=f"{self.name} closed loop",
+                           source=f"{self.name} under {getattr(controller, 'method', 'state feedback')}"
+                                  + ("" if observer is None else " with a Luenberger observer"),
+                           system=self.system)

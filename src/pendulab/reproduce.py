@@ -20,8 +20,23 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulab.version import __version__
+from pendulab import experiment
+from pendulab.analysis.lti import controllability, observability
+from pendulab.control import lqr
 from pendulab.errors import ConfigError, unknown_key_error
+from pendulab.identification.motor import characterize
+from pendulab.params import load_linear_model, printed_matrices
+from pendulab.version import __version__
+from pendulab.viz.animation import frames_of, write_html
+from pendulab.viz.plots import (
+    plot_friction_fit,
+    plot_motor,
+    plot_poles,
+    plot_result,
+    plot_roa,
+    plot_swingup,
+    plot_uncertainty,
+)
 
 
 @dataclass
@@ -60,8 +75,6 @@ class Report:
 # --- cases ----------------------------------------------------------------------------------
 
 def _experiment_report(case: str, name: str, out: Path, extra=None) -> Report:
-    from pendulab import experiment
-    from pendulab.viz.plots import plot_poles, plot_result
 
     cfg = experiment.load(name)
     run = experiment.run(cfg)
@@ -83,7 +96,6 @@ def _experiment_report(case: str, name: str, out: Path, extra=None) -> Report:
     rep = Report(case, cfg.get("description", name), cfg.get("source", ""), setup,
                  [(c.name, c.value, c.limit, c.passed) for c in run.checks], numbers, [], figures)
     if hasattr(run.plant, "compiled") and run.plant.compiled.point_names:
-        from pendulab.viz.animation import frames_of, write_html
 
         rep.animation = write_html(frames_of(run.plant, r.t, r.x, f"{case} — {run.plant.describe()}", fps=25),
                                    out / "animation.html")
@@ -107,8 +119,6 @@ def _setup(cfg: dict, run) -> dict:
 
 
 def _motor(case: str, out: Path) -> Report:
-    from pendulab.identification.motor import characterize
-    from pendulab.viz.plots import plot_motor
 
     c = characterize()
     fig = plot_motor(c, out / "motor.png")
@@ -129,9 +139,6 @@ def _motor(case: str, out: Path) -> Report:
 
 def _printed_matrix_rows(rep: Report, model: str) -> None:
     """Every entry of the thesis's printed controllability/observability matrices of ``model``."""
-    from pendulab.analysis.lti import controllability, observability
-    from pendulab.params import load_linear_model, printed_matrices
-
     lin = load_linear_model(model)
     for eq, item in printed_matrices().items():
         if item["model"] != model:
@@ -149,8 +156,6 @@ def _printed_matrix_rows(rep: Report, model: str) -> None:
 
 
 def _furuta_lqr_rows(rep: Report, run, out: Path) -> None:
-    from pendulab.control import lqr
-    from pendulab.params import load_linear_model
 
     _printed_matrix_rows(rep, "furuta-thesis-2.52")
     K = lqr(load_linear_model("furuta-thesis-2.52"), 100 * np.diag([25.0, 25, 1, 1]), 1.0).K[0]
@@ -173,7 +178,6 @@ def _furuta_observer_rows(rep: Report, run, out: Path) -> None:
 
 
 def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
-    from pendulab.viz.plots import plot_uncertainty
 
     r = run.result
     gamma = np.column_stack([0.15 * np.sin(2 * np.pi * r.t), 0 * r.t])
@@ -186,7 +190,6 @@ def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
 
 
 def _friction_rows(rep: Report, run, out: Path) -> None:
-    from pendulab.viz.plots import plot_friction_fit
 
     log = next(iter(run.identification.values()))["log"]
     rep.figures.append(plot_friction_fit(log, {j: it["fit"] for j, it in run.identification.items()},
@@ -207,7 +210,6 @@ def _fivebar_lqr_rows(rep: Report, run, out: Path) -> None:
 
 
 def _swingup_rows(rep: Report, run, out: Path) -> None:
-    from pendulab.viz.plots import plot_roa, plot_swingup
 
     sup, r = run.controller, run.result
     energy = np.array([sup.swing.energy(run.plant, x) for x in r.x])

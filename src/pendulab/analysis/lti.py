@@ -33,7 +33,7 @@ def _rank_test(Mat: np.ndarray, n: int) -> RankTest:
 
 def controllability(A, B) -> RankTest:
     """``[B AB … A^(n−1) B]`` (thesis F eq. 2.49) and its rank test."""
-    import control
+    import control  # deferred: python-control takes about 1 s to import
 
     A = np.asarray(A, float)
     return _rank_test(np.asarray(control.ctrb(A, np.asarray(B, float))), A.shape[0])
@@ -41,7 +41,7 @@ def controllability(A, B) -> RankTest:
 
 def observability(A, C) -> RankTest:
     """``[C; CA; …; CA^(n−1)]`` (thesis F eq. 2.55) and its rank test."""
-    import control
+    import control  # deferred: python-control takes about 1 s to import
 
     A = np.asarray(A, float)
     return _rank_test(np.asarray(control.obsv(A, np.asarray(C, float))), A.shape[0])

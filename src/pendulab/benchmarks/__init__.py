@@ -1,1 +1,3 @@
-"""Benchmark workloads and the baselines they are compared against (see ``pendulab bench``)."""
+"""Benchmarks behind ``pendulab bench``: the workloads W1-W4 (:mod:`.suite`), model load and rollout times
+(:mod:`.loading`), the hand-written limit kernel (:mod:`.limit`) and the baselines (:mod:`.baselines`:
+student code, python-control, MuJoCo)."""

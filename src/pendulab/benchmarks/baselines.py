@@ -15,7 +15,7 @@ import numpy as np
 
 def lambdified_rhs(plant):
     """``f(x, u)`` from SymPy ``lambdify`` of the symbolic model (NumPy, no code cache)."""
-    import sympy as sp
+    import sympy as sp  # deferred: SymPy loads only when a model is derived (a cold cache)
 
     model = plant.model.system.build(plant.model.variant, **plant.model.options)
     values = {s: plant.params.values[str(s)] for s in model.params}
@@ -34,7 +34,7 @@ def lambdified_rhs(plant):
 
 def student_w2(f, x0, K, x_ref, umax, duration=10.0, dt=1e-3):
     """Python loop over samples, ``solve_ivp`` over each hold period."""
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import solve_ivp  # deferred: SciPy submodules load on use
 
     x = np.array(x0, float)
     for k in range(int(round(duration / dt))):
@@ -44,7 +44,7 @@ def student_w2(f, x0, K, x_ref, umax, duration=10.0, dt=1e-3):
 
 
 def student_w1(f, x0, duration=10.0, dt=1e-3):
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import solve_ivp  # deferred: SciPy submodules load on use
 
     t = np.arange(int(round(duration / dt)) + 1) * dt
     return solve_ivp(lambda s, x: f(x, 0.0), (0, duration), x0, t_eval=t, rtol=1e-6, atol=1e-9).y[:, -1]
@@ -52,7 +52,7 @@ def student_w1(f, x0, duration=10.0, dt=1e-3):
 
 def python_control_w2(f, x0, K, x_ref, umax, duration=10.0, dt=1e-3):
     """Continuous closed loop ``ẋ = f(x, sat(−K (x − x_ref)))`` through ``nlsys``."""
-    import control as ct
+    import control as ct  # deferred: python-control takes about 1 s to import
 
     def upd(t, x, u, params):
         return f(x, float(np.clip(-(K @ (x - x_ref))[0], -umax, umax)))
@@ -63,7 +63,7 @@ def python_control_w2(f, x0, K, x_ref, umax, duration=10.0, dt=1e-3):
 
 
 def python_control_w1(f, x0, duration=10.0, dt=1e-3):
-    import control as ct
+    import control as ct  # deferred: python-control takes about 1 s to import
 
     sys = ct.nlsys(lambda t, x, u, params: f(x, 0.0), None, states=len(x0), inputs=0, outputs=len(x0))
     T = np.arange(int(round(duration / dt)) + 1) * dt
@@ -73,7 +73,7 @@ def python_control_w1(f, x0, duration=10.0, dt=1e-3):
 def mujoco_model(values: dict):
     """MJCF Furuta equivalent to the thesis variant (arm along +y at q1 = 0, pendulum hanging at q2 = 0)."""
     try:
-        import mujoco
+        import mujoco  # deferred: MuJoCo is an optional benchmark dependency
     except ImportError:
         return None
     v = values
@@ -90,7 +90,7 @@ def mujoco_model(values: dict):
 
 def mujoco_w2(model, x0, K, x_ref, umax, duration=10.0, dt=1e-3, control=True):
     """``mj_step`` loop from Python with the LQR evaluated every step (1 kHz)."""
-    import mujoco
+    import mujoco  # deferred: MuJoCo is an optional benchmark dependency
 
     data = mujoco.MjData(model)
     data.qpos[:] = x0[:2]

@@ -21,6 +21,12 @@ import time
 
 import numpy as np
 
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr
+from pendulab.estimation import luenberger
+from pendulab.sim import Encoder, simulate
+from pendulab.systems import get_system
+
 CHILD = r"""
 import json, time
 t0 = time.perf_counter()
@@ -38,11 +44,6 @@ print(json.dumps({"model_load_s": t1 - t0, "load_and_first_rollout_s": t2 - t0})
 
 def w2_setup(plant, full_loop: bool):
     """A callable that runs the 10 s LQR balance at 1 kHz from 10° off upright."""
-    from pendulab.analysis.linearize import linearize
-    from pendulab.control import lqr
-    from pendulab.estimation import luenberger
-    from pendulab.sim import Encoder, simulate
-
     lin = linearize(plant, "upright")
     ctrl = lqr(lin, 100 * np.diag([25.0, 25.0, 1.0, 1.0]), 1.0)
     obs = luenberger(lin, [-40, -45, -50, -55]) if full_loop else None
@@ -64,8 +65,6 @@ def _child(cache: str) -> dict:
 
 def run(repeat: int = 7, progress=None) -> dict:
     """Measure cold/warm load and rollout times; returns a JSON-ready dict (seconds)."""
-    from pendulab.systems import get_system
-
     say = progress or (lambda s: None)
     with tempfile.TemporaryDirectory() as cache:
         say("cold load (fresh cache: derive, generate, compile)")

@@ -16,6 +16,16 @@ import time
 
 import numpy as np
 
+from pendulab.analysis.linearize import linearize
+from pendulab.benchmarks import baselines as bl
+from pendulab.benchmarks import limit
+from pendulab.control import lqr
+from pendulab.estimation import luenberger
+from pendulab.io.matrices import parse_matrix
+from pendulab.sim import Encoder, simulate
+from pendulab.sim.batch import BatchMetric, simulate_batch
+from pendulab.systems import resolve
+
 
 def median_time(fn, repeat: int) -> float:
     times = []
@@ -28,16 +38,6 @@ def median_time(fn, repeat: int) -> float:
 
 def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None) -> dict:
     """Measure every workload; returns seconds (medians of ``repeat`` runs) and ratios."""
-    from pendulab.analysis.linearize import linearize
-    from pendulab.benchmarks import baselines as bl
-    from pendulab.benchmarks import limit
-    from pendulab.control import lqr
-    from pendulab.estimation import luenberger
-    from pendulab.io.matrices import parse_matrix
-    from pendulab.sim import Encoder, simulate
-    from pendulab.sim.batch import BatchMetric, simulate_batch
-    from pendulab.systems import resolve
-
     say = progress or (lambda s: None)
     plant = resolve("furuta", "unam2020")
     lin = linearize(plant, "upright")

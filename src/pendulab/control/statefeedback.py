@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.analysis.lti import controllability
 from pendulab.errors import DesignError
 
 
@@ -64,7 +65,6 @@ def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_controllable(A, B, what: str) -> None:
-    from pendulab.analysis.lti import controllability
 
     test = controllability(A, B)
     if not test.full:
@@ -75,7 +75,7 @@ def _check_controllable(A, B, what: str) -> None:
 
 def lqr(lin, Q, R) -> StateFeedback:
     """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel)."""
-    import control
+    import control  # deferred: python-control takes about 1 s to import
 
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     _check_controllable(lin.A, lin.B, "LQR")
@@ -85,7 +85,7 @@ def lqr(lin, Q, R) -> StateFeedback:
 
 def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretization ``(Φ, Γ)`` at period ``dt`` (s)."""
-    from scipy.linalg import expm
+    from scipy.linalg import expm  # deferred: SciPy submodules load on use
 
     n, m = B.shape
     Mx = np.zeros((n + m, n + m))
@@ -96,7 +96,7 @@ def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 def dlqr(lin, Q, R, dt: float) -> StateFeedback:
     """Discrete LQR for the ZOH-sampled model at period ``dt``; eigenvalues are ``z``-plane."""
-    import control
+    import control  # deferred: python-control takes about 1 s to import
 
     if not dt > 0:
         raise DesignError(f"dt = {dt!r}: sample period must be > 0 s")
@@ -109,7 +109,7 @@ def dlqr(lin, Q, R, dt: float) -> StateFeedback:
 
 def place(lin, poles) -> StateFeedback:
     """Pole placement: eigenvalues of ``A − B K`` at ``poles`` (rad/s)."""
-    import control
+    import control  # deferred: python-control takes about 1 s to import
 
     poles = np.asarray(poles, dtype=complex)
     if poles.size != lin.nx:

@@ -34,7 +34,7 @@ class Butterworth:
     def sos(self, dt: float) -> np.ndarray:
         """Second-order sections ``[b0, b1, b2, 1, a1, a2]`` at sample period ``dt``; refuses a
         cut-off at or above the Nyquist rate π/dt."""
-        from scipy.signal import butter
+        from scipy.signal import butter  # deferred: SciPy submodules load on use
 
         if not self.wc < np.pi / dt:
             raise DesignError(f"wc = {self.wc} rad/s: must be below the Nyquist rate pi/dt = {np.pi / dt:.4g} rad/s "
@@ -45,7 +45,7 @@ class Butterworth:
         """Filter the samples ``u`` (rows at the uniformly spaced times ``t``) causally, or forward
         and then backward (``zero_phase``: no delay, squared magnitude; for offline
         identification, where the thesis shifted the filtered signals by hand)."""
-        from scipy.signal import sosfilt
+        from scipy.signal import sosfilt  # deferred: SciPy submodules load on use
 
         t, u = check_record(t, u)
         sos = self.sos(float(t[1] - t[0]))

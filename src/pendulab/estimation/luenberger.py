@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pendulab.control.statefeedback import discretize
+from pendulab.analysis.lti import observability
+from pendulab.control.statefeedback import discretize, eig_pairs
 from pendulab.errors import DesignError
 
 
@@ -54,7 +55,6 @@ class LuenbergerObserver:
         return Ao, Bo[:, : self.B.shape[1]], Bo[:, self.B.shape[1]:]
 
     def as_dict(self) -> dict:
-        from pendulab.control.statefeedback import eig_pairs
 
         if "eig" not in self._sampled:
             self._sampled["eig"] = eig_pairs(self.error_eigenvalues())
@@ -66,9 +66,8 @@ class LuenbergerObserver:
 
 def luenberger(lin, poles, *, dt: float | None = None, C=None) -> LuenbergerObserver:
     """Observer gain by placement on the dual; ``dt`` given ⇒ discrete design with z = e^{s·dt}."""
-    import control
+    import control  # deferred: python-control takes about 1 s to import
 
-    from pendulab.analysis.lti import observability
 
     C = lin.C if C is None else np.atleast_2d(np.asarray(C, float))
     poles = np.asarray(poles, dtype=complex)

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pendulab.errors import ConfigError, DesignError
+from pendulab.errors import DesignError
 from pendulab.estimation.filters import Butterworth
+from pendulab.estimation.luenberger import luenberger
 from pendulab.estimation.sliding_mode import check_c3, check_gain
-
 
 MODEL_AT = ("estimate", "measured", "plant")  # order: the kernel's MODEL_AT_* codes
 
@@ -136,8 +136,6 @@ def sliding_mode_observer(plant, C1, C2, C3, *, wc: float = 0.0, mu=None, theta:
 
 def nonlinear_luenberger(plant, lin, poles, *, C=None, substeps: int = 4, continuous: bool = False) -> ModelObserver:
     """Model copy corrected by ``L e``, ``L`` placed on the linearization ``lin`` (continuous poles)."""
-    from pendulab.estimation.luenberger import luenberger
-
     if not hasattr(plant, "compiled"):
         raise DesignError(f"a nonlinear Luenberger observer copies a nonlinear model: {plant.name} is linear")
     lo = luenberger(lin, poles, C=C)

@@ -49,7 +49,7 @@ def theorem1_bound(a: float, b: float, mu: float, theta: float = 0.5) -> float:
     ``P`` solves ``AᵀP + PA = −I`` for ``A = [[0, 1], [−a, −b]]`` (B eqs. 40–41); ``a = c2``,
     ``b = c1`` for an observer channel, ``μ`` bounds the disturbance, ``0 < θ < 1``.
     """
-    from scipy.linalg import solve_continuous_lyapunov
+    from scipy.linalg import solve_continuous_lyapunov  # deferred: SciPy submodules load on use
 
     if not (a > 0 and b > 0):
         raise DesignError(f"a = {a!r}, b = {b!r}: both must be > 0 (a Hurwitz error polynomial)")

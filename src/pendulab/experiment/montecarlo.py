@@ -21,6 +21,7 @@ from pendulab.errors import ConfigError, SimulationError
 from pendulab.experiment import runner
 from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
+from pendulab.sim.result import atomic_write, to_json
 
 INERTIAL = ("kg", "kg m^2")
 
@@ -145,10 +146,9 @@ class MonteCarloResult:
         """``samples.csv``, ``summary.json``, ``montecarlo.mat``, ``montecarlo.h5`` and, replayed, the worst
         cases in ``worst/RANK-sampleINDEX/`` (``with_replay(result, folder)`` may add files there, e.g.
         plots; it returns their paths)."""
-        import h5py
-        from scipy.io import savemat
+        import h5py  # deferred: h5py loads only when a Monte Carlo run is saved
+        from scipy.io import savemat  # deferred: SciPy submodules load on use
 
-        from pendulab.sim.result import atomic_write, to_json
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -210,7 +210,7 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
                 done[int(c[0])] = run_chunk(cfg, spec, c)
                 say(sum(len(v) for v in done.values()), spec.n)
         else:
-            from distributed import as_completed
+            from distributed import as_completed  # deferred: Dask loads only for --dask runs
 
             futures = {client.submit(run_chunk, cfg, spec, c, pure=True): int(c[0]) for c in chunks}
             for fut in as_completed(futures):
@@ -234,7 +234,7 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
 
 def connect(address: str):
     """A Dask client: ``local:N`` starts a local cluster of N worker processes, else a scheduler address."""
-    from distributed import Client, LocalCluster
+    from distributed import Client, LocalCluster  # deferred: Dask loads only for --dask runs
 
     if address.startswith("local:"):
         try:

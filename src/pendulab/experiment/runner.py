@@ -30,10 +30,25 @@ from pathlib import Path
 
 import numpy as np
 
+from pendulab.analysis.linearize import linearize
+from pendulab.analysis.roa import estimate_roa
+from pendulab.control import dlqr, lqr, pfl, place
+from pendulab.control.swingup import energy_swing_up, supervisor
 from pendulab.errors import ConfigError
+from pendulab.estimation import luenberger
+from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer, without_friction
+from pendulab.estimation.sliding_mode import gains_from_pole
+from pendulab.identification.excitation import chirp
+from pendulab.identification.friction import friction_truth, identify_from_log
 from pendulab.io.config import read_toml, validate
+from pendulab.io.matrices import parse_matrix
+from pendulab.mechanics.friction import JointFriction
+from pendulab.sim import simulate
+from pendulab.sim.batch import converges
 from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.loop import BLOCK_KEYWORDS
+from pendulab.sim.result import settling_time
+from pendulab.systems import resolve
 
 NUM = (int, float)
 VALUE = (str, int, float, list)
@@ -137,9 +152,7 @@ def _angles_to_rad(plant, values, unit: str, field: str) -> np.ndarray:
         return v
     if unit != "deg":
         raise ConfigError(f"simulation.angle_unit = {unit!r}: must be 'rad' or 'deg'")
-    angles = set(plant.output_names)
-    mask = np.array([n in angles or n.removeprefix("d") in angles for n in plant.state_names])
-    return np.where(mask, np.deg2rad(v), v)
+    return np.where(plant.angular, np.deg2rad(v), v)
 
 
 @dataclass
@@ -160,13 +173,6 @@ class Setup:
 
 def build(config, name: str | None = None) -> Setup:
     """Build plant, design and loop from an experiment (file, shipped name or validated dict)."""
-    from pendulab.analysis.linearize import linearize
-    from pendulab.control import dlqr, lqr, pfl, place
-    from pendulab.estimation import luenberger
-    from pendulab.estimation.model_observer import nonlinear_luenberger
-    from pendulab.io.matrices import parse_matrix
-    from pendulab.mechanics.friction import JointFriction
-
     cfg = config if isinstance(config, dict) else load(config)
     name = name or cfg.get("name", "experiment")
     m = cfg["model"]
@@ -260,8 +266,6 @@ def build(config, name: str | None = None) -> Setup:
 
 def run(config, name: str | None = None) -> ExperimentRun:
     """Build an experiment, simulate it and evaluate its ``[expect]`` checks."""
-    from pendulab.sim import simulate
-
     setup = build(config, name)
     result = simulate(setup.sim_plant, setup.x0, seed=setup.seed, **setup.loop)
     result.meta["experiment"] = setup.config
@@ -272,10 +276,30 @@ def run(config, name: str | None = None) -> ExperimentRun:
                          _checks(setup.config.get("expect", {}), result, setup, ident), ident, setup.plant)
 
 
+@dataclass
+class Experiment:
+    """An experiment file, loaded and validated (``Experiment.load("furuta-lqr")`` or a path):
+    :meth:`build` designs and prepares it, :meth:`run` simulates it and evaluates its checks."""
+
+    config: dict
+
+    @classmethod
+    def load(cls, path_or_name) -> "Experiment":
+        return cls(load(path_or_name))
+
+    @property
+    def name(self) -> str:
+        return self.config.get("name", "experiment")
+
+    def build(self) -> Setup:
+        return build(self.config)
+
+    def run(self) -> ExperimentRun:
+        return run(self.config)
+
+
 def _identify(setup: Setup, result) -> dict:
     """Friction fits per measured joint from the recorded run, B §4.3 (see ``identify_from_log``)."""
-    from pendulab.identification.friction import friction_truth, identify_from_log
-
     ident = setup.config["identify"]
     obs = setup.observer
     if obs is None or getattr(obs, "wc", 0) <= 0:
@@ -293,10 +317,6 @@ def _identify(setup: Setup, result) -> dict:
 
 def _supervisor(su: dict, plant, balance, dt: float, act: dict):
     """Energy swing-up handing over to ``balance`` inside its estimated region of attraction."""
-    from pendulab.analysis.roa import estimate_roa
-    from pendulab.control.swingup import energy_swing_up, supervisor
-    from pendulab.sim.batch import converges
-
     missing = [k for k in ("kE", "limit") if k not in su]
     if missing:
         raise ConfigError(f"swing_up needs {', '.join(missing)}")
@@ -319,15 +339,10 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
 
 def _observer_model(plant, obs: dict):
     """The plant an observer copies: the nominal one, or without its friction (``model_friction = false``)."""
-    from pendulab.estimation.model_observer import without_friction
-
     return plant if obs.get("model_friction", True) else without_friction(plant)
 
 
 def _sliding_mode(plant, obs: dict):
-    from pendulab.estimation.model_observer import sliding_mode_observer
-    from pendulab.estimation.sliding_mode import gains_from_pole
-    from pendulab.io.matrices import parse_matrix
 
     nq = len(plant.output_names)
     if "pole" in obs:
@@ -366,8 +381,6 @@ def _uncertainty(u: dict, plant, t) -> np.ndarray:
 
 def _excitation(e: dict, plant, t) -> np.ndarray:
     """Open-loop input (absolute) per input channel: a chirp over ``[t0, t1]`` (B Fig. 21)."""
-    from pendulab.identification.excitation import chirp
-
     if e.get("type", "chirp") != "chirp":
         raise ConfigError(f"excitation.type = {e.get('type')!r}: experiment files support 'chirp'")
     missing = [k for k in ("amplitude", "f0", "f1", "t0", "t1") if k not in e]
@@ -398,7 +411,6 @@ def _disturbances(items: list, plant, duration: float, dt: float):
 
 
 def _plant(m: dict):
-    from pendulab.systems import resolve
 
     options = {"inductance": True} if m.get("inductance") else {}
     return resolve(m["name"], m.get("parameter_set"), m.get("variant"), **options)
@@ -437,7 +449,6 @@ def _checks(expect: dict, result, setup: Setup, ident: dict | None) -> list[Chec
         ch = expect.get("settle_channel", result.output_names[-1])
         if ch not in result.state_names:
             raise ConfigError(f"expect.settle_channel = {ch!r}: must be one of {list(result.state_names)}")
-        from pendulab.sim.result import settling_time
 
         band = np.deg2rad(float(expect.get("settle_band_deg", 2.0)))
         ts = settling_time(result.t, result.deviation()[:, result.state_names.index(ch)], band)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pendulab.control import lqr
 from pendulab.errors import ConfigError, DesignError
 from pendulab.experiment import montecarlo as mc
 from pendulab.experiment import runner
@@ -42,9 +43,8 @@ class TuneResult:
 def tune(config, *, n: int | None = None, iterations: int | None = None, quantile: float | None = None,
          seed: int | None = None, client=None, progress=None) -> TuneResult:
     """Tune the diagonal Q/R of the experiment's LQR (``[tune]`` table gives defaults)."""
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # deferred: SciPy submodules load on use
 
-    from pendulab.control import lqr
 
     cfg = config if isinstance(config, dict) else runner.load(config)
     if cfg.get("controller", {}).get("type") != "lqr":

@@ -25,7 +25,7 @@ def _amplitude(a):
 
 def chirp(t, amplitude: float, f0: float, f1: float, t0: float, t1: float, method: str = "linear") -> np.ndarray:
     """Swept sine from ``f0`` to ``f1`` Hz over ``[t0, t1]``, ``method`` "linear" or "logarithmic"."""
-    from scipy.signal import chirp as sp_chirp
+    from scipy.signal import chirp as sp_chirp  # deferred: SciPy submodules load on use
 
     t = np.asarray(t, float)
     if method not in ("linear", "logarithmic"):

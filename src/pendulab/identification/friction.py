@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pendulab.errors import ConfigError
+from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation.filters import Butterworth
 from pendulab.io.records import check_record, read_columns
 from pendulab.sim.replay import observe
@@ -41,7 +41,7 @@ class FrictionFit:
 
 
 def _solve(Phi, y, names, bounded: bool):
-    from scipy.optimize import lsq_linear
+    from scipy.optimize import lsq_linear  # deferred: SciPy submodules load on use
 
     G = Phi.T @ Phi
     cond = float(np.linalg.cond(G))
@@ -99,7 +99,7 @@ def fit_dahl_output_error(t, qd, gamma, start: FrictionFit, output_filter=None, 
     """Dahl ``σ0``, ``fc`` by output error: simulate the model along the rates, pass it through
     the same ``output_filter`` as the estimate (so both are delayed and smoothed alike) and
     minimize the misfit over ``mask``, from the equation-error fit ``start``. Bounded > 0."""
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # deferred: SciPy submodules load on use
 
     t, qd, gamma = check_record(t, qd, gamma, names=("qd", "gamma"))
     mask = np.ones(t.size, bool) if mask is None else mask
@@ -134,7 +134,6 @@ def identify_friction(t, rates, gamma, model: str, joints, window=None, bounded:
     rest holds whatever force keeps it there, not ``fc sign q̇``. Dahl fits use every sample
     of the window (the regression differences consecutive samples).
     """
-    from pendulab.errors import unknown_key_error
 
     if model not in FITS:
         raise unknown_key_error(ConfigError, "friction model", model, list(FITS))

@@ -17,6 +17,8 @@ from importlib import resources
 
 import numpy as np
 
+from pendulab.io.records import parse_columns
+
 RATED_VOLTAGE = 24.0  # V, F Table 3.1
 RATED_CURRENT = 0.648  # A, F Table 3.1
 RATED_SPEED = 3506.0 * 2.0 * np.pi / 60.0  # rad/s, F Table 3.1
@@ -43,7 +45,7 @@ class LineFit:
         s2 = resid @ resid / dof
         cov = s2 * np.linalg.inv(Phi.T @ Phi)
         se = float(np.sqrt(cov[0, 0]))
-        from scipy.special import stdtrit  # Student-t quantile; far lighter to import than scipy.stats
+        from scipy.special import stdtrit  # deferred: SciPy submodules load on use
 
         t = stdtrit(dof, 0.975)
         ss_tot = (y**2).sum() if through_origin else ((y - y.mean()) ** 2).sum()
@@ -53,8 +55,6 @@ class LineFit:
 
 def read_table(name: str) -> dict[str, np.ndarray]:
     """A shipped CSV table (comment lines start with ``#``) as named columns."""
-    from pendulab.io.records import parse_columns
-
     return parse_columns(resources.files("pendulab.data").joinpath(name).read_text().splitlines(), name)
 
 

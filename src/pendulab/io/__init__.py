@@ -1,1 +1,3 @@
-"""Input/output: config schema validation, matrix syntax, result files."""
+"""Reading what users write: TOML configuration with schema validation (:mod:`.config`), the matrix syntax
+of ``--Q``/``--R`` and experiment files (:mod:`.matrices`), and CSV records with checked columns
+(:mod:`.records`)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from pendulab.errors import ConfigError
@@ -64,8 +66,6 @@ def parse_columns(lines, where: str, required=()) -> dict[str, np.ndarray]:
 
 def read_columns(path, required=()) -> dict[str, np.ndarray]:
     """:func:`parse_columns` of a CSV file."""
-    from pathlib import Path
-
     path = Path(path)
     try:
         lines = path.read_text().splitlines()

@@ -26,8 +26,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Callable
 
-from pendulab.version import __version__
 from pendulab.mechanics import vecmath
+from pendulab.version import __version__
 
 TEMPLATES = {
     "linalg": ("pendulab.mechanics", "templates/linalg.py"),
@@ -129,7 +129,7 @@ class ParameterHoist:
         return all(str(s).startswith("p[") for s in e.free_symbols)
 
     def _slot(self, e):
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         if e.is_Atom:
             return e
@@ -139,7 +139,7 @@ class ParameterHoist:
         return sp.Symbol(f"p[{self.n + self.index[e]}]")
 
     def __call__(self, e):
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         e = sp.sympify(e)
         if e.is_Atom:
@@ -181,7 +181,7 @@ class TrigTable:
         return f"{var}[{var.lower()} + {j} * S]" if self.lanes else f"{var}[{j}]"
 
     def _slot(self, e):
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         a = e.args[0]
         if a not in self.index:
@@ -190,12 +190,12 @@ class TrigTable:
         return sp.Symbol(self._name(2 * self.index[a] + (0 if isinstance(e, sp.sin) else 1)))
 
     def __call__(self, e):
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         return e.replace(lambda s: isinstance(s, (sp.sin, sp.cos)) and self.varies(s.args[0]), self._slot)
 
     def targets(self) -> list:
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         return [t for k, a in enumerate(self.args) for t in ((f"T[{2 * k}]", sp.sin(a)), (f"T[{2 * k + 1}]", sp.cos(a)))]
 
@@ -220,7 +220,7 @@ class StagedTrig:
         self.of_symbol: dict = {}
 
     def _slot(self, e):
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         a = e.args[0]  # replace works bottom-up: inner sines are symbols already
         if a not in self.index:
@@ -233,14 +233,14 @@ class StagedTrig:
         return sp.Symbol(f"_{'sin' if isinstance(e, sp.sin) else 'cos'}{self.index[a]}")
 
     def __call__(self, e):
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         return e.replace(lambda s: isinstance(s, (sp.sin, sp.cos)), self._slot)
 
     def emit(self, replacements, args, pr) -> list[str]:
         """Source lines: the CSE ``replacements`` and the reduced ``args`` ordered stage by
         stage, each stage closed by its ``sincos4`` calls (the targets follow them)."""
-        import sympy as sp
+        import sympy as sp  # deferred: SymPy, cold cache only
 
         pending = set(self.of_symbol)
         remaining = list(replacements)
@@ -288,8 +288,8 @@ def function_source(name: str, args: str, targets: list[tuple[str, object]], ret
     side by side, ``x[l + i S]`` (one rollout: ``l`` = 0, ``S`` = 1). ``staged``: sines and
     cosines four per call, stage by stage (:class:`StagedTrig`).
     """
-    import sympy as sp
-    from sympy.printing.pycode import PythonCodePrinter
+    import sympy as sp  # deferred: SymPy, cold cache only
+    from sympy.printing.pycode import PythonCodePrinter  # deferred: SymPy, cold cache only
 
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     exprs = [sp.sympify(e) for _, e in targets]
@@ -323,7 +323,7 @@ def function_source(name: str, args: str, targets: list[tuple[str, object]], ret
 
 def mechanical_source(model) -> str:
     """Model-specific source for a :class:`~pendulab.mechanics.lagrange.MechanicalModel`."""
-    import sympy as sp
+    import sympy as sp  # deferred: SymPy, cold cache only
 
     nq, nz, nu = model.nq, len(model.z), len(model.u)
     n = 2 * nq + nz
@@ -408,7 +408,7 @@ def constrained_source(cm) -> str:
     ``input_matrix``; the ``constrained`` template assembles M̂, Ĉ, Ĝ and the right-hand side
     from them.
     """
-    import sympy as sp
+    import sympy as sp  # deferred: SymPy, cold cache only
 
     dec = cm.decoupled
     n, ne, nu, nc = dec.nq, len(cm.independent), len(cm.inputs), cm.phi.rows

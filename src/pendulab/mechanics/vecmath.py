@@ -29,8 +29,8 @@ def _choose() -> tuple[int, str]:
     if (platform.machine() not in ("x86_64", "AMD64") or platform.system() != "Linux"
             or os.environ.get("PENDULAB_SINCOS") == "scalar"):
         return 1, ""
-    import llvmlite.binding as llvm
-    from numba.core import config
+    import llvmlite.binding as llvm  # deferred: only on x86-64 Linux, where libmvec exists
+    from numba.core import config  # deferred: only on x86-64 Linux, where libmvec exists
 
     lib = ctypes.util.find_library("mvec")
     try:
@@ -46,7 +46,7 @@ WIDTH, _ISA = _choose()
 
 
 def _libmvec(name):
-    from llvmlite import ir
+    from llvmlite import ir  # deferred: only on x86-64 Linux, where libmvec exists
 
     vec = ir.VectorType(ir.DoubleType(), WIDTH)
     fnty = ir.FunctionType(vec, [vec])

@@ -20,6 +20,7 @@ from importlib import resources
 import numpy as np
 
 from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
+from pendulab.identification.motor import characterize
 from pendulab.plants import LinearModel
 
 
@@ -132,7 +133,6 @@ def load_parameter_set(system, name: str) -> ParameterSet:
             if entry["from"] != "motor-characterization":
                 raise ConfigError(f"{key}.from = {entry['from']!r}: only 'motor-characterization' is known")
             if derived is None:
-                from pendulab.identification.motor import characterize
 
                 derived = characterize().parameters()
             values[key] = derived[key]
@@ -160,7 +160,7 @@ def load_linear_model(name: str):
         A=A, B=B, C=C, D=np.zeros((C.shape[0], B.shape[1])),
         x_eq=np.array(d["x_eq"], float), u_eq=np.array(d["u_eq"], float),
         state_names=tuple(d["state_names"]), input_names=tuple(d["input_names"]),
-        name=name, source=d["source"], system=d.get("system", ""),
+        name=name, source=d["source"], system=d.get("system", ""), angles=tuple(d.get("angles", ())),
     )
 
 

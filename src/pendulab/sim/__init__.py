@@ -1,19 +1,22 @@
 """Simulation: the sampled-data closed loop built from blocks, its compiled and reference drivers, results.
 
-- :func:`simulate` (:mod:`.loop`): one rollout; :func:`simulate_batch` (:mod:`.batch`): many,
+- :func:`prepare` (:mod:`.loop`): a loop description turned into blocks; :func:`simulate`
+  (:mod:`.rollout`): one rollout; :func:`simulate_batch` (:mod:`.batch`): many,
   on every core; :func:`simulate_reference` (:mod:`.reference`): the NumPy oracle;
   :func:`observe` (:mod:`.replay`): a model-copy observer over a recorded run;
 - :mod:`.blocks`: sensors, observers, supervisor, controllers, actuators, disturbance;
-  :mod:`.integrators`: Runge–Kutta tableaus; :mod:`.assemble`: the generated loop;
+  :mod:`.integrators`: Runge–Kutta tableaus; :mod:`.assemble`: the generated loop, from the blocks'
+  hooks and the shared :mod:`.kernels`;
 - :class:`SimulationResult` (:mod:`.result`): signals, metrics, files.
 """
 
 from pendulab.sim.batch import BatchMetric, BatchResult, simulate_batch
 from pendulab.sim.blocks import Encoder, UserController, UserObserver
-from pendulab.sim.loop import prepare, simulate
+from pendulab.sim.loop import prepare
 from pendulab.sim.reference import simulate_reference
 from pendulab.sim.replay import observe
 from pendulab.sim.result import SimulationResult
+from pendulab.sim.rollout import simulate
 
 __all__ = ["BatchMetric", "BatchResult", "Encoder", "SimulationResult", "UserController", "UserObserver", "observe",
            "prepare", "simulate", "simulate_batch", "simulate_reference"]

@@ -22,11 +22,9 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import inspect
 import os
 import sys
 import tempfile
-import typing
 from dataclasses import dataclass, field
 from types import ModuleType
 
@@ -34,8 +32,8 @@ import numpy as np
 
 from pendulab.mechanics.codegen import cache_root
 from pendulab.sim import kernels
-from pendulab.sim.blocks.base import PHASES, ROLES, Block, hook_arguments, kernel_source
-from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines, stage_argument
+from pendulab.sim.blocks.base import ROLES, Block, hook_arguments, kernel_source
+from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
 from pendulab.version import __version__
 
 LOOP_NAMES = {"k", "r", "ts", "seed", "x", "y", "e", "xh", "d", "v", "u", "w", "gh", "L", "p", "K", "pc", "wm", "wv"}

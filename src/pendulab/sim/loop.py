@@ -4,22 +4,22 @@ At each sample instant ``t_k = k·dt`` the sensors measure the plant, the observ
 its state, the controller (under its supervisor, if any) computes a command, the actuators
 shape it into the input ``u``, which is held (zero-order hold) while the plant is integrated
 over the period: ``substeps`` steps of the classical RK4, or adaptive Dormand–Prince 5(4)
-landing on every sample. :func:`prepare` turns the keywords of :func:`simulate` into blocks
+landing on every sample. :func:`prepare` turns the keywords of :func:`pendulab.sim.simulate` into blocks
 (:mod:`pendulab.sim.blocks`); :mod:`pendulab.sim.assemble` generates the compiled loop of
-that block list, which runs without Python per step.
+that block list, which runs without Python per step (:mod:`pendulab.sim.rollout`,
+:mod:`pendulab.sim.batch`), and :mod:`pendulab.sim.reference` runs the same blocks with NumPy.
 """
 
 from __future__ import annotations
 
 import difflib
-import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
 from pendulab.control.swingup import Supervisor
-from pendulab.errors import ConfigError, SimulationError
+from pendulab.errors import ConfigError
 from pendulab.estimation.luenberger import LuenbergerObserver
 from pendulab.estimation.model_observer import ModelObserver
 from pendulab.sim import assemble
@@ -250,6 +250,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         "controller": None,
         "observer": None,
         "blocks": [b.key for b in blocks],
+        "angular_states": [n for n, a in zip(plant.state_names, plant.angular) if a],
     }
     for b in blocks:
         meta.update(b.meta)
@@ -275,72 +276,3 @@ def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
         output_names=loop.output_names, meta=meta, gamma_hat=gamma,
         injection=rec["VR"][:rows] if "VR" in rec else None,
         mode=rec["MODE"][:rows, 0] if "MODE" in rec else None)
-
-
-def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
-    """Simulate ``plant`` (a Plant or LinearModel) from ``x0`` in the sampled-data loop.
-
-    Parameters
-    ----------
-    duration, dt
-        Run length and sample period (s).
-    substeps, integrator, rtol, atol
-        ``integrator="rk4"``: ``substeps`` classical RK4 steps per period; ``"dopri5"``:
-        adaptive Dormand–Prince 5(4) with tolerances ``rtol``, ``atol``, landing exactly on
-        every sample instant.
-    controller : StateFeedback, PartialFeedbackLinearization, Supervisor, UserController or function, optional
-        ``u = u_ff − K (x̂ − x_eq)`` (or the PFL law, or swing-up under its supervisor); a
-        function ``f(t, x, y, z, u)`` is a user controller (:mod:`pendulab.sim.blocks.user`);
-        without one ``u = u_ff``.
-    observer : LuenbergerObserver, ModelObserver, UserObserver or function, optional
-        Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
-        A sliding-mode observer with a filter also records the uncertainty estimate γ̂.
-    xhat0 : array, optional
-        The observer's initial estimate (default: the operating point).
-    compensate : bool
-        Feed the sliding-mode observer's γ̂ to a partial-feedback-linearization controller
-        (thesis B §5.4).
-    u_limits : (u_min, u_max), optional
-        Actuator saturation (e.g. ``(-24, 24)`` volts).
-    input_delay, measurement_delay : int, optional
-        Transport delay of the input and of the measurement, in samples.
-    encoder : Encoder, optional
-        Quantizes every measured output.
-    noise_std : float or array
-        Standard deviation of additive Gaussian measurement noise per output, drawn by the
-        compiled loop's counter-based generator from ``seed`` (recorded in the result), so a
-        rollout is reproduced exactly by its seed, alone or inside a batch.
-    u_ff : callable ``t -> u``, array (N+1, nu) or (nu,), optional
-        Feed-forward input (absolute); default the operating-point input.
-    disturbance : callable ``t -> w`` or array (N+1, nq), optional
-        Generalized disturbance force on the joints (N·m), held over each period.
-    friction : JointFriction, optional
-        Friction components per joint (pendulab.mechanics.friction), on top of the
-        parameter set's own viscous/Coulomb terms.
-    name : str
-        Recorded in the result's ``meta``.
-
-    A user block written in plain Python runs in the reference loop (slowly, with a
-    warning); everything else in the compiled one.
-    """
-    lp = prepare(plant, **loop)
-    if lp.reference_only:
-        from pendulab.sim.reference import simulate_reference
-
-        warnings.warn("a user block is a plain Python function: running the NumPy reference loop (about a thousand "
-                      "times slower); decorate it with numba.njit to run it compiled", stacklevel=2)
-        return simulate_reference(plant, x0, seed=seed, **loop)
-    x0 = vector(x0, plant.nx, "initial_state")
-    plant.check_state(x0)
-    seed = check_seed(seed)
-    rec = lp.records(lp.t.size)
-    fail = lp.run(x0, np.asarray(plant.p, float), lp.K, lp.pc, seed, rec)
-    meta = {**lp.meta, "seed": seed}
-    if fail >= 0:
-        last = rec["X"][max(fail - 1, 0)]
-        raise SimulationError(
-            f"{plant.name}: simulation stopped near t = {lp.t[max(fail - 1, 0)]:.4g} s: the state became "
-            f"non-finite after x = {np.round(last, 4).tolist()} (a closed chain reaching a singular or "
-            f"non-closing configuration, or a diverging loop); the {fail} samples before are in .partial",
-            result_of(lp, rec, fail, meta))
-    return result_of(lp, rec, lp.t.size, meta)

@@ -112,7 +112,7 @@ class SimulationResult:
         Each file is written to a temporary name and renamed, so an interrupted run
         never leaves a truncated file.
         """
-        from scipy.io import savemat
+        from scipy.io import savemat  # deferred: SciPy submodules load on use
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)

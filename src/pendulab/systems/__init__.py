@@ -1,8 +1,10 @@
-"""Registry of systems (nonlinear mechanisms) and named linear models."""
+"""Registry of the shipped systems (:mod:`.furuta`, :mod:`.fivebar`, :mod:`.pendulum`, declared with
+:mod:`.base`) and the named linear models; :func:`resolve` gives a plant by name."""
 
 from __future__ import annotations
 
 from pendulab.errors import ModelError, unknown_key_error
+from pendulab.params import linear_model_names, load_linear_model
 from pendulab.plants import Plant
 from pendulab.systems.base import Model, ParamSpec, System
 from pendulab.systems.fivebar import FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL
@@ -15,7 +17,6 @@ SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA, FIVEBAR, FIVEBAR_COMPOUN
 def get_system(name: str) -> System:
     """The registered system ``name`` (e.g. ``"furuta"``)."""
     if name not in SYSTEMS:
-        from pendulab.params import linear_model_names
 
         raise unknown_key_error(ModelError, "model", name, list(SYSTEMS) + linear_model_names())
     return SYSTEMS[name]
@@ -23,8 +24,6 @@ def get_system(name: str) -> System:
 
 def resolve(name: str, parameter_set: str | None = None, variant: str | None = None, **options):
     """A plant by name: a system bound to a parameter set (model options passed on), or a shipped linear model."""
-    from pendulab.params import load_linear_model, linear_model_names
-
     if name in linear_model_names():
         if parameter_set is not None:
             raise ModelError(f"--set = {parameter_set!r}: {name} is a printed linear model and has no parameter sets")

@@ -57,8 +57,7 @@ class System:
     build: Callable
     parameter_sets: dict[str, str]  # name -> variant
     equilibria: dict[str, Callable[[int], np.ndarray]]  # name -> x_eq(nx)
-    positions_measured: bool = True
-    angle_states: tuple[int, ...] = ()
+    angles: tuple[int, ...] = ()  # the coordinates that are angles (rad): their rates are angular rates
     sign_conventions: str = ""
     options: dict[str, object] = field(default_factory=dict)  # option -> default
     compiled_class: type = CompiledModel

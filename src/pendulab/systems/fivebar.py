@@ -86,11 +86,11 @@ def loop_closure(q1, q5, l1, l2, l5, l6, cx, cy, *, branch: str, sqrt, atan2, co
 
 def build(system_id: str, branch: str = "thesis"):
     """Symbolic closed-chain model of ``system_id`` (decoupled chain + constraints + closure)."""
-    import sympy as sp
+    import sympy as sp  # deferred: derivation, cold cache only
 
-    from pendulab.mechanics.constraints import ConstrainedModel
-    from pendulab.mechanics.kinematics import rot_y, rot_z, translation
-    from pendulab.mechanics.lagrange import MechanicalModel, RigidBody
+    from pendulab.mechanics.constraints import ConstrainedModel  # deferred: derivation, cold cache only
+    from pendulab.mechanics.kinematics import rot_y, rot_z, translation  # deferred: derivation, cold cache only
+    from pendulab.mechanics.lagrange import MechanicalModel, RigidBody  # deferred: derivation, cold cache only
 
     sym = {s.name: sp.Symbol(s.name, positive=True) for s in PARAMS}
     P = type("P", (), sym)
@@ -194,6 +194,7 @@ def _system(system_id: str, title: str, source: str, equilibrium: str) -> System
         variants={"thesis": "thesis B model (slender planar links, hollow-cylinder pendulum)"},
         build=lambda variant, branch="thesis": build(system_id, branch),
         parameter_sets={"cicese2020": "thesis", "cicese2020-lowfriction": "thesis"}, equilibria={equilibrium: rest},
+        angles={"fivebar": (0, 1), "fivebar-compound": (0, 1, 2)}.get(system_id, (0, 1, 2, 3)),
         sign_conventions="planar angles absolute, CCW about Z; q3, q4 relative to link 2 (B eqs. 22-25)",
         options={"branch": "thesis"}, compiled_class=ConstrainedCompiledModel,
         check_state=check_state, check_params=check_params, params_folder="fivebar",

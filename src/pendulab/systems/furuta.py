@@ -45,11 +45,11 @@ PARAMS = (
 
 def build(variant: str = "thesis", inductance: bool = False):
     """Symbolic Furuta model of ``variant`` with the DC motor folded into joint 1."""
-    import sympy as sp
+    import sympy as sp  # deferred: derivation, cold cache only
 
-    from pendulab.actuators import DCMotor
-    from pendulab.mechanics.kinematics import DHRow, dh_chain
-    from pendulab.mechanics.lagrange import MechanicalModel, RigidBody
+    from pendulab.actuators import DCMotor  # deferred: derivation, cold cache only
+    from pendulab.mechanics.kinematics import DHRow, dh_chain  # deferred: derivation, cold cache only
+    from pendulab.mechanics.lagrange import MechanicalModel, RigidBody  # deferred: derivation, cold cache only
 
     q1, q2, dq1, dq2 = sp.symbols("q1 q2 dq1 dq2")
     m1, l1, lc1, Iyy1, m2, l2, lc2, Iyy2, d1, d2, g = sp.symbols(
@@ -88,7 +88,7 @@ SYSTEM = System(
     build=build,
     parameter_sets={"unam2020": "thesis", "unam2020-full": "full"},
     equilibria={"hanging": rest, "upright": inverted(1)},
-    angle_states=(0, 1),
+    angles=(0, 1),
     sign_conventions="q2 = 0 hanging, q2 = pi upright; q1, q2 counter-clockwise positive",
     options={"inductance": False},
     arm_inertia=lambda v: v["m1"] * v["lc1"] ** 2 + v["Iyy1"] + v["Jm"],

@@ -23,10 +23,10 @@ PARAMS = (
 
 def build(variant: str = "rig", inductance: bool = False):
     """Symbolic pendulum-on-motor model."""
-    import sympy as sp
+    import sympy as sp  # deferred: derivation, cold cache only
 
-    from pendulab.actuators import DCMotor
-    from pendulab.mechanics.lagrange import MechanicalModel
+    from pendulab.actuators import DCMotor  # deferred: derivation, cold cache only
+    from pendulab.mechanics.lagrange import MechanicalModel  # deferred: derivation, cold cache only
 
     phi, dphi = sp.symbols("phi dphi")
     J, mgl, b = sp.symbols("J mgl b", positive=True)
@@ -46,6 +46,7 @@ SYSTEM = System(
     build=build,
     parameter_sets={"unam2020-rig": "rig"},
     equilibria={"hanging": rest, "upright": inverted(0)},
+    angles=(0,),
     sign_conventions="phi = 0 hanging, counter-clockwise positive",
     options={"inductance": False},
 )

@@ -1,1 +1,2 @@
-"""Plots (Matplotlib) and, later, 3D animation."""
+"""Figures: plots of results, fits, ensembles and designs (:mod:`.plots`), and the 3D animation drawn from
+the model's own kinematics (:mod:`.animation`: HTML player, MP4, GIF)."""

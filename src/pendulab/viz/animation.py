@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.systems import resolve
 
 
 @dataclass
@@ -30,8 +31,6 @@ class Frames:
 
 def load_run(folder):
     """``(plant, t, x)`` of a result folder written by ``SimulationResult.save``."""
-    from pendulab.systems import resolve
-
     folder = Path(folder)
     summary, traj = folder / "summary.json", folder / "trajectory.csv"
     for f in (summary, traj):
@@ -89,11 +88,11 @@ def write_html(fr: Frames, path) -> Path:
 
 def write_movie(fr: Frames, path, fps: float = 30.0) -> Path:
     """MP4 (ffmpeg from imageio-ffmpeg) or GIF (Pillow) by the file suffix, via Matplotlib 3D."""
-    import matplotlib
+    import matplotlib  # deferred: Matplotlib loads only when a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib import animation
+    import matplotlib.pyplot as plt  # deferred: Matplotlib loads only when a figure is drawn
+    from matplotlib import animation  # deferred: Matplotlib loads only when a figure is drawn
 
     path = Path(path)
     if path.suffix not in (".mp4", ".gif"):
@@ -123,7 +122,7 @@ def write_movie(fr: Frames, path, fps: float = 30.0) -> Path:
     if path.suffix == ".gif":
         anim.save(path, writer=animation.PillowWriter(fps=fps))
     else:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # deferred: ffmpeg loads only for movies
 
         matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
         anim.save(path, writer=animation.FFMpegWriter(fps=fps))

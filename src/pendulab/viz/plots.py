@@ -6,37 +6,36 @@ from pathlib import Path
 
 import numpy as np
 
+from pendulab.identification.friction import dahl_force
+
 
 def _pyplot():
-    import matplotlib
+    import matplotlib  # deferred: Matplotlib loads only when a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: Matplotlib loads only when a figure is drawn
 
     plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9})
     return plt
 
 
-def _angle_scale(name: str, angles: set[str]) -> tuple[float, str]:
-    base = name.removeprefix("d")
-    if name in angles:
-        return 180.0 / np.pi, "deg"
-    if name.startswith("d") and base in angles:
-        return 180.0 / np.pi, "deg/s"
-    return 1.0, ""
+def _angle_scale(result, name: str) -> tuple[float, str]:
+    """Degrees for the states the plant declares angles (``meta["angular_states"]``), deg/s for their rates."""
+    if name not in result.meta.get("angular_states", ()):
+        return 1.0, ""
+    return 180.0 / np.pi, "deg" if result.state_names.index(name) < len(result.state_names) // 2 else "deg/s"
 
 
 def plot_result(result, folder) -> list[Path]:
     """``states.png`` (with estimates), ``input.png`` (with limits), ``estimation_error.png``."""
     plt = _pyplot()
     folder = Path(folder)
-    angles = set(result.output_names)
     n = len(result.state_names)
     paths = []
     fig, axes = plt.subplots(n, 1, figsize=(7, 1.7 * n + 0.6), sharex=True, squeeze=False)
     taps = [float(d["t"]) for d in (result.meta.get("experiment") or {}).get("disturbance", [])]
     for i, (ax, name) in enumerate(zip(axes[:, 0], result.state_names)):
-        k, unit = _angle_scale(name, angles)
+        k, unit = _angle_scale(result, name)
         for tap in taps:  # impulsive disturbances
             ax.axvline(tap, color="tab:red", lw=0.8, ls="--", alpha=0.7)
         ax.plot(result.t, k * result.x[:, i], label=name, lw=1.2)
@@ -65,7 +64,7 @@ def plot_result(result, folder) -> list[Path]:
     if result.xhat is not None:
         fig, axes = plt.subplots(n, 1, figsize=(7, 1.5 * n + 0.6), sharex=True, squeeze=False)
         for i, (ax, name) in enumerate(zip(axes[:, 0], result.state_names)):
-            k, unit = _angle_scale(name, angles)
+            k, unit = _angle_scale(result, name)
             ax.plot(result.t, k * (result.x[:, i] - result.xhat[:, i]), lw=1.0)
             ax.set_ylabel(f"e_{name} [{unit}]" if unit else f"e_{name}")
         axes[-1, 0].set_xlabel("t [s]")
@@ -76,7 +75,7 @@ def plot_result(result, folder) -> list[Path]:
 
 
 def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: Matplotlib loads only when a figure is drawn
 
     fig.savefig(path)
     plt.close(fig)
@@ -151,8 +150,6 @@ def plot_uncertainty(t, true, estimate, names, path, t_from: float = 0.0) -> Pat
 
 def plot_friction_fit(log, fits, path) -> Path:
     """Estimated friction γ̂ against the rate and the fitted law per joint (B Figs. 22, 23)."""
-    from pendulab.identification.friction import dahl_force
-
     plt = _pyplot()
     joints = list(fits)
     fig, axes = plt.subplots(1, len(joints), figsize=(4.2 * len(joints), 3.2), squeeze=False)
@@ -241,8 +238,7 @@ def plot_envelope(runs, channel: str, threshold: float, path) -> Path:
     their median and min–max band, and the success threshold."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3))
-    angles = set(runs[0].output_names)
-    k, unit = _angle_scale(channel, angles)
+    k, unit = _angle_scale(runs[0], channel)
     n = max(len(r.t) for r in runs)
     t = next(r.t for r in runs if len(r.t) == n)
     D = np.full((len(runs), n), np.nan)

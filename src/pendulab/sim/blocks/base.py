@@ -39,7 +39,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pendulab.sim.kernels import hook_arguments, kernel, kernel_source  # noqa: F401 (the block API)
+from pendulab.sim.kernels import hook_arguments, kernel, kernel_source
+
+__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "ROLES", "SIGNALS", "hook_arguments", "kernel",
+           "kernel_source", "record"]
 
 ROLES = ("sensor", "observer", "supervisor", "controller", "actuator", "disturbance")
 PHASES = ("sample", "command", "update", "derivative", "after")

@@ -8,7 +8,7 @@ in flight, slot ``k mod n`` the one decided ``n`` samples ago.
 
 from __future__ import annotations
 
-import typing
+from collections import deque
 
 import numpy as np
 
@@ -45,7 +45,6 @@ class InputDelay(Block):
         return cfg.get("actuator", {}).get("delay_samples")
 
     def ref_start(self):
-        from collections import deque
 
         return deque(self.state.reshape(self.params.n, -1).copy())
 

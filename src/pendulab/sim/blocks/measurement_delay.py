@@ -9,6 +9,7 @@ readings, slot ``k mod n`` the one taken ``n`` samples ago.
 from __future__ import annotations
 
 import typing
+from collections import deque
 
 import numpy as np
 
@@ -60,7 +61,6 @@ class MeasurementDelay(Block):
         return cfg.get("sensors", {}).get("delay_samples")
 
     def ref_start(self):
-        from collections import deque
 
         return deque()
 

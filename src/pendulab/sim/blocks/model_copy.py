@@ -20,6 +20,7 @@ input of period k (records ``GH``; ``VR`` keeps ``g``).
 from __future__ import annotations
 
 import typing
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -179,7 +180,6 @@ class ModelCopy(Block):
     # --- reference path ---------------------------------------------------------------
 
     def ref_start(self):
-        from types import SimpleNamespace
 
         P = self.params
         ny = P.Cm.shape[0]
@@ -215,7 +215,7 @@ class ModelCopy(Block):
         return np.concatenate([dx + P.Lo @ e + P.So @ sg, P.c3 * sg])
 
     def ref_after(self, z, s):
-        from scipy.signal import sosfilt
+        from scipy.signal import sosfilt  # deferred: SciPy submodules load on use
 
         P = self.params
         nx = P.Cm.shape[1]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import typing
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -142,7 +143,6 @@ class SwingUp(Block):
         return cls(params, state=state, meta={"supervisor": controller.as_dict()})
 
     def ref_start(self):
-        from types import SimpleNamespace
 
         return SimpleNamespace(mode=0, anchor=np.zeros(self.params.P.shape[0]))
 

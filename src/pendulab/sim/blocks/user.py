@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
+from numba.core.registry import CPUDispatcher
 
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, kernel
@@ -53,10 +55,6 @@ class UserObserver:
 
 def compiled(fn) -> bool:
     """Whether ``fn`` is a Numba-compiled function (runs in the compiled loop)."""
-    try:
-        from numba.core.registry import CPUDispatcher
-    except ImportError:  # pragma: no cover
-        return False
     return isinstance(fn, CPUDispatcher)
 
 
@@ -146,7 +144,6 @@ class UserObserverBlock(Block):
         return block
 
     def ref_start(self):
-        from types import SimpleNamespace
 
         return SimpleNamespace(xhat=self.state.xhat.copy(), u_prev=np.zeros(self.state.u_prev.size))
 
