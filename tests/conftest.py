@@ -1,7 +1,15 @@
 import numpy as np
 import pytest
 
-from pendulab.systems import get_system
+from pendulab.systems import compile_models, get_system
+
+
+def pytest_configure(config):
+    """Compile every shipped model once per session, on every core, before the tests (and the xdist
+    workers) start: on a cold cache the five-bar family's derivations then run side by side instead
+    of inside whichever test first uses a model. Warm, it only loads them."""
+    if not hasattr(config, "workerinput") and not config.option.collectonly:
+        compile_models()
 
 
 @pytest.fixture(scope="session")

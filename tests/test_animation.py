@@ -40,9 +40,9 @@ def test_closed_chain_frames_keep_the_loop_closed(tmp_path):
 
 
 def test_gif_and_mp4(furuta_run, tmp_path):
-    fr = frames(furuta_run, fps=5)
-    gif = write_movie(fr, tmp_path / "a.gif", fps=5)
-    mp4 = write_movie(fr, tmp_path / "a.mp4", fps=5)
+    fr = frames(furuta_run, fps=2)
+    gif = write_movie(fr, tmp_path / "a.gif", fps=2)
+    mp4 = write_movie(fr, tmp_path / "a.mp4", fps=2)
     assert gif.read_bytes()[:3] == b"GIF" and mp4.stat().st_size > 1000
     assert mp4.read_bytes()[4:8] == b"ftyp"
 
@@ -51,6 +51,7 @@ def _chromium() -> str | None:
     return os.environ.get("PENDULAB_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
 
 
+@pytest.mark.browser
 def test_html_player_renders_and_the_slider_moves_the_pendulum(furuta_run, tmp_path):
     exe = _chromium()
     if exe is None:
@@ -79,7 +80,6 @@ def test_html_player_renders_and_the_slider_moves_the_pendulum(furuta_run, tmp_p
         page.evaluate("() => window.pendulab.show(0)")
         page.click("#play")
         assert page.inner_text("#play") == "pause"
-        page.wait_for_timeout(300)
-        assert page.evaluate("() => parseInt(document.getElementById('slider').value)") > 0  # it plays
+        page.wait_for_function("() => parseInt(document.getElementById('slider').value) > 0", timeout=10_000)  # it plays
         browser.close()
     assert not errors, errors

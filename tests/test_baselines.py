@@ -30,6 +30,7 @@ def test_student_dynamics_and_limit_kernel_match_the_engine(setup, rng):
     np.testing.assert_allclose(limit, engine.x[-1], atol=1e-9)
 
 
+@pytest.mark.mujoco
 def test_mujoco_model_reproduces_the_drop(setup):
     pytest.importorskip("mujoco", reason="MuJoCo is an optional benchmark dependency (make bench installs it)")
     plant, lin, K = setup

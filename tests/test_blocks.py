@@ -24,14 +24,13 @@ def design(furuta):
 def test_every_block_keeps_the_contract():
     keys = [b.key for b in REGISTRY]
     assert len(keys) == len(set(keys))
-    names = set()
+    names = {}
     for b in REGISTRY:
         assert b.role in ROLES and sys.modules[b.__module__].__doc__, b.key
         assert set(b.hooks) <= set(PHASES), b.key
         for f in (*b.hooks.values(), *b.helpers):
             assert f.pendulab_kernel and f.__doc__, f"{b.key}: {f.__name__} needs the kernel marker and a docstring"
-            assert f.__name__ not in names, f"kernel name {f.__name__} is used twice"
-            names.add(f.__name__)
+            assert names.setdefault(f.__name__, f) is f, f"two kernels are named {f.__name__}"
         for f in b.hooks.values():
             unknown = set(hook_arguments(f)) - set(SIGNALS) - set(b.records)
             assert not unknown, f"{b.key}: {f.__name__} takes {unknown}"

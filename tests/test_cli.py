@@ -1,15 +1,35 @@
 """CLI contract: commands, JSON keys, files, and one-line errors with non-zero exit."""
 
+import contextlib
+import io
 import json
 import os
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 
+from pendulab.cli import main
 
-def cli(*args, check=True):
-    out = subprocess.run([sys.executable, "-m", "pendulab.cli", *args], capture_output=True, text=True, env=os.environ)
+
+def cli(*args, check=True, process=False):
+    """Run ``pendulab ARGS``: in this process (models stay loaded between tests), or as a new one."""
+    if process:
+        out = subprocess.run([sys.executable, "-m", "pendulab.cli", *args], capture_output=True, text=True,
+                             env=os.environ)
+    else:
+        stdout, stderr, code = io.StringIO(), io.StringIO(), 0
+        argv = sys.argv
+        sys.argv = ["pendulab", *args]
+        try:
+            with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+                main()
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+        finally:
+            sys.argv = argv
+        out = SimpleNamespace(returncode=code, stdout=stdout.getvalue(), stderr=stderr.getvalue())
     if check and out.returncode != 0:
         raise AssertionError(out.stderr)
     return out
@@ -52,7 +72,7 @@ def test_simulate_writes_files(tmp_path):
 
 
 def test_demo_runs_end_to_end(tmp_path):
-    out = cli("demo", "--out", str(tmp_path / "demo"))
+    out = cli("demo", "--out", str(tmp_path / "demo"), process=True)
     assert "closed-loop eigenvalues" in out.stdout and "pass" in out.stdout
     assert (tmp_path / "demo" / "trajectory.csv").exists()
 
@@ -65,7 +85,7 @@ def test_demo_runs_end_to_end(tmp_path):
     (["params", "furuta", "--set", "nope"], "unknown key 'nope'"),
 ])
 def test_errors_are_one_line_without_traceback(args, message):
-    out = cli(*args, check=False)
+    out = cli(*args, check=False, process=args[0] == "linearize")  # the real entry point, and in-process
     assert out.returncode == 2
     assert "Traceback" not in out.stderr
     lines = out.stderr.strip().splitlines()
@@ -113,8 +133,13 @@ def test_identify_friction_on_a_recorded_run(tmp_path):
         for k in ("fc", "fv"):
             assert abs(d[j]["parameters"][k] - item["fit"].parameters[k]) < 1e-9
         assert {"stderr", "nrmse", "r_squared", "bounded"} <= set(d[j])
-    b = json.loads(cli("identify", "friction", str(tmp_path / "run" / "trajectory.csv"), "--model", "dahl",
+    dahl = experiment.run("fivebar-friction-id-dahl")
+    dahl.result.save(tmp_path / "dahl")
+    b = json.loads(cli("identify", "friction", str(tmp_path / "dahl" / "trajectory.csv"), "--model", "dahl",
                        "--bounded", "--from", "2", "--to", "8", "--json").stdout)
-    assert all(b[j]["parameters"]["sigma0"] > 0 for j in b)
+    for j, item in dahl.identification.items():  # the Dahl law of the simulated plant, recovered from its log
+        assert b[j]["nrmse"] < 0.15  # of the fit to the observer's γ̂ (whose own noise keeps R² near 0.6)
+        for k, true in item["truth"].items():
+            assert abs(b[j]["parameters"][k] - true) < 0.1 * true
     out = cli("identify", "friction", str(tmp_path / "run" / "trajectory.csv"), "--model", "lugre", check=False)
     assert out.returncode == 2 and "friction model" in out.stderr

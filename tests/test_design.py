@@ -65,3 +65,37 @@ def test_uncontrollable_pair_is_rejected():
         lqr(lin, np.eye(2), 1.0)
     with pytest.raises(DesignError, match="not observable"):
         luenberger(lin.__class__(**{**lin.__dict__, "C": np.array([[1.0, 0.0]])}), [-1.0, -2.0])
+
+
+def test_affine_model_simulates_its_drift(furuta):
+    """The drift f0 of an affine linearization is part of the simulated model: from x = [0, 1, 0, 0]
+    at rest the arm accelerates at f0[2] (19.2 rad/s² with unam2020), as the nonlinear plant does."""
+    from pendulab.sim import simulate
+
+    x = np.array([0.0, 1.0, 0.0, 0.0])
+    lin = linearize(furuta, x, affine=True)
+    assert lin.f0[2] > 10
+    aff, nonlin = simulate(lin, x, duration=0.01), simulate(furuta, x, duration=0.01)
+    assert aff.x[-1, 2] == pytest.approx(0.01 * lin.f0[2], rel=0.01)
+    assert aff.x[-1, 2] == pytest.approx(nonlin.x[-1, 2], rel=0.01)
+
+
+def test_linear_model_is_a_named_python_control_system(furuta):
+    import control
+
+    lin = linearize(furuta, "upright")
+    sys = lin.ss()
+    assert sys.state_labels == ["q1", "q2", "dq1", "dq2"] and sys.input_labels == ["V"]
+    assert sys.output_labels == ["q1", "q2"]
+    ctrl = lqr(lin, 100 * np.diag([25.0, 25, 1, 1]), 1.0)
+    obs = luenberger(lin, [-40, -45, -50, -55])
+    cl = lin.closed_loop(ctrl, obs)
+    expected = np.concatenate([ctrl.closed_loop_eigenvalues, obs.error_eigenvalues()])
+    np.testing.assert_allclose(np.sort_complex(cl.eigenvalues()), np.sort_complex(expected), rtol=1e-7)
+    full = control.ss(lin.A, lin.B, np.eye(4), np.zeros((4, 1)))
+    np.testing.assert_allclose(np.sort_complex(control.poles(control.feedback(full, ctrl.K))),
+                               np.sort_complex(lin.closed_loop(ctrl).eigenvalues()), rtol=1e-9)
+    free = control.initial_response(lin.closed_loop(ctrl).ss(), T=np.linspace(0, 3, 301), X0=[0, 0.1, 0, 0])
+    assert abs(free.outputs[1, -1]) < 1e-4
+    with pytest.raises(DesignError, match="discrete design"):
+        lin.closed_loop(dlqr(lin, np.eye(4), 1.0, 1e-3))

@@ -47,6 +47,7 @@ def test_printed_gain_balances_nonlinear_plant(furuta):
     assert np.abs(r.x[-1] - x_eq).max() < 1e-4
 
 
+@pytest.mark.slow
 def test_fivebar_tables_are_current():
     import importlib.util
 
@@ -90,6 +91,7 @@ def test_light_pendulum_friction_recovers_from_thesis_state():
     assert np.abs(r.u).max() < 2.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("page", ["observers", "swingup"])
 def test_generated_tables_are_current(page):
     import importlib.util

@@ -265,6 +265,7 @@ def test_named_points_follow_the_loop(spherical, rng):
         assert tip[2] == pytest.approx(v["l3"] * math.cos(q3) * math.cos(q4), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_simplified_spherical_dynamics_equal_the_raw_derivatives(rng):
     """The trig-simplified M (and C taken from it) equal the raw Hessian of T and its
     Christoffel C at random points, and C is more than ten times smaller."""

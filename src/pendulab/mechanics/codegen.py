@@ -84,17 +84,24 @@ def load_or_generate(
     interrupted runs never leave a half-written module behind.
     """
     key = cache_key(material, templates)
-    folder = cache_root() / "models" / f"{_safe(name)}-{key[:20]}"
-    path = folder / "model.py"
+    path = cache_root() / "models" / f"{_safe(name)}-{key[:20]}" / "model.py"
+    return cached_module(f"pendulab_generated_{_safe(name)}_{key[:20]}", path, lambda: (
+        HEADER.format(version=__version__, name=name, key=key) + body()
+        + "".join("\n\n" + template_source(kind) for kind in templates)))
+
+
+def cached_module(module_name: str, path: Path, source: Callable[[], str]) -> ModuleType:
+    """The module ``module_name`` from the file ``path``, written first from ``source()`` if absent.
+
+    Writes are atomic (temporary file, then rename), so concurrent processes and interrupted
+    runs never leave a half-written module behind; a module already imported is reused.
+    """
     if not path.exists():
-        source = HEADER.format(version=__version__, name=name, key=key) + body()
-        source += "".join("\n\n" + template_source(kind) for kind in templates)
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         with os.fdopen(fd, "w") as f:
-            f.write(source)
+            f.write(source())
         os.replace(tmp, path)
-    module_name = f"pendulab_generated_{_safe(name)}_{key[:20]}"
     if module_name in sys.modules:
         return sys.modules[module_name]
     spec = importlib.util.spec_from_file_location(module_name, path)

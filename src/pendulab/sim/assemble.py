@@ -21,16 +21,13 @@ plant's code regenerates it.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
-import os
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from types import ModuleType
 
 import numpy as np
 
-from pendulab.mechanics.codegen import cache_root
+from pendulab.mechanics.codegen import cache_root, cached_module
 from pendulab.sim import kernels
 from pendulab.sim.blocks.base import ROLES, Block, hook_arguments, kernel_source
 from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
@@ -123,12 +120,17 @@ def record_names(cfg: Configuration) -> list[str]:
     return names
 
 
-def record_widths(cfg: Configuration, nx: int, nu: int, nq: int) -> dict[str, int]:
-    sizes = {"NX": nx, "NU": nu, "NY": cfg.ny, "NQ": nq}
-    widths = {"X": nx, "XH": nx, "U": nu, "Y": cfg.ny}
+def record_widths(cfg: Configuration) -> dict:
+    """The width of each record, as a constant of the generated module ("NX", ...) or a number."""
+    widths = {"X": "NX", "XH": "NX", "U": "NU", "Y": "NY"}
     for b in cfg.blocks:
-        widths.update({k: sizes.get(v, v) for k, v in b.records.items()})
-    return widths
+        widths.update(b.records)
+    return {name: widths[name] for name in record_names(cfg)}
+
+
+def _one_row_records(cfg: Configuration) -> list[str]:
+    """Allocation of one-row records, for rollouts that are scored, not recorded."""
+    return [f"{name} = np.empty((1, {w}))" for name, w in record_widths(cfg).items()]
 
 
 def _stateful(cfg: Configuration) -> list:
@@ -207,12 +209,10 @@ def integration_lines(cfg: Configuration, params: list[str] | None) -> list[str]
         return [f"hstep = adaptive_interval(x, ts, hstep, tol[0], tol[1], u, w, p, FR, wm, wv, fw, {ks}, xt)"]
     states = [("x", "NXP", "xt", "kx{}")] + [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")
                                               for b in cfg.continuous]
-    if params is None:  # the bare plant: open chains inline their right-hand side at every stage (the hot
-        # path); closed chains call the model's own compiled one, which every configuration shares
-        rhs = "rhs_ws" if getattr(cfg.code, "KIND", "") == "mechanical" else "plant_rhs"
-
+    if params is None:  # the bare plant: the model's own compiled right-hand side, which every configuration
+        # shares (compiled once per model; as fast as inlining it at every stage, and far cheaper to compile)
         def derivative(j, args, ks, tau):
-            return f"{rhs}({args[0]}, u, w, p, {ks[0]}, wm, wv)"
+            return f"plant_rhs({args[0]}, u, w, p, {ks[0]}, wm, wv)"
     else:
         def derivative(j, args, ks, tau):
             names = dict(zip(["xt"] + [f"st_{b.key}" for b in cfg.continuous], args))
@@ -276,10 +276,7 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
 def batch_source(cfg: Configuration, cache: bool) -> str:
     blocks = block_args(cfg)
     records = record_names(cfg)
-    widths = {"X": "NX", "XH": "NX", "U": "NU", "Y": "NY"}
-    for b in cfg.blocks:
-        widths.update(b.records)
-    alloc = [f"{name} = np.empty((1, {widths[name]}))" for name in records]
+    alloc = _one_row_records(cfg)
     sig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
     call = ["X0[r]", "P[r]", "K[r]", "PC[r]", "seeds[r]", "ts", "nsub", "tol", "FR", "L", *blocks, *records,
             "metric", "OUT[r]"]
@@ -300,10 +297,6 @@ def batch_source(cfg: Configuration, cache: bool) -> str:
 def lanes_source(cfg: Configuration, cache: bool) -> str:
     """``lanes`` (LANES rollouts in lock-step) and ``lanes_batch`` (same arguments and results as ``batch``)."""
     blocks = block_args(cfg)
-    records = record_names(cfg)
-    widths = {"X": "NX", "XH": "NX", "U": "NU", "Y": "NY"}
-    for b in cfg.blocks:
-        widths.update(b.records)
     keys = [b.key for b in _stateful(cfg)]
     uses_p = any("p" in hook_arguments(f) for b in cfg.blocks for f in b.hooks.values())
     body = ["LN = LANES", "N = L.u_ff.shape[0] - 1", "h = ts / nsub", "XL = np.empty(NX * LN)",
@@ -314,7 +307,7 @@ def lanes_source(cfg: Configuration, cache: bool) -> str:
              "    for i in range(P.shape[1]):", "        PL[l + i * LN] = P[rows[l], i]",
              *[f"    ZL_{k}[l, :] = Z0_{k}" for k in keys], "    store_score(SC, l, SCORE_START)",
              "x = np.empty(NX)", *_signals_lines(), *[f"Z_{k} = np.empty(Z0_{k}.size)" for k in keys],
-             *[f"{name} = np.empty((1, {widths[name]}))" for name in records], "r = 0",
+             *_one_row_records(cfg), "r = 0",
              *[f"kx{j + 1} = np.empty(NX * LN)" for j in range(cfg.tableau.stages)], "Xt = np.empty(NX * LN)",
              "A = np.empty(NANGLE * LN)  # angle a of lane l at A[l + a LN]",
              "T = np.empty(2 * NANGLE * LN)  # their sines and cosines, as rhs_table reads them"]
@@ -444,18 +437,6 @@ def load(cfg: Configuration) -> ModuleType:
         return _LOADED[cfg.signature()]
     source = module_source(cfg)
     key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
-    folder = cache_root() / "loops" / key
-    path = folder / "loop.py"
-    if not path.exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(source)
-        os.replace(tmp, path)
-    name = f"pendulab_loop_{key}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
+    module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source)
     _LOADED[cfg.signature()] = module
     return module

@@ -99,8 +99,8 @@ class Loop:
 
     def records(self, rows: int) -> dict[str, np.ndarray]:
         """Record arrays of ``run`` with ``rows`` rows, by name."""
-        widths = assemble.record_widths(self.config, self.plant.nx, self.plant.nu, self.notes["nq"])
-        return {name: np.empty((rows, widths[name])) for name in assemble.record_names(self.config)}
+        sizes = {"NX": self.plant.nx, "NU": self.plant.nu, "NY": self.config.ny, "NQ": self.notes["nq"]}
+        return {name: np.empty((rows, sizes.get(w, w))) for name, w in assemble.record_widths(self.config).items()}
 
     def run(self, x0, p, K, pc, seed: int, records: dict, metric=NO_METRIC, score=None) -> int:
         """One rollout into ``records``; returns −1 or the first sample whose state is not finite."""

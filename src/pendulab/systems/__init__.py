@@ -3,6 +3,12 @@
 
 from __future__ import annotations
 
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
 from pendulab.errors import ModelError, unknown_key_error
 from pendulab.params import linear_model_names, load_linear_model
 from pendulab.plants import Plant
@@ -37,3 +43,30 @@ def resolve(name: str, parameter_set: str | None = None, variant: str | None = N
 
 
 __all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve"]
+
+
+def _compile_one(name: str, parameter_set: str, options: tuple) -> tuple[str, float]:
+    """Derive (cold cache) and compile one model: its right-hand side and its derivatives."""
+    t0 = time.perf_counter()
+    plant = get_system(name).model(SYSTEMS[name].parameter_sets[parameter_set], **dict(options)).plant(parameter_set)
+    x = next(iter(plant.equilibria.values()))
+    plant.jacobians(x, np.zeros(plant.nu))
+    plant.code.plant_rhs(x, np.zeros(plant.nu), np.zeros(plant.compiled.nq), plant.p, np.empty(plant.nx),
+                         np.empty(plant.code.WM_SHAPE), np.empty(plant.code.NWV))
+    return f"{name} ({parameter_set}{', ' if options else ''}{', '.join(f'{k}={v}' for k, v in options)})", \
+        time.perf_counter() - t0
+
+
+def compile_models(models=None, processes: int | None = None) -> dict[str, float]:
+    """Derive and compile shipped models into the code cache, in parallel processes (default: one per
+    core); ``models`` is a list of ``(system, parameter set, options)`` (default: one parameter set of
+    every shipped variant). Returns the seconds each took; on a warm cache each only loads."""
+    if models is None:
+        first = {}
+        for s in reversed(list(SYSTEMS.values())):  # the five-bar family first: the longest to derive
+            for ps, variant in s.parameter_sets.items():
+                first.setdefault((s.id, variant), ps)
+        models = [(sid, ps, ()) for (sid, _), ps in first.items()]
+    with ProcessPoolExecutor(max_workers=processes or os.cpu_count()) as pool:
+        futures = [pool.submit(_compile_one, n, ps, tuple(sorted(dict(o).items()))) for n, ps, o in models]
+        return dict(f.result() for f in futures)

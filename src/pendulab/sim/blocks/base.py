@@ -33,6 +33,7 @@ states without friction states), ``NU``, ``NQ``, ``NY``, and the plant module's 
 
 from __future__ import annotations
 
+import functools
 import typing
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -91,7 +92,7 @@ class LoopParams(typing.NamedTuple):
 def record(cls, **values):
     """A ``cls`` (NamedTuple) with every value converted to its annotated type: float arrays
     contiguous ``float64`` (``IntArray`` fields ``int64``), floats, ints, bools."""
-    hints = typing.get_type_hints(cls)
+    hints = _fields(cls)
     out = {}
     for name, kind in hints.items():
         v = values[name]
@@ -106,6 +107,11 @@ def record(cls, **values):
     if unknown:
         raise TypeError(f"{cls.__name__}: no fields {sorted(unknown)}")
     return cls(**out)
+
+
+@functools.cache
+def _fields(cls) -> dict:
+    return typing.get_type_hints(cls)
 
 
 class IntArray(np.ndarray):

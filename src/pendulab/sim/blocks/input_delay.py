@@ -13,17 +13,13 @@ from collections import deque
 import numpy as np
 
 from pendulab.sim.blocks.base import Block, kernel, record
-from pendulab.sim.blocks.measurement_delay import DelayParams, check_delay
+from pendulab.sim.blocks.measurement_delay import DelayParams, check_delay, delay_line
 
 
 @kernel
 def delay_input(P, Z, k, u):
     """``u ← u_{k−n}``."""
-    slot = (k % P.n) * NU
-    for j in range(NU):
-        old = Z[slot + j]
-        Z[slot + j] = u[j]
-        u[j] = old
+    delay_line(Z, (k % P.n) * NU, u)
 
 
 class InputDelay(Block):
@@ -32,6 +28,7 @@ class InputDelay(Block):
     keyword = "input_delay"
     schema = {"actuator": {"delay_samples": int}}
     hooks = {"command": delay_input}
+    helpers = (delay_line,)
 
     @classmethod
     def build(cls, n, ctx):

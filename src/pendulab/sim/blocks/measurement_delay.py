@@ -22,17 +22,23 @@ class DelayParams(typing.NamedTuple):
 
 
 @kernel
+def delay_line(Z, slot, v):
+    """Swap ``v`` with the ``v.size`` values in flight at ``Z[slot:]``: the oldest out, the newest in."""
+    for i in range(v.size):
+        old = Z[slot + i]
+        Z[slot + i] = v[i]
+        v[i] = old
+
+
+@kernel
 def delay_measurement(P, Z, k, y):
-    """``y ← y_{k−n}``; ``Z[slot·NY + i]`` holds channel i of the readings in flight."""
-    slot = (k % P.n) * NY
+    """``y ← y_{k−n}``; ``Z[j·NY + i]`` holds channel i of the readings in flight, slot ``k mod n``
+    the one taken n samples ago (the first reading, before n samples have passed)."""
     if k == 0:
         for j in range(P.n):
             for i in range(NY):
                 Z[j * NY + i] = y[i]
-    for i in range(NY):
-        old = Z[slot + i]
-        Z[slot + i] = y[i]
-        y[i] = old
+    delay_line(Z, (k % P.n) * NY, y)
 
 
 def check_delay(value, field: str) -> int:
@@ -48,6 +54,7 @@ class MeasurementDelay(Block):
     keyword = "measurement_delay"
     schema = {"sensors": {"delay_samples": int}}
     hooks = {"sample": delay_measurement}
+    helpers = (delay_line,)
 
     @classmethod
     def build(cls, n, ctx):
