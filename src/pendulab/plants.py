@@ -45,7 +45,7 @@ class Plant:
     def nx(self) -> int:
         return self.compiled.nx
 
-    @property
+    @cached_property
     def angular(self) -> np.ndarray:
         """Which states are angles or angular rates (rad, rad/s): the system's declared angles."""
         return angular_mask(self.model.system.angles, self.compiled.nq, self.nx)
@@ -147,7 +147,7 @@ class LinearModel:
     def nu(self) -> int:
         return self.B.shape[1]
 
-    @property
+    @cached_property
     def angular(self) -> np.ndarray:
         """Which states are angles or angular rates (``x = [q, q̇]`` with ``angles`` among the q)."""
         return angular_mask(self.angles, self.nx // 2, self.nx)

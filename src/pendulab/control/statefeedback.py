@@ -8,6 +8,7 @@ Every design returns a :class:`StateFeedback` ``u = u_eq − K (x − x_eq)`` th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -33,6 +34,10 @@ class StateFeedback:
         return self.u_eq - self.K @ (np.asarray(x, float) - self.x_eq)
 
     def as_dict(self) -> dict:
+        return dict(self._summary)
+
+    @cached_property
+    def _summary(self) -> dict:
         d = {"method": self.method, "K": self.K.tolist(),
              "closed_loop_eigenvalues": eig_pairs(self.closed_loop_eigenvalues)}
         if self.dt is not None:

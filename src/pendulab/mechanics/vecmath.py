@@ -1,6 +1,6 @@
 """Sine and cosine for compiled kernels, several arguments per call, from glibc's libmvec.
 
-Batch rollouts advance in lock-step (``closed_loop_lanes``): their angles sit side by side,
+Batch rollouts advance in lock-step (the generated ``lanes`` of pendulab.sim.assemble): their angles sit side by side,
 and one SIMD call gives the sines of ``WIDTH`` of them. A single rollout calls the same
 vector routine with its one angle in lane 0, so a rollout gives bit-for-bit the same result
 alone or in a batch: every lane of libmvec is computed from its own argument only.

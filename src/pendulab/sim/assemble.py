@@ -433,10 +433,11 @@ def load(cfg: Configuration) -> ModuleType:
         module.__dict__.update(cfg.injected)
         exec(compile(source, module.__name__, "exec"), module.__dict__)
         return module
-    if cfg.signature() in _LOADED:
-        return _LOADED[cfg.signature()]
+    signature = cfg.signature()
+    if signature in _LOADED:
+        return _LOADED[signature]
     source = module_source(cfg)
     key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
     module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source)
-    _LOADED[cfg.signature()] = module
+    _LOADED[signature] = module
     return module

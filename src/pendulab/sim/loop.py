@@ -31,6 +31,7 @@ from pendulab.sim.result import SimulationResult
 
 ROLE_KEYWORDS = ("controller", "observer")  # keywords that several blocks compete for (by the design's type)
 BLOCK_KEYWORDS = tuple(dict.fromkeys(b.keyword for b in REGISTRY if b.keyword not in ROLE_KEYWORDS))
+ORDER = {cls: i for i, cls in enumerate(REGISTRY)}  # the order blocks run in, within their role
 NO_METRIC = (0, 0.0, 0.0, 0.0, 0, 0.0)  # the metric tuple of a rollout that is recorded, not scored
 
 
@@ -175,7 +176,8 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         raise ConfigError("feedback = 'estimate' needs an observer")
 
     if u_ff is None:
-        U_ff = np.tile(u_ref, (N + 1, 1))
+        U_ff = np.empty((N + 1, nu))
+        U_ff[:] = u_ref
     elif callable(u_ff):
         U_ff = np.array([np.broadcast_to(u_ff(tk), (nu,)) for tk in t], dtype=float)
     elif np.size(u_ff) == nu:  # a constant input
@@ -185,7 +187,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         if U_ff.size != (N + 1) * nu:
             raise ConfigError(f"u_ff has shape {U_ff.shape}: need ({N + 1}, {nu}), {nu} values or a function of t")
         U_ff = U_ff.reshape(N + 1, nu)
-    if not np.all(np.isfinite(U_ff)):
+    if u_ff is not None and not np.all(np.isfinite(U_ff)):
         raise ConfigError("u_ff: every feed-forward input must be finite")
 
     Cm = np.asarray(observer.C if isinstance(observer, (LuenbergerObserver, ModelObserver)) else plant.C, float)
@@ -201,8 +203,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         if cls.keyword in BLOCK_KEYWORDS and block_keywords.get(cls.keyword) is not None:
             block = cls.build(block_keywords[cls.keyword], ctx)
             blocks += [block] if block is not None else []
-    order = {cls: i for i, cls in enumerate(REGISTRY)}
-    blocks.sort(key=lambda b: order[type(b)])
+    blocks.sort(key=lambda b: ORDER[type(b)])
     if compensate and not any(b.key == "pfl" for b in blocks):
         raise ConfigError("compensate = true needs a partial-feedback-linearization controller and a sliding-mode "
                           "observer with an uncertainty filter (wc > 0)")
@@ -256,7 +257,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         meta.update(b.meta)
     if isinstance(controller, Supervisor):
         meta["controller"] = meta.pop("supervisor")
-    same_outputs = np.array_equal(Cm, plant.C)
+    same_outputs = Cm is plant.C or np.array_equal(Cm, plant.C)
     out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(Cm.shape[0]))
     return Loop(plant, t, float(dt), int(substeps) if tableau.error is None else 0, np.array([rtol, atol], float),
                 FR, L, K, pc, config, meta, out_names, {**ctx.notes, "nq": nq})

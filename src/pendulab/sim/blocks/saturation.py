@@ -23,11 +23,12 @@ def saturate(P, u):
 
 
 def _limits(value, size: int, field: str) -> np.ndarray:
-    v = np.asarray(value, float)
-    v = np.full(size, float(v)) if v.ndim == 0 else v
+    v = np.array(value, float, ndmin=1)
+    if v.size == 1 and size != 1:
+        v = np.repeat(v, size)
     if v.shape != (size,):
         raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs {size} values")
-    if np.any(np.isnan(v)):
+    if not (v == v).all():
         raise ConfigError(f"{field} = {v.tolist()}: must be numbers (±inf for no limit)")
     return v
 
