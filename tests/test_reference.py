@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from pendulab import experiment
 from pendulab.analysis.linearize import linearize
 from pendulab.control import lqr, pfl
 from pendulab.estimation import luenberger
@@ -52,3 +53,23 @@ def test_pfl_with_disturbance_on_closed_chain():
     W[50, 1] = 1.0
     compare(plant, [0, 0.05, 0, 0, 0, 0], duration=0.2, controller=pfl(plant, lin, K, gamma=[0.01, 0, 0]),
             u_limits=(-0.7, 0.7), disturbance=W)
+
+
+@pytest.mark.parametrize("name", [n for n in experiment.shipped_experiments()])
+def test_every_shipped_block_combination_agrees_with_the_reference(name):
+    """The compiled loop equals the NumPy reference to 1e-10 for the blocks of each shipped experiment
+    (its first 0.15 s: the reference runs Python per step)."""
+    setup = experiment.build(name)
+    loop = {**setup.loop, "duration": 0.15}
+    if loop.get("u_ff") is not None:
+        loop["u_ff"] = loop["u_ff"][: int(round(0.15 / loop["dt"])) + 1]
+    if loop.get("disturbance") is not None:
+        loop["disturbance"] = loop["disturbance"][: int(round(0.15 / loop["dt"])) + 1]
+    r = simulate(setup.sim_plant, setup.x0, seed=3, **loop)
+    ref = simulate_reference(setup.sim_plant, setup.x0, seed=3, **loop)
+    assert r.meta["blocks"] == ref.meta["blocks"]
+    for field in ("x", "xhat", "u", "y", "gamma_hat", "mode"):
+        a, b = getattr(r, field), getattr(ref, field)
+        assert (a is None) == (b is None), field
+        if a is not None:
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10, err_msg=f"{name}: {field}")

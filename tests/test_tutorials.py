@@ -36,3 +36,13 @@ def test_site_builds_with_api_reference(tmp_path):
     for name in ("sliding_mode_observer", "energy_swing_up", "simulate_batch", "run_case", "JointFriction"):
         assert name in api
     assert (tmp_path / "site" / "tutorials" / "furuta" / "index.html").exists()
+
+
+def test_readme_python_example_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(code) == 1
+    namespace = {}
+    exec(compile(code[0], "README.md", "exec"), namespace)
+    assert (tmp_path / "out" / "mine" / "trajectory.csv").exists()
+    assert namespace["lin"].closed_loop(namespace["ctrl"], namespace["obs"]).ss().nstates == 8

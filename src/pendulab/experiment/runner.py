@@ -6,19 +6,28 @@ name = "furuta-lqr"
 [simulation]  duration = 5.0, sample_rate = 1000.0, substeps = 1,
               initial_state = [0, 170, 0, 0], angle_unit = "deg", seed = 1
 [design]      at = "upright", model = "furuta-thesis-2.52"      # model: optional design model
-[controller]  type = "lqr" | "dlqr" | "place" | "none", Q = "100*diag(25,25,1,1)", R = 1, poles = [...]
-[observer]    type = "luenberger" | "none", poles = [...], discrete = false,
-              initial_estimate = [...], feedback = "estimate" | "state"
-[actuator]    limit = 24.0            # or u_min = [...], u_max = [...]
-[sensors]     encoder_ppr = 2000, decoding = 4, noise_std = 0.0
+[controller]  type = "lqr" | "dlqr" | "place" | "pfl" | "none", Q = "100*diag(25,25,1,1)", R = 1, poles = [...]
+[observer]    type = "luenberger" | "nonlinear-luenberger" | "sliding-mode" | "none", poles = [...],
+              discrete = false, initial_estimate = [...], feedback = "estimate" | "state"
+              (sliding-mode: pole or C1, C2; C3, wc, mu, model_at, continuous, window, compensate)
+[swing_up]    kE = 50.0, limit = 12.0, kp = 4.0, kd = 0.3   # energy swing-up under a supervisor
+[actuator]    limit = 24.0, delay_samples = 0    # or u_min = [...], u_max = [...]
+[sensors]     encoder_ppr = 2000, decoding = 4, noise_std = 0.0, delay_samples = 0
+[friction]    q1 = { model = "dahl", sigma0 = 1.0, fc = 0.03 }   # per joint (pendulab.mechanics.friction)
+[excitation]  type = "chirp", amplitude = [...], f0, f1, t0, t1   # open-loop input
+[uncertainty] amplitude = [...], frequency = 1.0             # induced γ(t), thesis B §3.4
+[identify]    model = "coulomb-viscous" | "dahl", window = [2, 8]
 [expect]      final_deviation_below = 0.01, max_input_below = 24.0, estimation_error_below = 1e-3
 [[disturbance]] t = 3.27, joint = "q3", impulse = 0.002   # N·m·s, applied over one sample
+[montecarlo], [tune]                                       # defaults of `pendulab montecarlo` and `tune`
 ```
 ``[model] perturbation = 0.2, perturbation_seed = 7`` simulates a plant whose masses,
 inertias and friction are drawn ±20 % (lengths kept) while every design uses the nominal
 set; ``controller.type = "pfl"`` wraps the LQR gain in partial feedback linearization.
 Angles in ``initial_state``/``initial_estimate`` are degrees when ``angle_unit = "deg"``
-(positions and their rates, by name); everything else is SI.
+(the plant's declared angles and their rates); everything else is SI. The ``[sensors]`` and
+``[actuator]`` entries belong to the loop's blocks (:mod:`pendulab.sim.blocks`), which
+declare them.
 """
 
 from __future__ import annotations

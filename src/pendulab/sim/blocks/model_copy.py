@@ -184,7 +184,7 @@ class ModelCopy(Block):
         P = self.params
         ny = P.Cm.shape[0]
         return SimpleNamespace(S=self.continuous.copy(), hist=[], a0=np.zeros(ny), y=np.zeros(ny),
-                               slope=np.zeros(ny), zf=np.zeros((P.sos.shape[0], ny, 2)), gh=np.zeros(ny))
+                               slope=np.zeros(ny), zf=np.zeros((P.sos.shape[0], 2, ny)), gh=np.zeros(ny))
 
     def ref_sample(self, z, s):
         z.hist.append(s.y.copy())
