@@ -276,12 +276,12 @@ def bench(
     for label, r in data["rollout_10s_1kHz"].items():
         t.add_row(f"10 s rollout, {label}", f"{1e3 * r['median_s']:.2f} ms", "< 20 ms")
     sec, ratio = work["seconds"], work["ratios"]
-    targets = {"W2_engine_bare": "<= 1.5 x limit", "W2_engine_full_loop": "<= 2 ms", "W3_engine": "<= 6 s",
+    targets = {"W2_engine_bare": "<= 1.35 x limit", "W2_engine_full_loop": "<= 2 ms", "W3_engine": "<= 6 s",
                "W4_engine": "<= 20 ms"}
     for k, v in sec.items():
         t.add_row(k, f"{1e3 * v:.2f} ms" if v < 1 else f"{v:.2f} s", targets.get(k, ""))
     for k, v in ratio.items():
-        goal = {"W2_bare_vs_limit": "<= 1.5 x", "W2_student_over_engine": ">= 1000 x", "W2_mujoco_over_engine": ">= 30 x"}
+        goal = {"W2_bare_vs_limit": "<= 1.35 x", "W2_student_over_engine": ">= 1000 x", "W2_mujoco_over_engine": ">= 30 x"}
         t.add_row(k, f"{v:.2f} x" if v < 10 else f"{v:.0f} x", goal.get(k, ""))
     for k, v in work["skipped"].items():
         t.add_row(f"skipped: {k}", v, "")

@@ -113,6 +113,6 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             if key in sec:
                 ref = sec["W1_engine"] if w == "W1" else sec["W2_engine_full_loop"]
                 r[f"{key}_over_engine"] = sec[key] / ref
-    out["targets"] = {"W2_bare_vs_limit_max": 1.5, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
+    out["targets"] = {"W2_bare_vs_limit_max": 1.35, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
                       "W2_mujoco_over_engine_min": 30, "W3_max_s": 6.0, "W4_max_s": 0.020}
     return out
