@@ -4,6 +4,7 @@ Run: ``.venv/bin/python docs/swingup_numbers.py``; ``tests/test_docs.py`` checks
 docs/swingup.md contains exactly this output.
 """
 
+import functools
 import itertools
 
 import numpy as np
@@ -11,8 +12,14 @@ import numpy as np
 from pendulab import experiment
 
 
+@functools.cache
+def setup():
+    """The furuta-swingup experiment built once (building estimates its region of attraction)."""
+    return experiment.build("furuta-swingup")
+
+
 def furuta_table() -> str:
-    run = experiment.run("furuta-swingup")
+    run = experiment.run_setup(setup())
     sup, r = run.controller, run.result
     switches = r.t[np.flatnonzero(np.diff(r.mode)) + 1]
     rows = ["| quantity | value |", "|---|---|",
@@ -24,8 +31,7 @@ def furuta_table() -> str:
 
 
 def roa_table() -> str:
-    sup = experiment.build("furuta-swingup").controller
-    roa = sup.roa
+    roa = setup().controller.roa
     rows = ["| level ρ | starts caught |", "|---|---|"]
     for lv, ok in zip(roa.levels, roa.success):
         if 1.0 <= lv <= 2e3:
@@ -37,12 +43,12 @@ def robustness_table(n: int = 200, seed: int = 7) -> str:
     from pendulab.sim.batch import BatchMetric, simulate_batch
     from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
 
-    setup = experiment.build("furuta-swingup")
+    built = setup()
     spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
-    plant = setup.plant
-    P, _ = drawn_plants(setup, spec, range(n))
+    plant = built.plant
+    P, _ = drawn_plants(built, spec, range(n))
     metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
-    res = simulate_batch(plant, np.zeros((n, 4)), metric=metric, params=P, **setup.loop)
+    res = simulate_batch(plant, np.zeros((n, 4)), metric=metric, params=P, **built.loop)
     st = res.column("settling_time")
     ok = res.success
     return "\n".join(["| draws | success | median time into ±1° (s) | 90th percentile (s) | peak ∣V∣ (V) | peak ∣q1∣ (rad) |",

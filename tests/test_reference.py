@@ -59,7 +59,10 @@ def test_pfl_with_disturbance_on_closed_chain():
 def test_every_shipped_block_combination_agrees_with_the_reference(name):
     """The compiled loop equals the NumPy reference to 1e-10 for the blocks of each shipped experiment
     (its first 0.15 s: the reference runs Python per step)."""
-    setup = experiment.build(name)
+    cfg = experiment.load(name)
+    if "swing_up" in cfg:  # the same blocks with a given hand-over level: no region-of-attraction estimate
+        cfg["swing_up"].setdefault("rho", 80.0)
+    setup = experiment.build(cfg)
     loop = {**setup.loop, "duration": 0.15}
     if loop.get("u_ff") is not None:
         loop["u_ff"] = loop["u_ff"][: int(round(0.15 / loop["dt"])) + 1]

@@ -15,11 +15,16 @@ from pendulab.sim.reference import simulate_reference
 
 @pytest.fixture(scope="module")
 def swingup():
-    return experiment.build("furuta-swingup")
+    return experiment.build("furuta-swingup")  # estimates the region of attraction: once per module
 
 
-def test_nominal_swing_up_reaches_and_keeps_upright(swingup):
-    run = experiment.run("furuta-swingup")
+@pytest.fixture(scope="module")
+def nominal(swingup):
+    return experiment.run_setup(swingup)
+
+
+def test_nominal_swing_up_reaches_and_keeps_upright(nominal):
+    run = nominal
     assert run.passed, [(c.name, c.value) for c in run.checks]
     r = run.result
     dev = r.deviation()[:, 1]
@@ -29,10 +34,10 @@ def test_nominal_swing_up_reaches_and_keeps_upright(swingup):
     assert r.mode[0] == 0 and r.mode[-1] == 1  # swing-up first, balancing at the end
 
 
-def test_swing_up_pumps_energy_to_the_upright_level(swingup):
+def test_swing_up_pumps_energy_to_the_upright_level(swingup, nominal):
     """Before the hand-over the pendulum energy (model energy less the arm's own kinetic energy)
     rises from the hanging level to within 10 % of E0."""
-    r = experiment.run("furuta-swingup").result
+    r = nominal.result
     sup = swingup.controller
     plant = swingup.plant
     E = np.array([sup.swing.energy(plant, x) for x in r.x])

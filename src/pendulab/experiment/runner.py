@@ -275,7 +275,11 @@ def build(config, name: str | None = None) -> Setup:
 
 def run(config, name: str | None = None) -> ExperimentRun:
     """Build an experiment, simulate it and evaluate its ``[expect]`` checks."""
-    setup = build(config, name)
+    return run_setup(build(config, name))
+
+
+def run_setup(setup: Setup) -> ExperimentRun:
+    """Simulate a built experiment (:func:`build`) and evaluate its ``[expect]`` checks."""
     result = simulate(setup.sim_plant, setup.x0, seed=setup.seed, **setup.loop)
     result.meta["experiment"] = setup.config
     if setup.sim_plant is not setup.plant:
@@ -304,7 +308,7 @@ class Experiment:
         return build(self.config)
 
     def run(self) -> ExperimentRun:
-        return run(self.config)
+        return run_setup(self.build())
 
 
 def _identify(setup: Setup, result) -> dict:
