@@ -75,7 +75,6 @@ class Report:
 # --- cases ----------------------------------------------------------------------------------
 
 def _experiment_report(case: str, name: str, out: Path, extra=None) -> Report:
-
     cfg = experiment.load(name)
     run = experiment.run(cfg)
     r = run.result
@@ -119,7 +118,6 @@ def _setup(cfg: dict, run) -> dict:
 
 
 def _motor(case: str, out: Path) -> Report:
-
     c = characterize()
     fig = plot_motor(c, out / "motor.png")
     numbers = {"R through the origin (Ω)": c.R, "R with intercept (Ω)": c.resistance_affine.slope,
@@ -156,7 +154,6 @@ def _printed_matrix_rows(rep: Report, model: str) -> None:
 
 
 def _furuta_lqr_rows(rep: Report, run, out: Path) -> None:
-
     _printed_matrix_rows(rep, "furuta-thesis-2.52")
     K = lqr(load_linear_model("furuta-thesis-2.52"), 100 * np.diag([25.0, 25, 1, 1]), 1.0).K[0]
     rep.thesis += [Row(f"LQR gain K[{j + 1}] on the printed model 2.52", None, float(k), "F §4.2",
@@ -178,7 +175,6 @@ def _furuta_observer_rows(rep: Report, run, out: Path) -> None:
 
 
 def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
-
     r = run.result
     gamma = np.column_stack([0.15 * np.sin(2 * np.pi * r.t), 0 * r.t])
     rep.figures.append(plot_uncertainty(r.t, gamma, r.gamma_hat, r.output_names, out / "uncertainty.png"))
@@ -190,7 +186,6 @@ def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
 
 
 def _friction_rows(rep: Report, run, out: Path) -> None:
-
     log = next(iter(run.identification.values()))["log"]
     rep.figures.append(plot_friction_fit(log, {j: it["fit"] for j, it in run.identification.items()},
                                          out / "friction_fit.png"))
@@ -210,7 +205,6 @@ def _fivebar_lqr_rows(rep: Report, run, out: Path) -> None:
 
 
 def _swingup_rows(rep: Report, run, out: Path) -> None:
-
     sup, r = run.controller, run.result
     energy = np.array([sup.swing.energy(run.plant, x) for x in r.x])
     rep.figures += [plot_swingup(r, energy, sup.swing.E0, out / "swingup.png"), plot_roa(sup.roa, out / "roa.png")]

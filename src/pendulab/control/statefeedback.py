@@ -58,6 +58,8 @@ def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     for name, W, size, strict in (("Q", Q, n, False), ("R", R, m, True)):
         if W.shape != (size, size):
             raise DesignError(f"{name} has shape {W.shape}: must be {size}×{size} for this model")
+        if not np.all(np.isfinite(W)):
+            raise DesignError(f"{name} = {W.tolist()}: every entry must be a finite number")
         if not np.allclose(W, W.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(W).max())):
             raise DesignError(f"{name} = {W.tolist()}: must be symmetric")
         ev = np.linalg.eigvalsh(W)
@@ -70,7 +72,6 @@ def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_controllable(A, B, what: str) -> None:
-
     test = controllability(A, B)
     if not test.full:
         raise DesignError(
@@ -112,13 +113,41 @@ def dlqr(lin, Q, R, dt: float) -> StateFeedback:
     return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "dlqr", dt, Q, R, np.asarray(S))
 
 
+def check_poles(poles, n: int, m: int, field: str) -> np.ndarray:
+    """``n`` finite poles, complex ones in conjugate pairs, none repeated more than ``m`` times
+    (the inputs, for placement: the multiplicity a pole can have)."""
+    try:
+        p = np.asarray(poles, dtype=complex).reshape(-1)
+    except (TypeError, ValueError) as e:
+        raise DesignError(f"{field} = {poles!r}: must be numbers") from e
+    if p.size != n:
+        raise DesignError(f"{field} = {p.tolist()}: need {n} poles for {n} states")
+    if not np.all(np.isfinite(p)):
+        raise DesignError(f"{field} = {p.tolist()}: every pole must be finite")
+    if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj())):
+        raise DesignError(f"{field} = {p.tolist()}: complex poles must come in conjugate pairs")
+    values, counts = np.unique(np.round(p, 12), return_counts=True)
+    if counts.max() > m:
+        raise DesignError(f"{field} = {p.tolist()}: {values[counts.argmax()]} is repeated {counts.max()} times; with "
+                          f"{m} input{'s' if m > 1 else ''} a pole can be placed at most {m} time{'s' if m > 1 else ''}")
+    return p
+
+
+def place_gain(A, B, poles, field: str) -> np.ndarray:
+    """python-control's ``place`` (Tits–Yang), its refusals as DesignError naming ``field``."""
+    import control  # deferred: python-control takes about 1 s to import
+
+    try:
+        return np.asarray(control.place(A, B, poles))
+    except (ValueError, np.linalg.LinAlgError) as e:
+        raise DesignError(f"{field} = {np.asarray(poles).tolist()}: cannot be placed ({e})") from e
+
+
 def place(lin, poles) -> StateFeedback:
     """Pole placement: eigenvalues of ``A − B K`` at ``poles`` (rad/s)."""
     import control  # deferred: python-control takes about 1 s to import
 
-    poles = np.asarray(poles, dtype=complex)
-    if poles.size != lin.nx:
-        raise DesignError(f"poles = {poles.tolist()}: need {lin.nx} poles for {lin.nx} states")
+    poles = check_poles(poles, lin.nx, lin.B.shape[1], "poles")
     _check_controllable(lin.A, lin.B, "pole placement")
-    K = np.asarray(control.place(lin.A, lin.B, poles))
+    K = place_gain(lin.A, lin.B, poles, "poles")
     return StateFeedback(K, lin.x_eq, lin.u_eq, np.linalg.eigvals(lin.A - lin.B @ K), "place")

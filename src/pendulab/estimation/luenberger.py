@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pendulab.analysis.lti import observability
-from pendulab.control.statefeedback import discretize, eig_pairs
+from pendulab.control.statefeedback import check_poles, discretize, eig_pairs, place_gain
 from pendulab.errors import DesignError
 
 
@@ -55,7 +55,6 @@ class LuenbergerObserver:
         return Ao, Bo[:, : self.B.shape[1]], Bo[:, self.B.shape[1]:]
 
     def as_dict(self) -> dict:
-
         if "eig" not in self._sampled:
             self._sampled["eig"] = eig_pairs(self.error_eigenvalues())
         d = {"L": self.L.tolist(), "error_eigenvalues": self._sampled["eig"]}
@@ -66,13 +65,10 @@ class LuenbergerObserver:
 
 def luenberger(lin, poles, *, dt: float | None = None, C=None) -> LuenbergerObserver:
     """Observer gain by placement on the dual; ``dt`` given ⇒ discrete design with z = e^{s·dt}."""
-    import control  # deferred: python-control takes about 1 s to import
-
-
     C = lin.C if C is None else np.atleast_2d(np.asarray(C, float))
-    poles = np.asarray(poles, dtype=complex)
-    if poles.size != lin.nx:
-        raise DesignError(f"observer poles = {poles.tolist()}: need {lin.nx} poles for {lin.nx} states")
+    if dt is not None and not (np.isfinite(dt) and dt > 0):
+        raise DesignError(f"dt = {dt!r}: the sample period must be a finite number > 0 s")
+    poles = check_poles(poles, lin.nx, C.shape[0], "observer poles")
     A = lin.A
     if dt is not None:
         A, _ = discretize(lin.A, lin.B, dt)
@@ -80,5 +76,5 @@ def luenberger(lin, poles, *, dt: float | None = None, C=None) -> LuenbergerObse
     test = observability(A, C)
     if not test.full:
         raise DesignError(f"(A, C) is not observable: observability rank {test.rank} < {lin.nx}; no observer can place all poles")
-    L = np.asarray(control.place(A.T, C.T, poles)).T
+    L = place_gain(A.T, C.T, poles, "observer poles").T
     return LuenbergerObserver(L, lin.A, lin.B, C, lin.x_eq, lin.u_eq, poles, dt)

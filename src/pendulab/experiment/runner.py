@@ -55,7 +55,7 @@ from pendulab.mechanics.friction import JointFriction
 from pendulab.sim import simulate
 from pendulab.sim.batch import converges
 from pendulab.sim.blocks import REGISTRY
-from pendulab.sim.loop import BLOCK_KEYWORDS
+from pendulab.sim.loop import BLOCK_KEYWORDS, sample_count
 from pendulab.sim.result import settling_time
 from pendulab.systems import resolve
 
@@ -69,7 +69,7 @@ SCHEMA = {
     "model": {"name": str, "parameter_set": str, "variant": str, "inductance": bool,
               "perturbation": NUM, "perturbation_seed": int, "parameters": dict},
     "simulation": {
-        "duration": NUM, "sample_rate": NUM, "substeps": int, "initial_state": list,
+        "duration": NUM, "sample_rate": NUM, "substeps": int, "initial_state": list, "record_every": int,
         "angle_unit": str, "seed": int,
     },
     "design": {"at": (str, list), "model": str},
@@ -202,7 +202,16 @@ def build(config, name: str | None = None) -> Setup:
             raise ConfigError(f"model.perturbation: {m['name']} is a linear model with no parameters to vary")
         sim_plant = plant.model.plant(plant.params.perturbed(float(m["perturbation"]), m.get("perturbation_seed", 0)))
     sim = cfg["simulation"]
-    dt = 1.0 / float(sim.get("sample_rate", 1000.0))
+    rate, duration = float(sim.get("sample_rate", 1000.0)), float(sim.get("duration", 5.0))
+    for key, value, unit in (("sample_rate", rate, "Hz"), ("duration", duration, "s")):
+        if not value > 0:
+            raise ConfigError(f"simulation.{key} = {sim.get(key)!r}: must be > 0 {unit}")
+    dt = 1.0 / rate
+    record_every = sim.get("record_every", 1)
+    if record_every < 1:
+        raise ConfigError(f"simulation.record_every = {record_every!r}: must be a whole number >= 1")
+    sample_count(duration, dt, 4 * plant.nx + 2 * plant.nu, plant.nu + plant.nx, record_every,
+                 field="simulation.duration")  # before any array of the run's length exists
     unit = sim.get("angle_unit", "rad")
     x0 = _angles_to_rad(plant, sim.get("initial_state", [0.0] * plant.nx), unit, "simulation.initial_state")
 
@@ -250,7 +259,6 @@ def build(config, name: str | None = None) -> Setup:
     xhat0 = None
     if "initial_estimate" in obs_cfg:
         xhat0 = _angles_to_rad(plant, obs_cfg["initial_estimate"], unit, "observer.initial_estimate")
-    duration = float(sim.get("duration", 5.0))
     t = np.arange(int(round(duration / dt)) + 1) * dt
     W = _disturbances(cfg.get("disturbance", []), plant, duration, dt)
     if "uncertainty" in cfg:  # induced uncertainty γ enters as M η̈ = … − γ
@@ -263,6 +271,7 @@ def build(config, name: str | None = None) -> Setup:
         feedback=None if offline else obs_cfg.get("feedback"), compensate=obs_cfg.get("compensate", False),
         xhat0=xhat0, u_ff=_excitation(cfg["excitation"], plant, t) if "excitation" in cfg else None,
         friction=JointFriction.from_config(cfg["friction"]) if "friction" in cfg else None, name=name,
+        record_every=record_every,
     )
     for block in REGISTRY:  # sensors, actuators: each block reads its own entries
         if block.keyword in BLOCK_KEYWORDS:
@@ -356,7 +365,6 @@ def _observer_model(plant, obs: dict):
 
 
 def _sliding_mode(plant, obs: dict):
-
     nq = len(plant.output_names)
     if "pole" in obs:
         if "C1" in obs or "C2" in obs:
@@ -424,7 +432,6 @@ def _disturbances(items: list, plant, duration: float, dt: float):
 
 
 def _plant(m: dict):
-
     options = {"inductance": True} if m.get("inductance") else {}
     return resolve(m["name"], m.get("parameter_set"), m.get("variant"), **options)
 

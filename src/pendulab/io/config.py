@@ -6,19 +6,26 @@ or a nested schema dict (a TOML table).
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
 
 from pendulab.errors import ConfigError, unknown_key_error
 
 
+UNBOUNDED = {"actuator.u_min", "actuator.u_max"}  # the only entries where ±inf means something (no limit)
+
+
 def validate(data: dict, schema: dict, where: str = "config") -> dict:
-    """Check ``data`` against ``schema`` recursively; returns ``data``."""
+    """Check ``data`` against ``schema`` recursively; returns ``data``.
+
+    Numbers must be finite (NaN nowhere; ±inf only in :data:`UNBOUNDED` entries)."""
     for key, value in data.items():
         if key not in schema:
             raise unknown_key_error(ConfigError, where, key, list(schema))
         expected = schema[key]
         path = f"{where}.{key}" if where != "config" else key
+        check_finite(value, path, allow_inf=path in UNBOUNDED)
         if isinstance(expected, dict):
             if not isinstance(value, dict):
                 raise ConfigError(f"{path} = {value!r}: must be a table [{path}]")
@@ -29,15 +36,28 @@ def validate(data: dict, schema: dict, where: str = "config") -> dict:
     return data
 
 
+def check_finite(value, path: str, allow_inf: bool = False) -> None:
+    """Raise unless every number in ``value`` (a number or nested lists of them) is finite."""
+    if isinstance(value, float) and (value != value or (not allow_inf and value in (math.inf, -math.inf))):
+        raise ConfigError(f"{path} = {value!r}: must be a finite number")
+    if isinstance(value, list):
+        for v in value:
+            check_finite(v, path, allow_inf)
+
+
 def _as_tuple(t) -> tuple:
     return t if isinstance(t, tuple) else (t,)
 
 
 def read_toml(path) -> dict:
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"config file {str(path)!r} is a directory: give the path of a TOML file")
     try:
         return tomllib.loads(path.read_text())
     except FileNotFoundError as e:
         raise ConfigError(f"config file {str(path)!r} does not exist") from e
+    except (UnicodeDecodeError, PermissionError) as e:
+        raise ConfigError(f"config file {str(path)!r} cannot be read as text ({e})") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: invalid TOML ({e})") from e

@@ -24,7 +24,7 @@ _SCALED_I = re.compile(rf"^\s*({_NUM})?\s*\*?\s*I\s*$")
 def parse_matrix(value, size: int, field: str) -> np.ndarray:
     """A ``size × size`` matrix from any accepted form; errors name ``field`` and the value."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value) * np.eye(size)
+        return _shape(float(value) * np.eye(size), size, field, value)
     if isinstance(value, (list, tuple)):
         try:
             M = np.array(value, dtype=float)
@@ -43,7 +43,7 @@ def parse_matrix(value, size: int, field: str) -> np.ndarray:
         if not terms or not all(scales) or size % len(terms):
             raise ConfigError(f"{field} = {value!r}: blockdiag takes terms 's I' that split {size} states evenly")
         diag = np.repeat([float(m.group(1)) if m.group(1) else 1.0 for m in scales], size // len(terms))
-        return np.diag(diag)
+        return _shape(np.diag(diag), size, field, value)
     m = _DIAG.match(text)
     if m:
         scale = float(m.group(1)) if m.group(1) else 1.0
@@ -53,15 +53,20 @@ def parse_matrix(value, size: int, field: str) -> np.ndarray:
             raise ConfigError(f"{field} = {value!r}: diag(...) entries must be numbers") from e
         return _shape(scale * np.diag(entries), size, field, value)
     if re.fullmatch(_NUM, text):
-        return float(text) * np.eye(size)
+        return _shape(float(text) * np.eye(size), size, field, value)
     path = Path(text)
-    if path.exists():
-        M = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter="," if "," in path.read_text() else None, ndmin=2)
-        return _shape(np.atleast_2d(M), size, field, value)
+    if path.is_file():
+        try:
+            M = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter="," if "," in path.read_text() else None, ndmin=2)
+        except (ValueError, OSError, UnicodeDecodeError) as e:
+            raise ConfigError(f"{field} = {value!r}: the file does not hold a numeric matrix ({e})") from e
+        return _shape(np.atleast_2d(np.asarray(M, float)), size, field, value)
     raise ConfigError(f"{field} = {value!r}: expected diag(a,b,...), s*diag(...), a number, or an existing file")
 
 
 def _shape(M: np.ndarray, size: int, field: str, value) -> np.ndarray:
     if M.shape != (size, size):
         raise ConfigError(f"{field} = {value!r}: gives a {M.shape[0]}×{M.shape[1] if M.ndim > 1 else 1} matrix, need {size}×{size}")
+    if not np.all(np.isfinite(M)):
+        raise ConfigError(f"{field} = {value!r}: every entry must be a finite number")
     return M

@@ -47,13 +47,14 @@ class Configuration:
     nxp: int  # integrated plant states: NX plus the joint-friction states
     friction: bool  # joint friction table present
     ny: int
+    decimated: bool = False  # the records keep every m-th sample (and the sensors then run in the loop)
     observe_only: bool = False  # the observer alone, over recorded runs (pendulab.sim.replay)
     injected: dict = field(default_factory=dict)  # user functions bound into the module
 
     def signature(self) -> tuple:
         """What the generated source depends on besides the code of pendulab itself."""
         return (self.code.__name__, tuple(b.signature() for b in self.blocks), self.tableau.name, self.nxp,
-                self.friction, self.ny, self.observe_only)
+                self.friction, self.ny, self.decimated, self.observe_only)
 
     def by_role(self, role: str) -> list:
         return [b for b in self.blocks if b.role == role]
@@ -69,8 +70,10 @@ class Configuration:
 
     @property
     def consumes_y(self) -> bool:
-        """Whether a block other than the sensors reads the measurement during the run."""
-        return any("y" in hook_arguments(f) for b in self.blocks if b.role != "sensor" for f in b.hooks.values())
+        """Whether the measurement is formed during the run: a block other than the sensors reads it, or
+        the records keep only some samples (otherwise the sensors run after it, over the records)."""
+        return self.decimated or any("y" in hook_arguments(f) for b in self.blocks if b.role != "sensor"
+                                     for f in b.hooks.values())
 
     @property
     def lock_step(self) -> bool:
@@ -246,7 +249,7 @@ def _signals_lines() -> list[str]:
 def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str:
     blocks = block_args(cfg)
     records = record_names(cfg)
-    sig = ["x0", "p", "K", "pc", "seed", "ts", "nsub", "tol", "FR", "L", *blocks, *records, "metric", "score"]
+    sig = ["x0", "p", "K", "pc", "seed", "ts", "nsub", "tol", "m", "FR", "L", *blocks, *records, "metric", "score"]
     body = ["N = L.u_ff.shape[0] - 1", "h = ts / max(nsub, 1)", "x = np.zeros(NXP)", "for i in range(NX):",
             "    x[i] = x0[i]", *_signals_lines()]
     body += [_copy_state(f"Z_{b.key}", b.state) for b in _stateful(cfg)]
@@ -255,7 +258,8 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
     body += [f"{name}[:, :] = 0.0  # rows the loop does not reach stay zero" for b in cfg.blocks for name in b.records]
     body += ["rows = X.shape[0]", "scoring = score.size > 0", "sc = SCORE_START", "fail = -1",
              "for k in range(N + 1):", "    if not finite_state(x):", "        fail = k", "        break",
-             "    r = min(k, rows - 1)"]
+             # row r keeps sample r m, its last write: the samples after (r - 1) m up to r m land in it
+             "    r = min((k + m - 1) // m, rows - 1)" if cfg.decimated else "    r = min(k, rows - 1)"]
     loop = sample_lines(cfg)
     loop += ["if scoring:", "    sc = score_sample(sc, k, ts, x, L.x_ref, u, L.wrap, metric)", "if k == N:", "    break"]
     loop += phase_lines(cfg, "update") + integration_lines(cfg, params) + phase_lines(cfg, "after")
@@ -267,8 +271,8 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
                  "        for i in range(NY):", "            Y[k, i] = y[i]"]
     body += ["if scoring:", "    score_final(sc, fail, N, ts, metric, score)", "return fail"]
     doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
-           'records every sample (one-row records: the latest only, scored into score). Returns -1 or the '
-           'first sample whose state is not finite."""')
+           'records every sample (decimated configurations: every m-th; one-row records: the latest only, '
+           'scored into score). Returns -1 or the first sample whose state is not finite."""')
     return "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def run({', '.join(sig)}):", "    " + doc,
                       *_indent(body, 4)]) + "\n"
 
@@ -278,7 +282,7 @@ def batch_source(cfg: Configuration, cache: bool) -> str:
     records = record_names(cfg)
     alloc = _one_row_records(cfg)
     sig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
-    call = ["X0[r]", "P[r]", "K[r]", "PC[r]", "seeds[r]", "ts", "nsub", "tol", "FR", "L", *blocks, *records,
+    call = ["X0[r]", "P[r]", "K[r]", "PC[r]", "seeds[r]", "ts", "nsub", "tol", "1", "FR", "L", *blocks, *records,
             "metric", "OUT[r]"]
     return "\n".join([
         f'@njit(cache={cache}, parallel=True, error_model="numpy")',

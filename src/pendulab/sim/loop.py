@@ -13,6 +13,7 @@ that block list, which runs without Python per step (:mod:`pendulab.sim.rollout`
 from __future__ import annotations
 
 import difflib
+import os
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -46,6 +47,27 @@ def vector(value, size: int, field: str) -> np.ndarray:
     return v
 
 
+def sample_count(duration: float, dt: float, recorded: int, inputs: int = 0, record_every: int = 1,
+                 field: str = "duration") -> int:
+    """The number of periods ``N`` of a run, after checking that its arrays fit in memory: ``recorded``
+    values per kept sample (every ``record_every``-th) and ``inputs`` per sample (feed-forward,
+    disturbance), 8 bytes each, at most half this machine's memory; ``field`` names the duration."""
+    N = int(round(duration / dt))
+    if N < 1:
+        raise ConfigError(f"{field} = {duration!r} s: shorter than one sample period ({dt!r} s)")
+    kept, fed = 8.0 * recorded * (N // record_every + 2), 8.0 * inputs * (N + 1)
+    have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 8 * 2**30
+    if kept + fed > have / 2:
+        what = (f"its inputs alone (feed-forward, disturbance) would need {fed / 2**30:.3g} GiB" if fed > have / 4 else
+                f"its records would need {(kept + fed) / 2**30:.3g} GiB")
+        hint = "shorten the run" if fed > have / 4 else (
+            "shorten the run, or keep every n-th sample (record_every = n; [simulation] record_every in an "
+            "experiment file)")
+        raise ConfigError(f"{field} = {duration!r} s at {1.0 / dt:g} Hz is {N:.3g} samples: {what}, this machine has "
+                          f"{have / 2**30:.3g} GiB; {hint}")
+    return N
+
+
 def check_seed(seed) -> int:
     """A recorded seed: the given one, or a fresh one from the operating system."""
     if seed is None:
@@ -71,7 +93,21 @@ class Loop:
     config: assemble.Configuration
     meta: dict
     output_names: tuple
+    record_every: int = 1  # keep every n-th sample in the records (and the last)
     notes: dict = field(default_factory=dict)
+
+    @property
+    def recorded_times(self) -> np.ndarray:
+        """The instants the records keep: every ``record_every``-th sample and the last."""
+        N = self.t.size - 1
+        m = self.record_every
+        return self.t[np.minimum(np.arange(-(-N // m) + 1) * m, N)]
+
+    def recorded_rows(self, fail: int) -> int:
+        """How many rows of the records are complete when sample ``fail`` failed (−1: none did)."""
+        if fail < 0:
+            return self.recorded_times.size
+        return 0 if fail == 0 else (fail - 1) // self.record_every + 1
 
     @property
     def blocks(self) -> tuple:
@@ -105,8 +141,8 @@ class Loop:
 
     def run(self, x0, p, K, pc, seed: int, records: dict, metric=NO_METRIC, score=None) -> int:
         """One rollout into ``records``; returns −1 or the first sample whose state is not finite."""
-        return self.module.run(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol, self.FR, self.L,
-                               *self.block_arguments(), *records.values(), metric,
+        return self.module.run(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol, self.record_every,
+                               self.FR, self.L, *self.block_arguments(), *records.values(), metric,
                                np.empty(0) if score is None else score)
 
 
@@ -137,7 +173,7 @@ def _build_role(role_keyword: str, value, ctx: Context, roles: tuple) -> list:
 def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, integrator: str = "rk4",
             rtol: float = 1e-8, atol: float = 1e-10, controller=None, observer=None, feedback: str | None = None,
             compensate: bool = False, xhat0=None, u_ff=None, friction=None, name: str = "simulation",
-            **block_keywords) -> Loop:
+            record_every: int = 1, **block_keywords) -> Loop:
     """Validate a loop description (the keywords of :func:`simulate`) and build its blocks."""
     _block_values(block_keywords)
     for field_name, value in (("duration", duration), ("dt", dt)):
@@ -145,18 +181,18 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
             raise ConfigError(f"{field_name} = {value!r}: must be a finite number > 0 s")
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ConfigError(f"substeps = {substeps!r}: must be a whole number >= 1")
+    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise ConfigError(f"record_every = {record_every!r}: must be a whole number >= 1 (keep every n-th sample)")
     if integrator not in TABLEAUS:
         raise ConfigError(f"integrator = {integrator!r}: must be 'rk4' (fixed steps) or 'dopri5' (adaptive)")
     if not (rtol > 0 and atol > 0):
         raise ConfigError(f"rtol = {rtol!r}, atol = {atol!r}: tolerances must be > 0")
     tableau = TABLEAUS[integrator]
     nx, nu = plant.nx, plant.nu
-    N = int(round(duration / dt))
-    if N < 1:
-        raise ConfigError(f"duration = {duration!r} s: shorter than one sample period dt = {dt} s")
-    t = np.arange(N + 1) * dt
     mechanical = hasattr(plant, "compiled")
     nq = plant.compiled.nq if mechanical else 0
+    N = sample_count(duration, dt, 4 * nx + 2 * nu, nu + nq, int(record_every))
+    t = np.arange(N + 1) * dt
 
     balance = controller.balance if isinstance(controller, Supervisor) else controller
     design = balance if hasattr(balance, "x_eq") else None
@@ -224,7 +260,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
                    np.ascontiguousarray(wrap, dtype=float))
     injected = {g: b.function for b in blocks for g in getattr(b, "globals", ())}
     config = assemble.Configuration(plant.code, tuple(blocks), tableau, nx + nzf, FR.shape[0] > 0, Cm.shape[0],
-                                    injected=injected)
+                                    decimated=record_every > 1, injected=injected)
     K = np.ascontiguousarray(getattr(balance, "K", np.zeros((nu, nx))), dtype=float)
     pc = np.asarray(ctx.notes.get("pc", plant.p), float)
     meta = {
@@ -251,6 +287,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         "controller": None,
         "observer": None,
         "blocks": [b.key for b in blocks],
+        "record_every": int(record_every),
         "angular_states": [n for n, a in zip(plant.state_names, plant.angular) if a],
     }
     for b in blocks:
@@ -260,11 +297,11 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
     same_outputs = Cm is plant.C or np.array_equal(Cm, plant.C)
     out_names = tuple(plant.output_names) if same_outputs else tuple(f"y{i + 1}" for i in range(Cm.shape[0]))
     return Loop(plant, t, float(dt), int(substeps) if tableau.error is None else 0, np.array([rtol, atol], float),
-                FR, L, K, pc, config, meta, out_names, {**ctx.notes, "nq": nq})
+                FR, L, K, pc, config, meta, out_names, int(record_every), {**ctx.notes, "nq": nq})
 
 
 PREPARE_KEYWORDS = ("duration", "dt", "substeps", "integrator", "rtol", "atol", "controller", "observer", "feedback",
-                    "compensate", "xhat0", "u_ff", "friction", "name")
+                    "compensate", "xhat0", "u_ff", "friction", "name", "record_every")
 
 
 def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
@@ -272,7 +309,7 @@ def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
     plant = loop.plant
     gamma = rec["GH"][:rows] if loop.notes.get("gamma_hat") else None
     return SimulationResult(
-        t=loop.t[:rows], x=rec["X"][:rows], xhat=rec["XH"][:rows] if "XH" in rec else None, u=rec["U"][:rows],
+        t=loop.recorded_times[:rows], x=rec["X"][:rows], xhat=rec["XH"][:rows] if "XH" in rec else None, u=rec["U"][:rows],
         y=rec["Y"][:rows], state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
         output_names=loop.output_names, meta=meta, gamma_hat=gamma,
         injection=rec["VR"][:rows] if "VR" in rec else None,

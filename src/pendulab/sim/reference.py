@@ -141,7 +141,10 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         for b in blocks:
             b.ref_after(z[b.key], s)
     meta = {**lp.meta, "seed": seed, "reference": True}
+    keep = np.minimum(np.arange(lp.recorded_times.size) * lp.record_every, N)
+    rec = {name: a[keep] for name, a in rec.items()}
+    rows = lp.recorded_rows(fail)
     if fail >= 0:
         raise SimulationError(f"{plant.name}: the reference loop stopped at sample {fail} (non-finite state)",
-                              result_of(lp, rec, fail, meta))
-    return result_of(lp, rec, N + 1, meta)
+                              result_of(lp, rec, rows, meta))
+    return result_of(lp, rec, rows, meta)

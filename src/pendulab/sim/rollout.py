@@ -70,14 +70,16 @@ def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
     x0 = vector(x0, plant.nx, "initial_state")
     plant.check_state(x0)
     seed = check_seed(seed)
-    rec = lp.records(lp.t.size)
+    rec = lp.records(lp.recorded_times.size)
     fail = lp.run(x0, np.asarray(plant.p, float), lp.K, lp.pc, seed, rec)
     meta = {**lp.meta, "seed": seed}
+    rows = lp.recorded_rows(fail)
     if fail >= 0:
-        last = rec["X"][max(fail - 1, 0)]
+        partial = result_of(lp, rec, rows, meta)
+        last = partial.x[-1] if rows else np.asarray(x0)
         raise SimulationError(
             f"{plant.name}: simulation stopped near t = {lp.t[max(fail - 1, 0)]:.4g} s: the state became "
             f"non-finite after x = {np.round(last, 4).tolist()} (a closed chain reaching a singular or "
-            f"non-closing configuration, or a diverging loop); the {fail} samples before are in .partial",
-            result_of(lp, rec, fail, meta))
-    return result_of(lp, rec, lp.t.size, meta)
+            f"non-closing configuration, or a diverging loop); the {rows} recorded samples before are in "
+            ".partial", partial)
+    return result_of(lp, rec, rows, meta)

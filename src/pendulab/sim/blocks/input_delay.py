@@ -42,7 +42,6 @@ class InputDelay(Block):
         return cfg.get("actuator", {}).get("delay_samples")
 
     def ref_start(self):
-
         return deque(self.state.reshape(self.params.n, -1).copy())
 
     def ref_command(self, z, s):

@@ -68,7 +68,6 @@ class MeasurementDelay(Block):
         return cfg.get("sensors", {}).get("delay_samples")
 
     def ref_start(self):
-
         return deque()
 
     def ref_sample(self, z, s):

@@ -180,7 +180,6 @@ class ModelCopy(Block):
     # --- reference path ---------------------------------------------------------------
 
     def ref_start(self):
-
         P = self.params
         ny = P.Cm.shape[0]
         return SimpleNamespace(S=self.continuous.copy(), hist=[], a0=np.zeros(ny), y=np.zeros(ny),

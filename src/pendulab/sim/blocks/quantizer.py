@@ -69,7 +69,14 @@ class Quantizer(Block):
     @classmethod
     def from_config(cls, cfg):
         sens = cfg.get("sensors", {})
-        return Encoder(sens["encoder_ppr"], sens.get("decoding", 4)) if "encoder_ppr" in sens else None
+        if "encoder_ppr" not in sens:
+            if "decoding" in sens:
+                raise ConfigError("sensors.decoding needs sensors.encoder_ppr (the pulses per revolution)")
+            return None
+        for key in ("encoder_ppr", "decoding"):
+            if key in sens and not sens[key] >= 1:
+                raise ConfigError(f"sensors.{key} = {sens[key]!r}: must be a whole number >= 1")
+        return Encoder(sens["encoder_ppr"], sens.get("decoding", 4))
 
     def ref_sample(self, z, s):
         q = self.params.q

@@ -143,7 +143,6 @@ class SwingUp(Block):
         return cls(params, state=state, meta={"supervisor": controller.as_dict()})
 
     def ref_start(self):
-
         return SimpleNamespace(mode=0, anchor=np.zeros(self.params.P.shape[0]))
 
     def ref_sample(self, z, s):

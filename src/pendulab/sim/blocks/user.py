@@ -144,7 +144,6 @@ class UserObserverBlock(Block):
         return block
 
     def ref_start(self):
-
         return SimpleNamespace(xhat=self.state.xhat.copy(), u_prev=np.zeros(self.state.u_prev.size))
 
     def ref_sample(self, z, s):
