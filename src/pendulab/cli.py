@@ -1,12 +1,17 @@
 """Command-line interface: thin over the library; parses, calls, prints.
 
 Errors raised on purpose (:class:`pendulab.errors.PendulabError`) become one
-line on stderr and exit code 2; failed experiment checks exit with code 1.
+line on stderr and exit code 2; failed experiment checks exit with code 1; an
+interrupted command (Ctrl-C) exits with 130 after writing what it finished.
+Progress and notices (compiling, long runs) go to stderr, never to stdout.
+Every command that writes a folder follows :class:`pendulab.io.outputs.OutputFolder`.
 """
 
 from __future__ import annotations
 
+import logging
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
@@ -25,6 +30,47 @@ err_console = Console(stderr=True)
 JsonOpt = typer.Option(False, "--json", help="Print machine-readable JSON instead of tables.")
 SetOpt = typer.Option(None, "--set", help="Parameter set (see `pendulab models`).")
 AtOpt = typer.Option("upright", "--at", help="Operating point: a named equilibrium or x1,x2,... (rad).")
+OverwriteOpt = typer.Option(False, "--overwrite", help="Replace the previous run in --out (its files are removed first).")
+INTERRUPTED = 130  # exit status of a command stopped by Ctrl-C (128 + SIGINT)
+
+
+def _output(ctx: typer.Context, out: Path, overwrite: bool, owner: bool = False):
+    """The command's :class:`~pendulab.io.outputs.OutputFolder`, checked before any work is done; its
+    manifest records the command's name and arguments."""
+    from pendulab.io.outputs import OutputFolder  # deferred: CLI start-up
+
+    return OutputFolder(out, ctx.info_name, ctx.params, overwrite=overwrite, owner=owner)
+
+
+@contextmanager
+def _progress(label: str, total: int):
+    """``update(done, total)`` on stderr: a bar on a terminal, else a plain line per tenth of the work."""
+    if err_console.is_terminal:
+        from rich.progress import Progress  # deferred: CLI start-up
+
+        with Progress(console=err_console, transient=True) as bar:
+            task = bar.add_task(label, total=total)
+            yield lambda done, of=total: bar.update(task, completed=done, total=of)
+        return
+    shown = [-1]
+
+    def update(done, of=total):
+        tenth = int(10 * done / max(of, 1))
+        if tenth > shown[0]:
+            shown[0] = tenth
+            err_console.print(f"{label}: {done}/{of}", markup=False, highlight=False)
+
+    yield update
+
+
+@contextmanager
+def _status(label: str):
+    """``update(text)`` on stderr: a spinner on a terminal, else one plain line per step."""
+    if err_console.is_terminal:
+        with err_console.status(label) as status:
+            yield status.update
+        return
+    yield lambda text: err_console.print(f"{label}: {text}", markup=False, highlight=False)
 
 
 def _print_json(obj) -> None:
@@ -40,6 +86,8 @@ def _parse_at(at: str, deg: bool, plant):
         x = np.array([float(v) for v in at.split(",")])
     except ValueError as e:
         raise ConfigError(f"--at = {at!r}: expected a named equilibrium or comma-separated numbers") from e
+    if not np.all(np.isfinite(x)):
+        raise ConfigError(f"--at = {at!r}: every value must be a finite number")
     if deg and x.size == plant.nx:
         x = np.where(plant.angular, np.deg2rad(x), x)
     return x
@@ -152,8 +200,10 @@ def lqr(
     json_out: bool = JsonOpt,
 ):
     """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
-    from pendulab.control import dlqr  # deferred: CLI start-up
-    from pendulab.control import lqr as design  # deferred: CLI start-up
+    from pendulab.control import (
+        dlqr,  # deferred: CLI start-up
+        lqr as design,  # deferred: CLI start-up
+    )
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, False)
@@ -182,25 +232,42 @@ def _summary_table(result, title: str) -> Table:
 
 @app.command()
 def simulate(
+    ctx: typer.Context,
     config: str = typer.Argument(..., help="Experiment TOML file, or the name of a shipped experiment."),
     out: Path = typer.Option(Path("out/simulation"), "--out", help="Folder for trajectory.csv, summary.json, result.mat, plots."),
     no_plots: bool = typer.Option(False, "--no-plots", help="Skip the PNG plots."),
+    overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
     """Run an experiment file; write the result files; exit 1 if a check in [expect] fails."""
     from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.errors import SimulationError  # deferred: CLI start-up
+    from pendulab.viz.plots import plot_result  # deferred: CLI start-up
 
-    run = experiment.run(experiment.load(config))
-    files = run.result.save(out)
-    if not no_plots:
-        from pendulab.viz.plots import plot_result  # deferred: CLI start-up
-
-        files += plot_result(run.result, out)
+    cfg = experiment.load(config)
+    with _output(ctx, out, overwrite) as folder:
+        try:
+            run = experiment.run(cfg)
+        except SimulationError as e:  # keep what was computed: the samples before the failure
+            if e.partial is None or not len(e.partial.t):
+                raise
+            e.partial.save(folder.path)
+            if not no_plots:
+                plot_result(e.partial, folder.path)
+            folder.commit(cfg, {"experiment": cfg.get("name"), "stopped": str(e)})
+            raise SimulationError(f"{e}; they are written to {out}") from e
+        run.result.save(folder.path)
+        if not no_plots:
+            plot_result(run.result, folder.path)
+        files = folder.commit(cfg, {"experiment": run.name, "passed": run.passed})
     checks = [{"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed} for c in run.checks]
     if json_out:
-        _print_json({**run.result.summary(), "checks": checks, "files": [str(f) for f in files]})
+        _print_json({**run.result.summary(), "checks": checks, "warnings": run.warnings,
+                     "files": [str(f) for f in files]})
     else:
         console.print(_summary_table(run.result, run.name))
+        for w in run.warnings:
+            console.print(f"warning: {w}", markup=False, highlight=False)
         for c in checks:
             console.print(f"check {c['name']}: {c['value']:.4g} <= {c['limit']:.4g}: {'pass' if c['passed'] else 'FAIL'}")
         console.print(f"wrote {len(files)} files to {out}")
@@ -225,18 +292,19 @@ def experiments(json_out: bool = JsonOpt):
 
 
 @app.command()
-def demo(out: Optional[Path] = typer.Option(None, "--out", help="Folder for the result files and plots "
-                                            "(default out/demo, or out/demo-swingup)."),
+def demo(ctx: typer.Context, out: Optional[Path] = typer.Option(None, "--out", help="Folder for the result files and plots "
+                                            "(default out/demo, or out/demo-swingup); a previous demo there is replaced."),
          swing_up: bool = typer.Option(False, "--swing-up", help="From hanging at rest: swing up, then catch and balance."),
          json_out: bool = JsonOpt):
     """Main job: Furuta model → linearize at upright → LQR + observer → balance from 10° off upright."""
     from pendulab.demo import run_demo  # deferred: CLI start-up
 
     out = out or Path("out/demo-swingup" if swing_up else "out/demo")
-    with console.status("starting") as status:
-        report = run_demo(out, progress=lambda s: status.update(s) if not json_out else None, swing_up=swing_up)
+    with _output(ctx, out, False, owner=True) as folder, _status("demo") as say:
+        report = run_demo(folder.path, progress=say, swing_up=swing_up)
+        files = folder.commit(extra={"passed": report.run.passed})
     if json_out:
-        _print_json({"steps": dict(report.steps), "passed": report.run.passed, "files": [str(f) for f in report.files]})
+        _print_json({"steps": dict(report.steps), "passed": report.run.passed, "files": [str(f) for f in files]})
     else:
         t = Table(title="pendulab demo: Furuta pendulum " + ("swing-up and catch" if swing_up else "balancing")
                   + " (thesis F, set unam2020)")
@@ -245,7 +313,7 @@ def demo(out: Optional[Path] = typer.Option(None, "--out", help="Folder for the 
         for k, v in report.steps:
             t.add_row(k, v)
         console.print(t)
-        console.print(f"wrote {len(report.files)} files to {out}: " + ", ".join(f.name for f in report.files))
+        console.print(f"wrote {len(files)} files to {out}: " + ", ".join(f.name for f in files))
     if not report.run.passed:
         raise typer.Exit(1)
 
@@ -259,10 +327,9 @@ def bench(
     """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo."""
     from pendulab.benchmarks import loading, suite  # deferred: CLI start-up
 
-    with console.status("benchmarking") as status:
-        load = loading.run(max(repeat, 5), progress=lambda s: status.update(s))
-        work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick,
-                         progress=lambda s: status.update(s))
+    with _status("benchmarking") as say:
+        load = loading.run(max(repeat, 5), progress=say)
+        work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say)
     data = {**load, "workloads": work}
     if json_out:
         return _print_json(data)
@@ -290,51 +357,60 @@ def bench(
 
 @app.command()
 def montecarlo(
+    ctx: typer.Context,
     config: str = typer.Argument(..., help="Experiment TOML file (or shipped name); its [montecarlo] table sets defaults."),
     n: Optional[int] = typer.Option(None, "--n", help="Number of samples."),
     spread: Optional[float] = typer.Option(None, "--spread", help="Relative spread of the varied parameters (0.2 = ±20 %)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Run seed; sample r uses SeedSequence([seed, r])."),
     out: Path = typer.Option(Path("out/montecarlo"), "--out", help="Folder for samples.csv, summary.json, .mat, .h5, plots, worst cases."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler tcp://HOST:PORT, or local:N to start N local workers."),
+    overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
-    """Monte Carlo robustness over plants drawn around the nominal one; Ctrl-C keeps finished samples."""
-    from rich.progress import Progress  # deferred: CLI start-up
-
+    """Monte Carlo robustness over plants drawn around the nominal one; Ctrl-C writes the finished samples, exit 130."""
     from pendulab import experiment  # deferred: CLI start-up
     from pendulab.experiment import montecarlo as mc  # deferred: CLI start-up
+    from pendulab.io.outputs import deferred_interrupt  # deferred: CLI start-up
+    from pendulab.viz.plots import plot_montecarlo, plot_result  # deferred: CLI start-up
 
     cfg = experiment.load(config)
     spec = mc.spec_from_config(cfg, n=n, spread=spread, seed=seed)
-    client = mc.connect(dask) if dask else None
-    try:
-        with Progress(console=err_console, transient=True) as bar:
-            task = bar.add_task("Monte Carlo", total=spec.n)
-            result = mc.run(cfg, spec, client=client, progress=lambda d, t: bar.update(task, completed=d))
-    finally:
-        if client is not None:
-            client.close()
-    from pendulab.viz.plots import plot_montecarlo, plot_result  # deferred: CLI start-up
-
-    files = result.save(out, with_replay=plot_result) + plot_montecarlo(result, out)
+    with _output(ctx, out, overwrite) as folder:
+        client = mc.connect(dask) if dask else None
+        try:
+            with _progress("Monte Carlo", spec.n) as say:
+                result = mc.run(cfg, spec, client=client, progress=say)
+        finally:
+            if client is not None:
+                client.close()
+        with deferred_interrupt():  # the finished samples are written whole, whatever arrives meanwhile
+            result.save(folder.path, with_replay=plot_result)
+            plot_montecarlo(result, folder.path)
+            files = folder.commit(cfg, {"experiment": cfg.get("name"), "interrupted": result.interrupted})
     s = result.summary()
     if json_out:
-        return _print_json({**s, "files": [str(f) for f in files]})
-    t = Table(title=f"Monte Carlo: {s['experiment']} ({s['completed']}/{s['requested']} samples"
-                    f"{', interrupted' if s['interrupted'] else ''}, {s['seconds']:.1f} s, {s['workers']})")
-    for c in ("metric", "mean", "median", "p95", "max"):
-        t.add_column(c)
-    for name, d in s["distributions"].items():
-        if "mean" in d:
-            t.add_row(name, f"{d['mean']:.4g}", f"{d['median']:.4g}", f"{d['p95']:.4g}", f"{d['max']:.4g}")
-    console.print(t)
-    console.print(f"success rate {100 * s['success_rate']:.1f} % (|{s['channel']} - ref| <= "
-                  f"{np.rad2deg(s['threshold_rad']):.2g} deg after {s['settle_from_s']:g} s); worst samples {s['worst']}")
-    console.print(f"wrote {len(files)} files to {out}")
+        _print_json({**s, "files": [str(f) for f in files]})
+    else:
+        t = Table(title=f"Monte Carlo: {s['experiment']} ({s['completed']}/{s['requested']} samples"
+                        f"{', interrupted' if s['interrupted'] else ''}, {s['seconds']:.1f} s, {s['workers']})")
+        for c in ("metric", "mean", "median", "p95", "max"):
+            t.add_column(c)
+        for name, d in s["distributions"].items():
+            if "mean" in d:
+                t.add_row(name, f"{d['mean']:.4g}", f"{d['median']:.4g}", f"{d['p95']:.4g}", f"{d['max']:.4g}")
+        console.print(t)
+        console.print(f"success rate {100 * s['success_rate']:.1f} % (|{s['channel']} - ref| <= "
+                      f"{np.rad2deg(s['threshold_rad']):.2g} deg after {s['settle_from_s']:g} s); worst samples {s['worst']}")
+        console.print(f"wrote {len(files)} files to {out}")
+    if result.interrupted:
+        err_console.print(f"interrupted: {s['completed']} of {s['requested']} samples finished, written to {out}",
+                          markup=False, highlight=False)
+        raise typer.Exit(INTERRUPTED)
 
 
 @app.command()
 def tune(
+    ctx: typer.Context,
     config: str = typer.Argument(..., help="Experiment TOML with an LQR controller; its [tune] table sets defaults."),
     n: Optional[int] = typer.Option(None, "--n", help="Ensemble size per evaluation."),
     iterations: Optional[int] = typer.Option(None, "--iterations", help="Cost evaluations (Nelder-Mead)."),
@@ -342,34 +418,34 @@ def tune(
     seed: Optional[int] = typer.Option(None, "--seed", help="Ensemble seed."),
     out: Path = typer.Option(Path("out/tune"), "--out", help="Folder for tune.json and history.csv."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler tcp://HOST:PORT, or local:N."),
+    overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
     """Search diagonal Q/R (log-space) minimizing the ensemble ITAE under the actuator limits."""
-    from rich.progress import Progress  # deferred: CLI start-up
-
     from pendulab import experiment  # deferred: CLI start-up
     from pendulab.experiment import montecarlo as mc  # deferred: CLI start-up
     from pendulab.experiment.tuning import tune as run_tune  # deferred: CLI start-up
-    from pendulab.sim.result import atomic_write, to_json  # deferred: CLI start-up
+    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
+    from pendulab.sim.result import to_json  # deferred: CLI start-up
 
     cfg = experiment.load(config)
-    client = mc.connect(dask) if dask else None
-    try:
-        with Progress(console=err_console, transient=True) as bar:
-            task = bar.add_task("tuning", total=iterations or cfg.get("tune", {}).get("iterations", 60))
-            res = run_tune(cfg, n=n, iterations=iterations, quantile=quantile, seed=seed, client=client,
-                           progress=lambda d, t: bar.update(task, completed=d))
-    finally:
-        if client is not None:
-            client.close()
-    out.mkdir(parents=True, exist_ok=True)
-    data = {"experiment": cfg.get("name"), **res.as_dict()}
-    atomic_write(out / "tune.json", lambda f: f.write(to_json(data).encode()))
-    nx = len(data["Q_diag"])
-    header = ",".join(["evaluation", "cost"] + [f"log10_Q{i + 1}" for i in range(nx)]
-                      + [f"log10_R{j + 1}" for j in range(len(data["R_diag"]))])
-    atomic_write(out / "history.csv", lambda f: np.savetxt(f, np.array(res.history), delimiter=",", header=header,
-                                                      comments="", fmt="%.10g"))
+    with _output(ctx, out, overwrite) as folder:
+        client = mc.connect(dask) if dask else None
+        try:
+            with _progress("tuning", iterations or cfg.get("tune", {}).get("iterations", 60)) as say:
+                res = run_tune(cfg, n=n, iterations=iterations, quantile=quantile, seed=seed, client=client,
+                               progress=say)
+        finally:
+            if client is not None:
+                client.close()
+        data = {"experiment": cfg.get("name"), **res.as_dict()}
+        atomic_write(folder.path / "tune.json", lambda f: f.write(to_json(data).encode()))
+        nx = len(data["Q_diag"])
+        header = ",".join(["evaluation", "cost"] + [f"log10_Q{i + 1}" for i in range(nx)]
+                          + [f"log10_R{j + 1}" for j in range(len(data["R_diag"]))])
+        atomic_write(folder.path / "history.csv", lambda f: np.savetxt(
+            f, np.array(res.history), delimiter=",", header=header, comments="", fmt="%.10g"))
+        folder.commit(cfg, {"experiment": cfg.get("name")})
     if json_out:
         return _print_json(data)
     console.print(f"cost {res.initial_cost:.5g} -> {res.cost:.5g} in {res.evaluations} evaluations "
@@ -400,15 +476,23 @@ def animate(
 
 @app.command()
 def reproduce(
+    ctx: typer.Context,
     case: str = typer.Argument(..., help="A case (e.g. furuta-lqr, fivebar-observer-fast) or 'all'."),
     out: Path = typer.Option(Path("out/reproduce"), "--out", help="Folder for DIR/CASE/index.html and report.md."),
+    overwrite: bool = OverwriteOpt,
 ):
     """Run a thesis experiment and write its reproduction report; exit 1 naming any failed check."""
     from pendulab import reproduce as rp  # deferred: CLI start-up
 
     cases = list(rp.CASES) if case == "all" else [case]
-    with console.status("starting") as status:
-        reports = rp.run_all(out, cases, progress=lambda i, c: status.update(f"[{i + 1}/{len(cases)}] {c}"))
+    for c in cases:
+        if c not in rp.CASES:
+            from pendulab.errors import unknown_key_error  # deferred: CLI start-up
+
+            raise unknown_key_error(ConfigError, "reproduce", c, [*rp.CASES, "all"])
+    with _output(ctx, out, overwrite) as folder, _status("reproduce") as say:
+        reports = rp.run_all(folder.path, cases, progress=lambda i, c: say(f"[{i + 1}/{len(cases)}] {c}"))
+        folder.commit(extra={"cases": cases, "passed": all(r.passed for r in reports)})
     t = Table(title=f"pendulab reproduce {case}")
     for col in ("case", "result", "report"):
         t.add_column(col)
@@ -422,6 +506,49 @@ def reproduce(
         err_console.print(f"FAILED {c}: {n}", markup=False)
     if failed:
         raise typer.Exit(1)
+
+
+cache_app = typer.Typer(help="The generated-code cache ($PENDULAB_CACHE_DIR, default ~/.cache/pendulab).",
+                        no_args_is_help=True)
+app.add_typer(cache_app, name="cache")
+
+
+def _cache_modules():
+    from pendulab.mechanics.codegen import cache_root  # deferred: CLI start-up
+
+    root = cache_root()
+    return root, sorted(p for kind in ("models", "loops") for p in (root / kind).glob("*/*.py"))
+
+
+@cache_app.command("info")
+def cache_info(json_out: bool = JsonOpt):
+    """Where the cache is, what it holds, and whether every cached file is intact."""
+    from pendulab.mechanics.codegen import cache_problem  # deferred: CLI start-up
+
+    root, modules = _cache_modules()
+    size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) if root.is_dir() else 0
+    problems = {str(m.parent): p for m in modules if (p := cache_problem(m))}
+    data = {"root": str(root), "bytes": size, "models": sum(m.parent.parent.name == "models" for m in modules),
+            "loops": sum(m.parent.parent.name == "loops" for m in modules), "problems": problems}
+    if json_out:
+        return _print_json(data)
+    console.print(f"{root}: {data['models']} models, {data['loops']} loops, {size / 2**20:.1f} MiB")
+    for folder, why in problems.items():
+        console.print(f"damaged (rebuilt on next use): {why}", markup=False)
+    if not problems:
+        console.print("every cached file matches its checksum")
+
+
+@cache_app.command("clear")
+def cache_clear():
+    """Remove every generated model and loop (they are rebuilt, and compiled again, on next use)."""
+    import shutil  # deferred: CLI start-up
+
+    root, modules = _cache_modules()
+    size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) if root.is_dir() else 0
+    for kind in ("models", "loops"):
+        shutil.rmtree(root / kind, ignore_errors=True)
+    console.print(f"removed {len(modules)} cached modules ({size / 2**20:.1f} MiB) from {root}")
 
 
 identify_app = typer.Typer(help="Identification from test data.", no_args_is_help=True)
@@ -481,9 +608,12 @@ def identify_friction_cmd(
     t0: Optional[float] = typer.Option(None, "--from", help="Fit window start, s."),
     t1: Optional[float] = typer.Option(None, "--to", help="Fit window end, s."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write the fit against the estimate to this PNG."),
+    strict: bool = typer.Option(False, "--strict", help="Exit 1 when a fit has a warning (bound, low R², ill-conditioned)."),
     json_out: bool = JsonOpt,
 ):
-    """Friction per joint from a recorded run: sliding-mode observer inside, least squares (thesis B §4.3)."""
+    """Friction per joint from a recorded run: sliding-mode observer inside, least squares (thesis B §4.3).
+
+    A fit that should not be trusted is printed with its warnings (and listed under "warnings" in --json)."""
     from pendulab.estimation.model_observer import sliding_mode_observer, without_friction  # deferred: CLI start-up
     from pendulab.identification.friction import identify_from_log, read_log  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
@@ -501,21 +631,32 @@ def identify_friction_cmd(
         from pendulab.viz.plots import plot_friction_fit  # deferred: CLI start-up
 
         plot_friction_fit(res, res.fits, plot)
+    warned = [f"{j}: {w}" for j, f in res.fits.items() for w in f.warnings]
     if json_out:
-        return _print_json(res.as_dict())
-    tab = Table(title=f"{model} friction from {log.name}")
-    for col in ("joint", "parameter", "value", "std. error", "NRMSE", "R²"):
-        tab.add_column(col)
-    for j, f in res.fits.items():
-        for k, v in f.parameters.items():
-            tab.add_row(j, k, f"{v:.5g}", f"{f.stderr[k]:.3g}", f"{f.nrmse:.3f}", f"{f.r_squared:.3f}")
-    console.print(tab)
-    if plot:
-        console.print(f"wrote {plot}")
+        _print_json(res.as_dict())
+    else:
+        tab = Table(title=f"{model} friction from {log.name}")
+        for col in ("joint", "parameter", "value", "std. error", "NRMSE", "R²"):
+            tab.add_column(col)
+        for j, f in res.fits.items():
+            for k, v in f.parameters.items():
+                tab.add_row(j, k, f"{v:.5g}", f"{f.stderr[k]:.3g}", f"{f.nrmse:.3f}", f"{f.r_squared:.3f}")
+        console.print(tab)
+        for w in warned:
+            console.print(f"warning: {w}", markup=False, highlight=False)
+        if plot:
+            console.print(f"wrote {plot}")
+    if strict and warned:
+        raise typer.Exit(1)
 
 
 def main() -> None:
-    """Entry point: run the app, turning pendulab errors into one line and exit code 2."""
+    """Entry point: run the app; pendulab errors become one line and exit code 2 (Typer turns Ctrl-C into 130)."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("pendulab: %(message)s"))
+    log = logging.getLogger("pendulab")
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
     try:
         app()
     except PendulabError as e:

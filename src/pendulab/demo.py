@@ -67,6 +67,8 @@ def run_demo(out: Path | str = "out/demo", progress=None, swing_up: bool = False
     report.add("peak |V| / time saturated", f"{m['peak_input']['V']:.2f} V / {100 * m['saturation_fraction']['V']:.1f} %")
     report.add("ITAE q2", f"{q2['itae']:.4g} rad s^2")
     report.add("checks", "pass" if run.passed else "FAIL: " + "; ".join(c.name for c in run.checks if not c.passed))
+    for w in run.warnings:
+        report.add("warning", w)
     say("writing trajectory.csv, summary.json, result.mat and plots")
     report.files = res.save(out) + plot_result(res, out)
     report.run = run

@@ -62,8 +62,14 @@ class Plant:
 
     def check_state(self, x) -> None:
         """Raise if ``x`` is not an admissible state of this mechanism (e.g. outside a workspace)."""
+        x = np.asarray(x, float)
+        if x.shape != (self.nx,):
+            raise EquilibriumError(f"state = {x.tolist()}: {x.size} values, but {self.name} has {self.nx} states "
+                                   f"{list(self.state_names)}")
+        if not np.all(np.isfinite(x)):
+            raise EquilibriumError(f"state = {x.tolist()}: every entry of {list(self.state_names)} must be finite")
         if self.model.system.check_state is not None:
-            self.model.system.check_state(self, np.asarray(x, float))
+            self.model.system.check_state(self, x)
 
     def jacobians(self, x, u=None) -> tuple[np.ndarray, np.ndarray]:
         return self.compiled.jacobians(x, u, self.p)

@@ -1,8 +1,17 @@
 """Experiments: files that describe plant, design, loop and checks (:mod:`.runner`), and what reruns
 them over ensembles: Monte Carlo robustness (:mod:`.montecarlo`) and Q/R tuning (:mod:`.tuning`)."""
 
-from pendulab.experiment.runner import (Check, Experiment, ExperimentRun, Setup, build, load, run, run_setup,
-                                       shipped_experiments)
+from pendulab.experiment.runner import (
+                                       Check,
+                                       Experiment,
+                                       ExperimentRun,
+                                       Setup,
+                                       build,
+                                       load,
+                                       run,
+                                       run_setup,
+                                       shipped_experiments,
+)
 
 __all__ = ["Check", "Experiment", "ExperimentRun", "Setup", "build", "load", "run", "run_setup",
            "shipped_experiments"]

@@ -19,9 +19,10 @@ import numpy as np
 
 from pendulab.errors import ConfigError, SimulationError
 from pendulab.experiment import runner
+from pendulab.io.outputs import atomic_write
 from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
-from pendulab.sim.result import atomic_write, to_json
+from pendulab.sim.result import to_json
 
 INERTIAL = ("kg", "kg m^2")
 
@@ -62,12 +63,17 @@ def spec_from_config(cfg: dict, **overrides) -> MonteCarloSpec:
         "band": float(np.deg2rad(mc.get("band_deg", 1.0))), "worst": mc.get("worst", 3), "chunk": mc.get("chunk", 250),
     }
     vals.update({k: v for k, v in overrides.items() if v is not None})
-    spec = MonteCarloSpec(**vals)
-    if spec.n < 1:
-        raise ConfigError(f"--n = {spec.n}: need at least one sample")
-    if not 0 <= spec.spread < 1:
-        raise ConfigError(f"--spread = {spec.spread}: must be in [0, 1)")
-    return spec
+    for name, least in (("n", 1), ("seed", 0), ("worst", 0), ("chunk", 1)):
+        v = vals[name]
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
+            raise ConfigError(f"montecarlo {name} = {v!r} (--{name} or [montecarlo] {name}): must be a whole number "
+                              f">= {least}")
+    if not 0 <= vals["spread"] < 1:
+        raise ConfigError(f"montecarlo spread = {vals['spread']!r} (--spread or [montecarlo] spread): must be in [0, 1)")
+    for name in ("threshold", "band"):
+        if not vals[name] > 0:
+            raise ConfigError(f"montecarlo {name}_deg = {np.rad2deg(vals[name])!r}: must be > 0 degrees")
+    return MonteCarloSpec(**vals)
 
 
 def drawn_parameters(params, spec: MonteCarloSpec, index: int):
@@ -149,27 +155,31 @@ class MonteCarloResult:
         import h5py  # deferred: h5py loads only when a Monte Carlo run is saved
         from scipy.io import savemat  # deferred: SciPy submodules load on use
 
-
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         seeds = np.array([draw_seed(self.spec.seed, r) for r in self.index], dtype=np.int64)
         names = list(self.varied)
-        cols = np.column_stack([self.index, seeds, *[self.varied[k] for k in names], self.values]) if len(self.index) \
-            else np.zeros((0, 2 + len(names) + len(COLUMNS)))
+        floats = np.column_stack([*[self.varied[k] for k in names], self.values]) if len(self.index) \
+            else np.zeros((0, len(names) + len(COLUMNS)))
+        cols = np.empty((len(self.index), 2 + floats.shape[1]), dtype=object)  # exact integers, not doubles:
+        cols[:, 0], cols[:, 1], cols[:, 2:] = self.index.tolist(), seeds.tolist(), floats  # a seed needs 63 bits
         header = ",".join(["index", "seed", *names, *COLUMNS])
         paths = [out / "samples.csv", out / "summary.json", out / "montecarlo.mat", out / "montecarlo.h5"]
-        atomic_write(paths[0], lambda f: np.savetxt(f, cols, delimiter=",", header=header, comments="", fmt="%.10g"))
+        fmt = ["%d", "%d"] + ["%.10g"] * floats.shape[1]
+        atomic_write(paths[0], lambda f: np.savetxt(f, cols, delimiter=",", header=header, comments="", fmt=fmt))
         summary = self.summary()
         atomic_write(paths[1], lambda f: f.write(to_json(summary).encode()))
         mat = {"index": self.index, "seed": seeds, "values": self.values, "columns": np.array(COLUMNS, dtype=object),
                **{f"param_{k}": v for k, v in self.varied.items()}}
         atomic_write(paths[2], lambda f: savemat(f, mat))
-        tmp = paths[3].with_suffix(".h5.tmp")
-        with h5py.File(tmp, "w") as h:
-            for k, v in mat.items():
-                h.create_dataset(k, data=np.asarray(v).astype("S") if k == "columns" else v)
-            h.attrs["summary"] = json.dumps(summary, default=str)
-        tmp.replace(paths[3])
+
+        def write_h5(f):
+            with h5py.File(f, "w") as h:
+                for k, v in mat.items():
+                    h.create_dataset(k, data=np.asarray(v).astype("S") if k == "columns" else v)
+                h.attrs["summary"] = json.dumps(summary, default=str)
+
+        atomic_write(paths[3], write_h5)
         if replay_worst:
             for rank, idx in enumerate(self.worst_indices()):
                 res = self.replay_or_partial(int(idx))
@@ -232,14 +242,23 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
                             varied)
 
 
-def connect(address: str):
-    """A Dask client: ``local:N`` starts a local cluster of N worker processes, else a scheduler address."""
+def connect(address: str, timeout: float = 5.0):
+    """A Dask client: ``local:N`` starts a local cluster of N worker processes, ``tcp://HOST:PORT`` joins a
+    running scheduler (refused when none answers within ``timeout`` s)."""
     from distributed import Client, LocalCluster  # deferred: Dask loads only for --dask runs
 
     if address.startswith("local:"):
-        try:
-            n = int(address.split(":", 1)[1])
-        except ValueError as e:
-            raise ConfigError(f"--dask = {address!r}: expected local:N with N workers") from e
-        return Client(LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None))
-    return Client(address)
+        n = address.split(":", 1)[1]
+        if not (n.isdigit() and int(n) >= 1):
+            raise ConfigError(f"--dask = {address!r}: expected local:N with a whole number N >= 1 of workers")
+        return Client(LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None))
+    scheme, _, rest = address.partition("://")
+    host, _, port = rest.rpartition(":")
+    if scheme not in ("tcp", "tls") or not host or not port.isdigit():
+        raise ConfigError(f"--dask = {address!r}: expected local:N (N local workers) or a scheduler address "
+                          "tcp://HOST:PORT")
+    try:
+        return Client(address, timeout=timeout)
+    except (OSError, TimeoutError) as e:
+        raise ConfigError(f"--dask = {address!r}: no Dask scheduler answered there within {timeout:g} s "
+                          f"({type(e).__name__})") from e

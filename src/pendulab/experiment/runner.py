@@ -42,7 +42,7 @@ import numpy as np
 from pendulab.analysis.linearize import linearize
 from pendulab.analysis.roa import estimate_roa
 from pendulab.control import dlqr, lqr, pfl, place
-from pendulab.control.swingup import energy_swing_up, supervisor
+from pendulab.control.swingup import Supervisor, energy_swing_up, supervisor
 from pendulab.errors import ConfigError
 from pendulab.estimation import luenberger
 from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer, without_friction
@@ -128,6 +128,7 @@ class ExperimentRun:
     checks: list[Check] = field(default_factory=list)
     identification: dict | None = None  # joint -> {"fit": FrictionFit, "truth": {...}}
     plant: object = None  # the nominal plant every design used
+    warnings: list[str] = field(default_factory=list)  # legal but almost certainly wrong (design_warnings)
 
     @property
     def passed(self) -> bool:
@@ -293,9 +294,59 @@ def run_setup(setup: Setup) -> ExperimentRun:
     result.meta["experiment"] = setup.config
     if setup.sim_plant is not setup.plant:
         result.meta["plant_parameters"] = setup.sim_plant.params.values
+    notes = design_warnings(setup) + _first_sample_saturation(setup, result)
+    result.meta["warnings"] = notes
     ident = _identify(setup, result) if "identify" in setup.config else None
     return ExperimentRun(setup.name, result, setup.design_model, setup.controller, setup.observer,
-                         _checks(setup.config.get("expect", {}), result, setup, ident), ident, setup.plant)
+                         _checks(setup.config.get("expect", {}), result, setup, ident), ident, setup.plant, notes)
+
+
+def design_warnings(setup: Setup) -> list[str]:
+    """What is legal in a built experiment but almost certainly wrong: closed-loop or observer
+    poles outside the stable region (left half-plane; unit disc for discrete designs), observer
+    poles slower than the closed loop's, sliding-mode gains ``C3`` below their Theorem 1 bounds."""
+    notes = []
+    ctrl = setup.controller.balance if isinstance(setup.controller, Supervisor) else setup.controller
+    decay = {}  # slowest decay rate (1/s) of the closed loop and of the observer error
+
+    def check(what: str, ev, dt):
+        ev = np.asarray(ev, complex)
+        rate = -ev.real if dt is None else -np.log(np.maximum(np.abs(ev), 1e-300)) / dt
+        bad = ev[rate <= 0]
+        if bad.size:
+            where = "right half-plane" if dt is None else "outside the unit circle"
+            notes.append(f"{what} poles {np.round(bad, 4).tolist()} are in the {where}: unstable")
+        decay[what] = float(rate.min())
+
+    if getattr(ctrl, "closed_loop_eigenvalues", None) is not None:
+        check("closed-loop", ctrl.closed_loop_eigenvalues, getattr(ctrl, "dt", None))
+    obs = setup.observer
+    if hasattr(obs, "error_eigenvalues"):
+        check("observer", obs.error_eigenvalues(), obs.dt)
+    if "closed-loop" in decay and "observer" in decay and 0 < decay["observer"] < decay["closed-loop"]:
+        notes.append(f"the observer error decays at {decay['observer']:.3g} 1/s, slower than the closed loop "
+                     f"({decay['closed-loop']:.3g} 1/s): the controller acts on a lagging estimate")
+    info = getattr(obs, "info", {}) or {}
+    if "theorem1_bounds" in info:
+        low = [i for i, (c3, b) in enumerate(zip(info["C3"], info["theorem1_bounds"])) if c3 <= b]
+        if low:
+            notes.append(f"sliding-mode C3 channels {low} are below their Theorem 1 bounds "
+                         f"{[round(info['theorem1_bounds'][i], 4) for i in low]}: convergence is not guaranteed")
+    return notes
+
+
+def _first_sample_saturation(setup: Setup, result) -> list[str]:
+    """A balancing controller (no swing-up) that saturates the actuator at its first sample."""
+    if isinstance(setup.controller, Supervisor) or not result.u.shape[0]:
+        return []
+    lo, hi = (np.asarray(result.meta.get(k, np.full(result.u.shape[1], np.nan)), float) for k in ("u_min", "u_max"))
+    u0 = result.u[0]
+    hit = [f"{n} = {u0[j]:.4g} (limits [{lo[j]:.4g}, {hi[j]:.4g}])" for j, n in enumerate(result.input_names)
+           if u0[j] <= lo[j] + 1e-12 or u0[j] >= hi[j] - 1e-12]
+    if not hit:
+        return []
+    return [f"the controller saturates the actuator at the first sample: {', '.join(hit)}; the linear design's "
+            "guarantees do not hold from this initial state"]
 
 
 @dataclass

@@ -17,8 +17,7 @@ import numpy as np
 
 from pendulab.control import lqr
 from pendulab.errors import ConfigError, DesignError
-from pendulab.experiment import montecarlo as mc
-from pendulab.experiment import runner
+from pendulab.experiment import montecarlo as mc, runner
 
 FAILURE_PENALTY = 1000.0
 
@@ -32,12 +31,15 @@ class TuneResult:
     initial_cost: float
     success_rate: float
     evaluations: int
+    n: int  # ensemble size of every evaluation
+    quantile: float | None  # None: the mean ITAE
+    seed: int
     history: list = field(default_factory=list)  # (evaluation, cost, log10 weights...)
 
     def as_dict(self) -> dict:
         return {"Q_diag": np.diag(self.Q).tolist(), "R_diag": np.diag(self.R).tolist(), "K": self.K.tolist(),
                 "cost": self.cost, "initial_cost": self.initial_cost, "success_rate": self.success_rate,
-                "evaluations": self.evaluations}
+                "evaluations": self.evaluations, "n": self.n, "quantile": self.quantile, "seed": self.seed}
 
 
 def tune(config, *, n: int | None = None, iterations: int | None = None, quantile: float | None = None,
@@ -45,13 +47,16 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     """Tune the diagonal Q/R of the experiment's LQR (``[tune]`` table gives defaults)."""
     from scipy.optimize import minimize  # deferred: SciPy submodules load on use
 
-
     cfg = config if isinstance(config, dict) else runner.load(config)
     if cfg.get("controller", {}).get("type") != "lqr":
         raise ConfigError("tune needs controller.type = 'lqr' in the experiment file")
     t = cfg.get("tune", {})
-    n = n or t.get("n", 32)
-    iterations = iterations or t.get("iterations", 60)
+    n = t.get("n", 32) if n is None else n
+    iterations = t.get("iterations", 60) if iterations is None else iterations
+    for name, value, least in (("n", n, 1), ("iterations", iterations, 2)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+            raise ConfigError(f"tune {name} = {value!r} (--{name} or [tune] {name}): must be a whole number >= {least}"
+                              + (" (the file's weights and at least one candidate)" if name == "iterations" else ""))
     quantile = quantile if quantile is not None else t.get("quantile")
     if quantile is not None and not 0 < quantile <= 1:
         raise ConfigError(f"quantile = {quantile!r}: must be in (0, 1]")
@@ -100,4 +105,4 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
         raise DesignError("no candidate weights gave a valid LQR design")
     th = best["theta"]
     return TuneResult(np.diag(10.0 ** th[:nx]), np.diag(10.0 ** th[nx:]), best["K"], best["cost"], initial,
-                      best["rate"], len(history), history)
+                      best["rate"], len(history), n, quantile, spec.seed, history)

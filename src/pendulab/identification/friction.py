@@ -6,7 +6,11 @@
 
 Fits report standard errors, NRMSE and R²; ``bounded=True`` keeps the parameters
 non-negative (``scipy.optimize.lsq_linear``: the thesis's unconstrained Dahl fit came out
-negative). A singular or ill-conditioned ΦᵀΦ raises: the record lacks excitation.
+negative). A singular or ill-conditioned ΦᵀΦ raises: the record lacks excitation. A fit that
+runs but should not be trusted says why in :attr:`FrictionFit.warnings`: a parameter on its
+bound, R² below :data:`MIN_R_SQUARED`, a condition number above :data:`WARN_CONDITION` (its
+standard errors are then undefined, reported as NaN, never as 0), or a Dahl ``fc`` far above
+every estimated friction force (the record never saturates, so ``fc`` is not identifiable).
 """
 
 from __future__ import annotations
@@ -21,6 +25,9 @@ from pendulab.io.records import check_record, read_columns
 from pendulab.sim.replay import observe
 
 MAX_CONDITION = 1e10
+WARN_CONDITION = 1e8  # of ΦᵀΦ (or JᵀJ): standard errors beyond this are not meaningful
+MIN_R_SQUARED = 0.5
+FC_RANGE = 100.0  # a Dahl fc above this many times the largest |γ̂| never acts within the record
 
 
 @dataclass(frozen=True)
@@ -34,10 +41,31 @@ class FrictionFit:
     r_squared: float
     condition: float
     bounded: bool
+    warnings: tuple[str, ...] = ()  # why the fit should not be trusted; empty when nothing is suspicious
 
     def as_dict(self) -> dict:
         return {"model": self.model, "parameters": self.parameters, "stderr": self.stderr, "nrmse": self.nrmse,
-                "r_squared": self.r_squared, "condition": self.condition, "bounded": self.bounded}
+                "r_squared": self.r_squared, "condition": self.condition, "bounded": self.bounded,
+                "warnings": list(self.warnings)}
+
+
+def _checked(fit: FrictionFit, gamma, at_bound=()) -> FrictionFit:
+    """``fit`` with its :attr:`~FrictionFit.warnings` (and undefined standard errors as NaN)."""
+    notes = [f"{k} = {fit.parameters[k]:.3g} sits on its bound" for k in at_bound]
+    stderr = dict(fit.stderr)
+    if not fit.condition <= WARN_CONDITION:
+        notes.append(f"ill-conditioned regressor (condition {fit.condition:.3g} > {WARN_CONDITION:.0e}): the record "
+                     "does not determine every parameter; standard errors undefined")
+        stderr = {k: float("nan") for k in stderr}
+    stderr = {k: v if v > 0 else float("nan") for k, v in stderr.items()}  # an exact 0 is never a real error
+    if not fit.r_squared >= MIN_R_SQUARED:
+        notes.append(f"R² = {fit.r_squared:.3g} < {MIN_R_SQUARED}: the model explains little of the estimated friction")
+    peak = float(np.max(np.abs(gamma))) if np.size(gamma) else 0.0
+    if fit.model == "dahl" and not abs(fit.parameters["fc"]) <= FC_RANGE * max(peak, 1e-12):
+        notes.append(f"fc = {fit.parameters['fc']:.3g} N·m is over {FC_RANGE:g} times the largest estimated friction "
+                     f"({peak:.3g} N·m): the record never saturates, so fc is not identifiable")
+    return FrictionFit(fit.model, fit.parameters, stderr, fit.nrmse, fit.r_squared, fit.condition, fit.bounded,
+                       tuple(notes))
 
 
 def _solve(Phi, y, names, bounded: bool):
@@ -48,21 +76,26 @@ def _solve(Phi, y, names, bounded: bool):
     if not np.isfinite(cond) or cond > MAX_CONDITION:
         raise ConfigError(f"regressor matrix Phi^T Phi has condition {cond:.3g} (> {MAX_CONDITION:.0e}): the record "
                           f"lacks excitation for {', '.join(names)}; move the joint in both directions over a range of speeds")
-    theta = lsq_linear(Phi, y, bounds=(0, np.inf)).x if bounded else np.linalg.lstsq(Phi, y, rcond=None)[0]
+    if bounded:
+        sol = lsq_linear(Phi, y, bounds=(0, np.inf))
+        theta, on_bound = sol.x, tuple(n for n, a in zip(names, sol.active_mask) if a != 0)
+    else:
+        theta, on_bound = np.linalg.lstsq(Phi, y, rcond=None)[0], ()
     r = y - Phi @ theta
     dof = max(len(y) - len(theta), 1)
     cov = (r @ r / dof) * np.linalg.inv(G)
     nrmse = float(np.sqrt(np.mean(r**2)) / (np.ptp(y) if np.ptp(y) > 0 else 1.0))
     r2 = float(1 - (r @ r) / (((y - y.mean()) ** 2).sum() or 1.0))
-    return theta, np.sqrt(np.diag(cov)), nrmse, r2, cond
+    return theta, np.sqrt(np.diag(cov)), nrmse, r2, cond, on_bound
 
 
 def fit_coulomb_viscous(t, qd, gamma, bounded: bool = False) -> FrictionFit:
     """``γ = fc sign(q̇) + fv q̇`` by least squares."""
     t, qd, gamma = check_record(t, qd, gamma, names=("qd", "gamma"))
     Phi = np.column_stack([np.sign(qd), qd])
-    th, se, nrmse, r2, cond = _solve(Phi, gamma, ("fc", "fv"), bounded)
-    return FrictionFit("coulomb-viscous", {"fc": th[0], "fv": th[1]}, {"fc": se[0], "fv": se[1]}, nrmse, r2, cond, bounded)
+    th, se, nrmse, r2, cond, on_bound = _solve(Phi, gamma, ("fc", "fv"), bounded)
+    return _checked(FrictionFit("coulomb-viscous", {"fc": th[0], "fv": th[1]}, {"fc": se[0], "fv": se[1]}, nrmse, r2,
+                                cond, bounded), gamma, on_bound)
 
 
 def fit_dahl(t, qd, gamma, bounded: bool = False) -> FrictionFit:
@@ -71,12 +104,14 @@ def fit_dahl(t, qd, gamma, bounded: bool = False) -> FrictionFit:
     T = np.diff(t)
     Phi = np.column_stack([T / 2 * (qd[1:] + qd[:-1]), -T / 2 * (np.abs(qd[1:]) * gamma[1:] + np.abs(qd[:-1]) * gamma[:-1])])
     y = np.diff(gamma)
-    th, se, nrmse, r2, cond = _solve(Phi, y, ("sigma0", "sigma0/fc"), bounded)
+    th, se, nrmse, r2, cond, on_bound = _solve(Phi, y, ("sigma0", "sigma0/fc"), bounded)
     sigma0, ratio = th
     fc = sigma0 / ratio if ratio != 0 else np.inf
     # standard error of fc = σ0/ratio by first-order propagation
     fc_se = abs(fc) * np.sqrt((se[0] / sigma0) ** 2 + (se[1] / ratio) ** 2) if sigma0 and ratio else np.inf
-    return FrictionFit("dahl", {"sigma0": sigma0, "fc": fc}, {"sigma0": se[0], "fc": fc_se}, nrmse, r2, cond, bounded)
+    on_bound = tuple("fc" if n == "sigma0/fc" else n for n in on_bound)
+    return _checked(FrictionFit("dahl", {"sigma0": sigma0, "fc": fc}, {"sigma0": se[0], "fc": fc_se}, nrmse, r2, cond,
+                                bounded), gamma, on_bound)
 
 
 def dahl_force(t, qd, sigma0: float, fc: float) -> np.ndarray:
@@ -119,8 +154,11 @@ def fit_dahl_output_error(t, qd, gamma, start: FrictionFit, output_filter=None, 
     nrmse = float(np.sqrt(np.mean(r**2)) / (np.ptp(y) if np.ptp(y) > 0 else 1.0))
     r2 = float(1 - (r @ r) / (((y - y.mean()) ** 2).sum() or 1.0))
     se = np.sqrt(np.diag(cov))
-    return FrictionFit("dahl", {"sigma0": float(sol.x[0]), "fc": float(sol.x[1])},
-                       {"sigma0": float(se[0]), "fc": float(se[1])}, nrmse, r2, float(np.linalg.cond(J.T @ J)), True)
+    on_bound = tuple(n for n, a in zip(("sigma0", "fc"), sol.active_mask) if a != 0)
+    Js = J * sol.x  # relative sensitivities: the condition then does not depend on the parameters' units
+    fit = FrictionFit("dahl", {"sigma0": float(sol.x[0]), "fc": float(sol.x[1])},
+                      {"sigma0": float(se[0]), "fc": float(se[1])}, nrmse, r2, float(np.linalg.cond(Js.T @ Js)), True)
+    return _checked(fit, y, on_bound)
 
 
 FITS = {"coulomb-viscous": fit_coulomb_viscous, "dahl": fit_dahl}
@@ -139,6 +177,7 @@ def identify_friction(t, rates, gamma, model: str, joints, window=None, bounded:
         raise unknown_key_error(ConfigError, "friction model", model, list(FITS))
     t = np.asarray(t, float)
     rates, gamma = np.asarray(rates, float), np.asarray(gamma, float)
+    check_window(window, t)
     k = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
     fits = {}
     for i, j in enumerate(joints):
@@ -148,6 +187,17 @@ def identify_friction(t, rates, gamma, model: str, joints, window=None, bounded:
                               f"min_speed = {min_speed} rad/s; the record lacks excitation")
         fits[j] = FITS[model](t[m], rates[m, i], gamma[m, i], bounded=bounded)
     return fits
+
+
+def check_window(window, t) -> None:
+    """Raise unless ``window`` (``None``, or ``(from, to)`` in s) is an interval with samples of ``t``."""
+    if window is None:
+        return
+    a, b = (float(v) for v in window)
+    if not (np.isfinite(a) and np.isfinite(b) and a < b):
+        raise ConfigError(f"fit window --from {a:g} --to {b:g} s: must be finite with from < to")
+    if b < t[0] or a > t[-1]:
+        raise ConfigError(f"fit window [{a:g}, {b:g}] s: outside the record, which spans [{t[0]:g}, {t[-1]:g}] s")
 
 
 @dataclass
@@ -184,6 +234,7 @@ def identify_from_log(observer, t, y, u, model: str, *, window=None, bounded: bo
     """
 
     t, y, u = check_record(t, y, u, names=("positions", "inputs"))
+    check_window(window, t)
     y = y.reshape(t.size, -1)
     if smooth < 0:
         raise ConfigError(f"smooth = {smooth!r}: the position pre-filter cut-off must be >= 0 rad/s (0: off)")

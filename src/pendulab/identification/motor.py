@@ -42,7 +42,7 @@ class LineFit:
         theta, *_ = np.linalg.lstsq(Phi, y, rcond=None)
         resid = y - Phi @ theta
         dof = len(y) - Phi.shape[1]
-        s2 = resid @ resid / dof
+        s2 = resid @ resid / dof if dof > 0 else np.nan  # no residual freedom: the error is undefined, not 0
         cov = s2 * np.linalg.inv(Phi.T @ Phi)
         se = float(np.sqrt(cov[0, 0]))
         from scipy.special import stdtrit  # deferred: SciPy submodules load on use

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import logging
 import os
+import pickletools
 import re
 import sys
 import tempfile
@@ -28,6 +30,8 @@ from typing import Callable
 
 from pendulab.mechanics import vecmath
 from pendulab.version import __version__
+
+log = logging.getLogger("pendulab")
 
 TEMPLATES = {
     "linalg": ("pendulab.mechanics", "templates/linalg.py"),
@@ -87,28 +91,76 @@ def load_or_generate(
     path = cache_root() / "models" / f"{_safe(name)}-{key[:20]}" / "model.py"
     return cached_module(f"pendulab_generated_{_safe(name)}_{key[:20]}", path, lambda: (
         HEADER.format(version=__version__, name=name, key=key) + body()
-        + "".join("\n\n" + template_source(kind) for kind in templates)))
+        + "".join("\n\n" + template_source(kind) for kind in templates)), label=f"the {name} model")
 
 
-def cached_module(module_name: str, path: Path, source: Callable[[], str]) -> ModuleType:
-    """The module ``module_name`` from the file ``path``, written first from ``source()`` if absent.
+def cached_module(module_name: str, path: Path, source: Callable[[], str], label: str | None = None) -> ModuleType:
+    """The module ``module_name`` from the file ``path``, written first from ``source()`` if absent;
+    ``label`` names it in the notice of a first compilation.
 
-    Writes are atomic (temporary file, then rename), so concurrent processes and interrupted
-    runs never leave a half-written module behind; a module already imported is reused.
+    The source is written atomically (temporary file, then rename) and its SHA-256 after it, in
+    ``path.sha256``; a module whose file does not match that checksum, and Numba cache files
+    beside it that are not whole pickles, are rebuilt with a one-line notice instead of breaking
+    every later run. A module already imported is reused.
     """
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(source())
-        os.replace(tmp, path)
     if module_name in sys.modules:
         return sys.modules[module_name]
+    problem = cache_problem(path)
+    if problem:
+        log.warning("cache: %s; rebuilding it", problem)
+        for f in _numba_files(path):
+            f.unlink(missing_ok=True)
+    if not _numba_files(path):
+        log.info("compiling %s (first run only; up to a minute)", label or path.parent.name)
+    if problem or not path.exists():
+        text = source()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(path, text)
+        _write_atomic(_checksum_path(path), hashlib.sha256(text.encode()).hexdigest())
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def cache_problem(path: Path) -> str | None:
+    """What is wrong with the cached module ``path`` and its Numba files, or None (also when absent)."""
+    if not path.exists():
+        return None
+    try:
+        recorded = _checksum_path(path).read_text().strip()
+    except OSError:
+        return f"{path} has no checksum (an interrupted write, or an older pendulab)"
+    if hashlib.sha256(path.read_bytes()).hexdigest() != recorded:
+        return f"{path} does not match its checksum (truncated or edited)"
+    for f in _numba_files(path):
+        try:
+            data = f.read_bytes()
+            end = 0
+            while end < len(data):  # an index holds two pickles, a data file one: each must parse to its STOP
+                for op, _, pos in pickletools.genops(data[end:]):
+                    stop = pos
+                end += stop + 1
+        except Exception as e:  # noqa: BLE001 - any failure to parse means the file is not what Numba wrote
+            return f"Numba cache file {f} is corrupt ({e})"
+    return None
+
+
+def _numba_files(path: Path) -> list[Path]:
+    folder = path.parent / "__pycache__"
+    return sorted(f for f in folder.glob(f"{path.stem}.*") if f.suffix in (".nbi", ".nbc")) if folder.is_dir() else []
+
+
+def _checksum_path(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
 
 
 def _safe(name: str) -> str:

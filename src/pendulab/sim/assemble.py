@@ -442,6 +442,8 @@ def load(cfg: Configuration) -> ModuleType:
         return _LOADED[signature]
     source = module_source(cfg)
     key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
-    module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source)
+    module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source,
+                           label=f"the {cfg.code.__name__.rsplit('_', 1)[0].removeprefix('pendulab_generated_')} loop "
+                                 f"with {', '.join(b.key for b in cfg.blocks)}")
     _LOADED[signature] = module
     return module

@@ -9,11 +9,12 @@ arrays for MATLAB/Octave); :func:`pendulab.viz.plots.plot_result` draws the PNG 
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from pendulab.io.outputs import atomic_write
 
 
 def itae(t: np.ndarray, e: np.ndarray) -> float:
@@ -136,13 +137,6 @@ class SimulationResult:
         atomic_write(path, lambda f: savemat(f, mat, do_compression=True))
         paths.append(path)
         return paths
-
-
-def atomic_write(path: Path, write) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)
-    os.replace(tmp, path)
 
 
 def to_json(obj) -> str:
