@@ -13,6 +13,7 @@ nav:
       - Observers and identification: observers.md
       - Swing-up: swingup.md
       - Robustness: robustness.md
+  - Output folders, errors, the cache: outputs.md
   - Architecture: architecture.md
   - Performance: performance.md
   - API reference: api.md

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
@@ -200,10 +201,8 @@ def lqr(
     json_out: bool = JsonOpt,
 ):
     """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
-    from pendulab.control import (
-        dlqr,  # deferred: CLI start-up
-        lqr as design,  # deferred: CLI start-up
-    )
+    from pendulab.control import dlqr  # deferred: CLI start-up
+    from pendulab.control import lqr as design  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, False)
@@ -467,11 +466,18 @@ def animate(
 
     if not (html or mp4 or gif):
         raise ConfigError("animate: give at least one of --html, --mp4, --gif")
-    fr = frames(result_dir, fps=fps)
-    for path in (p for p in (html,) if p):
-        console.print(f"wrote {write_html(fr, path)}")
-    for path in (p for p in (mp4, gif) if p):
-        console.print(f"wrote {write_movie(fr, path, fps=fps)}")
+    with _status("animate") as say:
+        say("frames from the model's kinematics")
+        fr = frames(result_dir, fps=fps)
+        written = []
+        for path in (p for p in (html,) if p):
+            say(f"writing {path}")
+            written.append(write_html(fr, path))
+        for path in (p for p in (mp4, gif) if p):
+            say(f"rendering {path}")
+            written.append(write_movie(fr, path, fps=fps))
+    for path in written:
+        console.print(f"wrote {path}")
 
 
 @app.command()
@@ -626,7 +632,10 @@ def identify_friction_cmd(
                                 wc=wc)
     t, y, u = read_log(log, plant.output_names, plant.input_names)
     window = None if t0 is None and t1 is None else (t[0] if t0 is None else t0, t[-1] if t1 is None else t1)
-    res = identify_from_log(obs, t, y, u, model, window=window, bounded=bounded, smooth=smooth, min_speed=min_speed)
+    with _status("identify friction") as say:
+        say("sliding-mode observer over the record, then least squares")
+        res = identify_from_log(obs, t, y, u, model, window=window, bounded=bounded, smooth=smooth,
+                                min_speed=min_speed)
     if plot:
         from pendulab.viz.plots import plot_friction_fit  # deferred: CLI start-up
 
@@ -650,13 +659,25 @@ def identify_friction_cmd(
         raise typer.Exit(1)
 
 
+class _Notices(logging.Handler):
+    """pendulab's notices (compiling, a rebuilt cache) as ``pendulab: ...`` lines on the current stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"pendulab: {record.getMessage()}", file=sys.stderr, flush=True)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A Python warning as one line on stderr, without the source line it came from."""
+    print(f"pendulab: warning: {message}", file=sys.stderr, flush=True)
+
+
 def main() -> None:
     """Entry point: run the app; pendulab errors become one line and exit code 2 (Typer turns Ctrl-C into 130)."""
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("pendulab: %(message)s"))
     log = logging.getLogger("pendulab")
-    log.addHandler(handler)
-    log.setLevel(logging.INFO)
+    if not any(isinstance(h, _Notices) for h in log.handlers):
+        log.addHandler(_Notices())
+        log.setLevel(logging.INFO)
+    warnings.showwarning = _show_warning
     try:
         app()
     except PendulabError as e:

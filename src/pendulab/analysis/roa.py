@@ -58,6 +58,11 @@ def estimate_roa(P, x_eq, converged, *, cyclic=None, samples: int = 64, seed: in
     P = np.asarray(P, float)
     if not 0 < margin <= 1:
         raise ConfigError(f"margin = {margin!r}: must lie in (0, 1]")
+    keep = np.ones(P.shape[0], bool) if cyclic is None else np.asarray(cyclic) == 0
+    if not (np.all(np.isfinite(P)) and np.linalg.eigvalsh(P[np.ix_(keep, keep)]).min() > 0):
+        raise DesignError("the Riccati solution P is not positive definite on the non-cyclic states (a Q that "
+                          "weights none of them?): its level sets do not bound a region of attraction; give Q > 0 "
+                          "on those states, or the hand-over level swing_up.rho")
     levels = np.geomspace(1e-2, 1e4, 31) if levels is None else np.asarray(levels, float)
     rng = np.random.default_rng(seed)
     x_eq = np.asarray(x_eq, float)

@@ -79,13 +79,25 @@ def _check_controllable(A, B, what: str) -> None:
         )
 
 
+def _riccati(solve, what: str, A, B, Q, R):
+    """``solve(A, B, Q, R)`` (python-control), its numerical failure as a DesignError."""
+    try:
+        return solve(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as e:
+        scale = np.abs(np.concatenate([np.diag(Q), np.diag(R)]))
+        raise DesignError(f"{what}: the Riccati equation has no finite solution for Q = diag({np.diag(Q).tolist()}), "
+                          f"R = diag({np.diag(R).tolist()}) ({e}); weights spanning "
+                          f"{np.log10(scale.max() / max(scale[scale > 0].min(), 1e-300)):.0f} decades are "
+                          "numerically extreme") from e
+
+
 def lqr(lin, Q, R) -> StateFeedback:
     """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel)."""
     import control  # deferred: python-control takes about 1 s to import
 
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     _check_controllable(lin.A, lin.B, "LQR")
-    K, S, E = control.lqr(lin.A, lin.B, Q, R)
+    K, S, E = _riccati(control.lqr, "LQR", lin.A, lin.B, Q, R)
     return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "lqr", None, Q, R, np.asarray(S))
 
 
@@ -109,7 +121,7 @@ def dlqr(lin, Q, R, dt: float) -> StateFeedback:
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     Ad, Bd = discretize(lin.A, lin.B, dt)
     _check_controllable(Ad, Bd, "discrete LQR")
-    K, S, E = control.dlqr(Ad, Bd, Q, R)
+    K, S, E = _riccati(control.dlqr, "discrete LQR", Ad, Bd, Q, R)
     return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "dlqr", dt, Q, R, np.asarray(S))
 
 

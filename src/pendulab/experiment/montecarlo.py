@@ -19,7 +19,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError, SimulationError
 from pendulab.experiment import runner
-from pendulab.io.outputs import atomic_write
+from pendulab.io.outputs import atomic_write, recorded_interrupt
 from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
 from pendulab.sim.result import to_json
@@ -211,23 +211,28 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
     spec = replace(spec, channel=metric.channel, settle_from=metric.settle_from)
     chunks = [np.arange(a, min(a + spec.chunk, spec.n)) for a in range(0, spec.n, spec.chunk)]
     done: dict[int, np.ndarray] = {}
-    interrupted = False
     t0 = time.perf_counter()
     say = progress or (lambda d, t: None)
-    try:
-        if client is None:
-            for c in chunks:
-                done[int(c[0])] = run_chunk(cfg, spec, c)
-                say(sum(len(v) for v in done.values()), spec.n)
-        else:
-            from distributed import as_completed  # deferred: Dask loads only for --dask runs
+    with recorded_interrupt() as stopped:
+        try:
+            if client is None:
+                for c in chunks:
+                    if stopped():
+                        break
+                    done[int(c[0])] = run_chunk(cfg, spec, c)
+                    say(sum(len(v) for v in done.values()), spec.n)
+            else:
+                from distributed import as_completed  # deferred: Dask loads only for --dask runs
 
-            futures = {client.submit(run_chunk, cfg, spec, c, pure=True): int(c[0]) for c in chunks}
-            for fut in as_completed(futures):
-                done[futures[fut]] = fut.result()
-                say(sum(len(v) for v in done.values()), spec.n)
-    except KeyboardInterrupt:
-        interrupted = True
+                futures = {client.submit(run_chunk, cfg, spec, c, pure=True): int(c[0]) for c in chunks}
+                for fut in as_completed(futures):
+                    if stopped():
+                        break
+                    done[futures[fut]] = fut.result()
+                    say(sum(len(v) for v in done.values()), spec.n)
+        except KeyboardInterrupt:
+            pass
+        interrupted = stopped() or len(done) < len(chunks)
     starts = sorted(done)
     index = np.concatenate([np.arange(s, s + len(done[s])) for s in starts]) if starts else np.zeros(0, int)
     values = np.concatenate([done[s] for s in starts]) if starts else np.zeros((0, len(COLUMNS)))

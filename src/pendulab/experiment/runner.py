@@ -49,7 +49,7 @@ from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mod
 from pendulab.estimation.sliding_mode import gains_from_pole
 from pendulab.identification.excitation import chirp
 from pendulab.identification.friction import friction_truth, identify_from_log
-from pendulab.io.config import read_toml, validate
+from pendulab.io.config import as_numbers, read_toml, validate
 from pendulab.io.matrices import parse_matrix
 from pendulab.mechanics.friction import JointFriction
 from pendulab.sim import simulate
@@ -155,7 +155,7 @@ def load(path_or_name) -> dict:
 
 
 def _angles_to_rad(plant, values, unit: str, field: str) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
+    v = as_numbers(values, field)
     if v.shape != (plant.nx,):
         raise ConfigError(f"{field} = {list(values)}: needs {plant.nx} values {list(plant.state_names)}")
     if unit == "rad":
@@ -185,7 +185,7 @@ def build(config, name: str | None = None) -> Setup:
     """Build plant, design and loop from an experiment (file, shipped name or validated dict)."""
     cfg = config if isinstance(config, dict) else load(config)
     name = name or cfg.get("name", "experiment")
-    m = cfg["model"]
+    m = cfg.get("model", {})
     if "name" not in m:
         raise ConfigError("model.name is required (a system such as 'furuta' or a linear model)")
     plant = _plant(m)
@@ -202,7 +202,7 @@ def build(config, name: str | None = None) -> Setup:
         if not hasattr(plant, "params") or plant.params is None:
             raise ConfigError(f"model.perturbation: {m['name']} is a linear model with no parameters to vary")
         sim_plant = plant.model.plant(plant.params.perturbed(float(m["perturbation"]), m.get("perturbation_seed", 0)))
-    sim = cfg["simulation"]
+    sim = cfg.get("simulation", {})
     rate, duration = float(sim.get("sample_rate", 1000.0)), float(sim.get("duration", 5.0))
     for key, value, unit in (("sample_rate", rate, "Hz"), ("duration", duration, "s")):
         if not value > 0:
@@ -225,7 +225,7 @@ def build(config, name: str | None = None) -> Setup:
         d = cfg.get("design", {})
         base = plant if "model" not in d else _plant({"name": d["model"]})
         at = d.get("at", "upright")
-        design_model = linearize(base, at if isinstance(at, str) else np.asarray(at, float))
+        design_model = linearize(base, at if isinstance(at, str) else as_numbers(at, "design.at"))
     kind = ctrl_cfg.get("type", "none")
     if kind in ("lqr", "dlqr", "pfl"):
         Q = parse_matrix(ctrl_cfg.get("Q", 1.0), plant.nx, "controller.Q")
@@ -234,7 +234,7 @@ def build(config, name: str | None = None) -> Setup:
         if kind == "pfl":
             controller = pfl(plant, design_model, controller)
     elif kind == "place":
-        controller = place(design_model, ctrl_cfg["poles"])
+        controller = place(design_model, _required(ctrl_cfg, "poles", "controller", "a place design"))
     elif kind != "none":
         raise ConfigError(f"controller.type = {kind!r}: must be 'lqr', 'dlqr', 'pfl', 'place' or 'none'")
     okind = obs_cfg.get("type", "none")
@@ -242,9 +242,10 @@ def build(config, name: str | None = None) -> Setup:
         if "poles" not in obs_cfg:
             raise ConfigError(f"observer.poles is required for a {okind} observer")
     if okind == "luenberger":
-        observer = luenberger(design_model, obs_cfg["poles"], dt=dt if obs_cfg.get("discrete", False) else None)
+        observer = luenberger(design_model, _required(obs_cfg, "poles", "observer", "a Luenberger observer"), dt=dt if obs_cfg.get("discrete", False) else None)
     elif okind == "nonlinear-luenberger":
-        observer = nonlinear_luenberger(_observer_model(plant, obs_cfg), design_model, obs_cfg["poles"],
+        observer = nonlinear_luenberger(_observer_model(plant, obs_cfg), design_model,
+                                        _required(obs_cfg, "poles", "observer", "a Luenberger observer"),
                                         continuous=obs_cfg.get("continuous", False))
     elif okind == "sliding-mode":
         observer = _sliding_mode(plant, obs_cfg)
@@ -434,7 +435,7 @@ def _sliding_mode(plant, obs: dict):
 
 
 def _per_joint(value, names, field: str) -> np.ndarray:
-    v = np.asarray(value, float).reshape(-1)
+    v = as_numbers(value, field).reshape(-1)
     if v.size == 1:
         v = np.full(len(names), v[0])
     if v.size != len(names):
@@ -480,6 +481,12 @@ def _disturbances(items: list, plant, duration: float, dt: float):
             raise ConfigError(f"disturbance[{i}].t = {item['t']!r}: must lie within the run [0, {duration}) s")
         W[k, plant.output_names.index(item["joint"])] += float(item["impulse"]) / dt
     return W
+
+
+def _required(table: dict, key: str, where: str, what: str):
+    if key not in table:
+        raise ConfigError(f"{where}.{key} is required for {what}")
+    return table[key]
 
 
 def _plant(m: dict):

@@ -45,6 +45,19 @@ def check_finite(value, path: str, allow_inf: bool = False) -> None:
             check_finite(v, path, allow_inf)
 
 
+def as_numbers(value, field: str):
+    """``value`` (a number or nested lists of numbers) as a float array, or a ConfigError naming ``field``."""
+    import numpy as np  # deferred: the schema check itself needs no NumPy
+
+    try:
+        if isinstance(value, (str, bool, dict)) or (isinstance(value, list) and any(
+                isinstance(v, (str, bool, dict)) for v in value)):
+            raise TypeError
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{field} = {value!r}: must be numbers") from e
+
+
 def _as_tuple(t) -> tuple:
     return t if isinstance(t, tuple) else (t,)
 

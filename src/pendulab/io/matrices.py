@@ -28,7 +28,7 @@ def parse_matrix(value, size: int, field: str) -> np.ndarray:
     if isinstance(value, (list, tuple)):
         try:
             M = np.array(value, dtype=float)
-        except ValueError as e:
+        except (TypeError, ValueError) as e:
             raise ConfigError(f"{field} = {value!r}: not a numeric matrix") from e
         if M.ndim == 1 and M.size == size:
             raise ConfigError(f"{field} = {value!r}: a flat list is ambiguous; write diag({', '.join(map(str, value))})")

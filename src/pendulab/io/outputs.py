@@ -73,6 +73,27 @@ def deferred_interrupt():
         raise KeyboardInterrupt
 
 
+@contextmanager
+def recorded_interrupt():
+    """Inside the block Ctrl-C raises :class:`KeyboardInterrupt` as usual and is also recorded: the
+    yielded ``interrupted()`` stays true, so a loop stops even when a library swallowed the exception
+    (Numba compiling through ctypes callbacks drops it). Main thread only; elsewhere it records nothing."""
+    received = []
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+
+    def handler(sig, frame):
+        received.append(sig)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield lambda: bool(received)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def config_hash(config) -> str:
     """SHA-256 of a configuration in canonical JSON (sorted keys), for ``run.json``."""
     text = json.dumps(config, sort_keys=True, default=str, separators=(",", ":"))
@@ -177,3 +198,5 @@ class OutputFolder:
     def __exit__(self, kind, value, tb) -> None:
         if kind is not None:
             self.abort()
+        if isinstance(value, OutputError) and str(self.path) in str(value):  # name the folder the user gave
+            raise OutputError(str(value).replace(str(self.path), str(self.target))) from value

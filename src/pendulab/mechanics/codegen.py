@@ -103,20 +103,21 @@ def cached_module(module_name: str, path: Path, source: Callable[[], str], label
     beside it that are not whole pickles, are rebuilt with a one-line notice instead of breaking
     every later run. A module already imported is reused.
     """
-    if module_name in sys.modules:
-        return sys.modules[module_name]
-    problem = cache_problem(path)
+    loaded = sys.modules.get(module_name)
+    problem = None if loaded else cache_problem(path)
     if problem:
         log.warning("cache: %s; rebuilding it", problem)
         for f in _numba_files(path):
             f.unlink(missing_ok=True)
-    if not _numba_files(path):
+    if not loaded and not _numba_files(path):
         log.info("compiling %s (first run only; up to a minute)", label or path.parent.name)
     if problem or not path.exists():
         text = source()
         path.parent.mkdir(parents=True, exist_ok=True)
         _write_atomic(path, text)
         _write_atomic(_checksum_path(path), hashlib.sha256(text.encode()).hexdigest())
+    if loaded:
+        return loaded
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module

@@ -444,6 +444,6 @@ def load(cfg: Configuration) -> ModuleType:
     key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
     module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source,
                            label=f"the {cfg.code.__name__.rsplit('_', 1)[0].removeprefix('pendulab_generated_')} loop "
-                                 f"with {', '.join(b.key for b in cfg.blocks)}")
+                                 f"with {', '.join(b.key for b in cfg.blocks) or 'no blocks (open loop)'}")
     _LOADED[signature] = module
     return module

@@ -21,6 +21,7 @@ import numpy as np
 
 from pendulab.control.swingup import Supervisor
 from pendulab.errors import ConfigError
+from pendulab.io.config import as_numbers
 from pendulab.estimation.luenberger import LuenbergerObserver
 from pendulab.estimation.model_observer import ModelObserver
 from pendulab.sim import assemble
@@ -38,7 +39,7 @@ NO_METRIC = (0, 0.0, 0.0, 0.0, 0, 0.0)  # the metric tuple of a rollout that is 
 
 def vector(value, size: int, field: str) -> np.ndarray:
     """``value`` as ``size`` finite floats (a scalar is repeated)."""
-    v = np.asarray(value, float)
+    v = as_numbers(value, field)
     v = np.full(size, float(v)) if v.ndim == 0 else v
     if v.shape != (size,):
         raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs {size} values")
@@ -56,7 +57,7 @@ def sample_count(duration: float, dt: float, recorded: int, inputs: int = 0, rec
     if N < 1:
         raise ConfigError(f"{field} = {duration!r} s: shorter than one sample period ({dt!r} s)")
     kept, fed = 8.0 * recorded * (N // record_every + 2), 8.0 * inputs * (N + 1)
-    have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 8 * 2**30
+    have = memory_bytes()
     if kept + fed > have / 2:
         what = (f"its inputs alone (feed-forward, disturbance) would need {fed / 2**30:.3g} GiB" if fed > have / 4 else
                 f"its records would need {(kept + fed) / 2**30:.3g} GiB")
@@ -66,6 +67,11 @@ def sample_count(duration: float, dt: float, recorded: int, inputs: int = 0, rec
         raise ConfigError(f"{field} = {duration!r} s at {1.0 / dt:g} Hz is {N:.3g} samples: {what}, this machine has "
                           f"{have / 2**30:.3g} GiB; {hint}")
     return N
+
+
+def memory_bytes() -> int:
+    """This machine's physical memory (8 GiB where the system does not say)."""
+    return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 8 * 2**30
 
 
 def check_seed(seed) -> int:

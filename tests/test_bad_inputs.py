@@ -1,0 +1,373 @@
+"""Issue 16: every bad input gets one line naming field, value and rule (exit 2); nothing is lost or mixed."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_cli import cli
+
+from pendulab import experiment
+from pendulab.errors import ConfigError
+from pendulab.experiment import montecarlo as mc
+from pendulab.io.outputs import MANIFEST, OutputError, OutputFolder, atomic_write, deferred_interrupt
+
+SHIPPED = Path(experiment.__file__).parents[1] / "experiments"
+
+
+def variant(tmp_path, name, old, new, base="furuta-lqr"):
+    """A copy of a shipped experiment with one line changed."""
+    text = (SHIPPED / f"{base}.toml").read_text()
+    assert old in text
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text.replace(old, new))
+    return str(path)
+
+
+def one_line_error(out, *words):
+    """Exit 2 with one line on stderr, no traceback, naming every word."""
+    assert out.returncode == 2, out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize("old,new,words", [
+    ("encoder_ppr = 2000", "encoder_ppr = -2000", ("-2000", ">= 1")),
+    ("encoder_ppr = 2000", "encoder_ppr = 0", ("ppr", ">= 1")),
+    ("duration = 5.0", "duration = nan", ("simulation.duration", "nan", "finite")),
+    ("duration = 5.0", "duration = inf", ("simulation.duration", "inf", "finite")),
+    ("duration = 5.0", "duration = 1e9", ("simulation.duration", "GiB", "shorten the run")),
+    ("duration = 5.0", "duration = 5e4", ("simulation.duration", "GiB", "record_every")),
+    ("sample_rate = 1000.0", "sample_rate = 0.0", ("simulation.sample_rate", "> 0 Hz")),
+    ("sample_rate = 1000.0", "sample_rate = -1000.0", ("simulation.sample_rate", "-1000", "> 0 Hz")),
+    ('Q = "100*diag(25, 25, 1, 1)"', "Q = [[nan,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]", ("controller.Q", "finite")),
+    ('type = "lqr"\nQ = "100*diag(25, 25, 1, 1)"\nR = 1', 'type = "place"\npoles = [-5.0, -5.0, -6.0, -7.0]',
+     ("-5", "repeated")),
+    ("poles = [-40.0, -45.0, -50.0, -55.0]", 'poles = [-40.0, -45.0, -50.0, "x"]', ("observer poles", "x", "numbers")),
+])
+def test_experiment_file_errors_name_field_value_rule(tmp_path, monkeypatch, old, new, words):
+    monkeypatch.setattr("pendulab.sim.loop.memory_bytes", lambda: 8 * 2**30)  # the same verdict on every machine
+    path = variant(tmp_path, "bad", old, new)
+    out = cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False)
+    one_line_error(out, *words)
+    assert not (tmp_path / "o").exists() and not list(tmp_path.glob(".o.staging-*"))
+
+
+def test_decimated_records_keep_every_nth_sample_of_the_same_run():
+    setup = experiment.build("furuta-lqr")
+    full = experiment.run_setup(setup).result
+    setup.loop["record_every"] = 7
+    kept = experiment.run_setup(setup).result
+    rows = np.minimum(np.arange(kept.t.size) * 7, full.t.size - 1)
+    np.testing.assert_array_equal(kept.t, full.t[rows])
+    np.testing.assert_array_equal(kept.x, full.x[rows])
+    np.testing.assert_array_equal(kept.u, full.u[rows])
+    np.testing.assert_array_equal(kept.y, full.y[rows])
+
+
+@pytest.mark.parametrize("args,words", [
+    (("lqr", "furuta", "--Q", "diag(inf,1,1,1)"), ("--Q", "inf", "finite")),
+    (("lqr", "furuta", "--Q", "diag(nan,1,1,1)"), ("--Q", "finite")),
+    (("linearize", "furuta", "--at", "0,nan,0,0"), ("--at", "nan", "finite")),
+    (("linearize", "furuta", "--at", "0,nan,0,0", "--affine"), ("--at", "finite")),
+    (("linearize", "furuta", "--at", "0,1,0"), ("3 values", "4 states")),
+    (("simulate", "furuta-lqr", "--out", "/proc/pendulab-test-out", "--no-plots"), ("/proc/pendulab-test-out",)),
+    (("montecarlo", "furuta-montecarlo", "--n", "0"), ("montecarlo n", "0", ">= 1")),
+    (("montecarlo", "furuta-montecarlo", "--spread", "nan"), ("spread", "nan")),
+    (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "local:0"), ("--dask", "local:0", "N >= 1")),
+    (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "local:-2"), ("local:-2",)),
+    (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "banana"), ("banana", "tcp://HOST:PORT")),
+    (("tune", "furuta-montecarlo", "--n", "0"), ("tune n", "0", ">= 1")),
+    (("tune", "furuta-montecarlo", "--iterations", "0"), ("tune iterations", ">= 2")),
+    (("tune", "furuta-montecarlo", "--iterations", "-1"), ("tune iterations", "-1")),
+    (("reproduce", "furuta-lqx"), ("furuta-lqx", "did you mean")),
+])
+def test_command_line_errors_name_field_value_rule(tmp_path, args, words):
+    if "--out" not in args and args[0] in ("montecarlo", "tune", "reproduce"):
+        args = (*args, "--out", str(tmp_path / "o"))
+    one_line_error(cli(*args, check=False), *words)
+    assert not (tmp_path / "o").exists()
+
+
+def test_config_directory_and_out_file(tmp_path):
+    one_line_error(cli("simulate", str(tmp_path), check=False), "is a directory")
+    (tmp_path / "f").write_text("")
+    one_line_error(cli("simulate", "furuta-lqr", "--out", str(tmp_path / "f"), check=False), "is a file")
+
+
+def test_unreachable_dask_scheduler_fails_fast():
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match="tcp://127.0.0.1:1.*no Dask scheduler answered"):
+        mc.connect("tcp://127.0.0.1:1", timeout=0.5)
+    assert time.perf_counter() - t0 < 30  # not a hang; the bound is generous on purpose
+
+
+# --- output folders ------------------------------------------------------------------
+
+
+def test_second_run_into_a_folder_is_refused_then_replaced_with_overwrite(tmp_path):
+    out = tmp_path / "D"
+    cli("simulate", "furuta-lqr", "--out", str(out))
+    first = json.loads((out / MANIFEST).read_text())
+    assert first["command"] == "simulate" and first["experiment"] == "furuta-lqr"
+    assert first["pendulab_version"] and len(first["config_sha256"]) == 64
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == first["files"]
+    assert "estimation_error.png" in first["files"]
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    one_line_error(cli("simulate", "furuta-drop", "--out", str(out), check=False),
+                   "previous run", "simulate furuta-lqr", "--overwrite")
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before  # untouched
+    cli("simulate", "furuta-drop", "--out", str(out), "--overwrite")
+    second = json.loads((out / MANIFEST).read_text())
+    assert second["experiment"] == "furuta-drop" and second["config_sha256"] != first["config_sha256"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == second["files"]
+    assert "estimation_error.png" not in second["files"]  # the first run's files are gone
+    assert not list(tmp_path.glob(".D.staging-*"))
+
+
+def test_folder_of_foreign_files_is_never_overwritten(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    for extra in ((), ("--overwrite",)):
+        one_line_error(cli("simulate", "furuta-lqr", "--out", str(tmp_path), *extra, check=False), "no pendulab run")
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+def test_user_files_beside_a_run_survive_overwrite(tmp_path):
+    f = OutputFolder(tmp_path / "r", "simulate")
+    (f.path / "a.csv").write_text("1")
+    (f.path / "sub").mkdir()
+    (f.path / "sub" / "b.csv").write_text("2")
+    f.commit()
+    (tmp_path / "r" / "mine.txt").write_text("keep")
+    g = OutputFolder(tmp_path / "r", "simulate", overwrite=True)
+    (g.path / "c.csv").write_text("3")
+    assert g.commit() == [tmp_path / "r" / "c.csv"]
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["c.csv", "mine.txt", MANIFEST]
+
+
+def test_demo_replaces_its_own_previous_run(tmp_path):
+    a = OutputFolder(tmp_path / "d", "demo")
+    (a.path / "x").write_text("")
+    a.commit()
+    with pytest.raises(ConfigError, match="previous run"):
+        OutputFolder(tmp_path / "d", "simulate", owner=True)
+    b = OutputFolder(tmp_path / "d", "demo", owner=True)
+    (b.path / "y").write_text("")
+    b.commit()
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [MANIFEST, "y"]
+
+
+def test_failure_while_writing_leaves_no_half_folder(tmp_path, monkeypatch):
+    from pendulab.sim.result import SimulationResult
+
+    def full_disk(self, folder):
+        atomic_write(Path(folder) / "trajectory.csv", lambda f: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full")))
+
+    monkeypatch.setattr(SimulationResult, "save", full_disk)
+    out = cli("simulate", "furuta-lqr", "--out", str(tmp_path / "o"), check=False)
+    one_line_error(out, "trajectory.csv", "the disk is full")
+    assert list(tmp_path.iterdir()) == []  # no target, no staging folder, no .tmp
+
+
+def test_atomic_write_cleans_up_and_says_what_happened(tmp_path):
+    def fail(f):
+        f.write(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OutputError, match="disk is full"):
+        atomic_write(tmp_path / "x.csv", fail)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_interrupt_during_a_run_writes_nothing(tmp_path, monkeypatch):
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(experiment, "run", interrupted)
+    out = cli("simulate", "furuta-lqr", "--out", str(tmp_path / "o"), check=False)
+    assert out.returncode == 130
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_interrupt_is_held_while_results_are_written():
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append(True)  # reached: the interrupt waited
+    assert done == [True]
+
+
+def test_singular_five_bar_run_saves_the_samples_before(tmp_path):
+    cfg = tmp_path / "sing.toml"
+    cfg.write_text('name = "fivebar-singular"\n[model]\nname = "fivebar"\nparameter_set = "cicese2020"\n'
+                   "[simulation]\nduration = 5.0\nsample_rate = 1000.0\ninitial_state = [0.0, 0.0, 0.0, 0.0]\n"
+                   '[excitation]\ntype = "chirp"\namplitude = [30.0, -30.0]\nf0 = 0.1\nf1 = 0.2\nt0 = 0.0\nt1 = 5.0\n')
+    out = cli("simulate", str(cfg), "--out", str(tmp_path / "o"), "--no-plots", check=False)
+    one_line_error(out, "non-finite", "written to")
+    manifest = json.loads((tmp_path / "o" / MANIFEST).read_text())
+    assert "stopped" in manifest and "trajectory.csv" in manifest["files"]
+    rows = np.loadtxt(tmp_path / "o" / "trajectory.csv", delimiter=",", skiprows=1)
+    assert 1 < rows.shape[0] < 5001 and np.all(np.isfinite(rows))
+
+
+# --- Monte Carlo ---------------------------------------------------------------------------
+
+
+def test_samples_csv_seeds_are_exact_integers(tmp_path):
+    cli("montecarlo", "furuta-montecarlo", "--n", "3", "--seed", "5", "--out", str(tmp_path / "m"))
+    lines = (tmp_path / "m" / "samples.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    for line in lines[1:]:
+        cells = dict(zip(header, line.split(",")))
+        assert int(cells["seed"]) == mc.draw_seed(5, int(cells["index"]))
+
+
+def test_interrupted_monte_carlo_exits_130_with_whole_files(tmp_path, monkeypatch):
+    path = variant(tmp_path, "mc", "worst = 3", "worst = 3\nchunk = 4", base="furuta-montecarlo")
+    calls = []
+    real = mc.run_chunk
+
+    def stop_after_first(*a, **k):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(mc, "run_chunk", stop_after_first)
+    out = cli("montecarlo", path, "--n", "12", "--out", str(tmp_path / "m"), "--json", check=False)
+    assert out.returncode == 130, out.stderr
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert s["interrupted"] and s["completed"] == 4 and s["requested"] == 12
+    assert len(np.loadtxt(tmp_path / "m" / "samples.csv", delimiter=",", skiprows=1)) == 4
+    manifest = json.loads((tmp_path / "m" / MANIFEST).read_text())
+    assert manifest["interrupted"] is True
+    assert sum(f.startswith("worst/") and f.endswith("trajectory.csv") for f in manifest["files"]) == 3
+    for f in manifest["files"]:
+        assert (tmp_path / "m" / f).stat().st_size > 0
+    assert json.loads(out.stdout)["completed"] == 4
+
+
+def test_sigint_stops_a_real_monte_carlo_with_130(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "montecarlo", "furuta-montecarlo", "--n", "200000",
+                             "--out", str(tmp_path / "m")], stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:  # plain progress lines: stderr is not a terminal
+        if line.startswith("Monte Carlo:"):
+            break
+    proc.send_signal(signal.SIGINT)
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=300) == 130, rest
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert s["interrupted"] and 0 < s["completed"] < 200000
+    assert len(list((tmp_path / "m" / "worst").iterdir())) == s["worst"].__len__()
+    assert "interrupted:" in rest
+
+
+def test_progress_goes_to_stderr_and_json_stays_clean(tmp_path):
+    out = cli("montecarlo", "furuta-montecarlo", "--n", "3", "--out", str(tmp_path / "m"), "--json")
+    assert json.loads(out.stdout)["completed"] == 3
+    assert "Monte Carlo: 3/3" in out.stderr
+
+
+def test_tune_records_its_ensemble(tmp_path):
+    out = cli("tune", "furuta-montecarlo", "--n", "2", "--iterations", "2", "--out", str(tmp_path / "t"), "--json")
+    d = json.loads(out.stdout)
+    assert d["n"] == 2 and d["evaluations"] == 2
+    assert json.loads((tmp_path / "t" / "tune.json").read_text())["n"] == 2
+
+
+# --- design warnings -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("old,new,words", [
+    ("poles = [-40.0, -45.0, -50.0, -55.0]", "poles = [-0.1, -0.2, -0.3, -0.4]", ("slower than the closed loop",)),
+    ("poles = [-40.0, -45.0, -50.0, -55.0]", "poles = [2.0, -45.0, -50.0, -55.0]", ("observer poles", "right half")),
+])
+def test_design_warnings_in_table_and_json(tmp_path, old, new, words):
+    path = variant(tmp_path, "w", old, new)
+    out = cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", "--json", check=False)
+    warned = json.loads(out.stdout)["warnings"]
+    assert any(all(w in x for w in words) for x in warned), warned
+    table = cli("simulate", path, "--out", str(tmp_path / "p"), "--no-plots", check=False).stdout
+    assert "warning:" in table
+
+
+def test_first_sample_saturation_and_theorem1_warnings():
+    run = experiment.run("furuta-lqr")
+    assert any("saturates the actuator at the first sample" in w for w in run.warnings)
+    assert run.result.summary()["setup"]["warnings"] == run.warnings
+    cfg = experiment.load("fivebar-observer")
+    cfg["observer"].update(C3=0.001, mu=[1.0, 1.0])
+    with pytest.warns(UserWarning, match="Theorem 1"):
+        setup = experiment.build(cfg)
+    assert any("Theorem 1" in w for w in experiment.runner.design_warnings(setup))
+    assert not experiment.runner.design_warnings(experiment.build("fivebar-observer"))
+
+
+# --- cache integrity -----------------------------------------------------------------------
+
+
+def test_damaged_cache_files_are_rebuilt_with_a_notice(tmp_path, monkeypatch, caplog):
+    from pendulab.mechanics import codegen
+
+    monkeypatch.setenv("PENDULAB_CACHE_DIR", str(tmp_path))
+    src = "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n"
+    path = tmp_path / "models" / "toy" / "model.py"
+    with caplog.at_level("INFO", logger="pendulab"):
+        assert codegen.cached_module("pendulab_test_toy_a", path, lambda: src, label="the toy").twice(2.0) == 4.0
+    assert "compiling the toy" in caplog.text
+    assert codegen.cache_problem(path) is None
+    nbi = next((path.parent / "__pycache__").glob("*.nbi"))
+    nbi.write_bytes(nbi.read_bytes()[:40])  # truncated, as by a crash or a full disk
+    assert "corrupt" in codegen.cache_problem(path)
+    caplog.clear()
+    with caplog.at_level("INFO", logger="pendulab"):
+        assert codegen.cached_module("pendulab_test_toy_b", path, lambda: src).twice(3.0) == 6.0
+    assert "corrupt" in caplog.text and "rebuilding" in caplog.text
+    path.write_text(src[:30])  # a truncated source: would be an IndentationError
+    assert "checksum" in codegen.cache_problem(path)
+    assert codegen.cached_module("pendulab_test_toy_c", path, lambda: src).twice(1.0) == 2.0
+    info = json.loads(cli("cache", "info", "--json").stdout)
+    assert info["root"] == str(tmp_path) and info["models"] == 1 and info["problems"] == {}
+    path.write_text("x")
+    assert list(json.loads(cli("cache", "info", "--json").stdout)["problems"]) == [str(path.parent)]
+    assert "removed 1 cached modules" in cli("cache", "clear").stdout
+    assert not (tmp_path / "models").exists()
+
+
+# --- friction identification -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def friction_log(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fid") / "run"
+    cli("simulate", "fivebar-friction-id", "--out", str(out), "--no-plots")
+    return str(out / "trajectory.csv")
+
+
+def test_untrustworthy_friction_fit_says_so(friction_log):
+    out = cli("identify", "friction", friction_log, "--model", "dahl", "--bounded", "--from", "2", "--to", "8",
+              "--json")
+    fits = json.loads(out.stdout)
+    assert fits["q5"]["warnings"], fits["q5"]  # Coulomb + viscous data: Dahl's fc is not identifiable
+    assert all(v is None or v > 0 for f in fits.values() for v in f["stderr"].values())  # never a 0 error
+    strict = cli("identify", "friction", friction_log, "--model", "dahl", "--bounded", "--from", "2", "--to", "8",
+                 "--strict", check=False)
+    assert strict.returncode == 1 and "warning: q5" in strict.stdout
+    good = cli("identify", "friction", friction_log, "--from", "2", "--to", "8", "--strict", "--json")
+    assert all(not f["warnings"] for f in json.loads(good.stdout).values())
+
+
+@pytest.mark.parametrize("window,words", [(("8", "2"), ("from < to",)), (("80", "90"), ("outside the record", "[0, 10]"))])
+def test_friction_window_errors(friction_log, window, words):
+    one_line_error(cli("identify", "friction", friction_log, "--from", window[0], "--to", window[1], check=False), *words)
