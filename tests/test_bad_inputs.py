@@ -224,8 +224,10 @@ def test_singular_five_bar_run_saves_the_samples_before(tmp_path):
 # --- Monte Carlo ---------------------------------------------------------------------------
 
 
-def test_samples_csv_seeds_are_exact_integers(tmp_path):
-    cli("montecarlo", "furuta-montecarlo", "--n", "3", "--seed", "5", "--out", str(tmp_path / "m"))
+def test_samples_csv_seeds_are_exact_integers_and_progress_stays_on_stderr(tmp_path):
+    out = cli("montecarlo", "furuta-montecarlo", "--n", "3", "--seed", "5", "--out", str(tmp_path / "m"), "--json")
+    assert json.loads(out.stdout)["completed"] == 3  # stdout is the JSON alone
+    assert "Monte Carlo: 3/3" in out.stderr  # plain progress lines: stderr is not a terminal here
     lines = (tmp_path / "m" / "samples.csv").read_text().splitlines()
     header = lines[0].split(",")
     for line in lines[1:]:
@@ -258,6 +260,7 @@ def test_interrupted_monte_carlo_exits_130_with_whole_files(tmp_path, monkeypatc
     assert json.loads(out.stdout)["completed"] == 4
 
 
+@pytest.mark.slow
 def test_sigint_stops_a_real_monte_carlo_with_130(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "montecarlo", "furuta-montecarlo", "--n", "200000",
                              "--out", str(tmp_path / "m")], stderr=subprocess.PIPE, text=True)
@@ -271,12 +274,6 @@ def test_sigint_stops_a_real_monte_carlo_with_130(tmp_path):
     assert s["interrupted"] and 0 < s["completed"] < 200000
     assert len(list((tmp_path / "m" / "worst").iterdir())) == s["worst"].__len__()
     assert "interrupted:" in rest
-
-
-def test_progress_goes_to_stderr_and_json_stays_clean(tmp_path):
-    out = cli("montecarlo", "furuta-montecarlo", "--n", "3", "--out", str(tmp_path / "m"), "--json")
-    assert json.loads(out.stdout)["completed"] == 3
-    assert "Monte Carlo: 3/3" in out.stderr
 
 
 def test_tune_records_its_ensemble(tmp_path):
@@ -334,6 +331,10 @@ def test_damaged_cache_files_are_rebuilt_with_a_notice(tmp_path, monkeypatch, ca
     with caplog.at_level("INFO", logger="pendulab"):
         assert codegen.cached_module("pendulab_test_toy_b", path, lambda: src).twice(3.0) == 6.0
     assert "corrupt" in caplog.text and "rebuilding" in caplog.text
+    nbc = next((path.parent / "__pycache__").glob("*.nbc"))
+    nbc.write_bytes(nbc.read_bytes()[:-9])
+    assert "truncated" in codegen.cache_problem(path)
+    assert codegen.cached_module("pendulab_test_toy_b2", path, lambda: src).twice(3.0) == 6.0
     path.write_text(src[:30])  # a truncated source: would be an IndentationError
     assert "checksum" in codegen.cache_problem(path)
     assert codegen.cached_module("pendulab_test_toy_c", path, lambda: src).twice(1.0) == 2.0
@@ -357,15 +358,13 @@ def friction_log(tmp_path_factory):
 
 def test_untrustworthy_friction_fit_says_so(friction_log):
     out = cli("identify", "friction", friction_log, "--model", "dahl", "--bounded", "--from", "2", "--to", "8",
-              "--json")
+              "--strict", "--json", check=False)
+    assert out.returncode == 1  # --strict: a flagged fit
     fits = json.loads(out.stdout)
     assert fits["q5"]["warnings"], fits["q5"]  # Coulomb + viscous data: Dahl's fc is not identifiable
     assert all(v is None or v > 0 for f in fits.values() for v in f["stderr"].values())  # never a 0 error
-    strict = cli("identify", "friction", friction_log, "--model", "dahl", "--bounded", "--from", "2", "--to", "8",
-                 "--strict", check=False)
-    assert strict.returncode == 1 and "warning: q5" in strict.stdout
-    good = cli("identify", "friction", friction_log, "--from", "2", "--to", "8", "--strict", "--json")
-    assert all(not f["warnings"] for f in json.loads(good.stdout).values())
+    good = cli("identify", "friction", friction_log, "--from", "2", "--to", "8", "--strict")
+    assert "warning" not in good.stdout
 
 
 @pytest.mark.parametrize("window,words", [(("8", "2"), ("from < to",)), (("80", "90"), ("outside the record", "[0, 10]"))])

@@ -157,8 +157,6 @@ def place_gain(A, B, poles, field: str) -> np.ndarray:
 
 def place(lin, poles) -> StateFeedback:
     """Pole placement: eigenvalues of ``A − B K`` at ``poles`` (rad/s)."""
-    import control  # deferred: python-control takes about 1 s to import
-
     poles = check_poles(poles, lin.nx, lin.B.shape[1], "poles")
     _check_controllable(lin.A, lin.B, "pole placement")
     K = place_gain(lin.A, lin.B, poles, "poles")

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from pendulab.errors import ConfigError, unknown_key_error
 
-
 UNBOUNDED = {"actuator.u_min", "actuator.u_max"}  # the only entries where ±inf means something (no limit)
 
 

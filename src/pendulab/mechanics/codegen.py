@@ -137,12 +137,17 @@ def cache_problem(path: Path) -> str | None:
         return f"{path} does not match its checksum (truncated or edited)"
     for f in _numba_files(path):
         try:
-            data = f.read_bytes()
-            end = 0
-            while end < len(data):  # an index holds two pickles, a data file one: each must parse to its STOP
-                for op, _, pos in pickletools.genops(data[end:]):
-                    stop = pos
-                end += stop + 1
+            if f.suffix == ".nbi":  # the small index: two whole pickles (version, then stamp and overloads)
+                data, end = f.read_bytes(), 0
+                while end < len(data):
+                    for _, _, pos in pickletools.genops(data[end:]):
+                        stop = pos
+                    end += stop + 1
+            else:  # a data file, up to megabytes: a truncated pickle lacks its final STOP opcode
+                with open(f, "rb") as fh:
+                    fh.seek(-1, os.SEEK_END)
+                    if fh.read(1) != b".":
+                        raise ValueError("truncated: no final STOP opcode")
         except Exception as e:  # noqa: BLE001 - any failure to parse means the file is not what Numba wrote
             return f"Numba cache file {f} is corrupt ({e})"
     return None
