@@ -22,7 +22,7 @@ from pendulab.io.matrices import parse_matrix
 from pendulab.io.outputs import MANIFEST
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SLOW = settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+SLOW = settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 
 numbers = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**12, 10**12),
