@@ -431,7 +431,7 @@ def tune(
     with _output(ctx, out, overwrite) as folder:
         client = mc.connect(dask) if dask else None
         try:
-            with _progress("tuning", iterations or cfg.get("tune", {}).get("iterations", 60)) as say:
+            with _progress("tuning", None) as say:  # the total comes with each update
                 res = run_tune(cfg, n=n, iterations=iterations, quantile=quantile, seed=seed, client=client,
                                progress=say)
         finally:
@@ -491,11 +491,6 @@ def reproduce(
     from pendulab import reproduce as rp  # deferred: CLI start-up
 
     cases = list(rp.CASES) if case == "all" else [case]
-    for c in cases:
-        if c not in rp.CASES:
-            from pendulab.errors import unknown_key_error  # deferred: CLI start-up
-
-            raise unknown_key_error(ConfigError, "reproduce", c, [*rp.CASES, "all"])
     with _output(ctx, out, overwrite) as folder, _status("reproduce") as say:
         reports = rp.run_all(folder.path, cases, progress=lambda i, c: say(f"[{i + 1}/{len(cases)}] {c}"))
         folder.commit(extra={"cases": cases, "passed": all(r.passed for r in reports)})
