@@ -237,6 +237,9 @@ def simulate(
     no_plots: bool = typer.Option(False, "--no-plots", help="Skip the PNG plots."),
     overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
+    controller_from: Optional[Path] = typer.Option(
+        None, "--controller-from", help="Run the controller exported there by `pendulab export c` (built as a shared "
+        "library) in place of the experiment's observer, supervisor, controller and saturation."),
 ):
     """Run an experiment file; write the result files; exit 1 if a check in [expect] fails."""
     from pendulab import experiment  # deferred: CLI start-up
@@ -244,9 +247,14 @@ def simulate(
     from pendulab.viz.plots import plot_result  # deferred: CLI start-up
 
     cfg = experiment.load(config)
+    setup = experiment.build(cfg)
+    if controller_from is not None:
+        from pendulab.export.sil import software_in_the_loop  # deferred: CLI start-up
+
+        setup, _ = software_in_the_loop(setup, controller_from)
     with _output(ctx, out, overwrite) as folder:
         try:
-            run = experiment.run(cfg)
+            run = experiment.run_setup(setup)
         except SimulationError as e:  # keep what was computed: the samples before the failure
             if e.partial is None or not len(e.partial.t):
                 raise
@@ -509,6 +517,43 @@ def reproduce(
         raise typer.Exit(1)
 
 
+export_app = typer.Typer(help="Export a designed controller for a board.", no_args_is_help=True)
+app.add_typer(export_app, name="export")
+
+
+@export_app.command("c")
+def export_c(
+    ctx: typer.Context,
+    config: str = typer.Argument(..., help="Experiment TOML file, or the name of a shipped experiment."),
+    out: Path = typer.Option(..., "--out", help="Folder for controller.h, controller.c and README.md."),
+    real: str = typer.Option("double", "--real", help="Default precision of the code: double or float "
+                             "(-DPL_REAL_FLOAT selects float at build time either way)."),
+    prefix: str = typer.Option("pl", "--prefix", help="Prefix of the C names (pl_controller_step, PL_NY, ...)."),
+    overwrite: bool = OverwriteOpt,
+    json_out: bool = JsonOpt,
+):
+    """Write the experiment's digital controller (observer, supervisor, controller, saturation) as plain C99."""
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.export.controller import export_c as export  # deferred: CLI start-up
+    from pendulab.sim.loop import prepare  # deferred: CLI start-up
+
+    cfg = experiment.load(config)
+    setup = experiment.build(cfg)
+    code = export(prepare(setup.sim_plant, **setup.loop), experiment=setup.name, prefix=prefix, real=real)
+    with _output(ctx, out, overwrite) as folder:
+        code.write(folder.path)
+        files = folder.commit(cfg, {"experiment": setup.name, **{k: code.info[k] for k in (
+            "flops_per_step", "state_bytes", "constant_bytes")}})
+    if json_out:
+        return _print_json({**code.info, "files": [str(f) for f in files]})
+    i = code.info
+    console.print(f"{setup.name}: {', '.join(i['exported'])} at {1 / i['dt']:g} Hz; at most {i['flops_per_step']} flops "
+                  f"per step, state {i['state_bytes'][real]} bytes, constants {i['constant_bytes'][real]} bytes "
+                  f"({real})", markup=False, highlight=False)
+    console.print(f"wrote {len(files)} files to {out}; `pendulab simulate {config} --controller-from {out}` runs them",
+                  markup=False, highlight=False)
+
+
 cache_app = typer.Typer(help="The generated-code cache ($PENDULAB_CACHE_DIR, default ~/.cache/pendulab).",
                         no_args_is_help=True)
 app.add_typer(cache_app, name="cache")
@@ -542,12 +587,12 @@ def cache_info(json_out: bool = JsonOpt):
 
 @cache_app.command("clear")
 def cache_clear():
-    """Remove every generated model and loop (they are rebuilt, and compiled again, on next use)."""
+    """Remove every generated model and loop and every built export (rebuilt, and compiled again, on next use)."""
     import shutil  # deferred: CLI start-up
 
     root, modules = _cache_modules()
     size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) if root.is_dir() else 0
-    for kind in ("models", "loops"):
+    for kind in ("models", "loops", "sil"):
         shutil.rmtree(root / kind, ignore_errors=True)
     console.print(f"removed {len(modules)} cached modules ({size / 2**20:.1f} MiB) from {root}")
 

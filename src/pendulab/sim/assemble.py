@@ -173,7 +173,8 @@ def sample_lines(cfg: Configuration) -> list[str]:
         lines.append(_call(b, "sample"))
     ctrl = cfg.by_role("controller")
     lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
-    lines += [_call(b, "command") for b in cfg.by_role("supervisor") if "command" in b.hooks]
+    lines += [_call(b, "command") for role in ("observer", "supervisor") for b in cfg.by_role(role)
+              if "command" in b.hooks]
     lines += ["for j in range(NU):", "    u[j] = v[j]"]
     lines += [_call(b, "command") for b in cfg.by_role("actuator")]
     lines += ["for j in range(NU):", "    U[r, j] = u[j]"]

@@ -27,6 +27,7 @@ from pendulab.estimation.model_observer import ModelObserver
 from pendulab.sim import assemble
 from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.blocks.base import Context, LoopParams
+from pendulab.sim.blocks.foreign import ForeignController
 from pendulab.sim.blocks.user import compiled
 from pendulab.sim.integrators import TABLEAUS
 from pendulab.sim.result import SimulationResult
@@ -202,7 +203,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
 
     balance = controller.balance if isinstance(controller, Supervisor) else controller
     design = balance if hasattr(balance, "x_eq") else None
-    ref = design or (observer if isinstance(observer, LuenbergerObserver) else None)
+    ref = design or (observer if isinstance(observer, (LuenbergerObserver, ForeignController)) else None)
     x_ref = np.asarray(ref.x_eq, float) if ref is not None else np.zeros(nx)
     u_ref = np.asarray(ref.u_eq, float) if ref is not None else np.zeros(nu)
     if design is not None and isinstance(observer, LuenbergerObserver):
@@ -232,7 +233,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
     if u_ff is not None and not np.all(np.isfinite(U_ff)):
         raise ConfigError("u_ff: every feed-forward input must be finite")
 
-    Cm = np.asarray(observer.C if isinstance(observer, (LuenbergerObserver, ModelObserver)) else plant.C, float)
+    Cm = np.asarray(observer.C if hasattr(observer, "C") else plant.C, float)
     ctx = Context(plant, float(dt), t, nx, nu, nq, x_ref, u_ref, ny=Cm.shape[0], controller=balance, observer=observer)
     if xhat0 is not None:
         ctx.notes["xhat0"] = vector(xhat0, nx, "initial_estimate")
@@ -264,7 +265,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
     L = LoopParams(np.ascontiguousarray(x_ref), np.ascontiguousarray(u_ref), np.ascontiguousarray(U_ff),
                    np.ascontiguousarray(Cm), np.ascontiguousarray(Cm @ x_ref), feedback == "estimate",
                    np.ascontiguousarray(wrap, dtype=float))
-    injected = {g: b.function for b in blocks for g in getattr(b, "globals", ())}
+    injected = {g: f for b in blocks for g, f in b.functions.items()}
     config = assemble.Configuration(plant.code, tuple(blocks), tableau, nx + nzf, FR.shape[0] > 0, Cm.shape[0],
                                     decimated=record_every > 1, injected=injected)
     K = np.ascontiguousarray(getattr(balance, "K", np.zeros((nu, nx))), dtype=float)
@@ -289,7 +290,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         "friction": None if friction is None else friction.as_dict(),
         "x_ref": x_ref.tolist(),
         "u_ref": u_ref.tolist(),
-        "wrap": wrap.tolist() if isinstance(controller, Supervisor) else None,
+        "wrap": wrap.tolist() if "wrap" in ctx.notes else None,
         "controller": None,
         "observer": None,
         "blocks": [b.key for b in blocks],

@@ -106,7 +106,7 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         if not any(b.role == "controller" for b in blocks):
             s.v = lp.L.u_ff[k].copy()
         for b in blocks:
-            if b.role == "supervisor":
+            if b.role in ("observer", "supervisor"):
                 b.ref_command(z[b.key], s)
         s.u = s.v.copy()
         for b in blocks:

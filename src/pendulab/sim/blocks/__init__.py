@@ -2,7 +2,7 @@
 
 Sensors: :mod:`.quantizer` (encoders), :mod:`.noise`, :mod:`.measurement_delay`; observers:
 :mod:`.luenberger`, :mod:`.model_copy` (sliding-mode, nonlinear Luenberger); supervisor:
-:mod:`.swing_up`; controllers: :mod:`.state_feedback`, :mod:`.pfl`; actuators: :mod:`.saturation`,
+:mod:`.swing_up`; an exported C controller: :mod:`.foreign`; controllers: :mod:`.state_feedback`, :mod:`.pfl`; actuators: :mod:`.saturation`,
 :mod:`.input_delay`; :mod:`.disturbance`; :mod:`.user` (a user's own controller or observer);
 the contract they keep: :mod:`.base`.
 
@@ -14,6 +14,7 @@ experiment-file entries; see :mod:`pendulab.sim.blocks.base`) and one line below
 
 from pendulab.sim.blocks.base import Block, Context, LoopParams, kernel
 from pendulab.sim.blocks.disturbance import Disturbance
+from pendulab.sim.blocks.foreign import Foreign
 from pendulab.sim.blocks.input_delay import InputDelay
 from pendulab.sim.blocks.luenberger import Luenberger
 from pendulab.sim.blocks.measurement_delay import MeasurementDelay
@@ -33,6 +34,7 @@ REGISTRY: tuple[type[Block], ...] = (
     Luenberger,
     ModelCopy,
     UserObserverBlock,
+    Foreign,
     SwingUp,
     StateFeedback,
     Pfl,

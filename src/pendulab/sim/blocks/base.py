@@ -20,7 +20,8 @@ Phases of sample ``k`` (:mod:`pendulab.sim.assemble` emits them in this order):
 1. ``sample``: sensors (in chain order) turn ``y = C x`` into the measurement; the
    observer forms ``xh`` and ``e``; the loop sets ``d = e`` (or ``x − x_ref``); the
    supervisor adjusts ``d``; the controller writes ``v`` (without one: ``v = u_ff[k]``);
-2. ``command``: the supervisor may replace ``v``; the loop sets ``u = v`` and the actuators
+2. ``command``: the observer (an exported controller that also estimates, :mod:`.foreign`)
+   or the supervisor may replace ``v``; the loop sets ``u = v`` and the actuators
    (in chain order) transform ``u``, the input applied over the coming period;
 3. ``update`` (not after the last sample): discrete state updates, the period's disturbance;
 4. ``derivative``: continuous states, integrated with the plant in the same stages;
@@ -150,6 +151,7 @@ class Block:
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
     records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)
+    functions: dict = {}  # global name -> function its hooks call (user code; bound into the loop module)
 
     def __init__(self, params, state=None, continuous=None, meta: dict | None = None):
         self.params = params

@@ -17,6 +17,7 @@ loop, which is then generated for it (and compiled once per process).
 
 from __future__ import annotations
 
+import ctypes
 import typing
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -54,8 +55,9 @@ class UserObserver:
 
 
 def compiled(fn) -> bool:
-    """Whether ``fn`` is a Numba-compiled function (runs in the compiled loop)."""
-    return isinstance(fn, CPUDispatcher)
+    """Whether the compiled loop can call ``fn``: a Numba-compiled function, or a C function
+    loaded with ctypes (an exported controller, :mod:`pendulab.sim.blocks.foreign`)."""
+    return isinstance(fn, (CPUDispatcher, ctypes._CFuncPtr))
 
 
 class UserControllerState(typing.NamedTuple):
@@ -101,7 +103,6 @@ class UserControllerBlock(Block):
     role = "controller"
     keyword = "controller"
     hooks = {"sample": user_controller_command}
-    globals = ("user_controller",)
 
     @classmethod
     def build(cls, controller, ctx):
@@ -112,7 +113,7 @@ class UserControllerBlock(Block):
         block = cls(NoParams(), state=UserControllerState(np.zeros(controller.memory), np.zeros(ctx.nx)),
                     meta={"controller": {"type": "user", "function": getattr(controller.step, "__name__", "?"),
                                          "memory": controller.memory}})
-        block.function = controller.step
+        block.functions = {"user_controller": controller.step}
         return block
 
     def ref_start(self):
@@ -120,7 +121,7 @@ class UserControllerBlock(Block):
 
     def ref_sample(self, z, s):
         v = np.zeros_like(s.v)
-        self.function(s.k * s.ts, s.L.x_ref + s.d, s.y.copy(), z, v)
+        self.functions["user_controller"](s.k * s.ts, s.L.x_ref + s.d, s.y.copy(), z, v)
         s.v[:] = v
 
 
@@ -129,7 +130,6 @@ class UserObserverBlock(Block):
     role = "observer"
     keyword = "observer"
     hooks = {"sample": user_observer_estimate, "update": user_observer_input}
-    globals = ("user_observer",)
 
     @classmethod
     def build(cls, observer, ctx):
@@ -140,14 +140,14 @@ class UserObserverBlock(Block):
         xh0 = ctx.notes.get("xhat0")
         block = cls(NoParams(), state=UserObserverState(ctx.x_ref.copy() if xh0 is None else xh0.copy(), np.zeros(ctx.nu)),
                     meta={"observer": {"type": "user", "function": getattr(observer.step, "__name__", "?")}})
-        block.function = observer.step
+        block.functions = {"user_observer": observer.step}
         return block
 
     def ref_start(self):
         return SimpleNamespace(xhat=self.state.xhat.copy(), u_prev=np.zeros(self.state.u_prev.size))
 
     def ref_sample(self, z, s):
-        self.function(s.k * s.ts, s.y.copy(), z.u_prev.copy(), z.xhat)
+        self.functions["user_observer"](s.k * s.ts, s.y.copy(), z.u_prev.copy(), z.xhat)
         s.xh[:] = z.xhat
         s.e[:] = z.xhat - s.x_ref
 

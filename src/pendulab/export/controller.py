@@ -1,0 +1,440 @@
+"""The digital controller of a prepared loop as dependency-free C99 (``pendulab export c``).
+
+The exported step is generated the way :mod:`pendulab.sim.assemble` generates the compiled
+loop: the same blocks' hooks, called in the same phases, with the same integrator step for
+the observer's continuous state, written as Python and translated to C by
+:mod:`pendulab.export.ctranslate`. What runs on the board:
+
+- the **observer** (Luenberger in its sampled form, or a model-copy observer integrated over
+  each period by the loop's own Runge–Kutta steps, with its uncertainty filter),
+- the **supervisor** (swing-up and hand-over), the **controller** (state feedback, PFL),
+- the **saturation** of the command.
+
+What stays on the plant's side, because the rig itself does it: the sensors (encoder
+quantization, noise, measurement delay), the input delay and the disturbances. So
+``pl_controller_step`` called with row k of the run's measurements ``y`` returns row k of its
+input ``u`` (for a run without input delay).
+"""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.export.ctranslate import (REAL, Arr, Const, ExportError, Missing, Program, Scalar, Struct, Translator,
+                                        contiguous, parse_functions, real_literal)
+from pendulab.io.outputs import atomic_write
+from pendulab.sim import kernels
+from pendulab.sim.assemble import _call
+from pendulab.sim.blocks.base import ROLES, hook_arguments
+from pendulab.sim.integrators import fixed_step_lines
+from pendulab.version import __version__
+
+PLANT_SIDE = {"quantizer": "encoder quantization", "noise": "measurement noise",
+              "measurement_delay": "measurement delay", "input_delay": "input delay",
+              "disturbance": "disturbance"}
+EXPORTED = {"luenberger", "model_copy", "swing_up", "state_feedback", "pfl", "saturation"}
+UNAVAILABLE = {"x": "the plant's true state", "xt": "the plant's state between samples", "p": "the plant's own parameters",
+               "seed": "the simulation's noise seed", "w": "the disturbance"}
+
+
+@dataclass
+class CExport:
+    """The exported files' text and what the header states about them."""
+
+    header: str
+    source: str
+    readme: str
+    info: dict
+
+    def write(self, folder) -> list[Path]:
+        """``controller.h``, ``controller.c`` and ``README.md`` into ``folder``, each written whole."""
+        out = []
+        for name, text in (("controller.h", self.header), ("controller.c", self.source), ("README.md", self.readme)):
+            path = Path(folder) / name
+            atomic_write(path, lambda f, t=text: f.write(t.encode()))
+            out.append(path)
+        return out
+
+
+def exported_blocks(loop) -> list:
+    """The blocks that run on the board, after checking that every block of the loop is either
+    exportable or a part of the rig."""
+    out = []
+    for b in loop.blocks:
+        if b.key in ("user_controller", "user_observer"):
+            fn = b.meta.get("controller", b.meta.get("observer", {})).get("function", "?")
+            raise ExportError(f"{b.role} = user function {fn!r}: a Python function cannot be exported as C "
+                              "(write it as an experiment's controller/observer, or port it by hand)")
+        if b.key in PLANT_SIDE:
+            continue
+        if b.key not in EXPORTED:
+            raise ExportError(f"block {b.key!r} ({b.role}) has no C export")
+        out.append(b)
+    if not any(b.role in ("observer", "supervisor", "controller") for b in out):
+        raise ExportError(f"{loop.meta['name']}: no controller or observer to export (the loop runs open: u = u_ff)")
+    for b in out:
+        if b.key == "model_copy":
+            if b.params.continuous:
+                raise ExportError("observer.continuous = true: an analog observer reads the plant between samples "
+                                  "and has no sampled form to export")
+            if b.params.model_at == 2:
+                raise ExportError("observer evaluates its model at the plant's true state (a simulation-only "
+                                  "oracle): nothing a board can run")
+    observer = [b for b in out if b.role == "observer"]
+    if observer and not loop.L.feedback_estimate:
+        raise ExportError("feedback = 'state': the controller feeds back the plant's true state, which the board "
+                          "cannot measure (feed back the observer's estimate)")
+    if not observer:
+        C = loop.L.Cm
+        if C.shape != (loop.plant.nx, loop.plant.nx) or not np.array_equal(C, np.eye(loop.plant.nx)):
+            raise ExportError(f"the controller feeds back the full state but only {C.shape[0]} of {loop.plant.nx} "
+                              "states are measured: add an observer to export it")
+    return out
+
+
+def step_source(loop, blocks: list) -> tuple[str, list]:
+    """Python source of ``controller_step`` (the board's sample) and its parameter names."""
+    used = {a for b in blocks for f in b.hooks.values() for a in hook_arguments(f)}
+    has_obs = any(b.role == "observer" for b in blocks)
+    cont = [b for b in blocks if b.continuous.size]
+    signals = {"e": "np.zeros(NX)", "xh": "np.zeros(NX)", "d": "np.empty(NX)", "v": "np.empty(NU)",
+               "gh": "np.zeros(NQ)", "wm": "np.empty(WM_SHAPE)", "wv": "np.empty(NWV)"}
+    lines = [f"{n} = {v}" for n, v in signals.items() if n in used or n in ("d", "v", "xh", "e")]
+    for b in blocks:
+        lines += [f"{name} = np.empty((1, {w}))" for name, w in b.records.items()]
+    by_role = {r: [b for b in blocks if b.role == r] for r in ROLES}
+    lines += [_call(b, "sample") for b in by_role["observer"]]
+    if has_obs:
+        lines += ["for i in range(NX):", "    d[i] = e[i]", "    XHAT[i] = xh[i]"]
+    else:
+        lines += ["for i in range(NX):", "    d[i] = y[i] - L.x_ref[i]", "    XHAT[i] = y[i]"]
+    lines += [_call(b, "sample") for b in by_role["supervisor"]]
+    ctrl = by_role["controller"]
+    lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
+    lines += [_call(b, "command") for b in by_role["supervisor"] if "command" in b.hooks]
+    lines += ["for j in range(NU):", "    u[j] = v[j]"]
+    lines += [_call(b, "command") for b in by_role["actuator"]]
+    lines += [_call(b, "update") for r in ROLES for b in by_role[r] if "update" in b.hooks]
+    if cont:
+        tb = loop.config.tableau
+        states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}") for b in cont]
+        lines += [f"st_{b.key} = np.empty(S_{b.key}.size)" for b in cont]
+        lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for b in cont for j in range(tb.stages)]
+
+        def derivative(j, args, ks, tau):
+            return "; ".join(_call(b, "derivative", {"S": a, "out": kk, "tau": tau}) for b, a, kk in zip(cont, args, ks))
+
+        lines += ["h = ts / nsub", "for sub in range(nsub):", "    tau = sub * h",
+                  *["    " + ln for ln in fixed_step_lines(tb, states, derivative)]]
+    lines += [_call(b, "after") for r in ROLES for b in by_role[r] if "after" in b.hooks]
+    state = [f"Z_{b.key}" for b in blocks if _has_state(b)] + [f"S_{b.key}" for b in cont]
+    src = "def controller_step(k, y, u, XHAT, " + ", ".join(state) + "):\n" + "".join(
+        "    " + ln.replace("; ", "\n    ") + "\n" for ln in lines)
+    return src, state
+
+
+def _has_state(b) -> bool:
+    return any("Z" in hook_arguments(f) for f in b.hooks.values())
+
+
+def _fields(b) -> list[tuple[str, np.ndarray]]:
+    """The board-side state arrays of block ``b``: (C field name, initial value)."""
+    if isinstance(b.state, tuple):
+        return [(f"Z_{b.key}_{f}", np.asarray(v, float)) for f, v in zip(b.state._fields, b.state)]
+    return [(f"Z_{b.key}", np.asarray(b.state, float))]
+
+
+def export_c(loop, *, experiment: str, prefix: str = "pl", real: str = "double") -> CExport:
+    """The C99 files of ``loop``'s digital controller (a :class:`pendulab.sim.loop.Loop`)."""
+    if real not in ("double", "float"):
+        raise ExportError(f"--real = {real!r}: must be 'double' or 'float'")
+    if not prefix.isidentifier() or not prefix.isascii() or prefix.startswith("_"):
+        raise ExportError(f"--prefix = {prefix!r}: must be a C identifier (letters, digits, _; not starting with _ "
+                          "or a digit)")
+    blocks = exported_blocks(loop)
+    plant = loop.plant
+    nx, nu, ny, nq = plant.nx, plant.nu, loop.config.ny, loop.notes["nq"]
+    src, state_names = step_source(loop, blocks)
+
+    code = loop.config.code
+    functions = parse_functions([open(code.__file__).read()])
+    hooks = [f for b in blocks for f in (*b.helpers, *b.hooks.values())] + list(kernels.KERNELS)
+    functions.update(parse_functions([inspect.getsource(f) for f in hooks]))
+    functions["controller_step"] = ast.parse(src).body[0]
+    consts = {n: v for n, v in vars(code).items() if n.isupper() and isinstance(v, (int, float, tuple))
+              and not isinstance(v, bool)}
+    for b in blocks:
+        mod = sys.modules[type(b).__module__]
+        consts.update({n: v for n, v in vars(mod).items() if n.isupper() and isinstance(v, (int, float))
+                       and not isinstance(v, bool)})
+    consts.update(NX=nx, NU=nu, NQ=nq, NY=ny, NXP=nx)
+    prog = Program(prefix, functions, consts)
+
+    L = loop.L
+    uff = L.u_ff
+    if not np.all(uff == uff[0]):
+        raise ExportError("the loop's feed-forward input u_ff varies with time: a board controller has no "
+                          "time table (export a loop whose feed-forward input is constant)")
+    L = L._replace(u_ff=np.lib.stride_tricks.as_strided(uff[0], shape=uff.shape, strides=(0, uff.itemsize)))
+    t = Translator(prog, "controller_step")
+    env = {"L": Const(L), "K": Const(np.asarray(loop.K, float)), "pc": Const(np.asarray(loop.pc, float)),
+           "ts": Const(float(loop.dt)), "nsub": Const(int(max(loop.substeps, 1))), "r": Const(0),
+           "k": Scalar("c->k", "int"), "y": Arr("y", (ny,), (1,), REAL, True), "u": Arr("u", (nu,), (1,)),
+           "XHAT": Arr("c->xhat", (nx,), (1,))}
+    for n, why in UNAVAILABLE.items():
+        env[n] = Missing(n, why)
+    fields = [("xhat", np.asarray(loop.L.x_ref, float))]
+    for b in blocks:
+        env[f"P_{b.key}"] = Const(b.params)
+        if _has_state(b):
+            fl = _fields(b)
+            fields += [(n, v) for n, v in fl]
+            if isinstance(b.state, tuple):
+                env[f"Z_{b.key}"] = Struct(tuple((f, Arr(f"c->{n}", v.shape, contiguous(v.shape)))
+                                                 for f, (n, v) in zip(b.state._fields, fl)))
+            else:
+                env[f"Z_{b.key}"] = Arr(f"c->Z_{b.key}", fl[0][1].shape, contiguous(fl[0][1].shape))
+        if b.continuous.size:
+            fields.append((f"S_{b.key}", b.continuous.copy()))
+            env[f"S_{b.key}"] = Arr(f"c->S_{b.key}", b.continuous.shape, (1,))
+    t.env.update(env)
+    t.params.update({"c", "y", "u"})
+    body, flops = t.function_body(functions["controller_step"])
+    info = _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, ny)
+    header = _header(info, fields, prefix, real)
+    source = _source(info, prog, fields, body, prefix)
+    readme = _readme(info, prefix)
+    return CExport(header, source, readme, info)
+
+
+def _unit(plant, row: np.ndarray) -> str:
+    """The unit of a measurement ``y = row · x`` (a state's, when the row picks one)."""
+    picked = np.flatnonzero(row)
+    if picked.size != 1 or row[picked[0]] != 1.0:
+        return "model units"
+    i = int(picked[0])
+    nq = plant.nx // 2 if not hasattr(plant, "compiled") else plant.compiled.nq
+    if plant.angular[i]:
+        return "rad" if i < nq else "rad/s"
+    return "model units"
+
+
+def _input_unit(name: str) -> str:
+    return {"V": "V", "F": "N"}.get(name, "N·m" if name.startswith("tau") else "model units")
+
+
+def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, ny) -> dict:
+    plant = loop.plant
+    reals = sum(max(v.size, 1) for _, v in fields)
+    const_double = sum(c[2] for c in prog.constants.values())
+    const_float = sum(c[3] for c in prog.constants.values())
+    enc = next((b for b in loop.blocks if b.key == "quantizer"), None)
+    sat = next((b for b in blocks if b.key == "saturation"), None)
+    return {
+        "experiment": experiment, "pendulab": __version__, "model": plant.name,
+        "parameter_set": loop.meta.get("parameter_set"), "prefix": prefix, "real": real,
+        "nx": nx, "nu": nu, "ny": ny, "dt": float(loop.dt), "substeps": int(max(loop.substeps, 1)),
+        "measurements": [{"name": f"{n}_meas", "unit": _unit(plant, loop.L.Cm[i])} for i, n in enumerate(loop.output_names)],
+        "inputs": [{"name": n, "unit": _input_unit(n)} for n in plant.input_names],
+        "states": list(plant.state_names),
+        "exported": [b.key for b in blocks],
+        "plant_side": [PLANT_SIDE[b.key] for b in loop.blocks if b.key in PLANT_SIDE],
+        "flops_per_step": int(flops),
+        "state_reals": int(reals),
+        "state_bytes": {"double": 8 * reals + 8, "float": 4 * reals + 8},
+        "constant_bytes": {"double": int(const_double), "float": int(const_float)},
+        "math": sorted(prog.math_used),
+        "encoder_resolution": None if enc is None else [float(q) for q in enc.params.q],
+        "u_min": None if sat is None else [float(v) for v in sat.params.u_min],
+        "u_max": None if sat is None else [float(v) for v in sat.params.u_max],
+        "x_ref": [float(v) for v in loop.L.x_ref],
+    }
+
+
+def _header(info: dict, fields, prefix: str, real: str) -> str:
+    P, p = prefix.upper(), prefix
+    meas = "\n".join(f" *   y[{i}]  {m['name']:<14} {m['unit']}" for i, m in enumerate(info["measurements"]))
+    inputs = "\n".join(f" *   u[{j}]  {m['name']:<14} {m['unit']}" for j, m in enumerate(info["inputs"]))
+    lim = ""
+    if info["u_min"] is not None:
+        lim = " (saturated to [" + ", ".join(f"{a:g} .. {b:g}" for a, b in zip(info["u_min"], info["u_max"])) + "])"
+    enc = ""
+    if info["encoder_resolution"] is not None:
+        enc = (f"\n * Encoders: {P}_RESOLUTION rad per count per channel; {p}_measurement_from_counts() turns\n"
+               " * counts, zeroed at the model's zero position, into y.")
+    struct = "\n".join(f"    pl_real {n}[{max(v.size, 1)}];" for n, v in fields).replace("pl_real", f"{p}_real")
+    default = f"#ifndef {P}_REAL_FLOAT\n#define {P}_REAL_FLOAT 1\n#endif\n" if real == "float" else ""
+    math_note = ", ".join(info["math"]) or "none"
+    text = f"""/* Generated by pendulab {info['pendulab']} from experiment {info['experiment']!r}
+ * (model {info['model']}, parameter set {info['parameter_set']}). Do not edit: re-export instead.
+ *
+ * The digital controller as it runs in pendulab's loop: {', '.join(info['exported'])}.
+ * Left to the rig (not in this code): {', '.join(info['plant_side']) or 'nothing'}.
+ *
+ * Every {info['dt']:g} s call {p}_controller_step(c, y, u) with the sample's measurements y and
+ * apply u until the next sample. y, in the order, units and signs of trajectory.csv's columns:
+{meas}
+ * u, the input to apply over the next period{lim}:
+{inputs}
+ * States (NX = {info['nx']}) for {p}_controller_estimate(): {', '.join(info['states'])}.{enc}
+ *
+ * Cost: at most {info['flops_per_step']} floating-point operations per step (+ - * /, comparisons
+ * and math calls; loops at their largest trip counts). State: {info['state_reals']} reals and a
+ * sample counter ({info['state_bytes']['double']} bytes in double, {info['state_bytes']['float']} in float).
+ * Constants: {info['constant_bytes']['double']} bytes in double ({info['constant_bytes']['float']} in float).
+ * <math.h> functions used: {math_note}.
+ */
+#ifndef {P}_CONTROLLER_H
+#define {P}_CONTROLLER_H
+
+{default}#define {P}_NY {info['ny']}   /* measurements per sample */
+#define {P}_NU {info['nu']}   /* inputs per sample */
+#define {P}_NX {info['nx']}   /* states of the estimate */
+#define {P}_DT {real_literal(info['dt']).replace('PL_K(', '(')}   /* sample period, s */
+
+#ifdef {P}_REAL_FLOAT
+typedef float {p}_real;
+#else
+typedef double {p}_real;
+#endif
+
+typedef struct {{
+    long k;  /* samples taken since init */
+{struct}
+}} {p}_controller;  /* all state, fixed size */
+
+void {p}_controller_init({p}_controller *c);
+void {p}_controller_step({p}_controller *c, const {p}_real y[{P}_NY], {p}_real u[{P}_NU]);
+/* the state estimate formed at the last step (absolute, NX values; the measured state without an observer) */
+void {p}_controller_estimate(const {p}_controller *c, {p}_real xhat[{P}_NX]);
+/* sizeof({p}_controller) and sizeof({p}_real), for hosts that hold the state as bytes */
+unsigned {p}_controller_bytes(void);
+unsigned {p}_controller_real_bytes(void);
+"""
+    if info["encoder_resolution"] is not None:
+        res = ", ".join(real_literal(q).replace("PL_K(", "(") for q in info["encoder_resolution"])
+        text += (f"\n#define {P}_RESOLUTION {{{res}}}  /* rad per count, per measurement */\n"
+                 f"void {p}_measurement_from_counts(const long counts[{P}_NY], {p}_real y[{P}_NY]);\n")
+    text += f"\n#endif /* {P}_CONTROLLER_H */\n"
+    return text
+
+
+def _source(info: dict, prog: Program, fields, body: str, prefix: str) -> str:
+    P, p = prefix.upper(), prefix
+    lines = [f"/* Generated by pendulab {info['pendulab']} from experiment {info['experiment']!r}. Do not edit. */",
+             '#include "controller.h"']
+    if info["math"]:
+        lines.append("#include <math.h>")
+    lines += [""] + ([f"typedef {p}_real pl_real;"] if p != "pl" else []) + [f"#ifdef {P}_REAL_FLOAT", "#define PL_K(x) x##f"]
+    lines += [f"#define PL_{m.upper()} {m}f" for m in sorted(prog.math_used)]
+    lines += ["#else", "#define PL_K(x) x"]
+    lines += [f"#define PL_{m.upper()} {m}" for m in sorted(prog.math_used)]
+    lines += ["#endif"]
+    if "sin" in prog.math_used:  # the vector sines of the simulation (sincos); a host may bind them to its own
+        lines += ["#ifndef PL_VSIN", "#define PL_VSIN PL_SIN", "#define PL_VCOS PL_COS", "#endif"]
+    lines += [""] + [c[1] for c in prog.constants.values()]
+    init_tables = []
+    init = []
+    for n, v in fields:
+        flat = v.ravel()
+        if flat.size and np.any(flat != 0):
+            table = prog.fresh("initial")
+            init_tables.append(f"static const pl_real {table}[{flat.size}] = {{{', '.join(real_literal(float(x)) for x in flat)}}};")
+            init.append(f"    for (i = 0; i < {flat.size}; i++) c->{n}[i] = {table}[i];")
+        else:
+            init.append(f"    for (i = 0; i < {max(flat.size, 1)}; i++) c->{n}[i] = 0;")
+    lines += init_tables + [""]
+    lines += [em.source for em in prog.emitted]
+    lines += [f"void {p}_controller_init({p}_controller *c)", "{", "    int i;", "    c->k = 0;", *init, "}", ""]
+    lines += [f"void {p}_controller_step({p}_controller *c, const {p}_real y[{P}_NY], {p}_real u[{P}_NU])", "{",
+              body.rstrip("\n"), "    c->k = c->k + 1;", "}", ""]
+    lines += [f"void {p}_controller_estimate(const {p}_controller *c, {p}_real xhat[{P}_NX])", "{", "    int i;",
+              f"    for (i = 0; i < {P}_NX; i++) xhat[i] = c->xhat[i];", "}", ""]
+    lines += [f"unsigned {p}_controller_bytes(void) {{ return (unsigned)sizeof({p}_controller); }}",
+              f"unsigned {p}_controller_real_bytes(void) {{ return (unsigned)sizeof({p}_real); }}", ""]
+    if info["encoder_resolution"] is not None:
+        lines += [f"void {p}_measurement_from_counts(const long counts[{P}_NY], {p}_real y[{P}_NY])", "{",
+                  f"    static const {p}_real q[{P}_NY] = {P}_RESOLUTION;", "    int i;",
+                  f"    for (i = 0; i < {P}_NY; i++) y[i] = q[i] * ({p}_real)counts[i];", "}", ""]
+    return "\n".join(lines)
+
+
+def _readme(info: dict, prefix: str) -> str:
+    P, p = prefix.upper(), prefix
+    meas = "\n".join(f"| `y[{i}]` | `{m['name']}` | {m['unit']} |" for i, m in enumerate(info["measurements"]))
+    inputs = "\n".join(f"| `u[{j}]` | `{m['name']}` | {m['unit']} |" for j, m in enumerate(info["inputs"]))
+    if info["encoder_resolution"] is not None:
+        read = (f"        long counts[{P}_NY];\n        read_encoders(counts);            /* yours: counts since power-up */\n"
+                f"        {p}_measurement_from_counts(counts, y);")
+    else:
+        read = "        read_sensors(y);                  /* yours: the measurements, in the units above */"
+    rate = 1.0 / info["dt"]
+    return f"""# Controller exported by pendulab {info['pendulab']}
+
+From experiment `{info['experiment']}` (model `{info['model']}`, parameter set `{info['parameter_set']}`):
+{', '.join(info['exported'])}, at {rate:g} Hz. Plain C99: no allocation, no global state, no recursion;
+`<math.h>` only for {', '.join(info['math']) or 'nothing'}.
+
+| file | |
+|---|---|
+| `controller.h` | the API and what it costs (flops, bytes) |
+| `controller.c` | the controller, generated from the same block descriptions as pendulab's simulated loop |
+
+Build: `gcc -std=c99 -O2 -c controller.c` (add `-DPL_REAL_FLOAT` for single precision; exported with
+`--real {info['real']}`). On a board, add `controller.c` to the firmware project.
+
+## Contract
+
+`{p}_controller_step(&c, y, u)` is called once per sample period ({info['dt']:g} s) with
+
+| | column of trajectory.csv | unit |
+|---|---|---|
+{meas}
+
+and writes the input to apply until the next sample:
+
+| | column of trajectory.csv | unit |
+|---|---|---|
+{inputs}
+
+Called with row k of an experiment's measurements it returns row k of the experiment's input
+(`pendulab simulate {info['experiment']} --controller-from DIR` runs this very code in the simulated loop).
+Left to the rig: {', '.join(info['plant_side']) or 'nothing'}.
+Cost per step: at most {info['flops_per_step']} floating-point operations; state
+{info['state_bytes']['double']} bytes (double) / {info['state_bytes']['float']} (float); constants
+{info['constant_bytes']['double']} / {info['constant_bytes']['float']} bytes.
+
+## A main loop for a board
+
+```c
+#include "controller.h"
+
+static {p}_controller c;   /* all the controller's state */
+
+void control_timer_isr(void)   /* every {P}_DT seconds */
+{{
+    {p}_real y[{P}_NY], u[{P}_NU];
+{read}
+    {p}_controller_step(&c, y, u);
+    write_actuators(u);                   /* yours: e.g. PWM duty = u / supply voltage */
+}}
+
+int main(void)
+{{
+    board_init();                         /* yours: clocks, encoders, PWM, timer at {rate:g} Hz */
+    {p}_controller_init(&c);
+    start_control_timer();
+    for (;;) {{ }}
+}}
+```
+
+Zero the encoders with the mechanism at the model's zero position, and check the signs of
+every channel against the table above before closing the loop: a sign error is the usual
+reason a controller that works in simulation throws the pendulum on the rig.
+"""

@@ -1,0 +1,186 @@
+"""Software in the loop: an exported controller built as a shared library and run from Python or in the loop.
+
+:func:`build` compiles ``DIR/controller.c`` with the system's C compiler (``$CC``, else
+``gcc`` or ``cc``) into the cache (``$PENDULAB_CACHE_DIR/sil``, one library per source), and
+:class:`CLibrary` calls it through ctypes. :func:`pendulab.sim.blocks.foreign.ForeignController`
+runs the same library as a block of the compiled loop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.export.ctranslate import ExportError
+from pendulab.mechanics import vecmath
+from pendulab.mechanics.codegen import cache_root
+from pendulab.sim.blocks.foreign import ForeignController
+
+log = logging.getLogger("pendulab")
+FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2"]
+
+
+def compiler() -> str | None:
+    """The C compiler to use: ``$CC``, ``gcc`` or ``cc`` on the PATH (None without one)."""
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def read_export(folder) -> tuple[str, str, dict]:
+    """The exported header and source in ``folder`` and the constants the header defines."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ExportError(f"--controller-from {folder}: no such folder (write one with `pendulab export c`)")
+    texts = []
+    for name in ("controller.h", "controller.c"):
+        path = folder / name
+        if not path.is_file():
+            raise ExportError(f"--controller-from {folder}: {name} is missing (write it with `pendulab export c`)")
+        texts.append(path.read_text())
+    header = texts[0]
+    m = re.search(r"#define (\w+)_NY (\d+)", header)
+    if m is None:
+        raise ExportError(f"{folder / 'controller.h'}: not a pendulab export (no _NY definition)")
+    prefix = m.group(1)
+    values = {k: float(v) for k, v in re.findall(rf"#define {prefix}_(NY|NU|NX) (\d+)", header)}
+    dt = re.search(rf"#define {prefix}_DT \(?([-+0-9.eE]+)\)?", header)
+    experiment = re.search(r"from experiment '([^']*)'", header)
+    return header, texts[1], {"prefix": prefix.lower(), "ny": int(values["NY"]), "nu": int(values["NU"]),
+                              "nx": int(values["NX"]), "dt": float(dt.group(1)) if dt else None,
+                              "experiment": experiment.group(1) if experiment else None,
+                              "float": bool(re.search(rf"#define {prefix}_REAL_FLOAT 1", header))}
+
+
+def build(folder, real: str | None = None, simulation_trig: bool = True) -> Path:
+    """The shared library of the export in ``folder`` (compiled once per source and precision).
+
+    ``simulation_trig`` binds the code's vector sines (``PL_VSIN``) to the simulation's own
+    (libmvec, where the simulation uses it), so that the code in the loop computes what the
+    simulated controller computes to the last bit; without it the library is the board's code
+    as it is, with the C library's ``sin`` and ``cos`` (a few ulp apart)."""
+    header, source, meta = read_export(folder)
+    real = real or ("float" if meta["float"] else "double")
+    cc = compiler()
+    if cc is None:
+        raise ExportError("no C compiler on this machine (set CC, or install gcc): --controller-from needs one")
+    flags = FLAGS + (["-DPL_REAL_FLOAT", f"-D{meta['prefix'].upper()}_REAL_FLOAT"] if real == "float" else [])
+    shim = simulation_trig and real != "float" and "PL_VSIN" in source and vecmath.WIDTH > 1
+    key = hashlib.sha256("\n".join([header, source, *flags, str(shim)]).encode()).hexdigest()[:20]
+    lib = cache_root() / "sil" / key / "controller.so"
+    if lib.exists():
+        return lib
+    work = lib.parent
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "controller.h").write_text(header)
+    (work / "controller.c").write_text(source)
+    tmp = work / f"controller.so.{os.getpid()}.tmp"
+    objects, extra = [], []
+    if shim:
+        objects, extra = _simulation_trig(cc, work)
+    _compile(cc, [*flags, *extra, "-fPIC", "-shared", "-o", str(tmp), str(work / "controller.c"), *objects, "-lm"],
+             f"{folder}/controller.c", tmp)
+    os.replace(tmp, lib)
+    return lib
+
+
+def _compile(cc: str, args: list, what: str, tmp: Path | None = None) -> None:
+    run = subprocess.run([cc, *args], capture_output=True, text=True)
+    if run.returncode != 0:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+        lines = [ln for ln in run.stderr.splitlines() if "error" in ln] or run.stderr.strip().splitlines() or ["?"]
+        raise ExportError(f"{what} does not compile with {Path(cc).name} {' '.join(FLAGS)}: {lines[0]}")
+
+
+def _simulation_trig(cc: str, work: Path) -> tuple[list, list]:
+    """An object giving the exported code the simulation's own vector sine and cosine (glibc's
+    libmvec, lane 0, as :mod:`pendulab.mechanics.vecmath` calls them), and the flags that bind
+    ``PL_VSIN``/``PL_VCOS`` to it: the two loops then compute the same numbers to the last bit."""
+    lanes, isa = vecmath.WIDTH, vecmath._ISA
+    vec = f"typedef double pl_v __attribute__((vector_size({8 * lanes})));"
+    names = {f: f"_ZGV{isa}N{lanes}v_{f}" for f in ("sin", "cos")}
+    body = [vec] + [f"pl_v {n}(pl_v);" for n in names.values()]
+    for f, n in names.items():
+        body.append(f"double pl_sim_{f}(double x) {{ pl_v v = {{x}}; return {n}(v)[0]; }}")
+    (work / "sim_trig.c").write_text("\n".join(body) + "\n")
+    (work / "sim_trig.h").write_text("double pl_sim_sin(double x);\ndouble pl_sim_cos(double x);\n")
+    obj = work / f"sim_trig.{os.getpid()}.o"
+    _compile(cc, ["-O2", "-fPIC", *(["-mavx2"] if lanes == 4 else []), "-c", "-o", str(obj), str(work / "sim_trig.c")],
+             "the simulation's trigonometry shim")
+    return [str(obj), "-lmvec"], ["-include", str(work / "sim_trig.h"), "-DPL_VSIN=pl_sim_sin", "-DPL_VCOS=pl_sim_cos"]
+
+
+class CLibrary:
+    """An exported controller loaded with ctypes: ``init()``, ``step(y) -> u``, ``estimate()``."""
+
+    def __init__(self, folder, real: str | None = None, simulation_trig: bool = True):
+        _, _, meta = read_export(folder)
+        self.meta = meta
+        self.path = build(folder, real, simulation_trig)
+        self.lib = ctypes.CDLL(str(self.path))
+        p = meta["prefix"]
+        self._step = getattr(self.lib, f"{p}_controller_step")
+        self._init = getattr(self.lib, f"{p}_controller_init")
+        self._estimate = getattr(self.lib, f"{p}_controller_estimate")
+        for f, n in ((self._step, 3), (self._init, 1), (self._estimate, 2)):
+            f.argtypes = [ctypes.c_void_p] * n
+            f.restype = None
+        nbytes = getattr(self.lib, f"{p}_controller_bytes")
+        nbytes.restype = ctypes.c_uint
+        real_bytes = getattr(self.lib, f"{p}_controller_real_bytes")
+        real_bytes.restype = ctypes.c_uint
+        self.real = np.float32 if real_bytes() == 4 else np.float64
+        self.state = np.zeros(-(-nbytes() // 8))  # 8-byte aligned storage for the struct
+        self.init()
+
+    def init(self):
+        self._init(self.state.ctypes.data)
+
+    def step(self, y) -> np.ndarray:
+        yv = np.ascontiguousarray(y, dtype=self.real)
+        if yv.shape != (self.meta["ny"],):
+            raise ExportError(f"y has shape {yv.shape}: the controller reads {self.meta['ny']} measurements")
+        u = np.zeros(self.meta["nu"], self.real)
+        self._step(self.state.ctypes.data, yv.ctypes.data, u.ctypes.data)
+        return u.astype(float)
+
+    def estimate(self) -> np.ndarray:
+        x = np.zeros(self.meta["nx"], self.real)
+        self._estimate(self.state.ctypes.data, x.ctypes.data)
+        return x.astype(float)
+
+    def controller(self) -> ForeignController:
+        """The library as the loop's controller (``simulate(..., observer=...)``)."""
+        self.init()
+        return ForeignController(self._step, self._estimate, self.state.copy(), self.meta["ny"], self.meta["nu"],
+                                 self.meta["nx"], self.real == np.float32, self.meta["dt"], str(self.path))
+
+
+def software_in_the_loop(setup, folder, real: str | None = None):
+    """``setup`` (:class:`pendulab.experiment.runner.Setup`) with the exported controller in ``folder``
+    running in place of its observer, supervisor, controller and saturation."""
+    from dataclasses import replace  # deferred: only here
+
+    from pendulab.sim.loop import prepare  # deferred: only here
+
+    original = prepare(setup.sim_plant, **setup.loop)
+    lib = CLibrary(folder, real)
+    if lib.meta["experiment"] not in (None, setup.name):
+        log.warning("%s was exported from experiment %r, running it in %r", folder, lib.meta["experiment"], setup.name)
+    fc = lib.controller()
+    fc.C, fc.x_eq, fc.u_eq = original.L.Cm, original.L.x_ref, original.L.u_ref
+    fc.wrap = original.L.wrap if original.meta["wrap"] is not None else None
+    loop = {k: v for k, v in setup.loop.items() if k not in ("controller", "observer", "feedback", "compensate",
+                                                              "xhat0", "u_limits")}
+    loop.update(observer=fc, feedback="estimate", name=f"{setup.name} (exported C)")
+    return replace(setup, loop=loop), lib

@@ -1,0 +1,111 @@
+"""Observer block: an exported controller (C, loaded as a shared library) running in the loop.
+
+``pendulab export c`` writes the loop's digital controller (observer, supervisor, controller,
+saturation) as C; :mod:`pendulab.export.sil` compiles it and gives a :class:`ForeignController`,
+which this block runs in place of those blocks (software in the loop). It reads the
+measurement like an observer, records the estimate the C code formed (``XH``), and replaces
+the command (``command`` phase) with the C code's input. The sensors, input delay and
+disturbances of the experiment stay in the loop, as they stay on the rig.
+"""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.sim.blocks.base import Block, kernel
+
+
+@dataclass
+class ForeignController:
+    """An exported controller's C functions (ctypes) and its state after ``init``.
+
+    ``step(c, y, u)`` and ``estimate(c, xhat)`` take pointers; ``state`` holds the C struct
+    (8-byte aligned float64 storage); ``single`` is true for a ``float`` build; ``C`` maps the
+    plant's state to the measurements the code reads.
+    """
+
+    step: object
+    estimate: object
+    state: np.ndarray
+    ny: int
+    nu: int
+    nx: int
+    single: bool
+    dt: float | None
+    path: str
+    C: np.ndarray | None = None
+    x_eq: np.ndarray | None = None  # the operating point the exported loop regulates to
+    u_eq: np.ndarray | None = None
+    wrap: np.ndarray | None = None  # period per state of the deviations (a swing-up's winding angles)
+
+
+class ForeignState(typing.NamedTuple):
+    mem: np.ndarray  # the C struct
+    yf: np.ndarray  # the measurement in the code's precision
+    uf: np.ndarray  # its input
+    xf: np.ndarray  # its estimate
+
+
+class NoParams(typing.NamedTuple):
+    pass
+
+
+@kernel
+def foreign_sample(Z, L, y, e, xh):
+    """One step of the C code with ``y``; its estimate is the loop's ``x̂``."""
+    for i in range(NY):
+        Z.yf[i] = y[i]
+    foreign_step(Z.mem.ctypes.data, Z.yf.ctypes.data, Z.uf.ctypes.data)
+    foreign_estimate(Z.mem.ctypes.data, Z.xf.ctypes.data)
+    for i in range(NX):
+        xh[i] = Z.xf[i]
+        e[i] = Z.xf[i] - L.x_ref[i]
+
+
+@kernel
+def foreign_command(Z, v):
+    """The C code's input replaces the command."""
+    for j in range(NU):
+        v[j] = Z.uf[j]
+
+
+class Foreign(Block):
+    key = "foreign"
+    role = "observer"
+    keyword = "observer"
+    hooks = {"sample": foreign_sample, "command": foreign_command}
+
+    @classmethod
+    def build(cls, fc, ctx):
+        if not isinstance(fc, ForeignController):
+            return None
+        for what, have, need in (("measurements", fc.ny, ctx.ny), ("inputs", fc.nu, ctx.nu), ("states", fc.nx, ctx.nx)):
+            if have != need:
+                raise ConfigError(f"exported controller {fc.path}: {have} {what}, the loop has {need}")
+        if fc.dt is not None and abs(fc.dt - ctx.dt) > 1e-9 * ctx.dt:
+            raise ConfigError(f"exported controller {fc.path}: sample period {fc.dt} s, the loop runs at {ctx.dt} s")
+        if fc.wrap is not None:
+            ctx.notes["wrap"] = np.asarray(fc.wrap, float)
+        real = np.float32 if fc.single else np.float64
+        state = ForeignState(fc.state.copy(), np.zeros(fc.ny, real), np.zeros(fc.nu, real), np.zeros(fc.nx, real))
+        block = cls(NoParams(), state=state, meta={"observer": {"type": "exported C", "library": fc.path},
+                                                  "controller": {"type": "exported C", "library": fc.path}})
+        block.functions = {"foreign_step": fc.step, "foreign_estimate": fc.estimate}
+        return block
+
+    def ref_start(self):
+        return ForeignState(*(a.copy() for a in self.state))
+
+    def ref_sample(self, z, s):
+        z.yf[:] = s.y
+        self.functions["foreign_step"](z.mem.ctypes.data, z.yf.ctypes.data, z.uf.ctypes.data)
+        self.functions["foreign_estimate"](z.mem.ctypes.data, z.xf.ctypes.data)
+        s.xh[:] = z.xf
+        s.e[:] = z.xf - s.L.x_ref
+
+    def ref_command(self, z, s):
+        s.v[:] = z.uf

@@ -1,0 +1,142 @@
+"""C export of the loop's digital controller (issue 19): the generated C99 compiles cleanly, computes
+the run's inputs from the run's measurements, and runs in the loop in place of the simulated controller."""
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from scipy.io import loadmat
+from test_cli import cli
+
+from pendulab import experiment
+from pendulab.export.controller import export_c
+from pendulab.export.ctranslate import ExportError
+from pendulab.export.sil import FLAGS, CLibrary, software_in_the_loop
+from pendulab.sim.loop import prepare
+
+GCC = shutil.which("gcc")
+needs_gcc = pytest.mark.skipif(GCC is None, reason="needs gcc to compile the exported C (CI has it)")
+FAST = ["furuta-lqr", "furuta-observer", "furuta-swingup"]
+SLOW = ["fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]
+CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in SLOW]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """name -> (run folder, double export, float export), each made once through the CLI."""
+    root = tmp_path_factory.mktemp("export")
+    made = {}
+
+    def get(name):
+        if name not in made:
+            run, dbl, flt = root / f"{name}-run", root / f"{name}-c", root / f"{name}-cf"
+            cli("simulate", name, "--out", str(run), "--no-plots")
+            cli("export", "c", name, "--out", str(dbl))
+            cli("export", "c", name, "--out", str(flt), "--real", "float")
+            made[name] = run, dbl, flt
+        return made[name]
+
+    return get
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", CASES)
+def test_compiles_cleanly_in_double_and_float(runs, name, tmp_path):
+    _, dbl, flt = runs(name)
+    for folder in (dbl, flt):
+        for extra in ([], ["-DPL_REAL_FLOAT"]):
+            out = subprocess.run([GCC, *FLAGS, *extra, "-c", str(folder / "controller.c"), "-o", str(tmp_path / "c.o")],
+                                 capture_output=True, text=True)
+            assert out.returncode == 0, out.stderr
+    text = (dbl / "controller.h").read_text()
+    for contract in ("#define PL_NY", "#define PL_NU", "#define PL_DT", "typedef double pl_real;",
+                     "void pl_controller_init(pl_controller *c);",
+                     "void pl_controller_step(pl_controller *c, const pl_real y[PL_NY], pl_real u[PL_NU]);",
+                     "floating-point operations per step", f"experiment {name!r}", "pendulab"):
+        assert contract in text
+    source = (dbl / "controller.c").read_text()
+    assert "malloc" not in source
+    file_scope = [ln for ln in source.splitlines() if ln and not ln[0].isspace() and not ln.startswith(("#", "/*", "{", "}"))]
+    assert all(ln.startswith("static const ") or "(" in ln for ln in file_scope), "mutable global state"
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", CASES)
+def test_board_code_reproduces_the_runs_inputs(runs, name):
+    """The code as a board compiles it (the C library's sin and cos), fed the run's measurements row by
+    row at full precision, returns the run's inputs."""
+    run, dbl, _ = runs(name)
+    mat = loadmat(run / "result.mat")
+    y, u = mat["y"], mat["u"]
+    lib = CLibrary(dbl, simulation_trig=False)
+    got = np.array([lib.step(row) for row in y])
+    setup = experiment.build(experiment.load(name))
+    lim = prepare(setup.sim_plant, **setup.loop).meta["u_max"]
+    scale = max(float(np.max(np.abs(lim))) if np.all(np.isfinite(lim)) else 0.0, float(np.max(np.abs(u))), 1e-12)
+    assert np.max(np.abs(got - u)) <= 1e-9 * scale
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", CASES)
+def test_software_in_the_loop_gives_the_same_run(runs, name, tmp_path):
+    """In double the exported code in the loop gives the built-in controller's trajectory; in float the closed
+    loop still passes the experiment's checks."""
+    run, dbl, flt = runs(name)
+    cli("simulate", name, "--out", str(tmp_path / "sil"), "--no-plots", "--controller-from", str(dbl))
+    a, b = loadmat(run / "result.mat"), loadmat(tmp_path / "sil" / "result.mat")
+    assert np.max(np.abs(a["x"] - b["x"])) <= 1e-9 * max(1.0, np.max(np.abs(a["x"])))
+    r = cli("simulate", name, "--out", str(tmp_path / "silf"), "--no-plots", "--controller-from", str(flt), check=False)
+    assert r.returncode == 0 and "FAIL" not in r.stdout, r.stdout + r.stderr
+
+
+def test_export_writes_files_without_a_compiler(tmp_path, monkeypatch):
+    """Export needs no compiler; software in the loop says it needs one."""
+    monkeypatch.setenv("PATH", str(tmp_path))  # no gcc, no cc
+    monkeypatch.delenv("CC", raising=False)
+    out = tmp_path / "c"
+    cli("export", "c", "furuta-lqr", "--out", str(out))
+    assert {p.name for p in out.iterdir()} >= {"controller.h", "controller.c", "README.md"}
+    r = cli("simulate", "furuta-lqr", "--out", str(tmp_path / "s"), "--controller-from", str(out), check=False)
+    assert r.returncode == 2 and "no C compiler" in r.stderr and not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda loop: loop.update(controller=lambda t, x, y, z, u: None), "a Python function cannot be exported"),
+    (lambda loop: loop.update(controller=None, observer=None), "no controller or observer to export"),
+    (lambda loop: loop.update(feedback="state"), "feeds back the plant's true state"),
+    (lambda loop: loop.update(observer=None, feedback=None), "add an observer to export it"),
+    (lambda loop: loop.update(u_ff=lambda t: [np.sin(t)]), "varies with time"),
+])
+def test_what_cannot_be_exported_is_named(change, message):
+    setup = experiment.build(experiment.load("furuta-lqr"))
+    loop = dict(setup.loop)
+    change(loop)
+    with pytest.raises(ExportError, match=message):
+        export_c(prepare(setup.sim_plant, **loop), experiment="furuta-lqr")
+
+
+def test_bad_options_and_folders(tmp_path):
+    out = tmp_path / "c"
+    for args, message in ((["--real", "half"], "must be 'double' or 'float'"),
+                          (["--prefix", "9x"], "must be a C identifier"),
+                          (["--prefix", "a-b"], "must be a C identifier")):
+        r = cli("export", "c", "furuta-lqr", "--out", str(out), *args, check=False)
+        assert r.returncode == 2 and message in r.stderr and not out.exists(), r.stderr
+    r = cli("export", "c", "no-such-experiment", "--out", str(out), check=False)
+    assert r.returncode == 2 and "no-such-experiment" in r.stderr
+    cli("export", "c", "furuta-lqr", "--out", str(out), "--prefix", "rig")
+    assert "void rig_controller_step(rig_controller *c" in (out / "controller.h").read_text()
+    r = cli("export", "c", "furuta-lqr", "--out", str(out), check=False)
+    assert r.returncode == 2 and "--overwrite" in r.stderr
+    for folder, message in ((tmp_path / "none", "no such folder"), (tmp_path, "controller.h is missing")):
+        r = cli("simulate", "furuta-lqr", "--out", str(tmp_path / "s"), "--controller-from", str(folder), check=False)
+        assert r.returncode == 2 and message in r.stderr, r.stderr
+
+
+@needs_gcc
+def test_an_export_for_another_loop_is_refused(runs, tmp_path):
+    _, dbl, _ = runs("furuta-lqr")
+    r = cli("simulate", "fivebar-compound-lqr", "--out", str(tmp_path / "s"), "--controller-from", str(dbl),
+            check=False)
+    assert r.returncode == 2 and "the loop has" in r.stderr, r.stderr
