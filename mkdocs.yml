@@ -7,6 +7,7 @@ nav:
       - Furuta pendulum: tutorials/furuta.md
       - Five-bar linkage: tutorials/fivebar.md
       - Your own controller, observer and blocks: tutorials/blocks.md
+      - From design to firmware: tutorials/firmware.md
   - Reproduction notes:
       - Furuta (thesis F): furuta.md
       - Five-bar (thesis B): fivebar.md

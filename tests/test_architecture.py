@@ -28,6 +28,7 @@ LAYERS = [
     ("pendulab.sim",),
     ("pendulab.identification",),  # friction from a recorded run: it runs the loop's compiled observer
     ("pendulab.experiment",),
+    ("pendulab.export",),  # the controller as C: it builds experiments' loops
     ("pendulab.viz",),
     ("pendulab.reproduce", "pendulab.demo", "pendulab.benchmarks"),
     ("pendulab.cli",),

@@ -3,6 +3,7 @@ the run's inputs from the run's measurements, and runs in the loop in place of t
 
 import shutil
 import subprocess
+import typing
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from test_cli import cli
 from pendulab import experiment
 from pendulab.export.controller import export_c
 from pendulab.export.ctranslate import ExportError
-from pendulab.export.sil import FLAGS, CLibrary, software_in_the_loop
+from pendulab.export.sil import FLAGS, CLibrary
 from pendulab.sim.loop import prepare
 
 GCC = shutil.which("gcc")
@@ -140,3 +141,78 @@ def test_an_export_for_another_loop_is_refused(runs, tmp_path):
     r = cli("simulate", "fivebar-compound-lqr", "--out", str(tmp_path / "s"), "--controller-from", str(dbl),
             check=False)
     assert r.returncode == 2 and "the loop has" in r.stderr, r.stderr
+
+
+# --- the translator on its own ---------------------------------------------------------------
+
+def _translate(sources, name, args, consts=None):
+    from pendulab.export.ctranslate import Program, parse_functions, specialize
+
+    prog = Program("t", parse_functions(sources), dict(consts or {}))
+    em = specialize(prog, name, args)
+    return prog, em
+
+
+def _c_file(prog, entry: str) -> str:
+    head = ["#include <math.h>", "typedef double pl_real;", "#define PL_K(x) x",
+            *[f"#define PL_{m.upper()} {m}" for m in sorted(prog.math_used)], "#define PL_VSIN sin", "#define PL_VCOS cos"]
+    return "\n".join(head + [c[1] for c in prog.constants.values()] + [e.source for e in prog.emitted] + [entry]) + "\n"
+
+
+@needs_gcc
+def test_translated_linear_algebra_matches_numpy(tmp_path):
+    """The generated modules' Cholesky and LU solvers, translated for n = 3, solve like NumPy."""
+    import ctypes
+    from importlib import resources
+
+    from pendulab.export.ctranslate import Arr, Const, specialize
+
+    text = resources.files("pendulab.mechanics").joinpath("templates/linalg.py").read_text()
+    a3 = Arr("A", (3, 3), (3, 1))
+    prog, spd = _translate([text], "solve_spd", [a3, Arr("b", (3,), (1,)), Const(3)])
+    lu = specialize(prog, "lu_factor", [Arr("A", (3, 3), (3, 1)), Arr("piv", (3,), (1,)), Const(3)])
+    sol = specialize(prog, "lu_solve", [Arr("A", (3, 3), (3, 1)), Arr("piv", (3,), (1,)), Arr("B", (3, 2), (2, 1)),
+                                        Const(3), Const(0), Const(2)])
+    entry = (f"void spd(double *A, double *b) {{ {spd.name}(A, b); }}\n"
+             f"void lu(double *A, double *piv, double *B) {{ {lu.name}(A, piv); {sol.name}(A, piv, B); }}")
+    (tmp_path / "t.c").write_text(_c_file(prog, entry))
+    subprocess.run([GCC, *FLAGS, "-fPIC", "-shared", "-o", str(tmp_path / "t.so"), str(tmp_path / "t.c"), "-lm"],
+                   check=True)
+    lib = ctypes.CDLL(str(tmp_path / "t.so"))
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(3, 3))
+    S = M @ M.T + 3 * np.eye(3)
+    b = rng.normal(size=3)
+    A, x = S.copy(), b.copy()
+    lib.spd(ctypes.c_void_p(A.ctypes.data), ctypes.c_void_p(x.ctypes.data))
+    assert np.allclose(S @ x, b, rtol=1e-13, atol=1e-13)
+    A, piv, B = M.copy(), np.zeros(3), rng.normal(size=(3, 2))
+    X = B.copy()
+    lib.lu(ctypes.c_void_p(A.ctypes.data), ctypes.c_void_p(piv.ctypes.data), ctypes.c_void_p(X.ctypes.data))
+    assert np.allclose(M @ X, B, rtol=1e-12, atol=1e-12)
+
+
+def test_translator_folds_constants_and_names_what_it_cannot_translate():
+    from pendulab.export.ctranslate import Arr, Const, Missing, Scalar
+
+    src = '''
+def f(P, u, x):
+    if P.on:
+        for j in range(NU):
+            u[j] = P.gain[j] * 2.0
+    else:
+        u[0] = x[0]
+'''
+    params = typing.NamedTuple("Params", [("on", bool), ("gain", np.ndarray)])
+    prog, em = _translate([src], "f", [Const(params(True, np.array([1.5, 3.0]))), Arr("u", (2,), (1,)),
+                                       Missing("x", "the plant's true state")], {"NU": 2})
+    assert "x" not in em.source.split("{", 1)[1] and "for (j = 0; j < 2; j++)" in em.source
+    with pytest.raises(ExportError, match=r"f \(line 7\): reads 'x' \(the plant's true state\)"):
+        _translate([src], "f", [Const(params(False, np.zeros(2))), Arr("u", (2,), (1,)),
+                                Missing("x", "the plant's true state")], {"NU": 2})
+    for body, message in (("    while True:\n        pass\n", "statement While"),
+                          ("    u[0] = len(u)\n", "reads 'len'"),
+                          ("    for i in [1, 2]:\n        pass\n", "only `for name in range"),
+                          ("    v = u[0:k]\n", "slice bounds must be constants")):
+        with pytest.raises(ExportError, match=message):
+            _translate([f"def g(u, k):\n{body}"], "g", [Arr("u", (2,), (1,)), Scalar("k", "int")])

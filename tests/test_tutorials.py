@@ -15,15 +15,17 @@ def blocks(page: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "tutorials" / page).read_text(), re.S)
 
 
-@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md", "blocks.md"])
+@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md", "blocks.md", "firmware.md"])
 def test_tutorial_runs(page, tmp_path, monkeypatch):
+    if page == "firmware.md" and shutil.which("gcc") is None:
+        pytest.skip("the firmware tutorial compiles C: it needs gcc (CI has it)")
     monkeypatch.chdir(tmp_path)
     code = blocks(page)
     assert len(code) >= 5
     namespace = {}
     for i, block in enumerate(code):
         exec(compile(block, f"{page} block {i + 1}", "exec"), namespace)
-    if page != "blocks.md":
+    if page not in ("blocks.md", "firmware.md"):
         assert list(tmp_path.glob("out/*/animation.html"))
 
 

@@ -11,6 +11,7 @@ is defined, see the API reference):
   :func:`observe`, :class:`Encoder`, :class:`BatchMetric`, :class:`UserController`,
   :class:`UserObserver`;
 - experiments: :class:`Experiment`, :func:`run_experiment`;
+- firmware: :func:`export_c` (the controller as C99), :class:`CLibrary` (that C, built and called);
 - results: :class:`SimulationResult`, :class:`BatchResult`, :class:`ExperimentRun`,
   :class:`StateFeedback`, :class:`LuenbergerObserver`, :class:`ModelObserver`.
 
@@ -39,7 +40,7 @@ API = {
     "observe": "pendulab.sim", "Encoder": "pendulab.sim", "BatchMetric": "pendulab.sim", "BatchResult": "pendulab.sim",
     "SimulationResult": "pendulab.sim", "UserController": "pendulab.sim", "UserObserver": "pendulab.sim",
     "Experiment": "pendulab.experiment", "run_experiment": ("pendulab.experiment", "run"),
-    "ExperimentRun": "pendulab.experiment",
+    "ExperimentRun": "pendulab.experiment", "export_c": "pendulab.export", "CLibrary": "pendulab.export",
 }
 
 __all__ = ["__version__", *API]
@@ -56,6 +57,7 @@ if typing.TYPE_CHECKING:  # for editors and type checkers; at run time the names
     from pendulab.estimation.model_observer import sliding_mode_observer as sliding_mode
     from pendulab.experiment import Experiment, ExperimentRun
     from pendulab.experiment import run as run_experiment
+    from pendulab.export import CLibrary, export_c
     from pendulab.plants import LinearModel, Plant
     from pendulab.sim import (
         BatchMetric,

@@ -201,8 +201,10 @@ def lqr(
     json_out: bool = JsonOpt,
 ):
     """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
-    from pendulab.control import dlqr  # deferred: CLI start-up
-    from pendulab.control import lqr as design  # deferred: CLI start-up
+    from pendulab.control import (
+        dlqr,  # deferred: CLI start-up
+        lqr as design,  # deferred: CLI start-up
+    )
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, False)
@@ -534,20 +536,19 @@ def export_c(
 ):
     """Write the experiment's digital controller (observer, supervisor, controller, saturation) as plain C99."""
     from pendulab import experiment  # deferred: CLI start-up
-    from pendulab.export.controller import export_c as export  # deferred: CLI start-up
-    from pendulab.sim.loop import prepare  # deferred: CLI start-up
+    from pendulab.export import export_c as export  # deferred: CLI start-up
 
     cfg = experiment.load(config)
-    setup = experiment.build(cfg)
-    code = export(prepare(setup.sim_plant, **setup.loop), experiment=setup.name, prefix=prefix, real=real)
+    code = export(cfg, prefix=prefix, real=real)
+    name = code.info["experiment"]
     with _output(ctx, out, overwrite) as folder:
         code.write(folder.path)
-        files = folder.commit(cfg, {"experiment": setup.name, **{k: code.info[k] for k in (
+        files = folder.commit(cfg, {"experiment": name, **{k: code.info[k] for k in (
             "flops_per_step", "state_bytes", "constant_bytes")}})
     if json_out:
         return _print_json({**code.info, "files": [str(f) for f in files]})
     i = code.info
-    console.print(f"{setup.name}: {', '.join(i['exported'])} at {1 / i['dt']:g} Hz; at most {i['flops_per_step']} flops "
+    console.print(f"{name}: {', '.join(i['exported'])} at {1 / i['dt']:g} Hz; at most {i['flops_per_step']} flops "
                   f"per step, state {i['state_bytes'][real]} bytes, constants {i['constant_bytes'][real]} bytes "
                   f"({real})", markup=False, highlight=False)
     console.print(f"wrote {len(files)} files to {out}; `pendulab simulate {config} --controller-from {out}` runs them",

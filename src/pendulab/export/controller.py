@@ -26,8 +26,20 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulab.export.ctranslate import (REAL, Arr, Const, ExportError, Missing, Program, Scalar, Struct, Translator,
-                                        contiguous, parse_functions, real_literal)
+from pendulab.export.ctranslate import (
+    REAL,
+    Arr,
+    Const,
+    ExportError,
+    Missing,
+    Program,
+    Scalar,
+    Struct,
+    Translator,
+    contiguous,
+    parse_functions,
+    real_literal,
+)
 from pendulab.io.outputs import atomic_write
 from pendulab.sim import kernels
 from pendulab.sim.assemble import _call
@@ -54,6 +66,7 @@ class CExport:
 
     def write(self, folder) -> list[Path]:
         """``controller.h``, ``controller.c`` and ``README.md`` into ``folder``, each written whole."""
+        Path(folder).mkdir(parents=True, exist_ok=True)
         out = []
         for name, text in (("controller.h", self.header), ("controller.c", self.source), ("README.md", self.readme)):
             path = Path(folder) / name

@@ -21,9 +21,8 @@ import numpy as np
 
 from pendulab.control.swingup import Supervisor
 from pendulab.errors import ConfigError
-from pendulab.io.config import as_numbers
 from pendulab.estimation.luenberger import LuenbergerObserver
-from pendulab.estimation.model_observer import ModelObserver
+from pendulab.io.config import as_numbers
 from pendulab.sim import assemble
 from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.blocks.base import Context, LoopParams
