@@ -19,7 +19,8 @@ from pendulab.sim.loop import prepare
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="needs gcc to compile the exported C (CI has it)")
 FAST = ["furuta-lqr", "furuta-observer", "furuta-swingup"]
-SLOW = ["fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]
+SLOW = ["furuta-montecarlo", "fivebar-compound-lqr-observer", "fivebar-compound-pfl-observer",
+        "fivebar-spherical-lqr-observer", "fivebar-spherical-pfl-observer"]
 CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in SLOW]
 
 
@@ -89,6 +90,21 @@ def test_software_in_the_loop_gives_the_same_run(runs, name, tmp_path):
     assert np.max(np.abs(a["x"] - b["x"])) <= 1e-9 * max(1.0, np.max(np.abs(a["x"])))
     r = cli("simulate", name, "--out", str(tmp_path / "silf"), "--no-plots", "--controller-from", str(flt), check=False)
     assert r.returncode == 0 and "FAIL" not in r.stdout, r.stdout + r.stderr
+
+
+@pytest.mark.slow
+def test_every_exportable_shipped_experiment_is_checked():
+    """The cases above are every shipped experiment that exports; the others say why they do not."""
+    exportable = []
+    for name in experiment.shipped_experiments():
+        setup = experiment.build(name)
+        try:
+            export_c(prepare(setup.plant, **setup.loop), experiment=name)
+        except ExportError as e:
+            assert any(why in str(e) for why in ("no controller or observer", "add an observer", "analog observer")), e
+        else:
+            exportable.append(name)
+    assert sorted(exportable) == sorted(FAST + SLOW)
 
 
 def test_export_writes_files_without_a_compiler(tmp_path, monkeypatch):

@@ -78,8 +78,8 @@ def lu_factor(A, piv, n):
 def lu_solve(A, piv, B, n, c0, c1):
     """Solve ``A X = B[:, c0:c1]`` in place from the factors of :func:`lu_factor` (no slicing views)."""
     for k in range(n):
-        pk = int(piv[k])
-        if pk != k:
+        pk = min(int(piv[k]), n - 1)  # partial pivoting swaps row k with a row k <= pk < n; saying so
+        if pk > k:  # lets a C compiler see that the row exists (the export, pendulab.export)
             for j in range(c0, c1):
                 t = B[k, j]
                 B[k, j] = B[pk, j]
