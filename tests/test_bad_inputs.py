@@ -192,7 +192,7 @@ def test_interrupt_during_a_run_writes_nothing(tmp_path, monkeypatch):
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(experiment, "run", interrupted)
+    monkeypatch.setattr(experiment, "run_setup", interrupted)
     out = cli("simulate", "furuta-lqr", "--out", str(tmp_path / "o"), check=False)
     assert out.returncode == 130
     assert list(tmp_path.iterdir()) == []

@@ -229,6 +229,7 @@ def f(P, u, x):
     for body, message in (("    while True:\n        pass\n", "statement While"),
                           ("    u[0] = len(u)\n", "reads 'len'"),
                           ("    for i in [1, 2]:\n        pass\n", "only `for name in range"),
-                          ("    v = u[0:k]\n", "slice bounds must be constants")):
+                          ("    v = u[0:k]\n", "slice bounds must be constants"),
+                          ("    g(u, k)\n", "g calls itself")):
         with pytest.raises(ExportError, match=message):
             _translate([f"def g(u, k):\n{body}"], "g", [Arr("u", (2,), (1,)), Scalar("k", "int")])

@@ -201,10 +201,8 @@ def lqr(
     json_out: bool = JsonOpt,
 ):
     """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
-    from pendulab.control import (
-        dlqr,  # deferred: CLI start-up
-        lqr as design,  # deferred: CLI start-up
-    )
+    from pendulab.control import dlqr  # deferred: CLI start-up
+    from pendulab.control import lqr as design  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, False)

@@ -34,8 +34,8 @@ import numpy as np
 from pendulab.errors import PendulabError
 
 REAL, INT = "real", "int"
-MATH = {"sin": 1, "cos": 1, "tan": 1, "sqrt": 1, "atan2": 2, "atan": 1, "asin": 1, "acos": 1, "exp": 1, "log": 1,
-        "floor": 1, "ceil": 1, "fabs": 1, "sinh": 1, "cosh": 1, "tanh": 1}
+MATH = {"sin", "cos", "tan", "sqrt", "atan2", "atan", "asin", "acos", "exp", "log", "floor", "ceil", "fabs", "sinh",
+        "cosh", "tanh"}  # the <math.h> functions math.* maps to
 
 
 class ExportError(PendulabError, ValueError):
@@ -187,6 +187,7 @@ class Program:
     specializations: dict = field(default_factory=dict)  # key -> Emitted
     constants: dict = field(default_factory=dict)  # key -> (name, declaration, bytes (double), bytes (float))
     math_used: set = field(default_factory=set)
+    active: list = field(default_factory=list)  # the functions being translated, outermost first
     _count: int = 0
 
     def fresh(self, stem: str) -> str:
@@ -230,6 +231,8 @@ def specialize(prog: Program, name: str, args: list) -> Emitted:
     key = (name, tuple(value_key(a) for a in args))
     if key in prog.specializations:
         return prog.specializations[key]
+    if name in prog.active:
+        raise ExportError(f"{name} calls itself (through {' → '.join(prog.active)}): recursion is not exported")
     fn = prog.functions[name]
     params = [a.arg for a in fn.args.args]
     if len(params) != len(args):
@@ -262,7 +265,11 @@ def specialize(prog: Program, name: str, args: list) -> Emitted:
             t.bind(p, Struct(tuple(fields)))
         else:
             raise ExportError(f"{name}: cannot pass {a!r} as {p}")
-    body, flops = t.function_body(fn)
+    prog.active.append(name)
+    try:
+        body, flops = t.function_body(fn)
+    finally:
+        prog.active.pop()
     ret = t.return_type
     cname = prog.fresh(name.strip("_"))
     rt = "void" if ret is None else ("pl_real" if ret == REAL else "int")
@@ -310,7 +317,7 @@ class Translator:
             seen = dict(self.types)
             self.env, self.lines, self.arrays, self.return_type = dict(env0), [], [], None
             self.types = {**types0, **{k: v for k, v in seen.items() if k not in types0}}
-            flops = self.block(_body(fn), 1)
+            flops = self.block(fn.body, 1)
             if self.types == seen:
                 break
         decls = list(self.arrays)
@@ -447,12 +454,17 @@ class Translator:
             return self.lower(node.left) + self.lower(node.right)
         return 0
 
-    def constant_int(self, node):
+    def folded(self, node) -> Const | None:
+        """The value of expression ``node`` when it is known at export time (else None)."""
         try:
             v, _ = self.expr(node, 0, quiet=True)
         except ExportError:
             return None
-        return int(v.value) if isinstance(v, Const) and isinstance(v.value, (int, np.integer)) else None
+        return v if isinstance(v, Const) else None
+
+    def constant_int(self, node):
+        v = self.folded(node)
+        return int(v.value) if v is not None and isinstance(v.value, (int, np.integer)) else None
 
     def assign(self, target, value, depth: int, node) -> int:
         if isinstance(target, ast.Tuple):
@@ -616,7 +628,7 @@ class Translator:
             if isinstance(a, Const) and isinstance(b, Const):
                 return Const(bool(_CMP_PY[op](a.value, b.value))), f1 + f2
             a, b = self.scalar(a, e), self.scalar(b, e)
-            return Scalar(f"({a.code} {_CMP[op]} {b.code})", INT), f1 + f2 + 1
+            return Scalar(f"({a.code} {_CMP[op]} {b.code})", INT), f1 + f2 + (REAL in (a.ctype, b.ctype))
         if isinstance(e, ast.BoolOp):
             vals, f = [], 0
             for x in e.values:
@@ -701,13 +713,8 @@ class Translator:
         self.fail(node, f"needs an array, got {type(v).__name__}")
 
     def const_index(self, sl):
-        try:
-            v, _ = self.expr(sl, 0, quiet=True)
-        except ExportError:
-            return None
-        if isinstance(v, Const) and not isinstance(sl, ast.Slice):
-            return v.value
-        return None
+        v = None if isinstance(sl, ast.Slice) else self.folded(sl)
+        return None if v is None else v.value
 
     def index(self, base: Arr, sl, depth: int, node):
         items = sl.elts if isinstance(sl, ast.Tuple) else [sl]
@@ -781,11 +788,8 @@ class Translator:
         self.fail(e, f"operator {op.__name__}")
 
     def const_of(self, node):
-        try:
-            v, _ = self.expr(node, 0, quiet=True)
-        except ExportError:
-            return None
-        return v.value if isinstance(v, Const) else None
+        v = self.folded(node)
+        return None if v is None else v.value
 
     def call(self, e: ast.Call, depth: int):
         fn, _ = self.expr(e.func, depth)
@@ -812,7 +816,7 @@ class Translator:
                 a, b = s
                 ct = REAL if REAL in (a.ctype, b.ctype) else INT
                 cmp = "<" if name == "min" else ">"  # Python: the first argument unless the second is strictly beyond it
-                return Scalar(f"({b.code} {cmp} {a.code} ? {b.code} : {a.code})", ct), f + 1
+                return Scalar(f"({b.code} {cmp} {a.code} ? {b.code} : {a.code})", ct), f + (ct == REAL)
             if name == "abs":
                 x = s[0]
                 if x.ctype == REAL:
@@ -894,10 +898,6 @@ def _assigned_names(node) -> list[str]:
             if isinstance(n, ast.Name):
                 out.append(n.id)
     return out
-
-
-def _body(fn: ast.FunctionDef):
-    return fn.body
 
 
 _OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//", ast.Mod: "%", ast.Pow: "**"}

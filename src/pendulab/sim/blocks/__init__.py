@@ -2,9 +2,9 @@
 
 Sensors: :mod:`.quantizer` (encoders), :mod:`.noise`, :mod:`.measurement_delay`; observers:
 :mod:`.luenberger`, :mod:`.model_copy` (sliding-mode, nonlinear Luenberger); supervisor:
-:mod:`.swing_up`; an exported C controller: :mod:`.foreign`; controllers: :mod:`.state_feedback`, :mod:`.pfl`; actuators: :mod:`.saturation`,
+:mod:`.swing_up`; controllers: :mod:`.state_feedback`, :mod:`.pfl`; actuators: :mod:`.saturation`,
 :mod:`.input_delay`; :mod:`.disturbance`; :mod:`.user` (a user's own controller or observer);
-the contract they keep: :mod:`.base`.
+an exported C controller in the loop: :mod:`.foreign`; the contract they keep: :mod:`.base`.
 
 Within a role, blocks run in the order they are listed here (measurements are quantized,
 then noise is added, then delayed; inputs are saturated, then delayed). A new block is one
