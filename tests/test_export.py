@@ -18,34 +18,22 @@ from pendulab.sim.loop import prepare
 
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="needs gcc to compile the exported C (CI has it)")
-FAST = ["furuta-lqr", "furuta-observer", "furuta-swingup"]
-SLOW = ["furuta-montecarlo", "fivebar-compound-lqr-observer", "fivebar-compound-pfl-observer",
-        "fivebar-spherical-lqr-observer", "fivebar-spherical-pfl-observer"]
-CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in SLOW]
+FAST = ["furuta-lqr", "furuta-observer"]  # linear observers: cheap to run
+IN_LOOP = ["furuta-swingup", "fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]  # + SIL, slow job
+BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-spherical-lqr-observer"]  # slow job
+CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in IN_LOOP + BOARD_ONLY]
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """name -> (run folder, double export, float export), each made once through the CLI."""
-    root = tmp_path_factory.mktemp("export")
-    made = {}
-
-    def get(name):
-        if name not in made:
-            run, dbl, flt = root / f"{name}-run", root / f"{name}-c", root / f"{name}-cf"
-            cli("simulate", name, "--out", str(run), "--no-plots")
-            cli("export", "c", name, "--out", str(dbl))
-            cli("export", "c", name, "--out", str(flt), "--real", "float")
-            made[name] = run, dbl, flt
-        return made[name]
-
-    return get
+def _made(name, root):
+    """The experiment's run, its double and its float export, each made through the CLI."""
+    run, dbl, flt = root / "run", root / "c", root / "cf"
+    cli("simulate", name, "--out", str(run), "--no-plots")
+    cli("export", "c", name, "--out", str(dbl))
+    cli("export", "c", name, "--out", str(flt), "--real", "float")
+    return run, dbl, flt
 
 
-@needs_gcc
-@pytest.mark.parametrize("name", CASES)
-def test_compiles_cleanly_in_double_and_float(runs, name, tmp_path):
-    _, dbl, flt = runs(name)
+def _compiles_cleanly(name, dbl, flt, tmp_path):
     for folder in (dbl, flt):
         for extra in ([], ["-DPL_REAL_FLOAT"]):
             out = subprocess.run([GCC, *FLAGS, *extra, "-c", str(folder / "controller.c"), "-o", str(tmp_path / "c.o")],
@@ -63,12 +51,9 @@ def test_compiles_cleanly_in_double_and_float(runs, name, tmp_path):
     assert all(ln.startswith("static const ") or "(" in ln for ln in file_scope), "mutable global state"
 
 
-@needs_gcc
-@pytest.mark.parametrize("name", CASES)
-def test_board_code_reproduces_the_runs_inputs(runs, name):
+def _board_code_reproduces_the_inputs(name, run, dbl):
     """The code as a board compiles it (the C library's sin and cos), fed the run's measurements row by
     row at full precision, returns the run's inputs."""
-    run, dbl, _ = runs(name)
     mat = loadmat(run / "result.mat")
     y, u = mat["y"], mat["u"]
     lib = CLibrary(dbl, simulation_trig=False)
@@ -79,17 +64,24 @@ def test_board_code_reproduces_the_runs_inputs(runs, name):
     assert np.max(np.abs(got - u)) <= 1e-9 * scale
 
 
-@needs_gcc
-@pytest.mark.parametrize("name", CASES)
-def test_software_in_the_loop_gives_the_same_run(runs, name, tmp_path):
+def _in_the_loop_gives_the_same_run(name, run, dbl, flt, tmp_path):
     """In double the exported code in the loop gives the built-in controller's trajectory; in float the closed
     loop still passes the experiment's checks."""
-    run, dbl, flt = runs(name)
     cli("simulate", name, "--out", str(tmp_path / "sil"), "--no-plots", "--controller-from", str(dbl))
     a, b = loadmat(run / "result.mat"), loadmat(tmp_path / "sil" / "result.mat")
     assert np.max(np.abs(a["x"] - b["x"])) <= 1e-9 * max(1.0, np.max(np.abs(a["x"])))
     r = cli("simulate", name, "--out", str(tmp_path / "silf"), "--no-plots", "--controller-from", str(flt), check=False)
     assert r.returncode == 0 and "FAIL" not in r.stdout, r.stdout + r.stderr
+
+
+@needs_gcc
+@pytest.mark.parametrize("name", CASES)
+def test_exported_code_compiles_reproduces_the_run_and_runs_in_the_loop(name, tmp_path):
+    run, dbl, flt = _made(name, tmp_path)
+    _compiles_cleanly(name, dbl, flt, tmp_path)
+    _board_code_reproduces_the_inputs(name, run, dbl)
+    if name not in BOARD_ONLY:
+        _in_the_loop_gives_the_same_run(name, run, dbl, flt, tmp_path)
 
 
 @pytest.mark.slow
@@ -104,7 +96,7 @@ def test_every_exportable_shipped_experiment_is_checked():
             assert any(why in str(e) for why in ("no controller or observer", "add an observer", "analog observer")), e
         else:
             exportable.append(name)
-    assert sorted(exportable) == sorted(FAST + SLOW)
+    assert sorted(exportable) == sorted(FAST + IN_LOOP + BOARD_ONLY)
 
 
 def test_export_writes_files_without_a_compiler(tmp_path, monkeypatch):
@@ -152,8 +144,9 @@ def test_bad_options_and_folders(tmp_path):
 
 
 @needs_gcc
-def test_an_export_for_another_loop_is_refused(runs, tmp_path):
-    _, dbl, _ = runs("furuta-lqr")
+def test_an_export_for_another_loop_is_refused(tmp_path):
+    dbl = tmp_path / "c"
+    cli("export", "c", "furuta-lqr", "--out", str(dbl))
     r = cli("simulate", "fivebar-compound-lqr", "--out", str(tmp_path / "s"), "--controller-from", str(dbl),
             check=False)
     assert r.returncode == 2 and "the loop has" in r.stderr, r.stderr

@@ -40,7 +40,8 @@ def read_export(folder) -> tuple[str, str, dict]:
     """The exported header and source in ``folder`` and the constants the header defines."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise ExportError(f"--controller-from {folder}: no such folder (write one with `pendulab export c`)")
+        what = "is a file: give the folder that holds it" if folder.exists() else "no such folder"
+        raise ExportError(f"--controller-from {folder}: {what} (write one with `pendulab export c`)")
     texts = []
     for name in ("controller.h", "controller.c"):
         path = folder / name
@@ -88,18 +89,20 @@ def build(folder, real: str | None = None, simulation_trig: bool = True) -> Path
     if shim:
         objects, extra = _simulation_trig(cc, work)
     _compile(cc, [*flags, *extra, "-fPIC", "-shared", "-o", str(tmp), str(work / "controller.c"), *objects, "-lm"],
-             f"{folder}/controller.c", tmp)
+             f"{folder}/controller.c", tmp, shown=(work, folder))
     os.replace(tmp, lib)
     return lib
 
 
-def _compile(cc: str, args: list, what: str, tmp: Path | None = None) -> None:
+def _compile(cc: str, args: list, what: str, tmp: Path | None = None, shown: tuple | None = None) -> None:
+    """Run the compiler; a failure is one line: the first error, with the build folder shown as ``shown[1]``."""
     run = subprocess.run([cc, *args], capture_output=True, text=True)
     if run.returncode != 0:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
         lines = [ln for ln in run.stderr.splitlines() if "error" in ln] or run.stderr.strip().splitlines() or ["?"]
-        raise ExportError(f"{what} does not compile with {Path(cc).name} {' '.join(FLAGS)}: {lines[0]}")
+        first = lines[0].replace(str(shown[0]), str(shown[1])) if shown else lines[0]
+        raise ExportError(f"{what} does not compile with {Path(cc).name} {' '.join(FLAGS)}: {first}")
 
 
 def _simulation_trig(cc: str, work: Path) -> tuple[list, list]:
