@@ -385,10 +385,10 @@ def _readme(info: dict, prefix: str) -> str:
     meas = "\n".join(f"| `y[{i}]` | `{m['name']}` | {m['unit']} |" for i, m in enumerate(info["measurements"]))
     inputs = "\n".join(f"| `u[{j}]` | `{m['name']}` | {m['unit']} |" for j, m in enumerate(info["inputs"]))
     if info["encoder_resolution"] is not None:
-        read = (f"        long counts[{P}_NY];\n        read_encoders(counts);            /* yours: counts since power-up */\n"
-                f"        {p}_measurement_from_counts(counts, y);")
+        read = (f"    long counts[{P}_NY];\n    read_encoders(counts);                /* yours: counts since power-up */\n"
+                f"    {p}_measurement_from_counts(counts, y);")
     else:
-        read = "        read_sensors(y);                  /* yours: the measurements, in the units above */"
+        read = "    read_sensors(y);                      /* yours: the measurements, in the units above */"
     rate = 1.0 / info["dt"]
     return f"""# Controller exported by pendulab {info['pendulab']}
 
@@ -419,7 +419,8 @@ and writes the input to apply until the next sample:
 {inputs}
 
 Called with row k of an experiment's measurements it returns row k of the experiment's input
-(`pendulab simulate {info['experiment']} --controller-from DIR` runs this very code in the simulated loop).
+(for a run without input delay: a delay is the rig's, after this code).
+`pendulab simulate {info['experiment']} --controller-from DIR` runs this very code in the simulated loop.
 Left to the rig: {', '.join(info['plant_side']) or 'nothing'}.
 Cost per step: at most {info['flops_per_step']} floating-point operations; state
 {info['state_bytes']['double']} bytes (double) / {info['state_bytes']['float']} (float); constants
