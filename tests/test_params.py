@@ -42,7 +42,7 @@ def test_unknown_names_get_suggestions(furuta):
         furuta.params.with_values(mm1=1.0)
     with pytest.raises(ModelError, match="unknown key 'furutta'; did you mean 'furuta'"):
         resolve("furutta")
-    with pytest.raises(ModelError, match="parameter set of furuta: unknown key 'unam202'"):
+    with pytest.raises(ModelError, match=r"parameter set of furuta \(.*\): unknown key 'unam202'"):
         get_system("furuta").model().parameters("unam202")
 
 
@@ -65,3 +65,102 @@ def test_matrix_from_file_and_errors(tmp_path):
         parse_matrix("diag(1,2,3)", 2, "--Q")
     with pytest.raises(ConfigError, match="expected diag"):
         parse_matrix("eye(2)", 2, "--Q")
+
+
+# --- your own parameter file (issue 15) ------------------------------------------------------
+
+def _file(tmp_path, furuta, **changes):
+    """The shipped set as a user's file, with entries changed (None: left out)."""
+    from pendulab.params import as_toml
+
+    text = as_toml(furuta.params, get_system("furuta"))
+    lines, seen = [], set()
+    for ln in text.splitlines():
+        key = ln.split(" = ", 1)[0]
+        if ln == "[parameters]" and "variant" in changes:
+            lines.append(f"variant = {changes['variant']}")
+            seen.add("variant")
+        if key in changes:
+            seen.add(key)
+            if changes[key] is None:
+                continue
+            ln = f"{key} = {changes[key]}"
+        lines.append(ln)
+    lines += [f"{k} = {v}" for k, v in changes.items() if k not in seen]
+    path = tmp_path / "mine.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_params_toml_round_trips_to_the_last_bit(tmp_path):
+    from test_cli import cli
+
+    path = tmp_path / "mine.toml"
+    path.write_text(cli("params", "furuta", "--set", "unam2020", "--toml").stdout)
+    a, b = cli("linearize", "furuta", "--set", "unam2020", "--json").stdout, cli(
+        "linearize", "furuta", "--set", str(path), "--json").stdout
+    assert a == b
+    mine = resolve("furuta", str(path))
+    assert mine.params.values == resolve("furuta", "unam2020").params.values and mine.model.variant == "thesis"
+
+
+def test_a_user_file_is_accepted_where_a_set_is(tmp_path, furuta):
+    from pendulab import experiment
+
+    path = _file(tmp_path, furuta, m2='{ value = 0.25, unit = "kg", source = "my scale" }')
+    plant = resolve("furuta", str(path))
+    assert plant.params.values["m2"] == 0.25 and plant.params.sources["m2"] == "my scale"
+    cfg = experiment.load("furuta-lqr")
+    cfg["model"]["parameter_set"] = str(path)
+    cfg["simulation"]["duration"] = 0.05
+    assert experiment.build(cfg).plant.params.values["m2"] == 0.25
+
+
+@pytest.mark.parametrize("changes, error, match", [
+    ({"m22": '{ value = 0.3, unit = "kg" }'}, ParameterError, r"mine.toml: .*unknown key 'm22'; did you mean 'm2'"),
+    ({"m2": '{ value = 0.3 }'}, ParameterError, r"m2 in .*mine.toml: no unit; furuta declares m2 in 'kg'"),
+    ({"m2": '{ value = 0.3, unit = "g" }'}, ParameterError, r"m2 in .*: unit = 'g'; furuta declares m2 in 'kg'"),
+    ({"m2": '{ value = "heavy", unit = "kg" }'}, ParameterError, r"m2.value = 'heavy' in .*: must be a finite number"),
+    ({"m2": '{ value = nan, unit = "kg" }'}, ParameterError, r"m2.value = nan .*: must be a finite number"),
+    ({"m2": '{ value = 0.3, unit = "kg", sorce = "x" }'}, ConfigError, r"unknown key 'sorce'; did you mean 'source'"),
+    ({"m2": None}, ParameterError, r"lacks \['m2'\] required by furuta"),
+    ({"variant": '"thesys"'}, ConfigError, r"variant in .*: unknown key 'thesys'; did you mean 'thesis'"),
+])
+def test_bad_parameter_files_name_the_entry(tmp_path, furuta, changes, error, match):
+    path = _file(tmp_path, furuta, **changes)
+    with pytest.raises(error, match=match):
+        resolve("furuta", str(path))
+
+
+def test_an_override_the_variant_does_not_use_is_an_error():
+    from pendulab import experiment
+
+    cfg = experiment.load("furuta-lqr")
+    cfg["model"]["parameters"] = {"L": 1e-3}  # armature inductance: only the inductance option uses it
+    with pytest.raises(ConfigError, match=r"model.parameters of furuta \(thesis variant.*unknown key 'L'"):
+        experiment.build(cfg)
+
+
+@pytest.mark.parametrize("values", [{"lc1": 0.0}, {"Jm": 0.0}, {"bm": 0.0}, {"d1": 0.0, "d2": 0.0},
+                                    {"lc1": 0.0, "Jm": 0.0, "bm": 0.0, "d1": 0.0, "d2": 0.0}])
+def test_what_physics_allows_is_accepted(furuta, values):
+    from pendulab.analysis.linearize import linearize
+
+    plant = furuta.model.plant(furuta.params.with_values(**values))
+    assert np.all(np.isfinite(linearize(plant, "upright").A))
+
+
+@pytest.mark.parametrize("name, value, match", [
+    ("l1", 0.0, r"l1 = 0.0: arm length .* must be > 0"),
+    ("lc2", -0.01, r"lc2 = -0.01: .* must be >= 0"),
+    ("Jm", -1e-6, r"Jm = -1e-06: motor rotor inertia .* must be >= 0"),
+    ("g", 0.0, r"g = 0.0: .* must be > 0"),
+])
+def test_what_physics_forbids_is_refused(furuta, name, value, match):
+    with pytest.raises(ParameterError, match=match):
+        furuta.model.plant(furuta.params.with_values(**{name: value}))
+
+
+def test_a_suspicious_value_warns(furuta):
+    with pytest.warns(UserWarning, match=r"lc1 = 0.2 m > l1 = 0.1729 m .*beyond the link's far end"):
+        furuta.model.plant(furuta.params.with_values(lc1=0.2))

@@ -29,7 +29,8 @@ console = Console()
 err_console = Console(stderr=True)
 
 JsonOpt = typer.Option(False, "--json", help="Print machine-readable JSON instead of tables.")
-SetOpt = typer.Option(None, "--set", help="Parameter set (see `pendulab models`).")
+SetOpt = typer.Option(None, "--set", help="Parameter set: a shipped one (see `pendulab models`) or the path of your "
+                      "own file (`pendulab params SYSTEM --toml` writes one to start from).")
 AtOpt = typer.Option("upright", "--at", help="Operating point: a named equilibrium or x1,x2,... (rad).")
 OverwriteOpt = typer.Option(False, "--overwrite", help="Replace the previous run in --out (its files are removed first).")
 INTERRUPTED = 130  # exit status of a command stopped by Ctrl-C (128 + SIGINT)
@@ -133,15 +134,22 @@ def models(json_out: bool = JsonOpt):
 
 @app.command()
 def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set_name: Optional[str] = SetOpt,
-           json_out: bool = JsonOpt):
+           json_out: bool = JsonOpt,
+           toml: bool = typer.Option(False, "--toml", help="Print the set as a complete parameter file, which --set "
+                                     "FILE accepts back unchanged (a start for your own rig's values).")):
     """Parameter values with units and sources."""
+    from pendulab.params import as_toml, load_parameter_set  # deferred: CLI start-up
     from pendulab.systems import get_system  # deferred: CLI start-up
 
     system = get_system(model)
     set_name = set_name or next(iter(system.parameter_sets))
-    from pendulab.params import load_parameter_set  # deferred: CLI start-up
-
     ps = load_parameter_set(system, set_name)
+    if toml:
+        if ps.variant is None and set_name in system.parameter_sets:
+            from dataclasses import replace  # deferred: CLI start-up
+
+            ps = replace(ps, variant=system.parameter_sets[set_name])
+        return typer.echo(as_toml(ps, system), nl=False)
     rows = [{"name": k, "value": v, "unit": ps.units[k], "description": system.spec(k).description,
              "source": ps.sources[k]} for k, v in ps.values.items()]
     if json_out:

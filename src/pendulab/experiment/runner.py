@@ -2,7 +2,8 @@
 
 ```toml
 name = "furuta-lqr"
-[model]       name = "furuta", parameter_set = "unam2020"      # or a linear model name
+[model]       name = "furuta", parameter_set = "unam2020"      # or a linear model name; a set or "my-rig.toml"
+              parameters = { m2 = 0.25 }                        # optional: values that replace the set's
 [simulation]  duration = 5.0, sample_rate = 1000.0, substeps = 1,
               initial_state = [0, 170, 0, 0], angle_unit = "deg", seed = 1
 [design]      at = "upright", model = "furuta-thesis-2.52"      # model: optional design model
@@ -21,7 +22,9 @@ name = "furuta-lqr"
 [[disturbance]] t = 3.27, joint = "q3", impulse = 0.002   # N·m·s, applied over one sample
 [montecarlo], [tune]                                       # defaults of `pendulab montecarlo` and `tune`
 ```
-``[model] perturbation = 0.2, perturbation_seed = 7`` simulates a plant whose masses,
+``parameter_set`` is a shipped set's name or the path of a parameter file (the format of the
+shipped sets, :mod:`pendulab.params`); ``[model] parameters`` replaces single values (SI), and
+only names the model's equations use. ``[model] perturbation = 0.2, perturbation_seed = 7`` simulates a plant whose masses,
 inertias and friction are drawn ±20 % (lengths kept) while every design uses the nominal
 set; ``controller.type = "pfl"`` wraps the LQR gain in partial feedback linearization.
 Angles in ``initial_state``/``initial_estimate`` are degrees when ``angle_unit = "deg"``
@@ -43,7 +46,7 @@ from pendulab.analysis.linearize import linearize
 from pendulab.analysis.roa import estimate_roa
 from pendulab.control import dlqr, lqr, pfl, place
 from pendulab.control.swingup import Supervisor, energy_swing_up, supervisor
-from pendulab.errors import ConfigError
+from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation import luenberger
 from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer, without_friction
 from pendulab.estimation.sliding_mode import gains_from_pole
@@ -196,6 +199,11 @@ def build(config, name: str | None = None) -> Setup:
             raise ConfigError(f"model.parameters.{bad[0]} = {over[bad[0]]!r}: must be a number")
         if not hasattr(plant, "params") or plant.params is None:
             raise ConfigError(f"model.parameters: {m['name']} is a linear model with no parameters")
+        used = plant.model.compiled.param_names
+        for k in over:
+            if k not in used:
+                raise unknown_key_error(ConfigError, f"model.parameters of {m['name']} ({plant.model.variant} variant, "
+                                        "the parameters its equations use)", k, list(used))
         plant = plant.model.plant(plant.params.with_values(**{k: float(v) for k, v in over.items()}))
     sim_plant = plant
     if "perturbation" in m:

@@ -3,24 +3,34 @@
 A parameter set file ``<system>/<name>.toml`` gives every value with its unit and
 source (a file with ``base = "<other set>"`` lists only what it changes)::
 
+    description = "..."
+    variant = "thesis"        # optional: the model variant the set is for (default: the system's first)
     [parameters]
     m1 = { value = 0.107, unit = "kg", source = "F Table 3.5" }
     R  = { from = "motor-characterization", unit = "ohm", source = "..." }
 
 ``from = "motor-characterization"`` takes the value that pendulab's own regression
 computes from the shipped test data (:mod:`pendulab.identification.motor`).
+
+A user's own file in the same format is accepted wherever a set name is (a path ending in
+``.toml``, or any existing file); ``pendulab params SYSTEM --set NAME --toml`` prints a shipped
+set as such a file, complete, to start from.
 """
 
 from __future__ import annotations
 
+import json
 import tomllib
+import warnings
 from dataclasses import dataclass, field, replace
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
 from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
 from pendulab.identification.motor import characterize
+from pendulab.io.config import read_toml
 from pendulab.plants import LinearModel
 
 
@@ -34,6 +44,7 @@ class ParameterSet:
     units: dict[str, str] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
     description: str = ""
+    variant: str | None = None  # the model variant the set is for, when its file says
 
     def vector(self, model) -> np.ndarray:
         """Values in the order of ``model.compiled.param_names``, after validation."""
@@ -77,8 +88,15 @@ def check_physical(model, params: ParameterSet, p: np.ndarray) -> None:
             raise ParameterError(f"{name} = {value!r}: {spec.description} must be > 0 ({spec.unit})")
         if spec.rule == "nonnegative" and not value >= 0:
             raise ParameterError(f"{name} = {value!r}: {spec.description} must be >= 0 ({spec.unit})")
+    values = dict(zip(model.compiled.param_names, p.tolist()))
     if model.system.check_params is not None:
-        model.system.check_params(dict(zip(model.compiled.param_names, p.tolist())))
+        model.system.check_params(values)
+    for name, value in values.items():  # possible but suspicious: a centre of mass beyond its link's far end
+        length = values.get("l" + name[2:]) if name.startswith("lc") else None
+        if length is not None and value > length:
+            warnings.warn(f"{name} = {value!r} m > l{name[2:]} = {length!r} m in parameter set {params.name!r}: the "
+                          "centre of mass lies beyond the link's far end (a counterweighted link?); check the value",
+                          stacklevel=3)
     for label, I in zip(model.compiled.inertia_labels, model.compiled.inertia_tensors(p)):
         check_inertia(label, I)
 
@@ -107,39 +125,90 @@ def _read_toml(package: str, path: str) -> dict:
 
 
 ENTRY_KEYS = ("value", "from", "unit", "source")
+FILE_KEYS = ("description", "base", "variant", "parameters")
+
+
+def is_file(name: str) -> bool:
+    """Whether a parameter-set name is a path to the user's own file (not a shipped set's name)."""
+    return str(name).endswith(".toml") or Path(name).is_file()
 
 
 def load_parameter_set(system, name: str) -> ParameterSet:
-    """Load ``params/<system.id>/<name>.toml``, checking units against the system's declarations."""
-    if name not in system.parameter_sets:
-        raise unknown_key_error(ModelError, f"parameter set of {system.id}", name, list(system.parameter_sets))
-    data = _read_toml(__name__, f"{system.params_folder or system.id}/{name}.toml")
+    """Load ``params/<system.id>/<name>.toml``, or the user's file at path ``name``, checking every
+    parameter's name and unit against the system's declarations."""
+    if is_file(name):
+        where = str(name)
+        data = read_toml(Path(name))
+    elif name not in system.parameter_sets:
+        raise unknown_key_error(ModelError, f"parameter set of {system.id} (a shipped set's name, or a path to a "
+                                "parameter file)", name, list(system.parameter_sets))
+    else:
+        where = f"{name}.toml"
+        data = _read_toml(__name__, f"{system.params_folder or system.id}/{name}.toml")
     for k in data:
-        if k not in ("description", "base", "parameters"):
-            raise unknown_key_error(ConfigError, f"parameter set {name}.toml", k, ("description", "base", "parameters"))
+        if k not in FILE_KEYS:
+            raise unknown_key_error(ConfigError, f"parameter set {where}", k, FILE_KEYS)
+    if "variant" in data and data["variant"] not in system.variants:
+        raise unknown_key_error(ConfigError, f"variant in {where}", data["variant"], list(system.variants))
+    if not isinstance(data.get("parameters"), dict):
+        raise ConfigError(f"{where}: needs a [parameters] table (name = {{ value = ..., unit = ..., source = ... }})")
     base = load_parameter_set(system, data["base"]) if "base" in data else None
     values = dict(base.values) if base else {}
     units = dict(base.units) if base else {}
     sources = dict(base.sources) if base else {}
     derived = None
     for key, entry in data["parameters"].items():
-        spec = system.spec(key)
+        try:
+            spec = system.spec(key)
+        except ModelError as e:
+            raise ParameterError(f"{where}: {e}") from None
+        if not isinstance(entry, dict):
+            raise ConfigError(f"{key} = {entry!r} in {where}: give {{ value = ..., unit = {spec.unit!r}, source = ... }}")
         for k in entry:
             if k not in ENTRY_KEYS:
-                raise unknown_key_error(ConfigError, f"parameter {key} in {name}.toml", k, ENTRY_KEYS)
+                raise unknown_key_error(ConfigError, f"parameter {key} in {where}", k, ENTRY_KEYS)
         if entry.get("unit") != spec.unit:
-            raise ParameterError(f"{key}.unit = {entry.get('unit')!r} in {name}.toml: {system.id} declares {spec.unit!r}")
+            got = "no unit" if "unit" not in entry else f"unit = {entry['unit']!r}"
+            raise ParameterError(f"{key} in {where}: {got}; {system.id} declares {key} in {spec.unit!r}")
         if "from" in entry:
             if entry["from"] != "motor-characterization":
-                raise ConfigError(f"{key}.from = {entry['from']!r}: only 'motor-characterization' is known")
+                raise ConfigError(f"{key}.from = {entry['from']!r} in {where}: only 'motor-characterization' is known")
             if derived is None:
-
                 derived = characterize().parameters()
             values[key] = derived[key]
         else:
-            values[key] = float(entry["value"])
+            v = entry.get("value")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ParameterError(f"{key}.value = {v!r} in {where}: must be a finite number ({spec.unit})")
+            values[key] = float(v)
         units[key], sources[key] = spec.unit, entry.get("source", "")
-    return ParameterSet(name, system.id, values, units, sources, data.get("description", ""))
+    return ParameterSet(str(name), system.id, values, units, sources, data.get("description", ""),
+                        data.get("variant", base.variant if base else None))
+
+
+def variant_of(system, name: str) -> str:
+    """The model variant a parameter set is for: a shipped set's registered one, or a file's ``variant``
+    (default: the system's first)."""
+    if is_file(name):
+        return load_parameter_set(system, name).variant or next(iter(system.variants))
+    if name not in system.parameter_sets:
+        raise unknown_key_error(ModelError, f"parameter set of {system.id} (a shipped set's name, or a path to a "
+                                "parameter file)", name, list(system.parameter_sets))
+    return system.parameter_sets[name]
+
+
+def as_toml(params: ParameterSet, system) -> str:
+    """``params`` as a complete parameter file (every value written to the last bit), which
+    :func:`load_parameter_set` reads back unchanged."""
+    lines = [f"# {system.id} parameter set {params.name!r}, written by pendulab",
+             f"description = {json.dumps(params.description)}"]
+    if params.variant:
+        lines.append(f"variant = {json.dumps(params.variant)}")
+    lines += ["", "[parameters]"]
+    for k, v in params.values.items():
+        lines.append(f"{k} = {{ value = {v!r}, unit = {json.dumps(params.units[k])}, "
+                     f"source = {json.dumps(params.sources.get(k, ''))} }}")
+    return "\n".join(lines) + "\n"
 
 
 # --- named linear models ------------------------------------------------------------------

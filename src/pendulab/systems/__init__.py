@@ -10,7 +10,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from pendulab.errors import ModelError, unknown_key_error
-from pendulab.params import linear_model_names, load_linear_model
+from pendulab.params import linear_model_names, load_linear_model, variant_of
 from pendulab.plants import Plant
 from pendulab.systems.base import Model, ParamSpec, System
 from pendulab.systems.fivebar import FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL
@@ -29,16 +29,15 @@ def get_system(name: str) -> System:
 
 
 def resolve(name: str, parameter_set: str | None = None, variant: str | None = None, **options):
-    """A plant by name: a system bound to a parameter set (model options passed on), or a shipped linear model."""
+    """A plant by name: a system bound to a parameter set (a shipped set's name or the path of a parameter
+    file; model options passed on), or a shipped linear model."""
     if name in linear_model_names():
         if parameter_set is not None:
             raise ModelError(f"--set = {parameter_set!r}: {name} is a printed linear model and has no parameter sets")
         return load_linear_model(name)
     system = get_system(name)
     if parameter_set is not None and variant is None:
-        if parameter_set not in system.parameter_sets:
-            raise unknown_key_error(ModelError, f"parameter set of {name}", parameter_set, list(system.parameter_sets))
-        variant = system.parameter_sets[parameter_set]
+        variant = variant_of(system, parameter_set)
     return system.model(variant, **options).plant(parameter_set)
 
 

@@ -39,7 +39,7 @@ MOTOR_PARAMS = (  # the symbols pendulab.actuators.DCMotor adds, declared for th
     ParamSpec("R", "ohm", "motor armature resistance"),
     ParamSpec("km", "N m/A", "motor torque constant"),
     ParamSpec("ke", "V s/rad", "motor back-EMF constant (0: ideal current drive)", "nonnegative"),
-    ParamSpec("Jm", "kg m^2", "motor rotor inertia"),
+    ParamSpec("Jm", "kg m^2", "motor rotor inertia (0: an idealised motor)", "nonnegative"),
     ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
     ParamSpec("L", "H", "motor armature inductance (inductance option)"),
 )

@@ -29,11 +29,11 @@ from pendulab.systems.base import MOTOR_PARAMS, ParamSpec, System, inverted, res
 PARAMS = (
     ParamSpec("m1", "kg", "arm mass"),
     ParamSpec("l1", "m", "arm length (joint 1 axis to pendulum joint)"),
-    ParamSpec("lc1", "m", "arm centre-of-mass distance"),
+    ParamSpec("lc1", "m", "arm centre-of-mass distance (0: an arm balanced on its axis)", "nonnegative"),
     ParamSpec("Iyy1", "kg m^2", "arm inertia about the vertical axis through its centre of mass"),
     ParamSpec("m2", "kg", "pendulum mass"),
     ParamSpec("l2", "m", "pendulum length"),
-    ParamSpec("lc2", "m", "pendulum centre-of-mass distance from its joint"),
+    ParamSpec("lc2", "m", "pendulum centre-of-mass distance from its joint", "nonnegative"),
     ParamSpec("Ixx2", "kg m^2", "pendulum inertia about its long axis (full variant)", "nonnegative"),
     ParamSpec("Iyy2", "kg m^2", "pendulum transverse inertia about its centre of mass"),
     ParamSpec("Izz2", "kg m^2", "pendulum inertia about the joint axis direction (full variant)"),
