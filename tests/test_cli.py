@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -143,3 +144,25 @@ def test_identify_friction_on_a_recorded_run(tmp_path):
             assert abs(b[j]["parameters"][k] - true) < 0.1 * true
     out = cli("identify", "friction", str(tmp_path / "run" / "trajectory.csv"), "--model", "lugre", check=False)
     assert out.returncode == 2 and "friction model" in out.stderr
+
+
+def test_output_a_person_can_read(tmp_path, monkeypatch):
+    """Shipped files can be copied as a start; names a user types are never cut; help shows literal brackets."""
+    import tomllib
+
+    from pendulab import experiment
+
+    shown = cli("experiments", "--show", "furuta-lqr").stdout
+    assert tomllib.loads(shown) == experiment.load("furuta-lqr")
+    (tmp_path / "mine.toml").write_text(shown)
+    assert experiment.load(tmp_path / "mine.toml") == experiment.load("furuta-lqr")
+    rows = json.loads(cli("experiments", "--json").stdout)
+    assert all(Path(r["path"]).is_file() and r["description"] for r in rows)
+    monkeypatch.setenv("COLUMNS", "80")
+    table = cli("models").stdout
+    for name in ("unam2020-full", "cicese2020-lowfriction", "fivebar-spherical", "furuta-thesis-2.52"):
+        assert name in table
+    assert "[expect]" in cli("simulate", "--help").stdout
+    assert "[montecarlo]" in cli("montecarlo", "--help").stdout
+    out = cli("experiments", "--show", "furuta-lq", check=False)
+    assert out.returncode == 2 and "did you mean 'furuta-lqr'" in out.stderr

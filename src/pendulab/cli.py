@@ -23,7 +23,7 @@ from rich.table import Table
 
 from pendulab.errors import ConfigError, PendulabError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="pendulab: from equations to verified controllers for underactuated pendulums.")
 console = Console()
 err_console = Console(stderr=True)
@@ -117,16 +117,18 @@ def models(json_out: bool = JsonOpt):
     }
     if json_out:
         return _print_json(data)
-    t = Table(title="systems")
-    for c in ("id", "title", "variants", "parameter sets", "equilibria"):
-        t.add_column(c, no_wrap=c == "id")
+    t = Table(title="systems", show_lines=True)
+    width = max(len(s["id"]) for s in data["systems"])
+    t.add_column("id: title", min_width=width, ratio=1)
+    for c in ("variants", "parameter sets", "equilibria"):  # the names a user types are never cut
+        t.add_column(c, no_wrap=True)
     for s in data["systems"]:
-        t.add_row(s["id"], s["title"], ", ".join(s["variants"]),
-                  ", ".join(f"{k} ({v})" for k, v in s["parameter_sets"].items()), ", ".join(s["equilibria"]))
+        t.add_row(f"{s['id']}: {s['title']}", "\n".join(s["variants"]),
+                  "\n".join(f"{k} ({v})" for k, v in s["parameter_sets"].items()), "\n".join(s["equilibria"]))
     console.print(t)
     t = Table(title="linear models")
-    t.add_column("id")
-    t.add_column("source")
+    t.add_column("id", no_wrap=True)
+    t.add_column("source", overflow="fold")
     for lm in data["linear_models"]:
         t.add_row(lm["id"], lm["source"])
     console.print(t)
@@ -291,16 +293,29 @@ def simulate(
 
 
 @app.command()
-def experiments(json_out: bool = JsonOpt):
-    """List the shipped experiment files."""
-    from pendulab import experiment  # deferred: CLI start-up
+def experiments(show: Optional[str] = typer.Option(None, "--show", help="Print the file of this shipped experiment "
+                                                   "(start your own: pendulab experiments --show furuta-lqr > mine.toml)."),
+                json_out: bool = JsonOpt):
+    """List the shipped experiment files: name, path and description."""
+    from importlib import resources  # deferred: CLI start-up
 
-    rows = [{"name": n, "description": experiment.load(n).get("description", "")} for n in experiment.shipped_experiments()]
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.errors import unknown_key_error  # deferred: CLI start-up
+
+    names = experiment.shipped_experiments()
+    folder = resources.files("pendulab.experiments")
+    if show is not None:
+        if show not in names:
+            raise unknown_key_error(ConfigError, "--show: shipped experiment", show, names)
+        return typer.echo(folder.joinpath(f"{show}.toml").read_text(), nl=False)
+    rows = [{"name": n, "path": str(folder.joinpath(f"{n}.toml")), "description": experiment.load(n).get("description", "")}
+            for n in names]
     if json_out:
         return _print_json(rows)
-    t = Table(title="shipped experiments (pendulab simulate NAME)")
-    t.add_column("name")
-    t.add_column("description")
+    t = Table(title="shipped experiments (pendulab simulate NAME; pendulab experiments --show NAME prints one)",
+              caption=f"files in {folder}")
+    t.add_column("name", no_wrap=True)
+    t.add_column("description", overflow="fold")
     for r in rows:
         t.add_row(r["name"], r["description"])
     console.print(t)
