@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from pendulab.cli import main
@@ -166,3 +167,15 @@ def test_output_a_person_can_read(tmp_path, monkeypatch):
     assert "[montecarlo]" in cli("montecarlo", "--help").stdout
     out = cli("experiments", "--show", "furuta-lq", check=False)
     assert out.returncode == 2 and "did you mean 'furuta-lqr'" in out.stderr
+
+
+def test_lqr_json_gives_the_closed_loop_system():
+    import control
+
+    for extra in ([], ["--dt", "0.001"]):
+        d = json.loads(cli("lqr", "furuta-thesis-2.52", "--Q", "100*diag(25,25,1,1)", "--R", "1", "--json", *extra).stdout)
+        c = d["closed_loop"]
+        sys_cl = control.ss(c["A"], c["B"], c["C"], c["D"], *([c["dt"]] if c["dt"] else []))
+        ev = sorted(np.linalg.eigvals(sys_cl.A), key=lambda z: (z.real, z.imag))
+        assert np.allclose([[z.real, z.imag] for z in ev], d["closed_loop_eigenvalues"], atol=1e-9)
+        assert c["input_names"] == ["r_V"] and len(c["state_names"]) == 4

@@ -210,16 +210,28 @@ def lqr(
     deg: bool = typer.Option(False, "--deg", help="Angles in --at are degrees."),
     json_out: bool = JsonOpt,
 ):
-    """LQR gain and closed-loop eigenvalues (continuous, or discrete with --dt)."""
+    """LQR gain, closed-loop eigenvalues and the closed-loop system u = u_eq + r - K (x - x_eq) (continuous, or
+    discrete on the ZOH model with --dt; --json gives its A, B, C, D for control.ss(A, B, C, D[, dt]))."""
     from pendulab.control import dlqr  # deferred: CLI start-up
     from pendulab.control import lqr as design  # deferred: CLI start-up
+    from pendulab.control.statefeedback import discretize  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     _, lin = _linear(model, set_name, at, deg, False)
     Qm, Rm = parse_matrix(Q, lin.nx, "--Q"), parse_matrix(R, lin.nu, "--R")
     fb = design(lin, Qm, Rm) if dt is None else dlqr(lin, Qm, Rm, dt)
+    if dt is None:
+        cl = lin.closed_loop(fb)
+        A, B, C = cl.A, cl.B, cl.C
+    else:
+        Ad, Bd = discretize(lin.A, lin.B, dt)
+        A, B, C = Ad - Bd @ fb.K, Bd, lin.C
     data = {"model": model, "state_names": list(lin.state_names), "x_eq": lin.x_eq.tolist(),
-            "Q": Qm.tolist(), "R": Rm.tolist(), **fb.as_dict()}
+            "Q": Qm.tolist(), "R": Rm.tolist(), **fb.as_dict(),
+            "closed_loop": {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": np.zeros((C.shape[0], lin.nu)).tolist(),
+                            "dt": dt, "state_names": list(lin.state_names),
+                            "input_names": [f"r_{n}" for n in lin.input_names],
+                            "output_names": [f"{n}_meas" for n in lin.output_names]}}
     if json_out:
         return _print_json(data)
     np.set_printoptions(precision=5, suppress=True, linewidth=120)
