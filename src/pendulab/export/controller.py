@@ -111,8 +111,9 @@ def exported_blocks(loop) -> list:
     return out
 
 
-def step_source(loop, blocks: list) -> tuple[str, list]:
-    """Python source of ``controller_step`` (the board's sample) and its parameter names."""
+def step_source(loop, blocks: list) -> str:
+    """Python source of ``controller_step``: the board's sample, in the phases of the loop's
+    (:func:`pendulab.sim.assemble.sample_lines` and the update, integration and after phases)."""
     used = {a for b in blocks for f in b.hooks.values() for a in hook_arguments(f)}
     has_obs = any(b.role == "observer" for b in blocks)
     cont = [b for b in blocks if b.continuous.size]
@@ -134,22 +135,21 @@ def step_source(loop, blocks: list) -> tuple[str, list]:
     lines += ["for j in range(NU):", "    u[j] = v[j]"]
     lines += [_call(b, "command") for b in by_role["actuator"]]
     lines += [_call(b, "update") for r in ROLES for b in by_role[r] if "update" in b.hooks]
-    if cont:
+    if cont:  # the observer's model copy, integrated over the period by the loop's own steps
+        (b,) = cont
         tb = loop.config.tableau
-        states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}") for b in cont]
-        lines += [f"st_{b.key} = np.empty(S_{b.key}.size)" for b in cont]
-        lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for b in cont for j in range(tb.stages)]
+        lines += [f"st_{b.key} = np.empty(S_{b.key}.size)"]
+        lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(tb.stages)]
 
         def derivative(j, args, ks, tau):
-            return "; ".join(_call(b, "derivative", {"S": a, "out": kk, "tau": tau}) for b, a, kk in zip(cont, args, ks))
+            return _call(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau})
 
+        states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")]
         lines += ["h = ts / nsub", "for sub in range(nsub):", "    tau = sub * h",
                   *["    " + ln for ln in fixed_step_lines(tb, states, derivative)]]
     lines += [_call(b, "after") for r in ROLES for b in by_role[r] if "after" in b.hooks]
     state = [f"Z_{b.key}" for b in blocks if _has_state(b)] + [f"S_{b.key}" for b in cont]
-    src = "def controller_step(k, y, u, XHAT, " + ", ".join(state) + "):\n" + "".join(
-        "    " + ln.replace("; ", "\n    ") + "\n" for ln in lines)
-    return src, state
+    return "def controller_step(k, y, u, XHAT, " + ", ".join(state) + "):\n" + "".join(f"    {ln}\n" for ln in lines)
 
 
 def _has_state(b) -> bool:
@@ -173,7 +173,7 @@ def export_c(loop, *, experiment: str, prefix: str = "pl", real: str = "double")
     blocks = exported_blocks(loop)
     plant = loop.plant
     nx, nu, ny, nq = plant.nx, plant.nu, loop.config.ny, loop.notes["nq"]
-    src, state_names = step_source(loop, blocks)
+    src = step_source(loop, blocks)
 
     code = loop.config.code
     functions = parse_functions([open(code.__file__).read()])
