@@ -523,12 +523,9 @@ class Translator:
     def augassign(self, s: ast.AugAssign, depth: int) -> int:
         v, f = self.expr(s.value, depth)
         v = self.scalar(v, s)
-        op = _OPS.get(type(s.op))
-        if op is None or op in ("/", "//", "%", "**"):
-            if isinstance(s.op, ast.Div):
-                op = "/"
-            else:
-                self.fail(s, f"augmented {type(s.op).__name__} is not translated")
+        op = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}.get(type(s.op))
+        if op is None:
+            self.fail(s, f"augmented {type(s.op).__name__} is not translated")
         if isinstance(s.target, ast.Name):
             name = s.target.id
             cur = self.env.get(name)
@@ -542,7 +539,7 @@ class Translator:
             if isinstance(lhs, Arr):
                 self.fail(s, "augmented assignment to a slice")
             self.emit(f"{lhs.code} {op}= {v.code};", depth)
-        return f + (1 if REAL in (v.ctype,) or op == "/" else 0)
+        return f + (1 if v.ctype == REAL or op == "/" else 0)
 
     def lvalue(self, target, depth):
         if not isinstance(target, ast.Subscript):
