@@ -370,3 +370,13 @@ def test_untrustworthy_friction_fit_says_so(friction_log):
 @pytest.mark.parametrize("window,words", [(("8", "2"), ("from < to",)), (("80", "90"), ("outside the record", "[0, 10]"))])
 def test_friction_window_errors(friction_log, window, words):
     one_line_error(cli("identify", "friction", friction_log, "--from", window[0], "--to", window[1], check=False), *words)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["lqr", "furuta-thesis-2.52", "--Q", "diag(1,1,1,1)", "--dt", "inf"], ["dt = inf", "finite number > 0"]),
+    (["lqr", "furuta-thesis-2.52", "--Q", "diag(1,1,1,1)", "--dt", "nan"], ["dt = nan", "finite number > 0"]),
+    (["params", "furuta", "--set", "", "--toml"], ["parameter set of furuta", "unknown key ''"]),
+    (["experiments", "--show", ""], ["--show", "unknown key ''"]),
+])
+def test_changed_commands_refuse_bad_values(args, words):
+    one_line_error(cli(*args, check=False), *words)

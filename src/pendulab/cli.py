@@ -144,7 +144,7 @@ def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set
     from pendulab.systems import get_system  # deferred: CLI start-up
 
     system = get_system(model)
-    set_name = set_name or next(iter(system.parameter_sets))
+    set_name = next(iter(system.parameter_sets)) if set_name is None else set_name
     ps = load_parameter_set(system, set_name)
     if toml:
         if ps.variant is None and set_name in system.parameter_sets:

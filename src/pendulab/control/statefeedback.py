@@ -116,8 +116,8 @@ def dlqr(lin, Q, R, dt: float) -> StateFeedback:
     """Discrete LQR for the ZOH-sampled model at period ``dt``; eigenvalues are ``z``-plane."""
     import control  # deferred: python-control takes about 1 s to import
 
-    if not dt > 0:
-        raise DesignError(f"dt = {dt!r}: sample period must be > 0 s")
+    if not (dt > 0 and np.isfinite(dt)):
+        raise DesignError(f"dt = {dt!r}: sample period must be a finite number > 0 s")
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     Ad, Bd = discretize(lin.A, lin.B, dt)
     _check_controllable(Ad, Bd, "discrete LQR")
