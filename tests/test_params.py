@@ -77,7 +77,7 @@ def _file(tmp_path, furuta, **changes):
     lines, seen = [], set()
     for ln in text.splitlines():
         key = ln.split(" = ", 1)[0]
-        if ln == "[parameters]" and "variant" in changes:
+        if ln == "[parameters]" and "variant" in changes and "variant" not in seen:
             lines.append(f"variant = {changes['variant']}")
             seen.add("variant")
         if key in changes:

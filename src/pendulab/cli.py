@@ -147,10 +147,6 @@ def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set
     set_name = next(iter(system.parameter_sets)) if set_name is None else set_name
     ps = load_parameter_set(system, set_name)
     if toml:
-        if ps.variant is None and set_name in system.parameter_sets:
-            from dataclasses import replace  # deferred: CLI start-up
-
-            ps = replace(ps, variant=system.parameter_sets[set_name])
         return typer.echo(as_toml(ps, system), nl=False)
     rows = [{"name": k, "value": v, "unit": ps.units[k], "description": system.spec(k).description,
              "source": ps.sources[k]} for k, v in ps.values.items()]

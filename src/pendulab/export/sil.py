@@ -162,11 +162,12 @@ class CLibrary:
         self._estimate(self.state.ctypes.data, x.ctypes.data)
         return x.astype(float)
 
-    def controller(self) -> ForeignController:
-        """The library as the loop's controller (``simulate(..., observer=...)``)."""
+    def controller(self, **loop) -> ForeignController:
+        """The library as the loop's controller (``simulate(..., observer=...)``); ``loop`` gives the
+        exported loop's ``C``, ``x_eq``, ``u_eq`` and ``wrap`` (:class:`ForeignController`)."""
         self.init()
         return ForeignController(self._step, self._estimate, self.state.copy(), self.meta["ny"], self.meta["nu"],
-                                 self.meta["nx"], self.real == np.float32, self.meta["dt"], str(self.path))
+                                 self.meta["nx"], self.real == np.float32, self.meta["dt"], str(self.path), **loop)
 
 
 def software_in_the_loop(setup, folder, real: str | None = None):
@@ -180,9 +181,8 @@ def software_in_the_loop(setup, folder, real: str | None = None):
     lib = CLibrary(folder, real)
     if lib.meta["experiment"] not in (None, setup.name):
         log.warning("%s was exported from experiment %r, running it in %r", folder, lib.meta["experiment"], setup.name)
-    fc = lib.controller()
-    fc.C, fc.x_eq, fc.u_eq = original.L.Cm, original.L.x_ref, original.L.u_ref
-    fc.wrap = original.L.wrap if original.meta["wrap"] is not None else None
+    L = original.L
+    fc = lib.controller(C=L.Cm, x_eq=L.x_ref, u_eq=L.u_ref, wrap=L.wrap if original.meta["wrap"] is not None else None)
     loop = {k: v for k, v in setup.loop.items() if k not in ("controller", "observer", "feedback", "compensate",
                                                               "xhat0", "u_limits")}
     loop.update(observer=fc, feedback="estimate", name=f"{setup.name} (exported C)")

@@ -44,7 +44,7 @@ class ParameterSet:
     units: dict[str, str] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
     description: str = ""
-    variant: str | None = None  # the model variant the set is for, when its file says
+    variant: str | None = None  # the model variant the set is for (None: a set built by hand)
 
     def vector(self, model) -> np.ndarray:
         """Values in the order of ``model.compiled.param_names``, after validation."""
@@ -183,14 +183,24 @@ def load_parameter_set(system, name: str) -> ParameterSet:
             values[key] = float(v)
         units[key], sources[key] = spec.unit, entry.get("source", "")
     return ParameterSet(str(name), system.id, values, units, sources, data.get("description", ""),
-                        data.get("variant", base.variant if base else None))
+                        _variant(system, name, data, base))
+
+
+def _variant(system, name: str, data: dict, base) -> str:
+    """The variant a set is for: its file's ``variant``, else a shipped set's registered one, else its base's,
+    else the system's first."""
+    if "variant" in data:
+        return data["variant"]
+    if not is_file(name):
+        return system.parameter_sets[name]
+    return base.variant if base else next(iter(system.variants))
 
 
 def variant_of(system, name: str) -> str:
     """The model variant a parameter set is for: a shipped set's registered one, or a file's ``variant``
     (default: the system's first)."""
     if is_file(name):
-        return load_parameter_set(system, name).variant or next(iter(system.variants))
+        return load_parameter_set(system, name).variant
     if name not in system.parameter_sets:
         raise unknown_key_error(ModelError, f"parameter set of {system.id} (a shipped set's name, or a path to a "
                                 "parameter file)", name, list(system.parameter_sets))
@@ -202,7 +212,7 @@ def as_toml(params: ParameterSet, system) -> str:
     :func:`load_parameter_set` reads back unchanged."""
     lines = [f"# {system.id} parameter set {params.name!r}, written by pendulab",
              f"description = {json.dumps(params.description)}"]
-    if params.variant:
+    if params.variant is not None:
         lines.append(f"variant = {json.dumps(params.variant)}")
     lines += ["", "[parameters]"]
     for k, v in params.values.items():
