@@ -246,14 +246,12 @@ def build(config, name: str | None = None) -> Setup:
     elif kind != "none":
         raise ConfigError(f"controller.type = {kind!r}: must be 'lqr', 'dlqr', 'pfl', 'place' or 'none'")
     okind = obs_cfg.get("type", "none")
-    if okind in ("luenberger", "nonlinear-luenberger"):
-        if "poles" not in obs_cfg:
-            raise ConfigError(f"observer.poles is required for a {okind} observer")
     if okind == "luenberger":
-        observer = luenberger(design_model, _required(obs_cfg, "poles", "observer", "a Luenberger observer"), dt=dt if obs_cfg.get("discrete", False) else None)
+        observer = luenberger(design_model, _required(obs_cfg, "poles", "observer", "a luenberger observer"),
+                              dt=dt if obs_cfg.get("discrete", False) else None)
     elif okind == "nonlinear-luenberger":
         observer = nonlinear_luenberger(_observer_model(plant, obs_cfg), design_model,
-                                        _required(obs_cfg, "poles", "observer", "a Luenberger observer"),
+                                        _required(obs_cfg, "poles", "observer", "a nonlinear-luenberger observer"),
                                         continuous=obs_cfg.get("continuous", False))
     elif okind == "sliding-mode":
         observer = _sliding_mode(plant, obs_cfg)
