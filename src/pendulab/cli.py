@@ -104,15 +104,24 @@ def _linear(model: str, set_name: Optional[str], at: str, deg: bool, affine: boo
 
 
 @app.command()
-def models(json_out: bool = JsonOpt):
-    """List systems, their variants and parameter sets, and the shipped linear models."""
+def models(show: Optional[str] = typer.Option(None, "--show", help="Print the mechanism file of this shipped system "
+                                               "(start your own: pendulab models --show cartpole > mine.toml)."),
+           json_out: bool = JsonOpt):
+    """List systems (with the mechanism file of those described by one), their variants and parameter sets, and
+    the shipped linear models."""
+    from pendulab.errors import unknown_key_error  # deferred: CLI start-up
     from pendulab.params import linear_model_names, load_linear_model  # deferred: CLI start-up
     from pendulab.systems import SYSTEMS  # deferred: CLI start-up
 
+    if show is not None:
+        files = [s.id for s in SYSTEMS.values() if s.file]
+        if show not in files:
+            raise unknown_key_error(ConfigError, "--show: system described by a mechanism file", show, files)
+        return typer.echo(SYSTEMS[show].definition, nl=False)
     data = {
         "systems": [{"id": s.id, "title": s.title, "source": s.source, "variants": s.variants,
                      "parameter_sets": s.parameter_sets, "equilibria": list(s.equilibria),
-                     "sign_conventions": s.sign_conventions} for s in SYSTEMS.values()],
+                     "sign_conventions": s.sign_conventions, "file": s.file or None} for s in SYSTEMS.values()],
         "linear_models": [{"id": n, "source": load_linear_model(n).source} for n in linear_model_names()],
     }
     if json_out:
@@ -123,7 +132,7 @@ def models(json_out: bool = JsonOpt):
     for c in ("variants", "parameter sets", "equilibria"):  # the names a user types are never cut
         t.add_column(c, no_wrap=True)
     for s in data["systems"]:
-        t.add_row(f"{s['id']}: {s['title']}", "\n".join(s["variants"]),
+        t.add_row(f"{s['id']}: {s['title']}" + (f"\n(file {s['file']})" if s["file"] else ""), "\n".join(s["variants"]),
                   "\n".join(f"{k} ({v})" for k, v in s["parameter_sets"].items()), "\n".join(s["equilibria"]))
     console.print(t)
     t = Table(title="linear models")
@@ -144,6 +153,8 @@ def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set
     from pendulab.systems import get_system  # deferred: CLI start-up
 
     system = get_system(model)
+    if set_name is None and not system.parameter_sets:
+        raise ConfigError(f"--set: {model} lists no parameter sets ([parameter_sets] of its file): give --set FILE")
     set_name = next(iter(system.parameter_sets)) if set_name is None else set_name
     ps = load_parameter_set(system, set_name)
     if toml:

@@ -136,9 +136,9 @@ def is_file(name: str) -> bool:
 def load_parameter_set(system, name: str) -> ParameterSet:
     """Load ``params/<system.id>/<name>.toml``, or the user's file at path ``name``, checking every
     parameter's name and unit against the system's declarations."""
-    if is_file(name):
-        where = str(name)
-        data = read_toml(Path(name))
+    if is_file(name) or name in system.parameter_files:
+        where = str(system.parameter_files.get(name, name))
+        data = read_toml(Path(where))
     elif name not in system.parameter_sets:
         raise unknown_key_error(ModelError, f"parameter set of {system.id} (a shipped set's name, or a path to a "
                                 "parameter file)", name, list(system.parameter_sets))
@@ -191,7 +191,7 @@ def _variant(system, name: str, data: dict, base) -> str:
     else the system's first."""
     if "variant" in data:
         return data["variant"]
-    if not is_file(name):
+    if name in system.parameter_sets:
         return system.parameter_sets[name]
     return base.variant if base else next(iter(system.variants))
 

@@ -233,7 +233,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         raise ConfigError("u_ff: every feed-forward input must be finite")
 
     Cm = np.asarray(observer.C if hasattr(observer, "C") else plant.C, float)
-    ctx = Context(plant, float(dt), t, nx, nu, nq, x_ref, u_ref, ny=Cm.shape[0], controller=balance, observer=observer)
+    ctx = Context(plant, float(dt), t, nx, nu, nq, x_ref, u_ref, ny=Cm.shape[0], C=Cm, controller=balance, observer=observer)
     if xhat0 is not None:
         ctx.notes["xhat0"] = vector(xhat0, nx, "initial_estimate")
     ctx.notes["compensate"] = bool(compensate)

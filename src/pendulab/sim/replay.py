@@ -61,7 +61,7 @@ def observe(observer: ModelObserver, t, y, u, xhat0=None) -> ObserverRecord:
     if x0.shape != (nx,):
         raise ConfigError(f"xhat0 has {x0.size} values: the observer has {nx} states")
     nq = plant.compiled.nq
-    ctx = Context(plant, dt, t, nx, plant.nu, nq, np.zeros(nx), np.zeros(plant.nu), ny=ny, observer=observer,
+    ctx = Context(plant, dt, t, nx, plant.nu, nq, np.zeros(nx), np.zeros(plant.nu), ny=ny, C=observer.C, observer=observer,
                   notes={"xhat0": x0})
     block = ModelCopy.build(observer, ctx)
     cfg = assemble.Configuration(plant.code, (block,), RK4, nx, False, ny, observe_only=True)

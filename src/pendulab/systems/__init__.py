@@ -1,11 +1,14 @@
 """Registry of the shipped systems (:mod:`.furuta`, :mod:`.fivebar`, :mod:`.pendulum`, declared with
-:mod:`.base`) and the named linear models; :func:`resolve` gives a plant by name."""
+:mod:`.base`; the mechanism files of ``pendulab/mechanisms/``, read by :mod:`.mechanism`) and the named
+linear models; :func:`resolve` gives a plant by name or by the path of a user's mechanism file."""
 
 from __future__ import annotations
 
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
@@ -15,17 +18,29 @@ from pendulab.plants import Plant
 from pendulab.systems.base import Model, ParamSpec, System
 from pendulab.systems.fivebar import FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL
 from pendulab.systems.furuta import SYSTEM as FURUTA
+from pendulab.systems.mechanism import is_mechanism_file, load_mechanism
 from pendulab.systems.pendulum import SYSTEM as PENDULUM
 
-SYSTEMS: dict[str, System] = {s.id: s for s in (FURUTA, FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL, PENDULUM)}
+MECHANISMS = Path(str(resources.files("pendulab.mechanisms")))
+SYSTEMS: dict[str, System] = {s.id: s for s in (
+    FURUTA, FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL, PENDULUM,
+    *(load_mechanism(f) for f in sorted(MECHANISMS.glob("*/mechanism.toml"))))}
+_FILES: dict[tuple[str, str], System] = {}  # (resolved path, text) -> the user's mechanism, checked once
 
 
 def get_system(name: str) -> System:
-    """The registered system ``name`` (e.g. ``"furuta"``)."""
-    if name not in SYSTEMS:
-
-        raise unknown_key_error(ModelError, "model", name, list(SYSTEMS) + linear_model_names())
-    return SYSTEMS[name]
+    """The registered system ``name`` (e.g. ``"furuta"``), or the mechanism described by the file at path
+    ``name`` (docs/mechanisms.md)."""
+    if name in SYSTEMS:
+        return SYSTEMS[name]
+    if is_mechanism_file(name):
+        path = Path(name)
+        key = (str(path.resolve()), path.read_text() if path.is_file() else "")
+        if key not in _FILES:
+            _FILES[key] = load_mechanism(path)
+        return _FILES[key]
+    raise unknown_key_error(ModelError, "model (a system's name, or the path of a mechanism file)", name,
+                            list(SYSTEMS) + linear_model_names())
 
 
 def resolve(name: str, parameter_set: str | None = None, variant: str | None = None, **options):
@@ -41,13 +56,13 @@ def resolve(name: str, parameter_set: str | None = None, variant: str | None = N
     return system.model(variant, **options).plant(parameter_set)
 
 
-__all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve"]
+__all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve", "load_mechanism"]
 
 
 def _compile_one(name: str, parameter_set: str, options: tuple) -> tuple[str, float]:
     """Derive (cold cache) and compile one model: its right-hand side and its derivatives."""
     t0 = time.perf_counter()
-    plant = get_system(name).model(SYSTEMS[name].parameter_sets[parameter_set], **dict(options)).plant(parameter_set)
+    plant = get_system(name).model(get_system(name).parameter_sets[parameter_set], **dict(options)).plant(parameter_set)
     x = next(iter(plant.equilibria.values()))
     plant.jacobians(x, np.zeros(plant.nu))
     plant.code.plant_rhs(x, np.zeros(plant.nu), np.zeros(plant.compiled.nq), plant.p, np.empty(plant.nx),

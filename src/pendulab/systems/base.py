@@ -64,6 +64,9 @@ class System:
     check_state: Callable | None = None  # (plant, x) -> None, raises on an inadmissible state
     check_params: Callable | None = None  # (values) -> None, rules that involve several parameters
     params_folder: str | None = None  # folder of params/ holding the sets (default: the id)
+    parameter_files: dict = field(default_factory=dict)  # set name -> path, for sets kept outside params/
+    definition: str = ""  # a mechanism file's text: part of the code-cache key, like a module's source
+    file: str = ""  # the mechanism file it was read from ("" for the systems written in Python)
     arm_inertia: Callable | None = None  # (values) -> the actuated link's own inertia, kg m² (swing-up)
     skeleton: tuple = ()  # polylines of named points drawn by the animation
     _models: dict = field(default_factory=dict, repr=False)
@@ -118,9 +121,10 @@ def _source_hash(system: System) -> str:
     ):
         for name in names:
             h.update(resources.files(package).joinpath(name).read_bytes())
-    module = system.build.__module__
+    module = getattr(system.build, "func", system.build).__module__  # a mechanism file's build is a partial
     package, _, leaf = module.rpartition(".")
     h.update(resources.files(package).joinpath(leaf + ".py").read_bytes())
+    h.update(system.definition.encode())
     return h.hexdigest()
 
 

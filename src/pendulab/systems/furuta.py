@@ -86,7 +86,7 @@ SYSTEM = System(
     params=PARAMS,
     variants={"thesis": "slender-rod inertias (F §2.2)", "full": "separate Ixx2, Iyy2, Izz2 (Cazzolato & Prime 2011)"},
     build=build,
-    parameter_sets={"unam2020": "thesis", "unam2020-full": "full"},
+    parameter_sets={"unam2020": "thesis", "unam2020-full": "full", "qube-servo2": "thesis"},
     equilibria={"hanging": rest, "upright": inverted(1)},
     angles=(0, 1),
     sign_conventions="q2 = 0 hanging, q2 = pi upright; q1, q2 counter-clockwise positive",

@@ -132,6 +132,7 @@ class Context:
     x_ref: np.ndarray
     u_ref: np.ndarray
     ny: int = 0
+    C: np.ndarray | None = None  # the measurement matrix, y = C x
     controller: object = None  # the balancing controller (a supervisor's, or the controller itself)
     observer: object = None
     notes: dict = field(default_factory=dict)  # what earlier blocks tell later ones (e.g. "gamma_hat")

@@ -1,8 +1,9 @@
 """Sensor block: quantization of the measurement, as an incremental encoder reads a position.
 
 ``y ← q · floor(y / q + ½)`` per channel: the reading rounded to the nearest count, ``q`` the
-resolution in the units of ``y`` (rad for an encoder: ``2π / (ppr · decoding)``); channels
-with ``q = 0`` pass unchanged.
+resolution in the units of ``y`` (rad for an encoder: ``2π / (ppr · decoding)``). A rotary encoder
+reads angles: channels that measure anything else (a cart's position, m) have ``q = 0`` and pass
+unchanged.
 """
 
 from __future__ import annotations
@@ -63,7 +64,9 @@ class Quantizer(Block):
             return None
         if not isinstance(encoder, Encoder):
             raise ConfigError(f"encoder = {encoder!r}: must be pendulab.sim.Encoder(ppr, decoding)")
-        return cls(record(QuantizerParams, q=np.full(ctx.ny, encoder.resolution)),
+        angular = np.asarray(ctx.plant.angular, bool)
+        reads_angle = [bool(np.any(row != 0) and np.all(angular[row != 0])) for row in np.asarray(ctx.C)]
+        return cls(record(QuantizerParams, q=np.where(reads_angle, encoder.resolution, 0.0)),
                    meta={"encoder_resolution": encoder.resolution})
 
     @classmethod
