@@ -8,6 +8,12 @@ nav:
       - Five-bar linkage: tutorials/fivebar.md
       - Your own controller, observer and blocks: tutorials/blocks.md
       - From design to firmware: tutorials/firmware.md
+      - Cart-pole and a mechanism of your own: tutorials/cartpole.md
+      - Acrobot: tutorials/acrobot.md
+      - Pendubot: tutorials/pendubot.md
+      - Reaction-wheel pendulum: tutorials/reaction-wheel.md
+      - QUBE-Servo 2: tutorials/qube-servo2.md
+  - Your own mechanism: mechanisms.md
   - Reproduction notes:
       - Furuta (thesis F): furuta.md
       - Five-bar (thesis B): fivebar.md

@@ -10,6 +10,7 @@ from scipy.linalg import expm
 from pendulab.analysis.linearize import linearize
 from pendulab.control import lqr
 from pendulab.errors import ConfigError
+from pendulab.io.records import read_columns
 from pendulab.estimation import luenberger
 from pendulab.params import load_linear_model
 from pendulab.sim import Encoder, simulate
@@ -80,7 +81,10 @@ def test_result_files(furuta, design, tmp_path):
     files = {p.name for p in r.save(tmp_path) + plot_result(r, tmp_path)}
     assert {"trajectory.csv", "summary.json", "result.mat", "states.png", "input.png", "estimation_error.png"} <= files
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
-    assert header == ["t", "q1", "q2", "dq1", "dq2", "q1_hat", "q2_hat", "dq1_hat", "dq2_hat", "V", "q1_meas", "q2_meas"]
+    assert header == ["t [s]", "q1 [rad]", "q2 [rad]", "dq1 [rad/s]", "dq2 [rad/s]", "q1_hat [rad]", "q2_hat [rad]",
+                      "dq1_hat [rad/s]", "dq2_hat [rad/s]", "V [V]", "q1_meas [rad]", "q2_meas [rad]"]
+    cols = read_columns(tmp_path / "trajectory.csv", ("t", "q2", "V"))  # every reader takes the name before the unit
+    np.testing.assert_allclose(cols["q2"], r.x[:, 1], rtol=1e-9)
     data = np.loadtxt(tmp_path / "trajectory.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(data[:, 2], r.x[:, 1], rtol=1e-9)
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -89,3 +93,6 @@ def test_result_files(furuta, design, tmp_path):
     mat = loadmat(tmp_path / "result.mat")
     np.testing.assert_allclose(mat["x"], r.x)
     assert [str(s[0]) for s in mat["state_names"].ravel()] == ["q1", "q2", "dq1", "dq2"]
+    units = mat["units"][0, 0]
+    assert str(units["t"][0]) == "s" and [str(s[0]) for s in units["x"].ravel()] == ["rad", "rad", "rad/s", "rad/s"]
+    assert [str(s[0]) for s in units["u"].ravel()] == ["V"] and [str(s[0]) for s in units["y"].ravel()] == ["rad", "rad"]

@@ -15,7 +15,8 @@ def blocks(page: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "tutorials" / page).read_text(), re.S)
 
 
-@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md", "blocks.md", "firmware.md"])
+@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md", "blocks.md", "firmware.md", "cartpole.md", "acrobot.md",
+                                  "pendubot.md", "reaction-wheel.md", "qube-servo2.md"])
 def test_tutorial_runs(page, tmp_path, monkeypatch):
     if page == "firmware.md" and shutil.which("gcc") is None:
         pytest.skip("the firmware tutorial compiles C: it needs gcc (CI has it)")
@@ -25,7 +26,7 @@ def test_tutorial_runs(page, tmp_path, monkeypatch):
     namespace = {}
     for i, block in enumerate(code):
         exec(compile(block, f"{page} block {i + 1}", "exec"), namespace)
-    if page not in ("blocks.md", "firmware.md"):
+    if page in ("furuta.md", "fivebar.md"):
         assert list(tmp_path.glob("out/*/animation.html"))
 
 

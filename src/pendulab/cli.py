@@ -249,12 +249,16 @@ def lqr(
 def _summary_table(result, title: str) -> Table:
     m = result.metrics()
     t = Table(title=title)
-    for c in ("state", "final", "max |dev|", "settling (±1°) s", "ITAE"):
+    units = result.units
+    lengths = any(units[n] in ("m", "m/s") for n in result.state_names)
+    for c in ("state", "final", "max |dev|", "settling (±1°" + (", ±1 cm" if lengths else "") + ") s", "ITAE"):
         t.add_column(c)
     for name, s in m["states"].items():
-        t.add_row(name, f"{s['final']:.5g}", f"{s['max_abs_deviation']:.4g}", f"{s['settling_time']:.3f}", f"{s['itae']:.4g}")
+        label = f"{name} [{units[name]}]" if units[name] else name
+        t.add_row(label, f"{s['final']:.5g}", f"{s['max_abs_deviation']:.4g}", f"{s['settling_time']:.3f}", f"{s['itae']:.4g}")
     for name, v in m["peak_input"].items():
-        t.add_row(f"peak |{name}|", f"{v:.4g}", "", f"saturated {100 * m['saturation_fraction'][name]:.1f} %", "")
+        unit = f" {units[name]}" if units[name] else ""
+        t.add_row(f"peak |{name}|", f"{v:.4g}{unit}", "", f"saturated {100 * m['saturation_fraction'][name]:.1f} %", "")
     return t
 
 

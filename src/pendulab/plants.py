@@ -40,6 +40,8 @@ class Plant:
         self.C = model.output_matrix()
         self.output_names = tuple(self.state_names[i] for i in range(self.C.shape[0]))
         self.name = model.name
+        self.reference = model.system.reference  # what resolve() takes back: recorded in result files
+        self.state_units, self.input_units = model.state_units, model.input_units
 
     @property
     def nx(self) -> int:
@@ -144,6 +146,21 @@ class LinearModel:
     f0: np.ndarray | None = None  # drift of an affine linearization (None at an equilibrium)
     params: object = field(default=None, repr=False)
     angles: tuple[int, ...] = ()  # the coordinates that are angles (their rates are angular rates)
+    state_units: tuple[str, ...] = ()  # SI unit per state (default: rad, rad/s for the angles, "" otherwise)
+    input_units: tuple[str, ...] = ()  # SI unit per input ("" when unknown)
+
+    def __post_init__(self):
+        if not self.state_units:
+            n = self.nx // 2 if self.nx % 2 == 0 else 0
+            q = ["rad" if i in self.angles else "" for i in range(n)]
+            units = q + [u and u + "/s" for u in q] + [""] * (self.nx - 2 * n)
+            object.__setattr__(self, "state_units", tuple(units))
+        if not self.input_units:
+            object.__setattr__(self, "input_units", ("",) * self.nu)
+
+    @property
+    def reference(self) -> str:
+        return self.name
 
     @property
     def nx(self) -> int:

@@ -41,4 +41,5 @@ def linearize(plant, at="upright", *, affine: bool = False, C: np.ndarray | None
         name=f"{plant.name}@{at if isinstance(at, str) else 'x0'}", source=f"linearization of {plant.describe()}",
         system=plant.name, f0=f0, params=getattr(plant, "params", None),
         angles=tuple(np.flatnonzero(plant.angular[: plant.nx // 2])) if plant.nx % 2 == 0 else (),
+        state_units=plant.state_units, input_units=plant.input_units,
     )

@@ -18,11 +18,18 @@ class RankTest:
     singular_values: np.ndarray
 
 
-def _rank_test(Mat: np.ndarray, n: int) -> RankTest:
-    """Rank from the SVD of the column-normalized matrix (the Kalman blocks grow like ‖A‖^k, and
-    scaling columns changes no rank); the condition number is that of the matrix as it is."""
+def _rank_test(A: np.ndarray, B: np.ndarray, Mat: np.ndarray) -> RankTest:
+    """Rank of ``Mat = [B AB … A^(n−1) B]`` from the SVD of its column-normalized form (the Kalman blocks
+    grow like ‖A‖^k, and scaling columns changes no rank). A column at the rounding level of its block,
+    ``‖A^k B‖ ≤ 1e3 n ε ‖A‖^k ‖B‖``, is zero: normalized, rounding noise would look like a direction
+    (the pendubot with its first link horizontal is uncontrollable, but its ``A B`` is 1e-15, not 0).
+    The condition number is that of the matrix as it is."""
+    n, m = B.shape
     norms = np.linalg.norm(Mat, axis=0)
-    scaled = Mat[:, norms > 0] / norms[norms > 0]
+    block = np.arange(Mat.shape[1]) // max(m, 1)
+    noise = 1e3 * n * np.finfo(float).eps * np.linalg.norm(A, 2) ** block * np.linalg.norm(B, 2)
+    keep = norms > noise
+    scaled = Mat[:, keep] / norms[keep]
     s_scaled = np.linalg.svd(scaled, compute_uv=False) if scaled.size else np.zeros(0)
     tol = max(Mat.shape) * np.finfo(float).eps * (s_scaled[0] if s_scaled.size else 0.0) * 1e3
     rank = int((s_scaled > tol).sum())
@@ -35,13 +42,15 @@ def controllability(A, B) -> RankTest:
     """``[B AB … A^(n−1) B]`` (thesis F eq. 2.49) and its rank test."""
     import control  # deferred: python-control takes about 1 s to import
 
-    A = np.asarray(A, float)
-    return _rank_test(np.asarray(control.ctrb(A, np.asarray(B, float))), A.shape[0])
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    return _rank_test(A, B, np.asarray(control.ctrb(A, B)))
 
 
 def observability(A, C) -> RankTest:
     """``[C; CA; …; CA^(n−1)]`` (thesis F eq. 2.55) and its rank test."""
     import control  # deferred: python-control takes about 1 s to import
 
-    A = np.asarray(A, float)
-    return _rank_test(np.asarray(control.obsv(A, np.asarray(C, float))), A.shape[0])
+    A, C = np.asarray(A, float), np.asarray(C, float)
+    Mat = np.asarray(control.obsv(A, C))
+    test = _rank_test(A.T, C.T, Mat.T)  # the dual pair: the rows of [C; CA; …] are the columns of its Kalman matrix
+    return RankTest(Mat, test.rank, test.full, test.condition, test.singular_values)

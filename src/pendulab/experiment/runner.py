@@ -505,7 +505,8 @@ def _checks(expect: dict, result, setup: Setup, ident: dict | None) -> list[Chec
     nq = len(result.output_names)
     e = result.deviation()
     if "final_deviation_below" in expect:
-        checks.append(Check("final |position deviation| (rad)", float(np.abs(e[-1, :nq]).max()),
+        unit = ", ".join(dict.fromkeys(result.units[n] or "-" for n in result.state_names[:nq]))
+        checks.append(Check(f"final |position deviation| ({unit})", float(np.abs(e[-1, :nq]).max()),
                             float(expect["final_deviation_below"])))
     if "max_input_below" in expect:
         checks.append(Check("max |input|", float(np.abs(result.u).max()), float(expect["max_input_below"]) + 1e-9))

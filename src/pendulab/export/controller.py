@@ -250,7 +250,7 @@ def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, n
     enc = next((b for b in loop.blocks if b.key == "quantizer"), None)
     sat = next((b for b in blocks if b.key == "saturation"), None)
     return {
-        "experiment": experiment, "pendulab": __version__, "model": plant.name,
+        "experiment": experiment, "pendulab": __version__, "model": plant.reference,
         "parameter_set": loop.meta.get("parameter_set"), "prefix": prefix, "real": real,
         "nx": nx, "nu": nu, "ny": ny, "dt": float(loop.dt), "substeps": int(max(loop.substeps, 1)),
         "measurements": [{"name": f"{n}_meas", "unit": _unit(plant, loop.L.Cm[i])} for i, n in enumerate(loop.output_names)],

@@ -41,15 +41,25 @@ def check_record(t, *columns, names: tuple[str, ...] | None = None):
     return (t, *out)
 
 
+def split_header(cell: str) -> tuple[str, str]:
+    """``(name, unit)`` of a CSV header cell: ``"q2 [rad]"`` → ``("q2", "rad")``, ``"mode"`` → ``("mode", "")``."""
+    cell = cell.strip()
+    if cell.endswith("]") and " [" in cell:
+        name, _, unit = cell[:-1].rpartition(" [")
+        return name.strip(), unit.strip()
+    return cell, ""
+
+
 def parse_columns(lines, where: str, required=()) -> dict[str, np.ndarray]:
-    """Named float columns from CSV ``lines`` (a header row; ``#`` comment lines skipped).
+    """Named float columns from CSV ``lines`` (a header row, its cells ``name`` or ``name [unit]``;
+    ``#`` comment lines skipped), by name.
 
     Errors name ``where``, the row and the column: a missing column, a cell that is not a number.
     """
     rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
     if len(rows) < 3:
         raise ConfigError(f"{where}: needs a header and at least 2 data rows, found {max(len(rows) - 1, 0)}")
-    header = [h.strip() for h in rows[0].split(",")]
+    header = [split_header(h)[0] for h in rows[0].split(",")]
     missing = [c for c in required if c not in header]
     if missing:
         raise ConfigError(f"{where}: missing column(s) {missing}; the header is {header}")

@@ -138,6 +138,9 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     parameter's name and unit against the system's declarations."""
     if is_file(name) or name in system.parameter_files:
         where = str(system.parameter_files.get(name, name))
+        if name in system.parameter_files and not Path(where).is_file():
+            raise ConfigError(f"{system.file}: parameter_sets.{name} = {where!r}: no such file (a set's path is "
+                              "relative to the mechanism file)")
         data = read_toml(Path(where))
     elif name not in system.parameter_sets:
         raise unknown_key_error(ModelError, f"parameter set of {system.id} (a shipped set's name, or a path to a "
@@ -240,6 +243,7 @@ def load_linear_model(name: str):
         x_eq=np.array(d["x_eq"], float), u_eq=np.array(d["u_eq"], float),
         state_names=tuple(d["state_names"]), input_names=tuple(d["input_names"]),
         name=name, source=d["source"], system=d.get("system", ""), angles=tuple(d.get("angles", ())),
+        input_units=tuple(d.get("input_units", ())),
     )
 
 

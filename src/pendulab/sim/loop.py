@@ -272,7 +272,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
     meta = {
         "name": name,
         "plant": plant.describe(),
-        "model": plant.name,
+        "model": plant.reference,
         "parameter_set": getattr(getattr(plant, "params", None), "name", None),
         "dt": float(dt),
         "substeps": int(substeps),
@@ -295,6 +295,8 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
         "blocks": [b.key for b in blocks],
         "record_every": int(record_every),
         "angular_states": [n for n, a in zip(plant.state_names, plant.angular) if a],
+        "state_units": list(plant.state_units),
+        "input_units": list(plant.input_units),
     }
     for b in blocks:
         meta.update(b.meta)

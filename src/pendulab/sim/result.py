@@ -1,9 +1,12 @@
 """Simulation results: named signals, performance metrics and the files a run writes.
 
-Files (``SimulationResult.save(DIR)``): ``trajectory.csv`` (header ``t`` then one
-column per named signal: states, estimates ``<name>_hat``, inputs, measured outputs
-``<name>_meas``), ``summary.json`` (setup and metrics) and ``result.mat`` (the same
-arrays for MATLAB/Octave); :func:`pendulab.viz.plots.plot_result` draws the PNG plots.
+Files (``SimulationResult.save(DIR)``): ``trajectory.csv`` (header ``t [s]`` then one
+column per named signal, each with its SI unit in brackets: states, estimates ``<name>_hat``,
+inputs, measured outputs ``<name>_meas``, e.g. ``q2 [rad]``, ``V [V]``, ``q2_meas [rad]``; every
+pendulab reader takes the name before the bracket, see :func:`pendulab.io.records.split_header`),
+``summary.json`` (setup and metrics) and ``result.mat`` (the same arrays for MATLAB/Octave, with a
+``units`` struct: ``units.t``, and ``units.x``, ``units.u``, ``units.y`` per column);
+:func:`pendulab.viz.plots.plot_result` draws the PNG plots.
 """
 
 from __future__ import annotations
@@ -68,6 +71,19 @@ class SimulationResult:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
 
+    @property
+    def units(self) -> dict[str, str]:
+        """The SI unit of every signal, by column name ("" where none is known, e.g. ``mode``)."""
+        states = dict(zip(self.state_names, self.meta.get("state_units") or [""] * len(self.state_names)))
+        inputs = dict(zip(self.input_names, self.meta.get("input_units") or [""] * len(self.input_names)))
+        force = {"rad": "N m", "m": "N"}  # what acts on a coordinate measured in that unit
+        units = {"t": "s", **states}
+        units.update({f"{n}_hat": states[n] for n in self.state_names if self.xhat is not None})
+        units.update(inputs)
+        units.update({f"{n}_meas": states.get(n, "") for n in self.output_names})
+        units.update({f"gamma_hat_{n}": force.get(states.get(n, ""), "") for n in self.output_names})
+        return {name: units.get(name, "") for name in self.signals}
+
     def deviation(self) -> np.ndarray:
         """``x − x_ref`` (the operating point the loop regulates to), angles taken modulo their
         period (``meta["wrap"]``, set by supervised loops whose pendulum may wind)."""
@@ -77,9 +93,11 @@ class SimulationResult:
         d[:, per] -= wrap[per] * np.floor(d[:, per] / wrap[per] + 0.5)
         return d
 
-    def metrics(self, band: float = np.deg2rad(1.0)) -> dict:
-        """Per-state ITAE, settling time (into ±``band`` for angles/positions), peaks; input peaks."""
+    def metrics(self, band: float = np.deg2rad(1.0), band_m: float = 0.01) -> dict:
+        """Per-state ITAE, settling time (into ±``band`` rad for angles and their rates, ±``band_m`` m
+        for lengths and theirs), peaks; input peaks."""
         e = self.deviation()
+        units = self.units
         per_state = {}
         for i, n in enumerate(self.state_names):
             per_state[n] = {
@@ -87,12 +105,13 @@ class SimulationResult:
                 "final_deviation": float(e[-1, i]),
                 "max_abs_deviation": float(np.abs(e[:, i]).max()),
                 "itae": itae(self.t, e[:, i]),
-                "settling_time": settling_time(self.t, e[:, i], band),
+                "settling_time": settling_time(self.t, e[:, i], band_m if units[n] in ("m", "m/s") else band),
             }
         lo, hi = (np.asarray(self.meta.get(k, [np.nan] * self.u.shape[1])) for k in ("u_min", "u_max"))
         saturated = (self.u <= lo + 1e-12) | (self.u >= hi - 1e-12)
         m = {
             "settling_band": band,
+            "settling_band_m": band_m,
             "states": per_state,
             "peak_input": {n: float(np.abs(self.u[:, j]).max()) for j, n in enumerate(self.input_names)},
             "saturation_fraction": {n: float(saturated[:, j].mean()) for j, n in enumerate(self.input_names)},
@@ -120,8 +139,10 @@ class SimulationResult:
         sig = self.signals
         paths = []
         path = folder / "trajectory.csv"
+        units = self.units
+        header = ",".join(f"{n} [{units[n]}]" if units[n] else n for n in sig)
         atomic_write(path, lambda f: np.savetxt(f, np.column_stack(list(sig.values())), delimiter=",",
-                                           header=",".join(sig), comments="", fmt="%.10g"))
+                                           header=header, comments="", fmt="%.10g"))
         paths.append(path)
         path = folder / "summary.json"
         atomic_write(path, lambda f: f.write(to_json(self.summary()).encode()))
@@ -131,12 +152,20 @@ class SimulationResult:
                "state_names": np.array(self.state_names, dtype=object),
                "input_names": np.array(self.input_names, dtype=object),
                "output_names": np.array(self.output_names, dtype=object),
-               "seed": self.meta.get("seed", -1) or -1}
+               "seed": self.meta.get("seed", -1) or -1,
+               "units": {"t": "s", "x": _cells(units[n] for n in self.state_names),
+                         "u": _cells(units[n] for n in self.input_names),
+                         "y": _cells(units[f"{n}_meas"] for n in self.output_names)}}
         if self.xhat is not None:
             mat["xhat"] = self.xhat
         atomic_write(path, lambda f: savemat(f, mat, do_compression=True))
         paths.append(path)
         return paths
+
+
+def _cells(strings) -> np.ndarray:
+    """A MATLAB cell array of strings."""
+    return np.array(list(strings), dtype=object)
 
 
 def to_json(obj) -> str:

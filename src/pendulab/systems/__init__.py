@@ -24,7 +24,7 @@ from pendulab.systems.pendulum import SYSTEM as PENDULUM
 MECHANISMS = Path(str(resources.files("pendulab.mechanisms")))
 SYSTEMS: dict[str, System] = {s.id: s for s in (
     FURUTA, FIVEBAR, FIVEBAR_COMPOUND, FIVEBAR_SPHERICAL, PENDULUM,
-    *(load_mechanism(f) for f in sorted(MECHANISMS.glob("*/mechanism.toml"))))}
+    *(load_mechanism(f, registered=True) for f in sorted(MECHANISMS.glob("*/mechanism.toml"))))}
 _FILES: dict[tuple[str, str], System] = {}  # (resolved path, text) -> the user's mechanism, checked once
 
 

@@ -67,6 +67,8 @@ class System:
     parameter_files: dict = field(default_factory=dict)  # set name -> path, for sets kept outside params/
     definition: str = ""  # a mechanism file's text: part of the code-cache key, like a module's source
     file: str = ""  # the mechanism file it was read from ("" for the systems written in Python)
+    ref: str = ""  # what get_system takes back (default: the id; a user's mechanism file: its absolute path)
+    input_units: dict = field(default_factory=dict)  # input name -> SI unit ("V", "N", "N m")
     arm_inertia: Callable | None = None  # (values) -> the actuated link's own inertia, kg m² (swing-up)
     skeleton: tuple = ()  # polylines of named points drawn by the animation
     _models: dict = field(default_factory=dict, repr=False)
@@ -88,6 +90,11 @@ class System:
             )
             self._models[cache_id] = Model(self, variant, opts, compiled)
         return self._models[cache_id]
+
+    @property
+    def reference(self) -> str:
+        """The name that finds this system again (recorded in result files, read back by ``animate``)."""
+        return self.ref or self.id
 
     def spec(self, name: str) -> ParamSpec:
         for s in self.params:
@@ -148,6 +155,19 @@ class Model:
     @property
     def input_names(self) -> tuple[str, ...]:
         return self.compiled.input_names
+
+    @property
+    def state_units(self) -> tuple[str, ...]:
+        """SI unit of each state: rad and rad/s for the declared angles, m and m/s for the other
+        coordinates, A for an actuator current (the ``inductance`` option's ``i_V``)."""
+        nq, angles = self.compiled.nq, self.system.angles
+        q = ["rad" if i in angles else "m" for i in range(nq)]
+        z = ["A" if n.startswith("i_") else "" for n in self.state_names[2 * nq:]]
+        return tuple(q + [u + "/s" for u in q] + z)
+
+    @property
+    def input_units(self) -> tuple[str, ...]:
+        return tuple(self.system.input_units.get(n, "") for n in self.input_names)
 
     def output_matrix(self) -> np.ndarray:
         """Measured outputs: the joint positions (encoders), ``y = [I 0 0] x``."""

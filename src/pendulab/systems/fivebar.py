@@ -198,6 +198,7 @@ def _system(system_id: str, title: str, source: str, equilibrium: str) -> System
         sign_conventions="planar angles absolute, CCW about Z; q3, q4 relative to link 2 (B eqs. 22-25)",
         options={"branch": "thesis"}, compiled_class=ConstrainedCompiledModel,
         check_state=check_state, check_params=check_params, params_folder="fivebar",
+        input_units={"tau1": "N m", "tau5": "N m"},
         skeleton=(("base1", "elbow1", "end_effector", "elbow5", "base5"),)
         + ((("end_effector", "pendulum_tip"),) if system_id != "fivebar" else ()),
     )

@@ -91,6 +91,7 @@ SYSTEM = System(
     angles=(0, 1),
     sign_conventions="q2 = 0 hanging, q2 = pi upright; q1, q2 counter-clockwise positive",
     options={"inductance": False},
+    input_units={"V": "V"},
     arm_inertia=lambda v: v["m1"] * v["lc1"] ** 2 + v["Iyy1"] + v["Jm"],
     skeleton=(("base", "arm_tip", "pendulum_tip"),),
 )

@@ -46,12 +46,15 @@ def is_mechanism_file(name) -> bool:
     return str(name).endswith(".toml") or Path(str(name)).is_file()
 
 
-def load_mechanism(path) -> System:
-    """The :class:`System` described by the mechanism file at ``path`` (checked, not yet derived)."""
+def load_mechanism(path, registered: bool = False) -> System:
+    """The :class:`System` described by the mechanism file at ``path`` (checked, not yet derived); a
+    ``registered`` (shipped) one is found again by its id, a user's by the file's absolute path."""
     path = Path(path)
     text = _read_text(path)
     data = read_toml(path)
-    return mechanism_system(data, str(path), path.parent, text)
+    system = mechanism_system(data, str(path), path.parent, text)
+    system.ref = "" if registered else str(path.resolve())
+    return system
 
 
 def _read_text(path: Path) -> str:
@@ -188,6 +191,8 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
         skeleton=tuple(tuple(line) for line in skeleton),
         definition=text,
         file=where,
+        input_units={**{n: "N" if joints[names.index(j)]["type"] == "prismatic" else "N m" for n, j in inputs.items()},
+                     **({"V": "V"} if motor is not None else {})},
     )
 
 

@@ -49,4 +49,5 @@ SYSTEM = System(
     angles=(0,),
     sign_conventions="phi = 0 hanging, counter-clockwise positive",
     options={"inductance": False},
+    input_units={"V": "V"},
 )

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.io.records import split_header
 from pendulab.systems import resolve
 
 
@@ -43,7 +44,7 @@ def load_run(folder):
         raise ConfigError(f"{meta['model']} is a linear model: there is no geometry to animate")
     if drawn:
         plant = plant.model.plant(plant.params.with_values(**drawn))
-    header = traj.open().readline().strip().split(",")
+    header = [split_header(h)[0] for h in traj.open().readline().strip().split(",")]
     data = np.loadtxt(traj, delimiter=",", skiprows=1, ndmin=2)
     missing = [n for n in plant.state_names if n not in header]
     if missing:
