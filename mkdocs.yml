@@ -14,6 +14,7 @@ nav:
       - Reaction-wheel pendulum: tutorials/reaction-wheel.md
       - QUBE-Servo 2: tutorials/qube-servo2.md
   - Your own mechanism: mechanisms.md
+  - File formats: schema.md
   - Reproduction notes:
       - Furuta (thesis F): furuta.md
       - Five-bar (thesis B): fivebar.md

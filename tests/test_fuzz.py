@@ -65,7 +65,7 @@ def experiment_files(draw):
 
 def builds_or_names_the_problem(cfg):
     try:
-        experiment.build(experiment.runner.validate(cfg, experiment.runner.SCHEMA))
+        experiment.build(experiment.runner.validate(cfg, experiment.schema.EXPERIMENT))
     except PendulabError as e:
         assert str(e) and "\n" not in str(e)
 
@@ -112,7 +112,7 @@ def test_toml_text_reads_or_fails(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("toml") / "x.toml"
     path.write_text(text)
     try:
-        experiment.build(experiment.runner.validate(read_toml(path), experiment.runner.SCHEMA))
+        experiment.build(experiment.runner.validate(read_toml(path), experiment.schema.EXPERIMENT))
     except PendulabError:
         pass
 

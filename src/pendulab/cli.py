@@ -19,6 +19,7 @@ from typing import Optional
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from pendulab.errors import ConfigError, PendulabError
@@ -254,7 +255,7 @@ def _summary_table(result, title: str) -> Table:
     for c in ("state", "final", "max |dev|", "settling (±1°" + (", ±1 cm" if lengths else "") + ") s", "ITAE"):
         t.add_column(c)
     for name, s in m["states"].items():
-        label = f"{name} [{units[name]}]" if units[name] else name
+        label = escape(f"{name} [{units[name]}]") if units[name] else name  # brackets are rich markup otherwise
         t.add_row(label, f"{s['final']:.5g}", f"{s['max_abs_deviation']:.4g}", f"{s['settling_time']:.3f}", f"{s['itae']:.4g}")
     for name, v in m["peak_input"].items():
         unit = f" {units[name]}" if units[name] else ""
@@ -313,6 +314,31 @@ def simulate(
         console.print(f"wrote {len(files)} files to {out}")
     if not run.passed:
         raise typer.Exit(1)
+
+
+@app.command()
+def schema(
+    kind: str = typer.Argument(..., help="experiment, parameters or mechanism."),
+    model: Optional[str] = typer.Option(None, "--model", help="parameters: the system (or mechanism file) whose "
+                                        "parameters the schema lists by name, with their units."),
+    markdown: bool = typer.Option(False, "--markdown", help="The reference tables (as in docs/schema.md) instead."),
+):
+    """JSON Schema of a file format, for editors that check TOML against one (taplo, Even Better TOML): write it
+    with `pendulab schema experiment > experiment.schema.json` and start a file with `#:schema ./experiment.schema.json`."""
+    import json  # deferred: CLI start-up
+
+    from pendulab.errors import unknown_key_error  # deferred: CLI start-up
+    from pendulab.experiment.schema import FORMATS, file_format  # deferred: CLI start-up
+    from pendulab.io.config import json_schema, markdown as tables  # deferred: CLI start-up
+
+    if kind not in FORMATS:
+        raise unknown_key_error(ConfigError, "schema", kind, FORMATS)
+    if model is not None and kind != "parameters":
+        raise ConfigError(f"--model = {model!r}: only the parameters schema depends on a system")
+    title, declaration, doc = file_format(kind, model)
+    if markdown:
+        return typer.echo(tables(declaration), nl=False)
+    typer.echo(json.dumps(json_schema(declaration, title, doc), indent=2, ensure_ascii=False))
 
 
 @app.command()

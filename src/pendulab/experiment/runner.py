@@ -52,6 +52,7 @@ from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mod
 from pendulab.estimation.sliding_mode import gains_from_pole
 from pendulab.identification.excitation import chirp
 from pendulab.identification.friction import friction_truth, identify_from_log
+from pendulab.experiment.schema import EXPERIMENT
 from pendulab.io.config import as_numbers, read_toml, validate
 from pendulab.io.matrices import parse_matrix
 from pendulab.mechanics.friction import JointFriction
@@ -63,47 +64,7 @@ from pendulab.sim.result import settling_time
 from pendulab.systems import resolve
 
 NUM = (int, float)
-VALUE = (str, int, float, list)
 
-SCHEMA = {
-    "name": str,
-    "description": str,
-    "source": str,
-    "model": {"name": str, "parameter_set": str, "variant": str, "inductance": bool,
-              "perturbation": NUM, "perturbation_seed": int, "parameters": dict},
-    "simulation": {
-        "duration": NUM, "sample_rate": NUM, "substeps": int, "initial_state": list, "record_every": int,
-        "angle_unit": str, "seed": int,
-    },
-    "design": {"at": (str, list), "model": str},
-    "controller": {"type": str, "Q": VALUE, "R": VALUE, "poles": list},
-    "observer": {"type": str, "poles": list, "discrete": bool, "initial_estimate": list, "feedback": str,
-                 "pole": NUM, "C1": VALUE, "C2": VALUE, "C3": VALUE, "wc": NUM, "mu": (list, *NUM),
-                 "model_at": str, "continuous": bool, "window": int, "model_friction": bool,
-                 "compensate": bool},
-    "actuator": {},
-    "sensors": {},
-    "expect": {"final_deviation_below": NUM, "max_input_below": NUM, "estimation_error_below": NUM,
-               "estimation_error_after": NUM, "gamma_nrmse_below": NUM, "gamma_from": NUM,
-               "identified_within": NUM, "settle_channel": str, "settle_band_deg": NUM, "settled_by": NUM,
-               "bound_channel": str, "bound_below": NUM},
-    "swing_up": {"kE": NUM, "limit": NUM, "kp": NUM, "kd": NUM, "pfl": bool, "rho": NUM, "hysteresis": NUM,
-                 "roa_samples": int, "roa_seed": int, "roa_margin": NUM},
-    "uncertainty": {"amplitude": (list, *NUM), "frequency": NUM},
-    "excitation": {"type": str, "amplitude": (list, *NUM), "f0": NUM, "f1": NUM, "t0": NUM, "t1": NUM,
-                   "method": str},
-    "friction": dict,
-    "identify": {"model": str, "bounded": bool, "window": list, "smooth": NUM, "min_speed": NUM},
-    "disturbance": list,
-    "montecarlo": {"n": int, "seed": int, "spread": NUM, "vary": list, "channel": str, "threshold_deg": NUM,
-                   "settle_from": NUM, "band_deg": NUM, "worst": int, "chunk": int},
-    "tune": {"n": int, "seed": int, "spread": NUM, "iterations": int, "quantile": NUM, "q_bounds": list,
-             "r_bounds": list},
-}
-for _block in REGISTRY:  # each block declares the experiment-file entries that configure it
-    for _table, _keys in _block.schema.items():
-        SCHEMA[_table].update(_keys)
-DISTURBANCE = {"t": NUM, "joint": str, "impulse": NUM}
 
 
 @dataclass
@@ -150,7 +111,7 @@ def load(path_or_name) -> dict:
         data = tomllib.loads(resources.files("pendulab.experiments").joinpath(f"{path_or_name}.toml").read_text())
     else:
         data = read_toml(path)
-    validate(data, SCHEMA)
+    validate(data, EXPERIMENT)
     for key in ("model", "simulation"):
         if key not in data:
             raise ConfigError(f"experiment lacks the [{key}] table")
@@ -477,9 +438,9 @@ def _disturbances(items: list, plant, duration: float, dt: float):
     N = int(round(duration / dt))
     W = np.zeros((N + 1, len(plant.output_names)))
     for i, item in enumerate(items):
-        if not isinstance(item, dict):
-            raise ConfigError(f"disturbance[{i}] = {item!r}: must be a table with t, joint, impulse")
-        validate(item, DISTURBANCE, f"disturbance[{i}]")
+        missing = [k for k in ("t", "joint", "impulse") if k not in item]
+        if missing:
+            raise ConfigError(f"disturbance[{i}] needs {', '.join(missing)}")
         if item.get("joint") not in plant.output_names:
             raise ConfigError(f"disturbance[{i}].joint = {item.get('joint')!r}: must be one of {list(plant.output_names)}")
         k = int(round(float(item["t"]) / dt))

@@ -30,8 +30,10 @@ import numpy as np
 
 from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
 from pendulab.identification.motor import characterize
-from pendulab.io.config import read_toml
+from pendulab.io.config import Key, Mapping, read_toml, validate
 from pendulab.plants import LinearModel
+
+_declarations: dict = {}  # system reference -> its parameter-file declaration (one pydantic model each)
 
 
 @dataclass(frozen=True)
@@ -124,8 +126,35 @@ def _read_toml(package: str, path: str) -> dict:
         raise ModelError(f"no shipped file {path!r}") from e
 
 
-ENTRY_KEYS = ("value", "from", "unit", "source")
-FILE_KEYS = ("description", "base", "variant", "parameters")
+ENTRY = {
+    "value": Key(float, "the value, in the unit the system declares"),
+    "from": Key(str, "instead of a value: 'motor-characterization' takes pendulab's own regression of thesis F's "
+                "motor tables"),
+    "unit": Key(str, "the SI unit the system declares for this parameter (required)"),
+    "source": Key(str, "where the value comes from", "", ""),
+}
+
+
+GENERIC = {
+    "description": Key(str, "what the set describes", "", ""),
+    "base": Key(str, "a set this file changes: values not given here come from it"),
+    "variant": Key(str, "the model variant the set is for (default: the base's, else the system's first)"),
+    "parameters": Key(Mapping(ENTRY), "name = { value = ..., unit = ..., source = ... } per parameter (required; "
+                      "`pendulab schema parameters --model SYSTEM` lists a system's names)"),
+}
+
+
+def declaration(system) -> dict:
+    """The parameter file of ``system``: its keys, and one entry per parameter the system declares."""
+    return {
+        "description": Key(str, "what the set describes", "", ""),
+        "base": Key(str, "a set this file changes: values not given here come from it"),
+        "variant": Key(str, f"the model variant the set is for ({', '.join(system.variants)}; default: the base's, "
+                       "else the first)"),
+        "parameters": Key({s.name: Key(ENTRY, s.description + ("" if s.rule == "any" else f" (rule: {s.rule})"),
+                                       s.unit) for s in system.params},
+                          "name = { value = ..., unit = ..., source = ... } per parameter (required)"),
+    }
 
 
 def is_file(name: str) -> bool:
@@ -148,9 +177,7 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     else:
         where = f"{name}.toml"
         data = _read_toml(__name__, f"{system.params_folder or system.id}/{name}.toml")
-    for k in data:
-        if k not in FILE_KEYS:
-            raise unknown_key_error(ConfigError, f"parameter set {where}", k, FILE_KEYS)
+    validate(data, _declarations.setdefault((system.reference, system.definition), declaration(system)), where)
     if "variant" in data and data["variant"] not in system.variants:
         raise unknown_key_error(ConfigError, f"variant in {where}", data["variant"], list(system.variants))
     if not isinstance(data.get("parameters"), dict):
@@ -161,15 +188,7 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     sources = dict(base.sources) if base else {}
     derived = None
     for key, entry in data["parameters"].items():
-        try:
-            spec = system.spec(key)
-        except ModelError as e:
-            raise ParameterError(f"{where}: {e}") from None
-        if not isinstance(entry, dict):
-            raise ConfigError(f"{key} = {entry!r} in {where}: give {{ value = ..., unit = {spec.unit!r}, source = ... }}")
-        for k in entry:
-            if k not in ENTRY_KEYS:
-                raise unknown_key_error(ConfigError, f"parameter {key} in {where}", k, ENTRY_KEYS)
+        spec = system.spec(key)
         if entry.get("unit") != spec.unit:
             got = "no unit" if "unit" not in entry else f"unit = {entry['unit']!r}"
             raise ParameterError(f"{key} in {where}: {got}; {system.id} declares {key} in {spec.unit!r}")
@@ -180,10 +199,9 @@ def load_parameter_set(system, name: str) -> ParameterSet:
                 derived = characterize().parameters()
             values[key] = derived[key]
         else:
-            v = entry.get("value")
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise ParameterError(f"{key}.value = {v!r} in {where}: must be a finite number ({spec.unit})")
-            values[key] = float(v)
+            if "value" not in entry:
+                raise ParameterError(f"{key} in {where}: give its value (or from = 'motor-characterization')")
+            values[key] = float(entry["value"])
         units[key], sources[key] = spec.unit, entry.get("source", "")
     return ParameterSet(str(name), system.id, values, units, sources, data.get("description", ""),
                         _variant(system, name, data, base))

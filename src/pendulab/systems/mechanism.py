@@ -25,17 +25,68 @@ from functools import partial
 from pathlib import Path
 
 from pendulab.errors import ConfigError, unknown_key_error
-from pendulab.io.config import read_toml
+from pendulab.io.config import NUMBER, Key, Mapping, read_toml, validate
 from pendulab.systems.base import MOTOR_PARAMS, ParamSpec, System
 
-FILE_KEYS = ("id", "title", "source", "sign_conventions", "gravity", "parameters", "joints", "bodies", "inputs",
-             "motor", "equilibria", "parameter_sets", "points", "skeleton")
-PARAM_KEYS = ("unit", "description", "rule")
-JOINT_KEYS = ("name", "type", "parent", "origin", "rpy", "axis", "offset", "dh", "friction")
-DH_KEYS = ("a", "d", "alpha", "theta")
-BODY_KEYS = ("name", "joint", "mass", "com", "inertia")
-POINT_KEYS = ("name", "joint", "at")
+EXPR = (NUMBER, str)  # a number, or an expression of the declared parameters
+VECTOR = [EXPR]  # [x, y, z]
 RULES = ("positive", "nonnegative", "any")
+DH_KEYS = ("a", "d", "alpha", "theta")
+DH = {k: Key(EXPR, what, unit, 0) for k, what, unit in (
+    ("a", "link length: translation along the new X", "m"), ("d", "link offset: translation along the old Z", "m"),
+    ("alpha", "link twist: rotation about the new X", "rad"), ("theta", "joint angle offset: rotation about Z", "rad"))}
+PARAMETER = {
+    "unit": Key(str, "its SI unit, e.g. 'kg', 'm', 'kg m^2', 'N m s/rad' (required)"),
+    "description": Key(str, "what it is (default: its name)"),
+    "rule": Key(str, "what physics demands: 'positive', 'nonnegative' or 'any'", "", "positive"),
+}
+JOINT = {
+    "name": Key(str, "the joint's coordinate: the state holds it and its rate d<name> (required)"),
+    "type": Key(str, "'revolute' (an angle, rad) or 'prismatic' (a length, m) (required)"),
+    "parent": Key(str, "the joint whose frame carries this one ('base' for the ground; default: the joint "
+                  "before it)"),
+    "origin": Key(VECTOR, "where the joint sits in its parent's frame", "m", [0, 0, 0]),
+    "rpy": Key(VECTOR, "fixed rotation Rz(rpy[2]) Ry(rpy[1]) Rx(rpy[0]) applied before the motion", "rad",
+               [0, 0, 0]),
+    "axis": Key([NUMBER], "the joint's axis in its frame, numbers (required unless dh is given)"),
+    "offset": Key(EXPR, "the motion is by coordinate + offset", "rad or m", 0),
+    "dh": Key(DH, "instead of origin/rpy/axis/offset: one standard Denavit–Hartenberg row Rz(θ) Tz(d) Tx(a) Rx(α), "
+              "the coordinate added to theta (revolute) or d (prismatic)"),
+    "friction": Key(EXPR, "viscous friction on the joint", "N m s/rad or N s/m", 0),
+}
+BODY = {
+    "name": Key(str, "the body's name (required)"),
+    "joint": Key(str, "the joint whose frame (after its motion) carries the body (required)"),
+    "mass": Key(EXPR, "mass (required)", "kg"),
+    "com": Key(VECTOR, "centre of mass in the joint's frame (required)", "m"),
+    "inertia": Key(list, "inertia tensor about the centre of mass, in the joint's frame: principal moments "
+                   "[Ixx, Iyy, Izz] or a 3×3 matrix (required)", "kg m^2"),
+}
+POINT = {
+    "name": Key(str, "the point's name (required)"),
+    "joint": Key(str, "the joint whose frame carries it", "", "base"),
+    "at": Key(VECTOR, "its position in that frame", "m", [0, 0, 0]),
+}
+MECHANISM = {
+    "id": Key(str, "the system's name (default: the file's stem)"),
+    "title": Key(str, "a title, shown by `pendulab models`"),
+    "source": Key(str, "where the mechanism comes from"),
+    "sign_conventions": Key(str, "the coordinates' zeros and signs, in words"),
+    "gravity": Key(VECTOR, "the gravitational acceleration in the base frame", "m/s^2", [0, 0, 0]),
+    "inputs": Key(Mapping(str), "input name = the joint it drives: a force (N) on a prismatic joint, a torque "
+                  "(N m) on a revolute one"),
+    "motor": Key(str, "a revolute joint driven by pendulab's DC motor (input V; adds the parameters R, km, ke, Jm, "
+                 "bm and L)"),
+    "parameters": Key(Mapping(PARAMETER), "every parameter the expressions use, by name (required)"),
+    "joints": Key([JOINT], "the joints in order: the generalized coordinates (at least one)"),
+    "bodies": Key([BODY], "the rigid bodies (at least one)"),
+    "points": Key([POINT], "points drawn by `pendulab animate` beside the joints"),
+    "equilibria": Key(Mapping(Mapping(EXPR)), "named operating points: name = { joint = value, ... }, the others 0 "
+                      "(value: a number, pi, -pi, pi/2 or -pi/2)"),
+    "parameter_sets": Key(Mapping(str), "set name = parameter file, relative to this file"),
+    "skeleton": Key(list, "polylines of point names drawn by `pendulab animate` (default: base, the joints, the "
+                    "points in order)"),
+}
 JOINT_TYPES = ("revolute", "prismatic")
 FUNCTIONS = ("sin", "cos", "sqrt")
 MOTOR_NAMES = {s.name for s in MOTOR_PARAMS}
@@ -66,18 +117,17 @@ def _read_text(path: Path) -> str:
 
 def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
     """Check a parsed mechanism file and build its System (``folder`` holds its parameter sets)."""
-    _keys(data, FILE_KEYS, where)
+    validate(data, MECHANISM, where)
     ident = data.get("id", Path(where).stem)
-    if not isinstance(ident, str) or not ident.replace("-", "").replace("_", "").isalnum():
+    if not ident.replace("-", "").replace("_", "").isalnum():
         raise ConfigError(f"{where}: id = {ident!r}: must be a name of letters, digits, '-' and '_'")
     params = _parameters(data, where)
-    joints = _list(data, "joints", where)
+    joints = data.get("joints", [])
     if not joints:
         raise ConfigError(f"{where}: joints = []: a mechanism needs at least one joint ([[joints]] tables)")
     names: list[str] = []
     for k, joint in enumerate(joints):
         field = f"{where}: joints[{k}]"
-        _keys(joint, JOINT_KEYS, field)
         name = _name(joint, field)
         if name in names or name == "base":
             raise ConfigError(f"{field}.name = {name!r}: must be unique and not 'base'")
@@ -92,7 +142,6 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
                 raise ConfigError(f"{field}: give its frame by dh or by origin/rpy/axis/offset, not both")
             if parent != (names[-1] if names else "base"):
                 raise ConfigError(f"{field}.parent = {parent!r}: a DH row follows the joint before it")
-            _keys(joint["dh"], DH_KEYS, f"{field}.dh")
             for key in DH_KEYS:
                 _expr(joint["dh"].get(key, 0), params, f"{field}.dh.{key}")
         else:
@@ -104,8 +153,6 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
             _expr(joint["friction"], params, f"{field}.friction")
         names.append(name)
     inputs = data.get("inputs", {})
-    if not isinstance(inputs, dict):
-        raise ConfigError(f"{where}: inputs = {inputs!r}: must be a table input name = 'joint' (e.g. F = 'x')")
     for input_name, joint in inputs.items():
         if not input_name.isidentifier() or input_name == "V" and "motor" in data:
             raise ConfigError(f"{where}: inputs.{input_name}: must be a name, other than the motor's 'V'")
@@ -123,12 +170,11 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
         raise ConfigError(f"{where}: nothing is actuated: give [inputs] (input name = 'joint') or motor = 'joint'")
     if len(set(inputs.values())) != len(inputs):
         raise ConfigError(f"{where}: inputs = {inputs!r}: one input per joint")
-    bodies = _list(data, "bodies", where)
+    bodies = data.get("bodies", [])
     if not bodies:
         raise ConfigError(f"{where}: bodies = []: a mechanism needs at least one body ([[bodies]] tables)")
     for k, body in enumerate(bodies):
         field = f"{where}: bodies[{k}]"
-        _keys(body, BODY_KEYS, field)
         _name(body, field)
         if body.get("joint") not in names:
             raise ConfigError(f"{field}.joint = {body.get('joint')!r}: must be one of the joints ({', '.join(names)})")
@@ -139,10 +185,9 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
         _vector(body["com"], params, f"{field}.com")
         _inertia(body["inertia"], params, f"{field}.inertia")
     _vector(data.get("gravity", [0, 0, 0]), params, f"{where}: gravity")
-    points = _list(data, "points", where)
+    points = data.get("points", [])
     for k, point in enumerate(points):
         field = f"{where}: points[{k}]"
-        _keys(point, POINT_KEYS, field)
         _name(point, field)
         if point.get("joint", "base") not in ["base", *names]:
             raise ConfigError(f"{field}.joint = {point['joint']!r}: must be 'base' or a joint ({', '.join(names)})")
@@ -153,16 +198,12 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
         if not isinstance(line, list) or any(n not in point_names for n in line):
             raise ConfigError(f"{where}: skeleton = {skeleton!r}: must be lists of point names ({', '.join(point_names)})")
     equilibria = data.get("equilibria", {})
-    if not isinstance(equilibria, dict) or not all(isinstance(v, dict) for v in equilibria.values()):
-        raise ConfigError(f"{where}: [equilibria] must be tables name = {{ joint = value, ... }}")
     for eq, coords in equilibria.items():
         for key, value in coords.items():
             if key not in names:
                 raise unknown_key_error(ConfigError, f"{where}: equilibria.{eq}", key, names)
             _number(value, f"{where}: equilibria.{eq}.{key}")
     sets = data.get("parameter_sets", {})
-    if not isinstance(sets, dict) or not all(isinstance(v, str) for v in sets.values()):
-        raise ConfigError(f"{where}: [parameter_sets] must map a set's name to its file, relative to the mechanism file")
     if motor is not None and MOTOR_NAMES & set(params):
         raise ConfigError(f"{where}: parameters {sorted(MOTOR_NAMES & set(params))} come with the DC motor "
                           f"(motor = {motor!r}): do not declare them")
@@ -207,21 +248,6 @@ def _equilibrium(q: list[float], nq: int, nx: int):
 # --- checks (no SymPy) --------------------------------------------------------------------
 
 
-def _keys(table, allowed: tuple, field: str) -> None:
-    if not isinstance(table, dict):
-        raise ConfigError(f"{field} = {table!r}: must be a table")
-    for key in table:
-        if key not in allowed:
-            raise unknown_key_error(ConfigError, field, key, allowed)
-
-
-def _list(data: dict, key: str, where: str) -> list:
-    value = data.get(key, [])
-    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-        raise ConfigError(f"{where}: {key} = {value!r}: must be [[{key}]] tables")
-    return value
-
-
 def _name(table: dict, field: str) -> str:
     name = table.get("name")
     if not isinstance(name, str) or not name.isidentifier():
@@ -231,15 +257,14 @@ def _name(table: dict, field: str) -> str:
 
 def _parameters(data: dict, where: str) -> dict:
     params = data.get("parameters", {})
-    if not isinstance(params, dict) or not params:
+    if not params:
         raise ConfigError(f"{where}: needs a [parameters] table (name = {{ unit = ..., description = ..., rule = ... }})")
     for name, spec in params.items():
         field = f"{where}: parameters.{name}"
-        _keys(spec, PARAM_KEYS, field)
         if not name.isidentifier() or name in ("pi", *FUNCTIONS):
             raise ConfigError(f"{field}: {name!r} cannot name a parameter")
-        if not isinstance(spec.get("unit"), str):
-            raise ConfigError(f"{field}.unit = {spec.get('unit')!r}: every parameter needs its SI unit, e.g. 'kg'")
+        if "unit" not in spec:
+            raise ConfigError(f"{field}.unit: every parameter needs its SI unit, e.g. 'kg'")
         if spec.get("rule", "positive") not in RULES:
             raise ConfigError(f"{field}.rule = {spec['rule']!r}: must be one of {', '.join(RULES)}")
     return params

@@ -148,7 +148,7 @@ class Block:
     key: typing.ClassVar[str]  # registry name, also the prefix of its arguments in the generated loop
     role: typing.ClassVar[str]  # one of ROLES
     keyword: typing.ClassVar[str | None] = None  # the keyword of pendulab.sim.simulate that configures it
-    schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: type}}
+    schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: Key}} (pendulab.io.config.Key)
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
     records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)

@@ -12,6 +12,7 @@ from collections import deque
 
 import numpy as np
 
+from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 from pendulab.sim.blocks.measurement_delay import DelayParams, check_delay, delay_line
 
@@ -26,7 +27,8 @@ class InputDelay(Block):
     key = "input_delay"
     role = "actuator"
     keyword = "input_delay"
-    schema = {"actuator": {"delay_samples": int}}
+    schema = {"actuator": {"delay_samples": Key(int, "whole samples between the controller's command and the plant's input "
+                                              "(a pure transport delay)", "samples", 0)}}
     hooks = {"command": delay_input}
     helpers = (delay_line,)
 

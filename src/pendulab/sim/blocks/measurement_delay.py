@@ -14,6 +14,7 @@ from collections import deque
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 
 
@@ -52,7 +53,8 @@ class MeasurementDelay(Block):
     key = "measurement_delay"
     role = "sensor"
     keyword = "measurement_delay"
-    schema = {"sensors": {"delay_samples": int}}
+    schema = {"sensors": {"delay_samples": Key(int, "whole samples between a measurement and its arrival at the "
+                                             "observer or controller", "samples", 0)}}
     hooks = {"sample": delay_measurement}
     helpers = (delay_line,)
 

@@ -13,6 +13,7 @@ import typing
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 from pendulab.sim.kernels import reference_gaussian
 
@@ -33,7 +34,8 @@ class Noise(Block):
     key = "noise"
     role = "sensor"
     keyword = "noise_std"
-    schema = {"sensors": {"noise_std": (list, int, float)}}
+    schema = {"sensors": {"noise_std": Key((float, list), "standard deviation of white Gaussian measurement noise, one "
+                                          "value for every channel or one per channel", "output units", 0.0)}}
     hooks = {"sample": add_noise}
 
     @classmethod

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 
 
@@ -55,7 +56,11 @@ class Quantizer(Block):
     key = "quantizer"
     role = "sensor"
     keyword = "encoder"
-    schema = {"sensors": {"encoder_ppr": int, "decoding": int}}
+    schema = {"sensors": {
+        "encoder_ppr": Key(int, "encoder pulses per revolution: angle channels are rounded to the nearest count "
+                                "(no quantization without it)", "1/rev"),
+        "decoding": Key(int, "edges counted per pulse (quadrature x4, x2 or x1)", "", 4),
+    }}
     hooks = {"sample": quantize}
 
     @classmethod

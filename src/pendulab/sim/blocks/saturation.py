@@ -7,6 +7,7 @@ import typing
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 
 
@@ -37,7 +38,12 @@ class Saturation(Block):
     key = "saturation"
     role = "actuator"
     keyword = "u_limits"
-    schema = {"actuator": {"limit": (int, float), "u_min": (list, int, float), "u_max": (list, int, float)}}
+    schema = {"actuator": {
+        "limit": Key(float, "symmetric input limit: |u| <= limit on every input (or give u_min and u_max)",
+                     "input units"),
+        "u_min": Key((float, list), "lower input limit, one value or one per input (-inf: none)", "input units"),
+        "u_max": Key((float, list), "upper input limit, one value or one per input (inf: none)", "input units"),
+    }}
     hooks = {"command": saturate}
 
     @classmethod
