@@ -33,9 +33,12 @@ def get_system(name: str) -> System:
     ``name`` (docs/mechanisms.md)."""
     if name in SYSTEMS:
         return SYSTEMS[name]
+    path = Path(name)
+    if path.is_dir() or (is_mechanism_file(name) and not path.exists()):
+        raise ModelError(f"model = {name!r}: {'a directory' if path.is_dir() else 'no such file'}; give a system's "
+                         "name (pendulab models) or the path of a mechanism file")
     if is_mechanism_file(name):
-        path = Path(name)
-        key = (str(path.resolve()), path.read_text() if path.is_file() else "")
+        key = (str(path.resolve()), path.read_text())
         if key not in _FILES:
             _FILES[key] = load_mechanism(path)
         return _FILES[key]
