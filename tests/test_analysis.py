@@ -42,9 +42,9 @@ def test_jacobians_match_finite_differences_anywhere(furuta, furuta_full, rng):
             np.testing.assert_allclose(B, Bf, rtol=1e-6, atol=1e-6 * np.abs(Bf).max())
 
 
-def test_upright_linearization_closed_form(furuta):
-    """F eq. 2.47 with consistent signs (g > 0, U = −m2 g lc2 C2) and the motor folded in (θ1*, d1*)."""
-    v = furuta.params.values
+def furuta_upright_closed_form(v: dict):
+    """``(A, B)`` of F eq. 2.47 with consistent signs (g > 0, U = −m2 g lc2 C2) and the motor folded in (θ1*, d1*),
+    written from the parameter values alone."""
     th1 = v["m1"] * v["lc1"] ** 2 + v["m2"] * v["l1"] ** 2 + v["Iyy1"] + v["Jm"]
     th2 = v["m2"] * v["lc2"] ** 2 + v["Iyy2"]
     th3 = v["m2"] * v["l1"] * v["lc2"]
@@ -56,6 +56,11 @@ def test_upright_linearization_closed_form(furuta):
                   [0, th3 * th4 / det, -th2 * d1 / det, -th3 * d2 / det],
                   [0, th1 * th4 / det, -th3 * d1 / det, -th1 * d2 / det]])
     B = np.array([[0], [0], [k * th2 / det], [k * th3 / det]])
+    return A, B
+
+
+def test_upright_linearization_closed_form(furuta):
+    A, B = furuta_upright_closed_form(furuta.params.values)
     lin = linearize(furuta, "upright")
     np.testing.assert_allclose(lin.A, A, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(lin.B, B, rtol=1e-12)

@@ -116,49 +116,7 @@ def test_reaction_wheel_motor_drives_the_wheel_against_the_pendulum():
     assert plant.compiled.damping(np.zeros(4), plant.p)[1, 1] == pytest.approx(v["bm"] + v["km"] * v["ke"] / v["R"])
 
 
-FURUTA_FILE = """
-id = "my-furuta"
-gravity = [0, 0, "-g"]
-motor = "q1"
-[parameters]
-m1 = { unit = "kg" }
-l1 = { unit = "m" }
-lc1 = { unit = "m", rule = "nonnegative" }
-Iyy1 = { unit = "kg m^2" }
-m2 = { unit = "kg" }
-l2 = { unit = "m" }
-lc2 = { unit = "m" }
-Iyy2 = { unit = "kg m^2" }
-d1 = { unit = "N m s/rad", rule = "nonnegative" }
-d2 = { unit = "N m s/rad", rule = "nonnegative" }
-g = { unit = "m/s^2" }
-[[joints]]
-name = "q1"
-type = "revolute"
-dh = { alpha = "-pi/2" }
-friction = "d1"
-[[joints]]
-name = "q2"
-type = "revolute"
-dh = { a = "l2", d = "l1", theta = "pi/2" }
-friction = "d2"
-[[bodies]]
-name = "arm"
-joint = "q1"
-mass = "m1"
-com = [0, 0, "lc1"]
-inertia = ["Iyy1", "Iyy1", 0]
-[[bodies]]
-name = "pendulum"
-joint = "q2"
-mass = "m2"
-com = ["lc2 - l2", 0, 0]
-inertia = [0, "Iyy2", "Iyy2"]
-[equilibria]
-upright = { q2 = "pi" }
-[parameter_sets]
-thesis = "thesis.toml"
-"""
+FURUTA_FILE = Path(str(resources.files("pendulab.benchmarks"))) / "furuta-dh.toml"
 
 
 @pytest.fixture
@@ -167,7 +125,7 @@ def furuta_file(tmp_path):
     values in its own parameter file."""
     from pendulab.params import as_toml
 
-    (tmp_path / "my-furuta.toml").write_text(FURUTA_FILE)
+    (tmp_path / "my-furuta.toml").write_text(FURUTA_FILE.read_text() + '[parameter_sets]\nthesis = "thesis.toml"\n')
     ps = resolve("furuta", "unam2020").params
     (tmp_path / "thesis.toml").write_text(as_toml(ps, get_system("furuta")).replace('variant = "thesis"\n', ""))
     return tmp_path / "my-furuta.toml"

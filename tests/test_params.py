@@ -104,6 +104,24 @@ def test_params_toml_round_trips_to_the_last_bit(tmp_path):
     assert mine.params.values == resolve("furuta", "unam2020").params.values and mine.model.variant == "thesis"
 
 
+def test_a_user_rig_file_linearizes_to_the_closed_form(tmp_path, furuta):
+    """Other masses and lengths, from a file: the linearization of an independent closed-form Furuta model."""
+    from test_analysis import furuta_upright_closed_form
+
+    from pendulab.analysis.linearize import linearize
+
+    mine = {"m1": 0.21, "l1": 0.31, "lc1": 0.0, "Iyy1": 4.1e-3, "m2": 0.127, "l2": 0.337, "lc2": 0.156, "Iyy2": 1.2e-3,
+            "Jm": 0.0, "d1": 0.0}
+    path = _file(tmp_path, furuta, **{k: f'{{ value = {v!r}, unit = "{furuta.params.units[k]}", source = "my rig" }}'
+                                      for k, v in mine.items()})
+    plant = resolve("furuta", str(path))
+    assert all(plant.params.values[k] == v for k, v in mine.items())
+    A, B = furuta_upright_closed_form(plant.params.values)
+    lin = linearize(plant, "upright")
+    np.testing.assert_allclose(lin.A, A, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(lin.B, B, rtol=1e-12, atol=1e-12)
+
+
 def test_a_user_file_is_accepted_where_a_set_is(tmp_path, furuta):
     from pendulab import experiment
 

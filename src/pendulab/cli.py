@@ -427,7 +427,8 @@ def bench(
     for k, v in sec.items():
         t.add_row(k, f"{1e3 * v:.2f} ms" if v < 1 else f"{v:.2f} s", targets.get(k, ""))
     for k, v in ratio.items():
-        goal = {"W2_bare_vs_limit": "<= 1.35 x", "W2_student_over_engine": ">= 1000 x", "W2_mujoco_over_engine": ">= 30 x"}
+        goal = {"W2_bare_vs_limit": "<= 1.35 x", "W2_student_over_engine": ">= 1000 x", "W2_mujoco_over_engine": ">= 30 x",
+                "W2_mechanism_file_vs_python_system": "~ 1 x"}
         t.add_row(k, f"{v:.2f} x" if v < 10 else f"{v:.0f} x", goal.get(k, ""))
     for k, v in work["skipped"].items():
         t.add_row(f"skipped: {k}", v, "")

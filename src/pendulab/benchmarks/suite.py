@@ -4,7 +4,9 @@
 - W2: 10 s LQR balance at 1 kHz from 10° off upright, ±24 V (bare: full-state LQR; full loop:
   + Luenberger observer + 2000-pulse ×4 encoders);
 - W3: 10 000 rollouts of the bare W2 loop with ±20 % masses and inertias, both cores;
-- W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0)).
+- W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0));
+- W2 on the Furuta pendulum written as a mechanism file (``furuta-dh.toml``, the same model by its DH rows):
+  a mechanism file is no slower than a system written in Python.
 
 Baselines (``pendulab.benchmarks.baselines``) run W1/W2 on the same model and gain; the
 hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bare W2.
@@ -12,7 +14,10 @@ hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bar
 
 from __future__ import annotations
 
+import tempfile
 import time
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
@@ -22,9 +27,10 @@ from pendulab.benchmarks import limit
 from pendulab.control import lqr
 from pendulab.estimation import luenberger
 from pendulab.io.matrices import parse_matrix
+from pendulab.params import as_toml
 from pendulab.sim import Encoder, simulate
 from pendulab.sim.batch import BatchMetric, simulate_batch
-from pendulab.systems import resolve
+from pendulab.systems import get_system, resolve
 
 
 def median_time(fn, repeat: int) -> float:
@@ -63,6 +69,15 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     sec["W2_engine_call_overhead"] = median_time(
         lambda: simulate(plant, x0, duration=1e-3, controller=ctrl, u_limits=sat, seed=0), repeat)
     sec["W2_engine_full_loop"] = median_time(w2f, repeat)
+
+    say("W2: the Furuta pendulum as a mechanism file")
+    with tempfile.TemporaryDirectory() as folder:
+        values = Path(folder) / "unam2020.toml"
+        values.write_text(as_toml(plant.params, get_system("furuta")).replace('variant = "thesis"\n', ""))
+        mine = resolve(str(Path(str(resources.files("pendulab.benchmarks"))) / "furuta-dh.toml"), str(values))
+    w2m = lambda: simulate(mine, x0, duration=10.0, controller=ctrl, u_limits=sat, seed=0)  # noqa: E731
+    w2m()
+    sec["W2_mechanism_file_bare"] = median_time(w2m, repeat)
 
     say("W2: hand-written limit kernel")
     th = limit.thetas(plant.params.values)
@@ -106,6 +121,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
+    r["W2_mechanism_file_vs_python_system"] = sec["W2_mechanism_file_bare"] / sec["W2_engine_bare"]
     r["W2_bare_loop_only_vs_limit"] = (sec["W2_engine_bare"] - sec["W2_engine_call_overhead"]) / sec["W2_limit_kernel"]
     for name in ("student", "python_control", "mujoco"):
         for w in ("W1", "W2"):
