@@ -53,6 +53,23 @@ def test_every_shipped_file_satisfies_its_json_schema():
             generic.validate(data)
 
 
+def test_every_shipped_file_passes_pendulabs_own_check():
+    """Shipped files are not checked when read (that would import pydantic at every start): they are checked here."""
+    from pendulab.params import declaration
+    from pendulab.systems.mechanism import MECHANISM
+
+    folder = Path(str(resources.files("pendulab.experiments")))
+    for name in experiment.shipped_experiments():
+        validate(tomllib.loads((folder / f"{name}.toml").read_text()), EXPERIMENT, name)
+    for f in MECHANISMS.glob("*/mechanism.toml"):
+        validate(tomllib.loads(f.read_text()), MECHANISM, str(f))
+    for system in SYSTEMS.values():
+        for name in system.parameter_sets:
+            path = system.parameter_files.get(name) or Path(str(resources.files("pendulab.params"))) / (
+                system.params_folder or system.id) / f"{name}.toml"
+            validate(tomllib.loads(Path(path).read_text()), declaration(system), str(path))
+
+
 def test_the_json_schema_rejects_what_pendulab_rejects():
     exp = jsonschema.Draft202012Validator(schema_of("experiment"))
     for bad in ({"simulation": {"durration": 1.0}}, {"simulation": {"duration": "long"}},

@@ -105,13 +105,13 @@ def shipped_experiments() -> list[str]:
 
 
 def load(path_or_name) -> dict:
-    """Read and validate an experiment file, or a shipped experiment by name."""
+    """Read and validate an experiment file, or a shipped experiment by name (checked by the test suite, so its
+    loading imports no pydantic)."""
     path = Path(path_or_name)
     if not path.exists() and str(path_or_name) in shipped_experiments():
         data = tomllib.loads(resources.files("pendulab.experiments").joinpath(f"{path_or_name}.toml").read_text())
     else:
-        data = read_toml(path)
-    validate(data, EXPERIMENT)
+        data = validate(read_toml(path), EXPERIMENT)
     for key in ("model", "simulation"):
         if key not in data:
             raise ConfigError(f"experiment lacks the [{key}] table")

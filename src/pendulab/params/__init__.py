@@ -177,7 +177,8 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     else:
         where = f"{name}.toml"
         data = _read_toml(__name__, f"{system.params_folder or system.id}/{name}.toml")
-    validate(data, _declarations.setdefault((system.reference, system.definition), declaration(system)), where)
+    if is_file(name) or (name in system.parameter_files and system.ref):  # a user's file (shipped ones: the tests)
+        validate(data, _declarations.setdefault((system.reference, system.definition), declaration(system)), where)
     if "variant" in data and data["variant"] not in system.variants:
         raise unknown_key_error(ConfigError, f"variant in {where}", data["variant"], list(system.variants))
     if not isinstance(data.get("parameters"), dict):

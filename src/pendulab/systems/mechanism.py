@@ -103,7 +103,7 @@ def load_mechanism(path, registered: bool = False) -> System:
     path = Path(path)
     text = _read_text(path)
     data = read_toml(path)
-    system = mechanism_system(data, str(path), path.parent, text)
+    system = mechanism_system(data, str(path), path.parent, text, check=not registered)
     system.ref = "" if registered else str(path.resolve())
     return system
 
@@ -115,9 +115,12 @@ def _read_text(path: Path) -> str:
         return ""  # read_toml names the problem
 
 
-def mechanism_system(data: dict, where: str, folder: Path, text: str) -> System:
-    """Check a parsed mechanism file and build its System (``folder`` holds its parameter sets)."""
-    validate(data, MECHANISM, where)
+def mechanism_system(data: dict, where: str, folder: Path, text: str, check: bool = True) -> System:
+    """Check a parsed mechanism file and build its System (``folder`` holds its parameter sets). ``check``:
+    against :data:`MECHANISM` (the shipped files are checked by the test suite instead, so importing the
+    registry imports no pydantic); the references between its tables are checked either way."""
+    if check:
+        validate(data, MECHANISM, where)
     ident = data.get("id", Path(where).stem)
     if not ident.replace("-", "").replace("_", "").isalnum():
         raise ConfigError(f"{where}: id = {ident!r}: must be a name of letters, digits, '-' and '_'")
