@@ -235,6 +235,16 @@ def test_samples_csv_seeds_are_exact_integers_and_progress_stays_on_stderr(tmp_p
         assert int(cells["seed"]) == mc.draw_seed(5, int(cells["index"]))
 
 
+def test_monte_carlo_saves_what_is_asked(tmp_path):
+    """--no-plots --no-worst: the samples alone, the same samples as a full save."""
+    full = json.loads(cli("montecarlo", "furuta-montecarlo", "--n", "4", "--out", str(tmp_path / "a"), "--json").stdout)
+    lean = json.loads(cli("montecarlo", "furuta-montecarlo", "--n", "4", "--out", str(tmp_path / "b"), "--no-plots",
+                          "--no-worst", "--json").stdout)
+    assert {Path(f).name for f in lean["files"]} == {"samples.csv", "summary.json", "montecarlo.mat", "montecarlo.h5"}
+    assert any("worst/" in f for f in full["files"]) and any(f.endswith(".png") for f in full["files"])
+    assert (tmp_path / "a" / "samples.csv").read_text() == (tmp_path / "b" / "samples.csv").read_text()
+
+
 def test_interrupted_monte_carlo_exits_130_with_whole_files(tmp_path, monkeypatch):
     path = variant(tmp_path, "mc", "worst = 3", "worst = 3\nchunk = 4", base="furuta-montecarlo")
     calls = []

@@ -20,7 +20,7 @@ def cfg():
 def test_batch_rollout_equals_single_rollout(cfg):
     setup = experiment.build(cfg)
     spec = mc.spec_from_config(cfg, n=6)
-    P, seeds = mc.drawn_plants(setup, spec, range(6))
+    P, seeds, _ = mc.drawn_plants(setup, spec, range(6))
     loop = {**setup.loop, "noise_std": 1e-3}
     res = simulate_batch(setup.sim_plant, np.tile(setup.x0, (6, 1)), metric=BatchMetric("q2", settle_from=2.5),
                          params=P, seeds=seeds, **loop)
@@ -127,7 +127,7 @@ def test_lock_step_lanes_equal_the_general_batch_kernel(cfg, with_observer):
 
     setup = experiment.build(cfg)
     spec = mc.spec_from_config(cfg, n=37)
-    P, seeds = mc.drawn_plants(setup, spec, range(37))
+    P, seeds, _ = mc.drawn_plants(setup, spec, range(37))
     X0 = np.tile(setup.x0, (37, 1))
     X0[5, 3] = 1e200  # overflows within the first period
     X0[11, 2] = np.inf  # fails at the first sample

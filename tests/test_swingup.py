@@ -51,7 +51,7 @@ def test_at_least_90_percent_of_200_perturbed_plants_swing_up(swingup):
     """±20 % masses, inertias and friction (lengths kept), nominal controller and observer."""
     spec = MonteCarloSpec(n=200, seed=7, spread=0.2)
     plant = swingup.plant
-    P, _ = drawn_plants(swingup, spec, range(spec.n))
+    P, _, _ = drawn_plants(swingup, spec, range(spec.n))
     loop = dict(swingup.loop)
     metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
     res = simulate_batch(plant, np.zeros((spec.n, 4)), metric=metric, params=P, **loop)

@@ -444,6 +444,9 @@ def montecarlo(
     seed: Optional[int] = typer.Option(None, "--seed", help="Run seed; sample r uses SeedSequence([seed, r])."),
     out: Path = typer.Option(Path("out/montecarlo"), "--out", help="Folder for samples.csv, summary.json, .mat, .h5, plots, worst cases."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler tcp://HOST:PORT, or local:N to start N local workers."),
+    no_plots: bool = typer.Option(False, "--no-plots", help="Skip the PNG plots (of the ensemble and of the worst cases)."),
+    no_worst: bool = typer.Option(False, "--no-worst", help="Skip replaying the worst cases into worst/ (samples.csv "
+                                  "keeps every sample's seed, so any one replays later)."),
     overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
@@ -464,8 +467,9 @@ def montecarlo(
             if client is not None:
                 client.close()
         with deferred_interrupt():  # the finished samples are written whole, whatever arrives meanwhile
-            result.save(folder.path, with_replay=plot_result)
-            plot_montecarlo(result, folder.path)
+            result.save(folder.path, replay_worst=not no_worst, with_replay=None if no_plots else plot_result)
+            if not no_plots:
+                plot_montecarlo(result, folder.path)
             files = folder.commit(cfg, {"experiment": cfg.get("name"), "interrupted": result.interrupted})
     s = result.summary()
     if json_out:

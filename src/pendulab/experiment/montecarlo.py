@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+import uuid
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -21,7 +22,8 @@ from pendulab.errors import ConfigError, SimulationError
 from pendulab.experiment import runner
 from pendulab.io.outputs import atomic_write, recorded_interrupt
 from pendulab.sim import simulate
-from pendulab.sim.batch import COLUMNS, BatchMetric, simulate_batch
+from pendulab.sim.batch import COLUMNS, BatchMetric, run_prepared
+from pendulab.sim.loop import prepare
 from pendulab.sim.result import to_json
 
 INERTIAL = ("kg", "kg m^2")
@@ -81,22 +83,46 @@ def drawn_parameters(params, spec: MonteCarloSpec, index: int):
     return params.perturbed(spec.spread, draw_seed(spec.seed, index), units=spec.vary)
 
 
-def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.ndarray]:
-    """Parameter vectors and seeds of the rollouts ``indices``."""
+def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Parameter vectors, seeds and the varied values (name -> one per rollout) of the rollouts ``indices``."""
     base = setup.sim_plant
     seeds = np.array([draw_seed(spec.seed, r) for r in indices], dtype=np.int64)
-    P = np.array([base.model.plant(drawn_parameters(base.params, spec, r)).p for r in indices])
-    return P, seeds
+    draws = [drawn_parameters(base.params, spec, r) for r in indices]
+    P = np.array([base.model.plant(d).p for d in draws]).reshape(len(draws), -1)
+    names = [k for k in base.params.values if base.params.units.get(k) in spec.vary]
+    return P, seeds, {k: np.array([d.values[k] for d in draws]) for k in names}
 
 
-def run_chunk(config: dict, spec: MonteCarloSpec, indices, gains=None) -> np.ndarray:
-    """Rows (``COLUMNS``) of the rollouts ``indices``; a pure function of its arguments (Dask task)."""
-    setup = runner.build(config)
-    P, seeds = drawn_plants(setup, spec, indices)
+_PREPARED: dict = {}  # run token -> (setup, prepared loop): one run's experiment, built and designed once
+
+
+def prepared(config: dict, run: str):
+    """``(setup, loop)`` of the experiment of run ``run``, built, designed and prepared once per process (and per
+    Dask worker) however many chunks the run has; a new run builds afresh (its files may have changed)."""
+    if run not in _PREPARED:
+        setup = runner.build(config)
+        _PREPARED.clear()  # one run at a time
+        _PREPARED[run] = (setup, prepare(setup.sim_plant, **setup.loop))
+    return _PREPARED[run]
+
+
+def new_run() -> str:
+    """A token naming one run (of :func:`run` or of a tuning) across its chunks."""
+    return uuid.uuid4().hex
+
+
+def run_chunk(config: dict, spec: MonteCarloSpec, indices, gains=None, params=None, seeds=None,
+              run: str | None = None) -> np.ndarray:
+    """Rows (``COLUMNS``) of the rollouts ``indices``; a pure function of its arguments (Dask task). ``params``,
+    ``seeds``: the rollouts' drawn parameter vectors and seeds, when the caller has drawn them already; ``run``:
+    the token of the run the chunk belongs to (chunks of one run share one build; None: build for this chunk)."""
+    setup, loop = prepared(config, run or new_run())
+    if params is None:
+        params, seeds, _ = drawn_plants(setup, spec, indices)
     X0 = np.tile(setup.x0, (len(indices), 1))
     G = None if gains is None else np.broadcast_to(gains, (len(indices), *np.shape(gains)))
-    res = simulate_batch(setup.sim_plant, X0, metric=spec.metric(setup), params=P, seeds=seeds, gains=G, **setup.loop)
-    return res.values
+    return run_prepared(loop, setup.sim_plant, X0, metric=spec.metric(setup), params=params, seeds=seeds,
+                        gains=G).values
 
 
 @dataclass
@@ -111,6 +137,7 @@ class MonteCarloResult:
     interrupted: bool = False
     workers: str = "local"
     varied: dict = field(default_factory=dict)  # parameter name -> drawn values
+    run: str = field(default_factory=lambda: new_run())  # the run's token: replays reuse its build
 
     def column(self, name: str) -> np.ndarray:
         return self.values[:, COLUMNS.index(name)]
@@ -144,7 +171,7 @@ class MonteCarloResult:
 
     def replay(self, index: int):
         """Full trajectory of sample ``index`` (identical to its batch rollout)."""
-        setup = runner.build(self.config)
+        setup, _ = prepared(self.config, self.run)
         plant = setup.sim_plant.model.plant(drawn_parameters(setup.sim_plant.params, self.spec, index))
         return simulate(plant, setup.x0, seed=draw_seed(self.spec.seed, index), **{**setup.loop, "name": f"sample {index}"})
 
@@ -204,13 +231,15 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
     flight and returns the finished samples with ``interrupted=True``.
     """
     cfg = config if isinstance(config, dict) else runner.load(config)
-    setup = runner.build(cfg)
+    token = new_run()
+    setup, _ = prepared(cfg, token)
     if not hasattr(setup.sim_plant, "params") or setup.sim_plant.params is None:
         raise ConfigError("montecarlo needs a nonlinear system with a parameter set (model.name, model.parameter_set)")
     metric = spec.metric(setup)
     spec = replace(spec, channel=metric.channel, settle_from=metric.settle_from)
     chunks = [np.arange(a, min(a + spec.chunk, spec.n)) for a in range(0, spec.n, spec.chunk)]
     done: dict[int, np.ndarray] = {}
+    drawn: dict[int, dict] = {}
     t0 = time.perf_counter()
     say = progress or (lambda d, t: None)
     with recorded_interrupt() as stopped:
@@ -219,12 +248,16 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
                 for c in chunks:
                     if stopped():
                         break
-                    done[int(c[0])] = run_chunk(cfg, spec, c)
+                    P, seeds, drawn[int(c[0])] = drawn_plants(setup, spec, c)
+                    done[int(c[0])] = run_chunk(cfg, spec, c, params=P, seeds=seeds, run=token)
                     say(sum(len(v) for v in done.values()), spec.n)
             else:
                 from distributed import as_completed  # deferred: Dask loads only for --dask runs
 
-                futures = {client.submit(run_chunk, cfg, spec, c, pure=True): int(c[0]) for c in chunks}
+                futures = {}
+                for c in chunks:  # the workers get parameter arrays; each builds the loop once
+                    P, seeds, drawn[int(c[0])] = drawn_plants(setup, spec, c)
+                    futures[client.submit(run_chunk, cfg, spec, c, None, P, seeds, token, pure=True)] = int(c[0])
                 for fut in as_completed(futures):
                     if stopped():
                         break
@@ -236,15 +269,10 @@ def run(config, spec: MonteCarloSpec, *, client=None, progress=None) -> MonteCar
     starts = sorted(done)
     index = np.concatenate([np.arange(s, s + len(done[s])) for s in starts]) if starts else np.zeros(0, int)
     values = np.concatenate([done[s] for s in starts]) if starts else np.zeros((0, len(COLUMNS)))
-    varied = {}
-    if len(index):
-        base = setup.sim_plant.params
-        names = [k for k in base.values if base.units.get(k) in spec.vary]
-        draws = [drawn_parameters(base, spec, r) for r in index]
-        varied = {k: np.array([d.values[k] for d in draws]) for k in names}
+    varied = {k: np.concatenate([drawn[s][k] for s in starts]) for k in drawn[starts[0]]} if starts else {}
     return MonteCarloResult(cfg, spec, index, values, time.perf_counter() - t0, interrupted,
                             "local" if client is None else str(getattr(client, "scheduler_info", lambda: {})().get("address", "dask")),
-                            varied)
+                            varied, token)
 
 
 def connect(address: str, timeout: float = 5.0):

@@ -61,7 +61,8 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     if quantile is not None and not 0 < quantile <= 1:
         raise ConfigError(f"quantile = {quantile!r}: must be in (0, 1]")
     spec = mc.spec_from_config(cfg, n=n, seed=seed if seed is not None else t.get("seed"), spread=t.get("spread"))
-    setup = runner.build(cfg)
+    token = mc.new_run()  # every evaluation's chunks share one build and the same drawn plants
+    setup, _ = mc.prepared(cfg, token)
     spec = replace(spec, channel=spec.metric(setup).channel, settle_from=spec.metric(setup).settle_from)
     lin = setup.design_model
     nx, nu = lin.nx, lin.nu
@@ -72,6 +73,7 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     bounds = [tuple(qb)] * nx + [tuple(rb)] * nu
     chunks = [np.arange(a, min(a + spec.chunk, n)) for a in range(0, n, spec.chunk)]
     history, best = [], {}
+    drawn = [mc.drawn_plants(setup, spec, c)[:2] for c in chunks]
 
     def evaluate(theta):
         Q, R = np.diag(10.0 ** theta[:nx]), np.diag(10.0 ** theta[nx:])
@@ -80,9 +82,10 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
         except (DesignError, ValueError, np.linalg.LinAlgError):
             return float("inf"), 0.0, None
         if client is None:
-            rows = np.concatenate([mc.run_chunk(cfg, spec, c, gains=K) for c in chunks])
+            rows = np.concatenate([mc.run_chunk(cfg, spec, c, K, P, S, token) for c, (P, S) in zip(chunks, drawn)])
         else:
-            rows = np.concatenate(client.gather([client.submit(mc.run_chunk, cfg, spec, c, K, pure=True) for c in chunks]))
+            rows = np.concatenate(client.gather([client.submit(mc.run_chunk, cfg, spec, c, K, P, S, token, pure=True)
+                                                 for c, (P, S) in zip(chunks, drawn)]))
         ok = rows[:, 1] > 0.5
         itae = rows[:, 3]
         stat = np.quantile(itae, quantile) if quantile is not None else itae.mean()

@@ -76,7 +76,14 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     partial-feedback-linearization controller, ``seeds`` the noise seeds (default 0..R−1).
     ``lock_step=False`` runs one rollout at a time even where lanes could (same results).
     """
-    lp = prepare(plant, **loop)
+    return run_prepared(prepare(plant, **loop), plant, x0s, metric=metric, params=params, gains=gains,
+                        controller_params=controller_params, seeds=seeds, lock_step=lock_step)
+
+
+def run_prepared(lp, plant, x0s, *, metric: BatchMetric, params=None, gains=None, controller_params=None,
+                 seeds=None, lock_step: bool = True) -> BatchResult:
+    """:func:`simulate_batch` of a loop already prepared (``pendulab.sim.loop.prepare``): an ensemble run in
+    chunks builds and designs its loop once, then runs only parameter arrays."""
     X0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0s, float)))
     R = X0.shape[0]
     if X0.shape[1] != plant.nx:
