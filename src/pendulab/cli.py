@@ -428,7 +428,8 @@ def bench(
         t.add_row(k, f"{1e3 * v:.2f} ms" if v < 1 else f"{v:.2f} s", targets.get(k, ""))
     for k, v in ratio.items():
         goal = {"W2_bare_vs_limit": "<= 1.35 x", "W2_student_over_engine": ">= 1000 x", "W2_mujoco_over_engine": ">= 30 x",
-                "W2_mechanism_file_vs_python_system": "~ 1 x"}
+                "W2_mechanism_file_vs_python_system": "~ 1 x", "W3_cli_vs_limit_kernel": "<= 1.3 x",
+                "W3_engine_per_rollout_vs_single_limit_per_core": "<= 0.6 x"}
         t.add_row(k, f"{v:.2f} x" if v < 10 else f"{v:.0f} x", goal.get(k, ""))
     for k, v in work["skipped"].items():
         t.add_row(f"skipped: {k}", v, "")

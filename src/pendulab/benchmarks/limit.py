@@ -7,7 +7,7 @@ The engine's bare plant + LQR loop is compared against it (``pendulab bench``).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, fastmath=False)
@@ -33,7 +33,22 @@ def _f(x, u, th, out):
 @njit(cache=True, fastmath=False)
 def w2(x0, th, K, xr, umax, dt, n):
     """n samples of LQR + saturation with one RK4 step per sample; returns the final state."""
-    x = x0.copy()
+    return _rollout(x0.copy(), th, K, xr, umax, dt, n)
+
+
+@njit(cache=True, fastmath=False, parallel=True)
+def w3(X0, TH, K, xr, umax, dt, n):
+    """The rollouts of :func:`w2` from each row of ``X0`` with the parameters of each row of ``TH``, on every
+    core (``prange``); returns the final states."""
+    X = X0.copy()
+    for r in prange(X.shape[0]):
+        _rollout(X[r], TH[r], K, xr, umax, dt, n)
+    return X
+
+
+@njit(cache=True, fastmath=False)
+def _rollout(x, th, K, xr, umax, dt, n):
+    """Advance ``x`` in place by n samples of LQR + saturation, one RK4 step per sample; returns it."""
     k1 = np.empty(4)
     k2 = np.empty(4)
     k3 = np.empty(4)

@@ -3,7 +3,9 @@
 - W1: 10 s open-loop drop from 175° (Furuta);
 - W2: 10 s LQR balance at 1 kHz from 10° off upright, ±24 V (bare: full-state LQR; full loop:
   + Luenberger observer + 2000-pulse ×4 encoders);
-- W3: 10 000 rollouts of the bare W2 loop with ±20 % masses and inertias, both cores;
+- W3: 10 000 rollouts of the bare W2 loop with ±20 % masses and inertias, both cores; against the
+  hand-written kernel run on every core (``limit.w3``), and as the command a user runs (W3-cli:
+  ``pendulab montecarlo`` of the same workload, process start to files written);
 - W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0));
 - W2 on the Furuta pendulum written as a mechanism file (``furuta-dh.toml``, the same model by its DH rows):
   a mechanism file is no slower than a system written in Python.
@@ -14,6 +16,9 @@ hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bar
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from importlib import resources
@@ -34,12 +39,62 @@ from pendulab.systems import get_system, resolve
 
 
 def median_time(fn, repeat: int) -> float:
-    times = []
+    return median_times([fn], repeat)[0]
+
+
+def median_times(fns, repeat: int) -> list[float]:
+    """Medians of ``repeat`` timed calls of each of ``fns``, called in turn (a ratio of two is then measured
+    under the same load of a shared machine)."""
+    times = [[] for _ in fns]
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        for fn, ts in zip(fns, times):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+    return [float(np.median(ts)) for ts in times]
+
+
+W3_EXPERIMENT = """name = "bench-w3"
+description = "pendulab bench W3: the bare W2 loop (full-state LQR, +-24 V, 1 kHz, 10 s) over masses and inertias +-20 %."
+[model]
+name = "furuta"
+parameter_set = "unam2020"
+[simulation]
+duration = 10.0
+sample_rate = 1000.0
+initial_state = [0.0, 170.0, 0.0, 0.0]
+angle_unit = "deg"
+seed = 0
+[design]
+at = "upright"
+[controller]
+type = "lqr"
+Q = "100*diag(25, 25, 1, 1)"
+R = 1
+[actuator]
+limit = 24.0
+[montecarlo]
+seed = 0
+spread = 0.2
+vary = ["kg", "kg m^2"]
+channel = "q2"
+settle_from = 5.0
+"""
+
+
+def _w3_cli(rollouts: int, repeat: int) -> float:
+    """Seconds of ``pendulab montecarlo`` of W3 in a new process, from its start to its files written."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "w3.toml"
+        path.write_text(W3_EXPERIMENT)
+
+        def command(n: int):
+            subprocess.run([sys.executable, "-m", "pendulab.cli", "montecarlo", str(path), "--n", str(n), "--no-plots",
+                            "--no-worst", "--out", str(Path(folder) / "out"), "--overwrite"], check=True,
+                           capture_output=True)
+
+        command(2)  # the batch kernel from the cache, as any later run finds it
+        return median_time(lambda: command(rollouts), repeat)
 
 
 def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None) -> dict:
@@ -77,7 +132,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
         mine = resolve(str(Path(str(resources.files("pendulab.benchmarks"))) / "furuta-dh.toml"), str(values))
     w2m = lambda: simulate(mine, x0, duration=10.0, controller=ctrl, u_limits=sat, seed=0)  # noqa: E731
     w2m()
-    sec["W2_mechanism_file_bare"] = median_time(w2m, repeat)
+    python_system, sec["W2_mechanism_file_bare"] = median_times([w2, w2m], 2 * repeat + 1)
 
     say("W2: hand-written limit kernel")
     th = limit.thetas(plant.params.values)
@@ -94,6 +149,13 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     sec["W3_engine"] = median_time(w3, max(1, min(repeat, 3)))
     out["W3_deterministic"] = bool(np.array_equal(first.values, w3().values))
     out["W3_success_rate"] = float(first.success.mean())
+    TH = np.array([limit.thetas(plant.params.perturbed(0.2, s, units=("kg", "kg m^2")).values)
+                   for s in range(w3_rollouts)])
+    w3_limit = lambda: limit.w3(X0, TH, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10_000)  # noqa: E731
+    w3_limit()
+    sec["W3_limit_kernel"] = median_time(w3_limit, max(1, min(repeat, 3)))
+    say(f"W3-cli: pendulab montecarlo of the same {w3_rollouts} rollouts, process start to files written")
+    sec["W3_cli"] = _w3_cli(w3_rollouts, max(1, min(repeat, 2)))
 
     say("W4: fivebar-spherical")
     fb = resolve("fivebar-spherical", "cicese2020")
@@ -121,7 +183,12 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
-    r["W2_mechanism_file_vs_python_system"] = sec["W2_mechanism_file_bare"] / sec["W2_engine_bare"]
+    r["W2_mechanism_file_vs_python_system"] = sec["W2_mechanism_file_bare"] / python_system  # measured in turn
+    r["W3_cli_vs_limit_kernel"] = sec["W3_cli"] / sec["W3_limit_kernel"]
+    r["W3_engine_vs_limit_kernel"] = sec["W3_engine"] / sec["W3_limit_kernel"]
+    cores = os.cpu_count() or 1
+    r["W3_engine_per_rollout_vs_single_limit_per_core"] = (sec["W3_engine"] / w3_rollouts) / (
+        sec["W2_limit_kernel"] / cores)
     r["W2_bare_loop_only_vs_limit"] = (sec["W2_engine_bare"] - sec["W2_engine_call_overhead"]) / sec["W2_limit_kernel"]
     for name in ("student", "python_control", "mujoco"):
         for w in ("W1", "W2"):
@@ -129,6 +196,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             if key in sec:
                 ref = sec["W1_engine"] if w == "W1" else sec["W2_engine_full_loop"]
                 r[f"{key}_over_engine"] = sec[key] / ref
-    out["targets"] = {"W2_bare_vs_limit_max": 1.35, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
+    out["targets"] = {"W3_cli_vs_limit_kernel_max": 1.3, "W3_engine_per_rollout_vs_single_limit_per_core_max": 0.6,
+                      "W2_bare_vs_limit_max": 1.35, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
                       "W2_mujoco_over_engine_min": 30, "W3_max_s": 6.0, "W4_max_s": 0.020}
     return out
