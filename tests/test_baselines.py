@@ -1,5 +1,7 @@
 """The benchmark baselines simulate the same system as the engine (else their ratios mean nothing)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -37,3 +39,16 @@ def test_mujoco_model_reproduces_the_drop(setup):
     drop = np.array([0.0, np.deg2rad(175.0), 0.0, 0.0])
     xm = bl.mujoco_w2(bl.mujoco_model(plant.params.values), drop, K.K, lin.x_eq, 24.0, duration=1.0, control=False)
     np.testing.assert_allclose(xm, simulate(plant, drop, duration=1.0).x[-1], atol=1e-6)
+
+
+def test_performance_record_plots_every_release(tmp_path):
+    """benchmarks/results holds `pendulab bench --json` per release; history.py plots their ratios."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("history", Path(__file__).parents[1] / "benchmarks" / "history.py")
+    history = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(history)
+    data = history.records()
+    assert data and all({"machine", "workloads"} <= set(d) for _, d in data)
+    assert any(k in data[-1][1]["workloads"]["ratios"] for k in history.RATIOS)
+    assert history.plot(tmp_path / "h.png").stat().st_size > 0

@@ -18,7 +18,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
+import numba
 import numpy as np
 
 from pendulab.analysis.linearize import linearize
@@ -26,6 +28,7 @@ from pendulab.control import lqr
 from pendulab.estimation import luenberger
 from pendulab.sim import Encoder, simulate
 from pendulab.systems import get_system
+from pendulab.version import __version__
 
 CHILD = r"""
 import json, time
@@ -86,7 +89,8 @@ def run(repeat: int = 7, progress=None) -> dict:
         rollouts[label] = {"median_s": med, "min_s": float(min(times)), "real_time_factor": 10.0 / med, "runs": repeat}
     return {
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                    "cores": os.cpu_count()},
+                    "cores": os.cpu_count(), "cpu": _cpu_model(), "system": platform.platform(),
+                    "pendulab": __version__, "numba": numba.__version__, "numpy": np.__version__},
         "cold_load_s": cold["model_load_s"],
         "cold_load_and_first_rollout_s": cold["load_and_first_rollout_s"],
         "warm_load_s": float(np.median([w["model_load_s"] for w in warm])),
@@ -95,3 +99,14 @@ def run(repeat: int = 7, progress=None) -> dict:
         "rollout_10s_1kHz": rollouts,
         "targets": {"warm_load_s": 1.0, "rollout_s": 0.020},
     }
+
+
+def _cpu_model() -> str:
+    """The CPU's model name as the kernel reports it (Linux), else the processor's architecture."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.machine()
