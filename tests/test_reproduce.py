@@ -64,6 +64,13 @@ def test_a_failing_check_exits_nonzero_and_names_it(tmp_path, monkeypatch):
     assert "FAILED bad-case: final |position deviation|" in res.output
 
 
+def test_any_experiment_gets_a_report(tmp_path):
+    """A mechanism file's experiment, reported as the thesis cases are (units from its model)."""
+    rep = reproduce.run_case("cartpole-lqr", tmp_path)
+    assert rep.passed and (tmp_path / "cartpole-lqr" / "index.html").exists()
+    assert "final x deviation (m)" in (tmp_path / "cartpole-lqr" / "report.md").read_text()
+
+
 def test_unknown_case_is_refused(tmp_path):
     with pytest.raises(Exception, match="did you mean 'furuta-lqr'"):
         reproduce.run_case("furuta-lq", tmp_path)

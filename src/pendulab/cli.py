@@ -569,11 +569,12 @@ def animate(
 @app.command()
 def reproduce(
     ctx: typer.Context,
-    case: str = typer.Argument(..., help="A case (e.g. furuta-lqr, fivebar-observer-fast) or 'all'."),
+    case: str = typer.Argument(..., help="A thesis case (e.g. furuta-lqr, fivebar-observer-fast), 'all', or any "
+                               "experiment (a shipped name such as cartpole-lqr, or a file): its report without a thesis."),
     out: Path = typer.Option(Path("out/reproduce"), "--out", help="Folder for DIR/CASE/index.html and report.md."),
     overwrite: bool = OverwriteOpt,
 ):
-    """Run a thesis experiment and write its reproduction report; exit 1 naming any failed check."""
+    """Run a thesis experiment (or any experiment) and write its reproduction report; exit 1 naming any failed check."""
     from pendulab import reproduce as rp  # deferred: CLI start-up
 
     cases = list(rp.CASES) if case == "all" else [case]

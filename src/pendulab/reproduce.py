@@ -82,8 +82,9 @@ def _experiment_report(case: str, name: str, out: Path, extra=None) -> Report:
     m = r.metrics()
     numbers = {}
     for s in r.output_names:
-        numbers[f"final {s} deviation (rad)"] = m["states"][s]["final_deviation"]
-        numbers[f"ITAE {s} (rad s²)"] = m["states"][s]["itae"]
+        unit = r.units[s] or "-"
+        numbers[f"final {s} deviation ({unit})"] = m["states"][s]["final_deviation"]
+        numbers[f"ITAE {s} ({unit} s²)"] = m["states"][s]["itae"]
     for u, v in m.get("peak_input", {}).items():
         numbers[f"peak |{u}|"] = v
     if r.xhat is not None:
@@ -231,12 +232,18 @@ CASES = {
 
 
 def run_case(case: str, out) -> Report:
-    """Run ``case`` and write its report into ``out/case``."""
-    if case not in CASES:
-        raise unknown_key_error(ConfigError, "reproduction case", case, list(CASES))
+    """Run ``case`` and write its report into ``out/case``. A case is a thesis experiment of :data:`CASES`, or
+    any experiment (a shipped one's name or a file, e.g. one on a mechanism file): its report then has
+    pendulab's numbers and checks, with no thesis to set beside them."""
+    if case in CASES:
+        name, extra = CASES[case]
+    elif case in experiment.shipped_experiments() or Path(case).is_file():
+        name, extra, case = case, None, Path(case).stem
+    else:
+        raise unknown_key_error(ConfigError, "reproduction case (or an experiment: a shipped name or a file)", case,
+                                list(CASES))
     folder = Path(out) / case
     folder.mkdir(parents=True, exist_ok=True)
-    name, extra = CASES[case]
     t0 = time.perf_counter()
     rep = _motor(case, folder) if name is None else _experiment_report(case, name, folder, extra)
     rep.numbers["run time (s)"] = time.perf_counter() - t0
