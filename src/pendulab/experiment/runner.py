@@ -50,9 +50,9 @@ from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation import luenberger
 from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer, without_friction
 from pendulab.estimation.sliding_mode import gains_from_pole
+from pendulab.experiment.schema import EXPERIMENT
 from pendulab.identification.excitation import chirp
 from pendulab.identification.friction import friction_truth, identify_from_log
-from pendulab.experiment.schema import EXPERIMENT
 from pendulab.io.config import as_numbers, read_toml, validate
 from pendulab.io.matrices import parse_matrix
 from pendulab.mechanics.friction import JointFriction

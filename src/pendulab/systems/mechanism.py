@@ -389,7 +389,7 @@ def build(data: dict, params: dict, variant: str = "file", inductance: bool = Fa
     import sympy as sp  # deferred: derivation, cold cache only
 
     from pendulab.actuators import DCMotor  # deferred: derivation, cold cache only
-    from pendulab.mechanics.kinematics import DHRow, rot_x, rot_y, rot_z, translation  # deferred: derivation, cold cache only
+    from pendulab.mechanics.kinematics import DHRow, rot_x, rot_y, rot_z, translation  # deferred: derivation
     from pendulab.mechanics.lagrange import MechanicalModel, RigidBody  # deferred: derivation, cold cache only
 
     assumptions = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True}, "any": {"real": True}}
