@@ -29,6 +29,7 @@ LAYERS = [
     ("pendulab.identification",),  # friction from a recorded run: it runs the loop's compiled observer
     ("pendulab.experiment",),
     ("pendulab.export",),  # the controller as C: it builds experiments' loops
+    ("pendulab.rig",),  # the board <-> host protocol, and what will run a rig with it
     ("pendulab.viz",),
     ("pendulab.reproduce", "pendulab.demo", "pendulab.benchmarks"),
     ("pendulab.cli",),

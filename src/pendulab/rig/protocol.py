@@ -1,0 +1,229 @@
+"""The board ↔ host protocol: framed binary messages over a serial line or a socket (docs/protocol.md).
+
+A message is a packet ``version (1) | type (1) | sequence (2) | length (1) | body (length) | CRC (2)``,
+integers little-endian, the CRC-16/CCITT-FALSE (polynomial 0x1021, initial 0xFFFF, no reflection, no
+final XOR) of every byte before it. On the wire each packet is COBS-encoded (no zero byte inside) and
+written between two ``0x00`` delimiters, so a receiver finds the next frame after any garbage.
+
+Messages: :class:`Hello` (the board's capabilities), :class:`Measurement` (encoder counts, time stamp,
+fault flags), :class:`Command` (the input, echoing the measurement it answers), :class:`Fault` and
+:class:`Stop`. :func:`encode` writes one; a :class:`Decoder` takes bytes as they arrive and returns the
+messages they complete, counting every frame it rejects and why.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+
+from pendulab.errors import ConfigError
+
+VERSION = 1
+DELIMITER = b"\x00"
+HEADER = struct.Struct("<BBHB")  # version, type, sequence, body length
+CRC = struct.Struct("<H")
+MAX_BODY = 255
+INPUT_KINDS = {0: "voltage", 1: "duty"}  # what a Command's value is: volts, or a PWM duty in [-1, 1]
+FAULTS = {1: "watchdog", 2: "over-current", 3: "encoder", 4: "supply", 5: "host"}  # Fault.code and flag bits
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE of ``data`` (check value of ``b"123456789"``: 0x29B1)."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def cobs_encode(data: bytes) -> bytes:
+    """Consistent Overhead Byte Stuffing: ``data`` without a zero byte, one byte longer per 254."""
+    out, block = bytearray(), bytearray()
+    for byte in data:
+        if byte == 0:
+            out += bytes([len(block) + 1]) + block
+            block = bytearray()
+        else:
+            block.append(byte)
+            if len(block) == 254:
+                out += b"\xff" + block
+                block = bytearray()
+    return bytes(out + bytes([len(block) + 1]) + block)
+
+
+def cobs_decode(data: bytes) -> bytes:
+    """Inverse of :func:`cobs_encode`; raises ValueError on input no encoder writes."""
+    out, i = bytearray(), 0
+    while i < len(data):
+        code = data[i]
+        if code == 0 or i + code > len(data):
+            raise ValueError(f"COBS code {code} at byte {i} runs past the frame")
+        block = data[i + 1:i + code]
+        if 0 in block:
+            raise ValueError(f"zero byte inside COBS block at {i}")
+        out += block
+        i += code
+        if code < 255 and i < len(data):
+            out.append(0)
+    return bytes(out)
+
+
+@dataclass(frozen=True)
+class Hello:
+    """The board's capabilities: sample rate (Hz), counts per revolution of each encoder channel, what a
+    command's value is (``"voltage"`` or ``"duty"``) and the supply voltage (V)."""
+
+    rate_hz: int
+    counts_per_rev: tuple[int, ...]
+    input_kind: str = "voltage"
+    supply_voltage: float = 24.0
+    seq: int = 0
+    type = 1
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One sample: its time stamp (µs on the board's clock, wrapping at 2³²), the fault flags (bit k−1 set:
+    fault code k of :data:`FAULTS` active) and the encoder counts, one per channel."""
+
+    timestamp_us: int
+    counts: tuple[int, ...]
+    faults: int = 0
+    seq: int = 0
+    type = 2
+
+
+@dataclass(frozen=True)
+class Command:
+    """The input for the sample ``echo`` (the Measurement's sequence number it answers): volts or a duty."""
+
+    value: float
+    echo: int
+    seq: int = 0
+    type = 3
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault the board latched (code of :data:`FAULTS`); the board holds V = 0 until restarted."""
+
+    code: int
+    seq: int = 0
+    type = 4
+
+
+@dataclass(frozen=True)
+class Stop:
+    """End of the run: the receiver sets its output to zero."""
+
+    seq: int = 0
+    type = 5
+
+
+def _body(m) -> bytes:
+    if isinstance(m, Hello):
+        kind = {v: k for k, v in INPUT_KINDS.items()}.get(m.input_kind)
+        if kind is None:
+            raise ConfigError(f"Hello.input_kind = {m.input_kind!r}: must be one of {', '.join(INPUT_KINDS.values())}")
+        return struct.pack(f"<IBfB{len(m.counts_per_rev)}I", m.rate_hz, kind, m.supply_voltage, len(m.counts_per_rev),
+                           *m.counts_per_rev)
+    if isinstance(m, Measurement):
+        return struct.pack(f"<IB{len(m.counts)}i", m.timestamp_us, m.faults, *m.counts)
+    if isinstance(m, Command):
+        return struct.pack("<Hf", m.echo, m.value)
+    if isinstance(m, Fault):
+        return struct.pack("<B", m.code)
+    if isinstance(m, Stop):
+        return b""
+    raise ConfigError(f"message {m!r}: not a protocol message (Hello, Measurement, Command, Fault, Stop)")
+
+
+def encode(message) -> bytes:
+    """The frame of ``message`` on the wire: ``0x00 | COBS(packet) | 0x00``."""
+    try:
+        body = _body(message)
+    except struct.error as e:
+        raise ConfigError(f"{type(message).__name__} {message}: a field does not fit its wire type ({e})") from None
+    if len(body) > MAX_BODY:
+        raise ConfigError(f"{type(message).__name__}: body of {len(body)} bytes, at most {MAX_BODY}")
+    packet = HEADER.pack(VERSION, message.type, message.seq & 0xFFFF, len(body)) + body
+    return DELIMITER + cobs_encode(packet + CRC.pack(crc16(packet))) + DELIMITER
+
+
+def decode_packet(packet: bytes):
+    """The message of one COBS-decoded packet; raises ValueError naming what is wrong with it."""
+    if len(packet) < HEADER.size + CRC.size:
+        raise ValueError(f"{len(packet)} bytes: shorter than a header and a CRC")
+    (crc,) = CRC.unpack(packet[-2:])
+    if crc16(packet[:-2]) != crc:
+        raise ValueError("CRC mismatch")
+    version, kind, seq, length = HEADER.unpack(packet[:HEADER.size])
+    if version != VERSION:
+        raise ValueError(f"protocol version {version}, this host speaks {VERSION}")
+    body = packet[HEADER.size:-2]
+    if len(body) != length:
+        raise ValueError(f"body of {len(body)} bytes, the header says {length}")
+    try:
+        if kind == 1:
+            rate, input_kind, supply, n = struct.unpack_from("<IBfB", body)
+            counts = struct.unpack(f"<{n}I", body[10:])
+            if input_kind not in INPUT_KINDS:
+                raise ValueError(f"input kind {input_kind}")
+            return Hello(rate, counts, INPUT_KINDS[input_kind], supply, seq)
+        if kind == 2:
+            if (len(body) - 5) % 4:
+                raise ValueError(f"measurement body of {len(body)} bytes")
+            ts, faults = struct.unpack_from("<IB", body)
+            return Measurement(ts, struct.unpack(f"<{(len(body) - 5) // 4}i", body[5:]), faults, seq)
+        if kind == 3:
+            echo, value = struct.unpack("<Hf", body)
+            return Command(value, echo, seq)
+        if kind == 4:
+            (code,) = struct.unpack("<B", body)
+            return Fault(code, seq)
+        if kind == 5 and not body:
+            return Stop(seq)
+    except struct.error as e:
+        raise ValueError(f"type {kind} with a body of {len(body)} bytes ({e})") from None
+    raise ValueError(f"unknown message type {kind}")
+
+
+@dataclass
+class Decoder:
+    """Frames from a byte stream: :meth:`feed` bytes as they arrive, get the messages they complete.
+
+    A frame that is not a valid packet (garbage, a flipped bit, a truncated frame, another protocol
+    version) is counted in ``rejected`` by reason and skipped; decoding resumes at the next delimiter."""
+
+    buffer: bytearray = field(default_factory=bytearray)
+    rejected: dict[str, int] = field(default_factory=dict)
+    max_frame: int = 2 * (HEADER.size + MAX_BODY + CRC.size)
+
+    def feed(self, data: bytes) -> list:
+        messages = []
+        self.buffer += data
+        while True:
+            end = self.buffer.find(0)
+            if end < 0:
+                if len(self.buffer) > self.max_frame:  # no delimiter for longer than any frame: garbage
+                    self._reject("frame longer than any message")
+                    self.buffer.clear()
+                return messages
+            frame = bytes(self.buffer[:end])
+            del self.buffer[:end + 1]
+            if not frame:
+                continue
+            try:
+                messages.append(decode_packet(cobs_decode(frame)))
+            except ValueError as e:
+                self._reject(_reason(str(e)))
+        return messages
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+def _reason(message: str) -> str:
+    """A rejection's reason without its numbers, so that like rejections count together."""
+    return " ".join("".join(c for c in message if not c.isdigit()).split())
