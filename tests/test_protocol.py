@@ -8,7 +8,17 @@ from hypothesis import given, settings, strategies as st
 
 from pendulab.errors import ConfigError
 from pendulab.rig.protocol import (
-    VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, cobs_decode, cobs_encode, crc16, decode_packet,
+    VERSION,
+    Command,
+    Decoder,
+    Fault,
+    Hello,
+    Measurement,
+    Stop,
+    cobs_decode,
+    cobs_encode,
+    crc16,
+    decode_packet,
     encode,
 )
 
