@@ -46,7 +46,7 @@ def robustness_table(n: int = 200, seed: int = 7) -> str:
     built = setup()
     spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
     plant = built.plant
-    P, _ = drawn_plants(built, spec, range(n))
+    P, _, _ = drawn_plants(built, spec, range(n))
     metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
     res = simulate_batch(plant, np.zeros((n, 4)), metric=metric, params=P, **built.loop)
     st = res.column("settling_time")
