@@ -2,8 +2,6 @@
 and the invariants every model obeys; a user's file through the CLI; every malformed file a clear error."""
 
 import json
-import subprocess
-import sys
 from importlib import resources
 from pathlib import Path
 
@@ -11,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from test_analysis import central_differences
+from test_cli import cli
 
 from pendulab.analysis.linearize import linearize
 from pendulab.errors import ConfigError, ParameterError, PendulabError
@@ -19,7 +18,6 @@ from pendulab.systems import MECHANISMS, get_system, load_mechanism, resolve
 SHIPPED = {"cartpole": "barto1983", "acrobot": "spong1995", "pendubot": "spong1995", "reaction-wheel": "desk"}
 FRICTION = {"cartpole": ("bc", "bp"), "acrobot": ("b1", "b2"), "pendubot": ("b1", "b2"),
             "reaction-wheel": ("bp", "bm", "ke")}
-CLI = [sys.executable, "-m", "pendulab.cli"]
 
 
 @pytest.fixture(scope="module", params=sorted(SHIPPED))
@@ -141,20 +139,15 @@ def test_a_dh_mechanism_file_gives_the_shipped_furuta_model(furuta_file, furuta,
 
 
 def test_a_users_mechanism_file_through_the_cli(furuta_file, tmp_path):
-    run = subprocess.run([*CLI, "lqr", str(furuta_file), "--set", str(tmp_path / "thesis.toml"), "--Q",
-                          "100*diag(25, 25, 1, 1)", "--R", "1", "--json"], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
-    ours = json.loads(run.stdout)
-    shipped = json.loads(subprocess.run([*CLI, "lqr", "furuta", "--Q", "100*diag(25, 25, 1, 1)", "--R", "1",
-                                         "--json"], capture_output=True, text=True).stdout)
+    ours = json.loads(cli("lqr", str(furuta_file), "--set", str(tmp_path / "thesis.toml"), "--Q",
+                          "100*diag(25, 25, 1, 1)", "--R", "1", "--json").stdout)
+    shipped = json.loads(cli("lqr", "furuta", "--Q", "100*diag(25, 25, 1, 1)", "--R", "1", "--json").stdout)
     np.testing.assert_allclose(ours["K"], shipped["K"], rtol=1e-9)
     exp = tmp_path / "exp.toml"
     shipped_file = Path(str(resources.files("pendulab.experiments"))) / "furuta-lqr.toml"
     exp.write_text(shipped_file.read_text().replace('name = "furuta"', f'name = {json.dumps(str(furuta_file))}')
                    .replace('parameter_set = "unam2020"', 'parameter_set = "thesis"'))
-    run = subprocess.run([*CLI, "simulate", str(exp), "--out", str(tmp_path / "run"), "--no-plots", "--json"],
-                         capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
+    run = cli("simulate", str(exp), "--out", str(tmp_path / "run"), "--no-plots", "--json")
     assert all(c["passed"] for c in json.loads(run.stdout)["checks"])
 
 
@@ -219,7 +212,7 @@ def test_mechanism_errors_on_the_cli_are_one_line(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text(GOOD.replace('type = "prismatic"', 'type = "helical"'))
     for args in (["linearize", str(path)], ["lqr", str(tmp_path / "missing.toml"), "--Q", "1", "--R", "1"], ["params", str(path)]):
-        run = subprocess.run([*CLI, *args], capture_output=True, text=True)
+        run = cli(*args, check=False)
         assert run.returncode == 2 and "Traceback" not in run.stderr, run.stderr
         assert len(run.stderr.strip().splitlines()) == 1
 

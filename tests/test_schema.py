@@ -1,14 +1,13 @@
 """File formats (issue 15): one declaration per format checks the files, gives their JSON Schema and their docs page."""
 
 import json
-import subprocess
-import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 import jsonschema
 import pytest
+from test_cli import cli
 
 from pendulab import experiment
 from pendulab.errors import ConfigError
@@ -17,7 +16,6 @@ from pendulab.io.config import json_schema, validate
 from pendulab.systems import MECHANISMS, SYSTEMS
 
 ROOT = Path(__file__).parents[1]
-CLI = [sys.executable, "-m", "pendulab.cli"]
 
 
 def schema_of(kind, model=None):
@@ -85,8 +83,7 @@ def test_the_json_schema_rejects_what_pendulab_rejects():
 
 @pytest.mark.parametrize("kind", ["experiment", "parameters", "mechanism"])
 def test_schema_command_prints_the_json_schema(kind):
-    run = subprocess.run([*CLI, "schema", kind], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
+    run = cli("schema", kind)
     assert json.loads(run.stdout) == json.loads(json.dumps(schema_of(kind)))
 
 
@@ -96,5 +93,5 @@ def test_schema_command_prints_the_json_schema(kind):
     (["schema", "parameters", "--model", "nope"], "unknown key 'nope'"),
 ])
 def test_schema_command_bad_input(args, message):
-    run = subprocess.run([*CLI, *args], capture_output=True, text=True)
+    run = cli(*args, check=False)
     assert run.returncode == 2 and message in run.stderr and len(run.stderr.strip().splitlines()) == 1, run.stderr
