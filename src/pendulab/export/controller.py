@@ -227,19 +227,11 @@ def export_c(loop, *, experiment: str, prefix: str = "pl", real: str = "double")
 
 
 def _unit(plant, row: np.ndarray) -> str:
-    """The unit of a measurement ``y = row · x`` (a state's, when the row picks one)."""
+    """The unit of a measurement ``y = row · x`` (the plant's unit of a state, when the row picks one)."""
     picked = np.flatnonzero(row)
     if picked.size != 1 or row[picked[0]] != 1.0:
         return "model units"
-    i = int(picked[0])
-    nq = plant.nx // 2 if not hasattr(plant, "compiled") else plant.compiled.nq
-    if plant.angular[i]:
-        return "rad" if i < nq else "rad/s"
-    return "model units"
-
-
-def _input_unit(name: str) -> str:
-    return {"V": "V", "F": "N"}.get(name, "N·m" if name.startswith("tau") else "model units")
+    return plant.state_units[int(picked[0])] or "model units"
 
 
 def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, ny) -> dict:
@@ -254,7 +246,7 @@ def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, n
         "parameter_set": loop.meta.get("parameter_set"), "prefix": prefix, "real": real,
         "nx": nx, "nu": nu, "ny": ny, "dt": float(loop.dt), "substeps": int(max(loop.substeps, 1)),
         "measurements": [{"name": f"{n}_meas", "unit": _unit(plant, loop.L.Cm[i])} for i, n in enumerate(loop.output_names)],
-        "inputs": [{"name": n, "unit": _input_unit(n)} for n in plant.input_names],
+        "inputs": [{"name": n, "unit": u or "model units"} for n, u in zip(plant.input_names, plant.input_units)],
         "states": list(plant.state_names),
         "exported": [b.key for b in blocks],
         "plant_side": [PLANT_SIDE[b.key] for b in loop.blocks if b.key in PLANT_SIDE],

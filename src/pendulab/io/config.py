@@ -96,7 +96,7 @@ def validate(data: dict, declaration, where: str = "config") -> dict:
 
 def _error(err: dict, data, m, where: str) -> ConfigError:
     """A pydantic error as pendulab's one line: the path as the file spells it, the value, the rule."""
-    path, value, decl = [], data, getattr(m, "__declaration__", {})
+    path, value, decl, declared = [], data, getattr(m, "__declaration__", {}), None
     loc = err["loc"]
     for i, part in enumerate(loc):
         if isinstance(part, int) and isinstance(value, list) and path and part < len(value):
@@ -109,9 +109,10 @@ def _error(err: dict, data, m, where: str) -> ConfigError:
             break
         path.append(part)
         value = value.get(part)
-        decl = _inner(decl[part].type)
+        declared = decl[part].type
+        decl = _inner(declared)
     rule = f"a table [{'.'.join(path)}]" if err["type"] in ("model_type", "dict_type") and not isinstance(value, dict) \
-        else _type_names(_declared(m, path))
+        else _type_names(declared)
     return ConfigError(f"{_label(where, path)} = {value!r}: must be {rule}")
 
 
@@ -143,15 +144,6 @@ class _AnyKey(dict):
 
     def __getitem__(self, key) -> Key:
         return Key(self.entry, "")
-
-
-def _declared(m, path: list[str]):
-    decl = getattr(m, "__declaration__", {})
-    t = None
-    for part in path:
-        t = decl[part.split("[")[0]].type
-        decl = _inner(t)
-    return t
 
 
 def _type_names(t) -> str:

@@ -103,9 +103,7 @@ def load_mechanism(path, registered: bool = False) -> System:
     path = Path(path)
     text = _read_text(path)
     data = read_toml(path)
-    system = mechanism_system(data, str(path), path.parent, text, check=not registered)
-    system.ref = "" if registered else str(path.resolve())
-    return system
+    return mechanism_system(data, str(path), path.parent, text, ref="" if registered else str(path.resolve()))
 
 
 def _read_text(path: Path) -> str:
@@ -115,11 +113,12 @@ def _read_text(path: Path) -> str:
         return ""  # read_toml names the problem
 
 
-def mechanism_system(data: dict, where: str, folder: Path, text: str, check: bool = True) -> System:
-    """Check a parsed mechanism file and build its System (``folder`` holds its parameter sets). ``check``:
-    against :data:`MECHANISM` (the shipped files are checked by the test suite instead, so importing the
-    registry imports no pydantic); the references between its tables are checked either way."""
-    if check:
+def mechanism_system(data: dict, where: str, folder: Path, text: str, ref: str = "") -> System:
+    """Check a parsed mechanism file and build its System (``folder`` holds its parameter sets; ``ref``: what
+    finds it again, "" for a shipped one, found by its id). A user's file is checked against
+    :data:`MECHANISM`; the shipped ones are checked by the test suite instead, so importing the registry
+    imports no pydantic. The references between its tables are checked either way."""
+    if ref:
         validate(data, MECHANISM, where)
     ident = data.get("id", Path(where).stem)
     if not ident.replace("-", "").replace("_", "").isalnum():
@@ -235,6 +234,7 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str, check: boo
         skeleton=tuple(tuple(line) for line in skeleton),
         definition=text,
         file=where,
+        ref=ref,
         input_units={**{n: "N" if joints[names.index(j)]["type"] == "prismatic" else "N m" for n, j in inputs.items()},
                      **({"V": "V"} if motor is not None else {})},
     )
