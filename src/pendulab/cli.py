@@ -214,36 +214,45 @@ def lqr(
     at: str = AtOpt,
     Q: str = typer.Option(..., "--Q", help="State weight: diag(a,b,...), s*diag(...), a scalar, or a file."),
     R: str = typer.Option("1", "--R", help="Input weight, same forms as --Q."),
-    dt: Optional[float] = typer.Option(None, "--dt", help="Sample period (s): discrete LQR on the ZOH model."),
+    dt: Optional[float] = typer.Option(None, "--dt", help="Sample period (s): discrete LQR on the ZOH model, the "
+                                       "continuous cost mapped to the sampled one (Van Loan)."),
+    delay: int = typer.Option(0, "--delay-samples", help="Samples of input delay the discrete design accounts for "
+                              "(K then acts on the state and the commands in flight)."),
     deg: bool = typer.Option(False, "--deg", help="Angles in --at are degrees."),
     json_out: bool = JsonOpt,
 ):
     """LQR gain, closed-loop eigenvalues and the closed-loop system u = u_eq + r - K (x - x_eq) (continuous, or
-    discrete on the ZOH model with --dt; --json gives its A, B, C, D for control.ss(A, B, C, D[, dt]))."""
-    from pendulab.control import dlqr  # deferred: CLI start-up
-    from pendulab.control import lqr as design  # deferred: CLI start-up
-    from pendulab.control.statefeedback import discretize  # deferred: CLI start-up
+    discrete on the ZOH model with --dt, delay-aware with --delay-samples; --json gives its A, B, C, D for
+    control.ss(A, B, C, D[, dt]))."""
+    from pendulab.control import (
+        dlqr,  # deferred: CLI start-up
+        lqr as design,  # deferred: CLI start-up
+    )
+    from pendulab.control.statefeedback import delayed_model, discretize  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
+    if delay and dt is None:
+        raise ConfigError(f"--delay-samples {delay}: a delay in samples needs the sample period --dt")
     _, lin = _linear(model, set_name, at, deg, False)
     Qm, Rm = parse_matrix(Q, lin.nx, "--Q"), parse_matrix(R, lin.nu, "--R")
-    fb = design(lin, Qm, Rm) if dt is None else dlqr(lin, Qm, Rm, dt)
+    fb = design(lin, Qm, Rm) if dt is None else dlqr(lin, Qm, Rm, dt, delay)
+    names = list(lin.state_names) + [f"{u}[k-{i}]" for i in range(1, delay + 1) for u in lin.input_names]
     if dt is None:
         cl = lin.closed_loop(fb)
         A, B, C = cl.A, cl.B, cl.C
     else:
-        Ad, Bd = discretize(lin.A, lin.B, dt)
-        A, B, C = Ad - Bd @ fb.K, Bd, lin.C
-    data = {"model": model, "state_names": list(lin.state_names), "x_eq": lin.x_eq.tolist(),
+        Ad, Bd = delayed_model(*discretize(lin.A, lin.B, dt), delay)
+        A, B, C = Ad - Bd @ np.asarray(fb.as_dict()["K"]), Bd, np.hstack([lin.C, np.zeros((lin.C.shape[0], delay * lin.nu))])
+    data = {"model": model, "state_names": names, "x_eq": lin.x_eq.tolist(),
             "Q": Qm.tolist(), "R": Rm.tolist(), **fb.as_dict(),
             "closed_loop": {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": np.zeros((C.shape[0], lin.nu)).tolist(),
-                            "dt": dt, "state_names": list(lin.state_names),
+                            "dt": dt, "state_names": names,
                             "input_names": [f"r_{n}" for n in lin.input_names],
                             "output_names": [f"{n}_meas" for n in lin.output_names]}}
     if json_out:
         return _print_json(data)
     np.set_printoptions(precision=5, suppress=True, linewidth=120)
-    console.print(f"K = {fb.K}")
+    console.print(f"K = {np.asarray(data['K'])}" + (f"  on {names}" if delay else ""), markup=False)
     console.print("closed-loop eigenvalues: " + ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in data["closed_loop_eigenvalues"]))
 
 
@@ -448,6 +457,8 @@ def montecarlo(
     no_plots: bool = typer.Option(False, "--no-plots", help="Skip the PNG plots (of the ensemble and of the worst cases)."),
     no_worst: bool = typer.Option(False, "--no-worst", help="Skip replaying the worst cases into worst/ (samples.csv "
                                   "keeps every sample's seed, so any one replays later)."),
+    vary: Optional[list[str]] = typer.Option(None, "--vary", help="Sweep an experiment key, TABLE.KEY=A:B or =v1,v2,... "
+                                             "(repeat for a grid): the ensemble runs at every value; sweep.csv."),
     overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
@@ -459,6 +470,8 @@ def montecarlo(
 
     cfg = experiment.load(config)
     spec = mc.spec_from_config(cfg, n=n, spread=spread, seed=seed)
+    if vary:
+        return _sweep(ctx, cfg, spec, vary, out, dask, no_plots, overwrite, json_out)
     with _output(ctx, out, overwrite) as folder:
         client = mc.connect(dask) if dask else None
         try:
@@ -490,6 +503,48 @@ def montecarlo(
     if result.interrupted:
         err_console.print(f"interrupted: {s['completed']} of {s['requested']} samples finished, written to {out}",
                           markup=False, highlight=False)
+        raise typer.Exit(INTERRUPTED)
+
+
+def _sweep(ctx, cfg, spec, vary, out, dask, no_plots, overwrite, json_out):
+    """``montecarlo --vary``: the ensemble at every cell of the grid (:mod:`pendulab.experiment.sweep`)."""
+    from pendulab.experiment import (
+        montecarlo as mc,  # deferred: CLI start-up
+        sweep,  # deferred: CLI start-up
+    )
+    from pendulab.io.outputs import deferred_interrupt  # deferred: CLI start-up
+    from pendulab.viz.plots import plot_sweep  # deferred: CLI start-up
+
+    varies = tuple(sweep.parse_vary(v) for v in vary)
+    with _output(ctx, out, overwrite) as folder:
+        client = mc.connect(dask) if dask else None
+        try:
+            cells = int(np.prod([len(v.values) for v in varies]))
+            with _progress(f"Monte Carlo sweep ({cells} cells)", cells * spec.n) as say:
+                result = sweep.run(cfg, spec, varies, client=client, progress=say)
+        finally:
+            if client is not None:
+                client.close()
+        with deferred_interrupt():
+            result.save(folder.path)
+            if not no_plots:
+                plot_sweep(result, folder.path)
+            files = folder.commit(cfg, {"experiment": cfg.get("name"), "interrupted": result.interrupted})
+    if json_out:
+        _print_json({**result.summary(), "files": [str(f) for f in files]})
+    else:
+        rows = result.rows()
+        t = Table(title=f"Monte Carlo sweep: {cfg.get('name')} ({len(rows)} cells of {spec.n} samples)")
+        for c in (*[v.label for v in varies], "success %", "failures", "ITAE median"):
+            t.add_column(c)
+        for r in rows:
+            t.add_row(*[str(r[v.label]) for v in varies], f"{100 * r['success_rate']:.1f}", str(r["failures"]),
+                      f"{r['itae_median']:.4g}")
+        console.print(t)
+        console.print(f"wrote {len(files)} files to {out}")
+    if result.interrupted:
+        err_console.print(f"interrupted: {len(result.cells)} cells finished, written to {out}", markup=False,
+                          highlight=False)
         raise typer.Exit(INTERRUPTED)
 
 

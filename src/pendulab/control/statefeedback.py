@@ -3,6 +3,12 @@
 Every design returns a :class:`StateFeedback` ``u = u_eq − K (x − x_eq)`` that
 ``pendulab.sim.simulate`` takes as it is. Computations are python-control's
 (``lqr``, ``dlqr``, ``place``); this module validates the request and records it.
+
+The discrete LQR keeps the continuous cost ``∫ δxᵀQδx + δuᵀRδu dt``: Van Loan's method maps it
+to the sampled one exactly under the zero-order hold (state, input and cross weights), so Q and R
+mean the same at 100 Hz as at 1 kHz. With a delay of ``d`` samples between the command and the
+input it acts through, the design is on the state augmented with the ``d`` commands in flight,
+``z = [δx_k, δu_{k−1}, …, δu_{k−d}]``: ``u_k = u_eq − K δx_k − K_h [δu_{k−1} … δu_{k−d}]``.
 """
 
 from __future__ import annotations
@@ -29,8 +35,11 @@ class StateFeedback:
     Q: np.ndarray | None = None
     R: np.ndarray | None = None
     S: np.ndarray | None = None  # Riccati solution
+    delay_samples: int = 0  # samples between the command and the input it acts through (discrete designs)
+    K_history: np.ndarray | None = None  # gain on the commands in flight, [δu_{k−1} … δu_{k−d}] (NU × d·NU)
 
     def control(self, x) -> np.ndarray:
+        """The command at state ``x`` (a delay-aware design also needs the commands in flight: the loop keeps them)."""
         return self.u_eq - self.K @ (np.asarray(x, float) - self.x_eq)
 
     def as_dict(self) -> dict:
@@ -38,10 +47,11 @@ class StateFeedback:
 
     @cached_property
     def _summary(self) -> dict:
-        d = {"method": self.method, "K": self.K.tolist(),
-             "closed_loop_eigenvalues": eig_pairs(self.closed_loop_eigenvalues)}
+        K = self.K if self.K_history is None else np.hstack([self.K, self.K_history])
+        d = {"method": self.method, "K": K.tolist(), "closed_loop_eigenvalues": eig_pairs(self.closed_loop_eigenvalues)}
         if self.dt is not None:
             d["dt"] = self.dt
+            d["delay_samples"] = self.delay_samples
         return d
 
 
@@ -112,17 +122,72 @@ def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:n, :n], E[:n, n:]
 
 
-def dlqr(lin, Q, R, dt: float) -> StateFeedback:
-    """Discrete LQR for the ZOH-sampled model at period ``dt``; eigenvalues are ``z``-plane."""
+def sampled_cost(A, B, Q, R, dt: float) -> tuple[np.ndarray, ...]:
+    """Van Loan's method: ``(Φ, Γ, Qd, Rd, Nd)``, the ZOH model at period ``dt`` and the weights of
+    ``Σ x_kᵀQd x_k + 2 x_kᵀNd u_k + u_kᵀRd u_k``, which equals ``∫ xᵀQx + uᵀRu dt`` exactly."""
+    from scipy.linalg import expm  # deferred: SciPy submodules load on use
+
+    n, m = B.shape
+    F = np.zeros((n + m, n + m))
+    F[:n, :n], F[:n, n:] = A, B
+    W = np.zeros((n + m, n + m))
+    W[:n, :n], W[n:, n:] = Q, R
+    E = expm(np.block([[-F.T, W], [np.zeros_like(F), F]]) * dt)
+    Ed = E[n + m:, n + m:]
+    Wd = Ed.T @ E[: n + m, n + m:]
+    Wd = (Wd + Wd.T) / 2
+    return Ed[:n, :n], Ed[:n, n:], Wd[:n, :n], Wd[n:, n:], Wd[:n, n:]
+
+
+def delayed_model(Ad, Bd, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sampled model with ``d`` samples of input delay, on ``z = [x_k, u_{k−1}, …, u_{k−d}]``."""
+    if d == 0:
+        return Ad, Bd
+    n, m = Bd.shape
+    N = n + d * m
+    A, B = np.zeros((N, N)), np.zeros((N, m))
+    A[:n, :n], A[:n, N - m:] = Ad, Bd
+    A[n + m:, n:N - m] = np.eye((d - 1) * m)
+    B[n:n + m] = np.eye(m)
+    return A, B
+
+
+def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
+    """Discrete LQR at period ``dt`` minimizing the continuous cost of ``Q``, ``R`` (Van Loan) on the
+    ZOH-sampled model, with ``delay_samples`` samples of input delay; eigenvalues are ``z``-plane."""
     import control  # deferred: python-control takes about 1 s to import
 
     if not (dt > 0 and np.isfinite(dt)):
         raise DesignError(f"dt = {dt!r}: sample period must be a finite number > 0 s")
+    d = delay_samples
+    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+        raise DesignError(f"delay_samples = {d!r}: must be a whole number of samples >= 0")
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
-    Ad, Bd = discretize(lin.A, lin.B, dt)
+    Ad, Bd, Qd, Rd, Nd = sampled_cost(lin.A, lin.B, Q, R, dt)
     _check_controllable(Ad, Bd, "discrete LQR")
-    K, S, E = _riccati(control.dlqr, "discrete LQR", Ad, Bd, Q, R)
-    return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "dlqr", dt, Q, R, np.asarray(S))
+    if d == 0:
+        K, S, E = _riccati(lambda A, B, Q, R: control.dlqr(A, B, Q, R, Nd), "discrete LQR", Ad, Bd, Qd, Rd)
+        return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "dlqr", dt, Q, R, np.asarray(S))
+    # the input acting over period k is u_{k−d}, the last slot of z: its weights move onto the state;
+    # its own weight Rd goes on the command, d samples early (the same sum, up to the commands in flight at k = 0)
+    A, B = delayed_model(Ad, Bd, d)
+    n, m = Bd.shape
+    Qa = np.zeros_like(A)
+    Qa[:n, :n], Qa[:n, -m:], Qa[-m:, :n] = Qd, Nd, Nd.T
+    K, S, E = _riccati(_dare_gain, "delay-aware discrete LQR", A, B, Qa, Rd)
+    return StateFeedback(K[:, :n], lin.x_eq, lin.u_eq, E, "dlqr", dt, Q, R, S, d, K[:, n:])
+
+
+def _dare_gain(A, B, Q, R):
+    """SciPy's discrete Riccati solution (its Q need not be semidefinite), the gain and closed-loop eigenvalues."""
+    from scipy.linalg import solve_discrete_are  # deferred: SciPy submodules load on use
+
+    S = solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
+    E = np.linalg.eigvals(A - B @ K)
+    if not np.all(np.abs(E) < 1):
+        raise ValueError(f"the closed loop is not stable (largest |z| = {np.abs(E).max():.6g})")
+    return K, S, E
 
 
 def check_poles(poles, n: int, m: int, field: str) -> np.ndarray:

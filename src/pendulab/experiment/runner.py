@@ -199,7 +199,8 @@ def build(config, name: str | None = None) -> Setup:
     if kind in ("lqr", "dlqr", "pfl"):
         Q = parse_matrix(ctrl_cfg.get("Q", 1.0), plant.nx, "controller.Q")
         R = parse_matrix(ctrl_cfg.get("R", 1.0), plant.nu, "controller.R")
-        controller = dlqr(design_model, Q, R, dt) if kind == "dlqr" else lqr(design_model, Q, R)
+        delay = _design_delay(cfg, kind)
+        controller = dlqr(design_model, Q, R, dt, delay) if kind == "dlqr" else lqr(design_model, Q, R)
         if kind == "pfl":
             controller = pfl(plant, design_model, controller)
     elif kind == "place":
@@ -249,6 +250,15 @@ def build(config, name: str | None = None) -> Setup:
                 loop[block.keyword] = value
     loop["disturbance"] = W
     return Setup(name, cfg, plant, sim_plant, x0, sim.get("seed"), loop, design_model, controller, observer)
+
+
+def _design_delay(cfg: dict, kind: str) -> int:
+    """The delay a discrete design accounts for: the input delay, with ``controller.delay_aware``."""
+    if not cfg.get("controller", {}).get("delay_aware", False):
+        return 0
+    if kind != "dlqr":
+        raise ConfigError(f"controller.delay_aware needs controller.type = 'dlqr' (a design at the sample rate), not {kind!r}")
+    return cfg.get("actuator", {}).get("delay_samples", 0)
 
 
 def run(config, name: str | None = None) -> ExperimentRun:

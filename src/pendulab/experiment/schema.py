@@ -48,12 +48,14 @@ DESIGN = {
 }
 
 CONTROLLER = {
-    "type": Key(str, "'lqr', 'dlqr' (on the ZOH discretization at the sample rate), 'place', 'pfl' (partial "
+    "type": Key(str, "'lqr', 'dlqr' (the continuous cost on the ZOH model at the sample rate), 'place', 'pfl' (partial "
                 "feedback linearization around the LQR gain) or 'none'", "", "none"),
     "Q": Key(MATRIX, "LQR state weight: an expression such as '100*diag(25, 25, 1, 1)', a number or a matrix", "",
              1.0),
     "R": Key(MATRIX, "LQR input weight", "", 1.0),
     "poles": Key(list, "closed-loop poles of a 'place' design", "rad/s"),
+    "delay_aware": Key(bool, "a 'dlqr' design on the state augmented with the actuator.delay_samples commands in "
+                       "flight (it feeds them back too)", "", False),
 }
 
 OBSERVER = {
@@ -180,8 +182,11 @@ EXPERIMENT = {
     "design": Key(DESIGN, "where the linear designs linearize"),
     "controller": Key(CONTROLLER, "the balancing controller"),
     "observer": Key(OBSERVER, "the state observer"),
-    "actuator": Key(_with_blocks("actuator", {}), "the actuator's blocks: saturation, input delay"),
-    "sensors": Key(_with_blocks("sensors", {}), "the sensors' blocks: encoders, noise, measurement delay"),
+    "actuator": Key(_with_blocks("actuator", {}), "the actuator's blocks: saturation, input delay, PWM, dead zone, "
+                    "current limit"),
+    "sensors": Key(_with_blocks("sensors", {}), "the sensors' blocks: encoders, missed counts, noise, measurement "
+                   "delay"),
+    "link": Key(_with_blocks("link", {}), "the host ↔ board link: lost commands and the board's watchdog"),
     "expect": Key(EXPECT, "the checks the run must pass"),
     "swing_up": Key(SWING_UP, "energy swing-up under a supervisor that hands over to the controller"),
     "uncertainty": Key(UNCERTAINTY, "an induced uncertainty γ(t) on the joints (thesis B §3.4)"),

@@ -11,12 +11,12 @@
 """
 
 from pendulab.sim.batch import BatchMetric, BatchResult, simulate_batch
-from pendulab.sim.blocks import Encoder, UserController, UserObserver
+from pendulab.sim.blocks import Encoder, Link, UserController, UserObserver
 from pendulab.sim.loop import prepare
 from pendulab.sim.reference import simulate_reference
 from pendulab.sim.replay import observe
 from pendulab.sim.result import SimulationResult
 from pendulab.sim.rollout import simulate
 
-__all__ = ["BatchMetric", "BatchResult", "Encoder", "SimulationResult", "UserController", "UserObserver", "observe",
+__all__ = ["BatchMetric", "BatchResult", "Encoder", "Link", "SimulationResult", "UserController", "UserObserver", "observe",
            "prepare", "simulate", "simulate_batch", "simulate_reference"]

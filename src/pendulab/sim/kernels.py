@@ -58,16 +58,30 @@ def _mix64(z):
 
 
 @kernel(inline=False)
+def _counter(seed, k, i):
+    """The mixed counter of (seed, sample k, channel i), from which the draws below take their bits."""
+    return _mix64(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(k) * np.uint64(0xD1B54A32D192ED03)
+                  + np.uint64(i) * np.uint64(0x8CB92BA72F3D8DD7))
+
+
+@kernel(inline=False)
 def gaussian(seed, k, i):
     """Standard normal draw for (seed, sample k, channel i): counter-based, so the same in any
     process or thread and for any batch split (Box–Muller on two SplitMix64 uniforms)."""
-    base = _mix64(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(k) * np.uint64(0xD1B54A32D192ED03)
-                  + np.uint64(i) * np.uint64(0x8CB92BA72F3D8DD7))
+    base = _counter(seed, k, i)
     a = _mix64(base ^ np.uint64(0x243F6A8885A308D3))
     b = _mix64(base ^ np.uint64(0x13198A2E03707344))
     u1 = (float(a >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
     u2 = float(b >> np.uint64(11)) * (1.0 / 9007199254740992.0)
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@kernel(inline=False)
+def uniform(seed, k, i):
+    """Uniform draw in [0, 1) for (seed, sample k, channel i), counter-based like :func:`gaussian` and
+    independent of it (its own bits of the counter)."""
+    return float(_mix64(_counter(seed, k, i) ^ np.uint64(0xA4093822299F31D0)) >> np.uint64(11)) * (
+        1.0 / 9007199254740992.0)
 
 
 def _reference_mix64(z: int) -> int:
@@ -76,14 +90,23 @@ def _reference_mix64(z: int) -> int:
     return z ^ (z >> 31)
 
 
+def _reference_counter(seed: int, k: int, i: int) -> int:
+    return _reference_mix64((seed * 0x9E3779B97F4A7C15 + k * 0xD1B54A32D192ED03 + i * 0x8CB92BA72F3D8DD7) & MASK)
+
+
 def reference_gaussian(seed: int, k: int, i: int) -> float:
     """:func:`gaussian` in plain Python integers (the reference path)."""
-    base = _reference_mix64((seed * 0x9E3779B97F4A7C15 + k * 0xD1B54A32D192ED03 + i * 0x8CB92BA72F3D8DD7) & MASK)
+    base = _reference_counter(seed, k, i)
     a = _reference_mix64(base ^ 0x243F6A8885A308D3)
     b = _reference_mix64(base ^ 0x13198A2E03707344)
     u1 = (float(a >> 11) + 1.0) * (1.0 / 9007199254740992.0)
     u2 = float(b >> 11) * (1.0 / 9007199254740992.0)
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+def reference_uniform(seed: int, k: int, i: int) -> float:
+    """:func:`uniform` in plain Python integers."""
+    return float(_reference_mix64(_reference_counter(seed, k, i) ^ 0xA4093822299F31D0) >> 11) * (1.0 / 9007199254740992.0)
 
 
 @kernel
@@ -282,6 +305,6 @@ def store_score(SC, l, sc):
     SC[l, 0], SC[l, 1], SC[l, 2], SC[l, 3], SC[l, 4], SC[l, 5], SC[l, 6] = sc
 
 
-KERNELS = (_mix64, gaussian, finite_state, linear_output, friction_rhs, loop_rhs, lanes_rhs,
+KERNELS = (_mix64, _counter, gaussian, uniform, finite_state, linear_output, friction_rhs, loop_rhs, lanes_rhs,
            score_sample, score_final, score_of, store_score)
 CONSTANTS = ("BIG", "SCORE_START", "LANES")

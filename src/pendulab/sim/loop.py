@@ -321,4 +321,4 @@ def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
         y=rec["Y"][:rows], state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
         output_names=loop.output_names, meta=meta, gamma_hat=gamma,
         injection=rec["VR"][:rows] if "VR" in rec else None,
-        mode=rec["MODE"][:rows, 0] if "MODE" in rec else None)
+        mode=rec["MODE"][:rows, 0] if "MODE" in rec else None, link=rec["LINK"][:rows] if "LINK" in rec else None)

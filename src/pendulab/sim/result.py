@@ -52,6 +52,7 @@ class SimulationResult:
     gamma_hat: np.ndarray | None = None  # sliding-mode uncertainty estimate per joint (N·m)
     injection: np.ndarray | None = None  # model-copy observer: injection force over each period (N·m)
     mode: np.ndarray | None = None  # supervised loops: 0 swing-up, 1 balancing
+    link: np.ndarray | None = None  # host ↔ board link: per sample, [command received (1/0), watchdog fault (1/0)]
 
     @property
     def signals(self) -> dict[str, np.ndarray]:
@@ -66,6 +67,8 @@ class SimulationResult:
             sig.update({f"gamma_hat_{n}": self.gamma_hat[:, i] for i, n in enumerate(self.output_names)})
         if self.mode is not None:
             sig["mode"] = self.mode
+        if self.link is not None:
+            sig["link_received"], sig["link_fault"] = self.link[:, 0], self.link[:, 1]
         return sig
 
     def __getitem__(self, name: str) -> np.ndarray:

@@ -108,6 +108,30 @@ def plot_montecarlo(mc, folder, envelope: int = 40) -> list[Path]:
     return [_save(fig, folder / "montecarlo.png"), *paths]
 
 
+def plot_sweep(sweep, folder) -> list[Path]:
+    """``sweep.png``: success rate against the first swept key, one line per value of the others."""
+    plt = _pyplot()
+    rows = sweep.rows()
+    if not rows:
+        return []
+    first, others = sweep.varies[0].label, [v.label for v in sweep.varies[1:]]
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in others), []).append((r[first], 100 * r["success_rate"]))
+    for key, pts in groups.items():
+        label = ", ".join(f"{k} = {v}" for k, v in zip(others, key)) or None
+        ax.plot(*zip(*pts), "o-", label=label)
+    ax.set_xlabel(first)
+    ax.set_ylabel("success [%]")
+    ax.set_ylim(-5, 105)
+    if others:
+        ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return [_save(fig, Path(folder) / "sweep.png")]
+
+
 def plot_motor(c, path) -> Path:
     """Locked-rotor ``V(i)`` and static-deflection ``τ(V)`` data with both regressions (F Figs. 3.8, 3.9)."""
     plt = _pyplot()

@@ -71,8 +71,9 @@ class Quantizer(Block):
             raise ConfigError(f"encoder = {encoder!r}: must be pendulab.sim.Encoder(ppr, decoding)")
         angular = np.asarray(ctx.plant.angular, bool)
         reads_angle = [bool(np.any(row != 0) and np.all(angular[row != 0])) for row in np.asarray(ctx.C)]
-        return cls(record(QuantizerParams, q=np.where(reads_angle, encoder.resolution, 0.0)),
-                   meta={"encoder_resolution": encoder.resolution})
+        q = np.where(reads_angle, encoder.resolution, 0.0)
+        ctx.notes["encoder_resolution"] = q  # per channel, for the sensors after it (missed counts)
+        return cls(record(QuantizerParams, q=q), meta={"encoder_resolution": encoder.resolution})
 
     @classmethod
     def from_config(cls, cfg):

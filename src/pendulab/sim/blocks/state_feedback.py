@@ -35,7 +35,9 @@ class StateFeedback(Block):
 
     @classmethod
     def build(cls, controller, ctx):
-        return cls(NoParams(), meta={"controller": controller.as_dict()}) if isinstance(controller, Design) else None
+        if not isinstance(controller, Design) or controller.delay_samples:  # delay-aware: .delayed_feedback
+            return None
+        return cls(NoParams(), meta={"controller": controller.as_dict()})
 
     def ref_sample(self, z, s):
         s.v[:] = s.L.u_ff[s.k] - s.K @ s.d

@@ -1,0 +1,49 @@
+"""Actuator block: dead zone of the drive, ``u ← 0`` if ``|u| ≤ deadband`` else ``u − deadband · sign(u)``.
+
+The voltage an H-bridge and a motor's brushes swallow before the motor sees any (units of the input,
+V for a motor): the classic dead-zone nonlinearity, continuous, slope 1 outside the band.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+
+from pendulab.errors import ConfigError
+from pendulab.io.config import Key
+from pendulab.sim.blocks.base import Block, kernel, record
+
+
+class DeadbandParams(typing.NamedTuple):
+    width: float  # half-width of the dead zone, input units
+
+
+@kernel
+def dead_zone(P, u):
+    """``u ← sign(u) max(|u| − width, 0)``."""
+    for j in range(NU):
+        u[j] = math.copysign(max(abs(u[j]) - P.width, 0.0), u[j])
+
+
+class Deadband(Block):
+    key = "deadband"
+    role = "actuator"
+    keyword = "deadband"
+    schema = {"actuator": {"deadband": Key(float, "dead zone of the drive: inputs within ±deadband apply nothing, "
+                                          "others lose deadband", "input units", 0.0)}}
+    hooks = {"command": dead_zone}
+
+    @classmethod
+    def build(cls, width, ctx):
+        if width is None or width == 0:
+            return None
+        if isinstance(width, bool) or not isinstance(width, (int, float)) or not 0 <= width < math.inf:
+            raise ConfigError(f"actuator.deadband = {width!r}: must be a finite number >= 0")
+        return cls(record(DeadbandParams, width=width), meta={"deadband": float(width)})
+
+    @classmethod
+    def from_config(cls, cfg):
+        return cfg.get("actuator", {}).get("deadband")
+
+    def ref_command(self, z, s):
+        s.u[:] = [math.copysign(max(abs(v) - self.params.width, 0.0), v) for v in s.u]
