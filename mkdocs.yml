@@ -15,6 +15,7 @@ nav:
       - QUBE-Servo 2: tutorials/qube-servo2.md
   - Your own mechanism: mechanisms.md
   - File formats: schema.md
+  - From model to rig: rig.md
   - Board ↔ host protocol: protocol.md
   - Reproduction notes:
       - Furuta (thesis F): furuta.md

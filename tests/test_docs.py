@@ -92,7 +92,7 @@ def test_light_pendulum_friction_recovers_from_thesis_state():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("page", ["observers", "swingup"])
+@pytest.mark.parametrize("page", ["observers", "swingup", "rig"])
 def test_generated_tables_are_current(page):
     import importlib.util
 

@@ -164,13 +164,15 @@ def params(model: str = typer.Argument(..., help="System id, e.g. furuta."), set
              "source": ps.sources[k]} for k, v in ps.values.items()]
     if json_out:
         return _print_json({"system": model, "parameter_set": set_name, "description": ps.description,
-                            "parameters": rows})
+                            "parameters": rows, "notes": ps.notes()})
     t = Table(title=f"{model} / {set_name}", caption=ps.description)
     for c in ("name", "value", "unit", "source"):
         t.add_column(c)
     for r in rows:
         t.add_row(r["name"], f"{r['value']:.6g}", r["unit"], r["source"])
     console.print(t)
+    for note in ps.notes():
+        console.print(f"note: {note}", markup=False, highlight=False)
 
 
 @app.command()
@@ -224,10 +226,7 @@ def lqr(
     """LQR gain, closed-loop eigenvalues and the closed-loop system u = u_eq + r - K (x - x_eq) (continuous, or
     discrete on the ZOH model with --dt, delay-aware with --delay-samples; --json gives its A, B, C, D for
     control.ss(A, B, C, D[, dt]))."""
-    from pendulab.control import (
-        dlqr,  # deferred: CLI start-up
-        lqr as design,  # deferred: CLI start-up
-    )
+    from pendulab.control import dlqr, lqr as design  # deferred: CLI start-up
     from pendulab.control.statefeedback import delayed_model, discretize  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
@@ -508,10 +507,7 @@ def montecarlo(
 
 def _sweep(ctx, cfg, spec, vary, out, dask, no_plots, overwrite, json_out):
     """``montecarlo --vary``: the ensemble at every cell of the grid (:mod:`pendulab.experiment.sweep`)."""
-    from pendulab.experiment import (
-        montecarlo as mc,  # deferred: CLI start-up
-        sweep,  # deferred: CLI start-up
-    )
+    from pendulab.experiment import montecarlo as mc, sweep  # deferred: CLI start-up
     from pendulab.io.outputs import deferred_interrupt  # deferred: CLI start-up
     from pendulab.viz.plots import plot_sweep  # deferred: CLI start-up
 

@@ -58,6 +58,19 @@ class ParameterSet:
         check_physical(model, self, p)
         return p
 
+    def notes(self) -> list[str]:
+        """What is physically inconsistent in the values though each passes its own rule: a DC motor's torque
+        constant km (N m/A) and back-EMF constant ke (V s/rad) are one constant in SI units (the power
+        km i ω leaving the shaft is the power ke ω i entering the armature)."""
+        v = self.values
+        if not {"km", "ke", "R"} <= set(v) or v["ke"] <= 0 or abs(v["km"] / v["ke"] - 1) < 0.05:
+            return []
+        damping, consistent = v["km"] * v["ke"] / v["R"], v["km"] ** 2 / v["R"]
+        return [f"km = {v['km']:.4g} N m/A but ke = {v['ke']:.4g} V s/rad (km/ke = {v['km'] / v['ke']:.3g}): in SI "
+                f"units a DC motor's two constants are equal. The model's back-EMF damping km ke/R = {damping:.4g} "
+                f"N m s/rad would be km²/R = {consistent:.4g} with ke = km, {consistent / damping:.3g}× more; "
+                "one of the two is wrong, and a run recorded on the rig tells which (docs/rig.md)"]
+
     def perturbed(self, spread: float, seed: int, units: tuple[str, ...] = ("kg", "kg m^2", "N m s/rad", "N m")):
         """Copy with every value whose unit is in ``units`` scaled by U(1 − spread, 1 + spread).
 

@@ -42,6 +42,9 @@ MOTOR_PARAMS = (  # the symbols pendulab.actuators.DCMotor adds, declared for th
     ParamSpec("Jm", "kg m^2", "motor rotor inertia (0: an idealised motor)", "nonnegative"),
     ParamSpec("bm", "N m s/rad", "motor viscous friction", "nonnegative"),
     ParamSpec("L", "H", "motor armature inductance (inductance option)"),
+    ParamSpec("i_continuous", "A", "the drive's continuous current rating (not in the equations: a rig's "
+              "[actuator] current_limit)"),
+    ParamSpec("i_peak", "A", "the drive's peak current limit (not in the equations: a rig's [actuator] current_limit)"),
 )
 
 

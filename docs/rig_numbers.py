@@ -1,0 +1,60 @@
+"""Print the tables of docs/rig.md (issue 14: the digital twin, discrete design at the rig's rate).
+
+Run: ``.venv/bin/python docs/rig_numbers.py``; ``tests/test_docs.py`` checks that docs/rig.md
+contains exactly this output.
+"""
+
+import numpy as np
+
+from pendulab import experiment
+from pendulab.analysis.linearize import linearize
+from pendulab.control import dlqr, lqr
+from pendulab.systems import resolve
+
+Q = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
+
+
+def design_table() -> str:
+    """The LQR gain of F §4.2's cost at the rig's rates, against the continuous design."""
+    lin = linearize(resolve("furuta", "unam2020"), "upright")
+    Kc = lqr(lin, Q, 1.0).K
+    rows = ["| design | K (q1, q2, dq1, dq2; then V[k−1] …) | largest ∣z∣ or Re s | ∣K − K_continuous∣ / ∣K_continuous∣ |",
+            "|---|---|---|---|", f"| continuous | {_gain(Kc)} | {lqr(lin, Q, 1.0).closed_loop_eigenvalues.real.max():.4g} | — |"]
+    for rate, d in ((1000, 0), (200, 0), (100, 0), (200, 3)):
+        fb = dlqr(lin, Q, 1.0, 1 / rate, d)
+        K = np.hstack([fb.K, fb.K_history]) if d else fb.K
+        gap = np.abs(fb.K - Kc).max() / np.abs(Kc).max()
+        rows.append(f"| {rate} Hz{f', {d} samples of delay' if d else ''} | {_gain(K)} | "
+                    f"{np.abs(fb.closed_loop_eigenvalues).max():.4f} | {gap:.3f} |")
+    return "\n".join(rows)
+
+
+def _gain(K) -> str:
+    return ", ".join(f"{k:.4g}" for k in np.ravel(K))
+
+
+def bridge_table() -> str:
+    """The motor current and the link in the furuta-delay run, against the MC33926's ratings."""
+    run = experiment.run("furuta-delay")
+    r, v = run.result, resolve("furuta", "unam2020").params.values
+    current = (r.u[:, 0] - v["ke"] * r.x[:, 2]) / v["R"]
+    speed = np.abs(r.x[:, 2]).max()
+    rows = ["| quantity | value |", "|---|---|",
+            f"| stall current at the 24 V supply, 24 V / R | {24 / v['R']:.3g} A |",
+            f"| largest ∣i∣ in furuta-delay, (V − ke q̇1)/R | {np.abs(current).max():.3g} A |",
+            f"| reversing at the run's top arm speed {speed:.3g} rad/s, (24 V + ke ∣q̇1∣)/R | "
+            f"{(24 + v['ke'] * speed) / v['R']:.3g} A |",
+            f"| arm speed at which a reversal would draw the 5 A peak, (5 A R − 24 V)/ke | "
+            f"{(v['i_peak'] * v['R'] - 24) / v['ke']:.4g} rad/s |",
+            f"| commands lost on the link (drop_rate 1 %) | {int((r.link[:, 0] == 0).sum())} of {r.t.size} |",
+            f"| watchdog trips | {int(r.link[:, 1].max())} |"]
+    rows += [f"| {c.name.replace('|', '∣')} | {c.value:.4g} (limit {c.limit:.4g}) |" for c in run.checks]
+    return "\n".join(rows)
+
+
+def sections() -> list[str]:
+    return [design_table(), bridge_table()]
+
+
+if __name__ == "__main__":
+    print("\n\n".join(sections()))
