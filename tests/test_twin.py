@@ -216,3 +216,29 @@ def test_vary_names_a_key_of_the_experiment():
                         ("controller.delay_aware=yes", "true or false"), ("linkk.drop_rate=0", "did you mean 'link'")):
         with pytest.raises(ConfigError, match=match):
             parse_vary(text)
+
+
+def test_params_notes_that_the_motor_constants_disagree():
+    from pendulab.params import load_parameter_set
+    from pendulab.systems import get_system
+
+    system = get_system("furuta")
+    (note,) = load_parameter_set(system, "unam2020").notes()
+    assert "km/ke = 2.45" in note and "2.45× more" in note
+    assert load_parameter_set(system, "unam2020").values["i_peak"] == 5.0
+    consistent = load_parameter_set(system, "unam2020").with_values(ke=0.11823)
+    assert consistent.notes() == []
+
+
+@pytest.mark.slow
+def test_the_sweep_shows_the_delay_aware_design_holding_where_the_plain_one_fails(tmp_path):
+    import json
+
+    from test_cli import cli
+
+    out = json.loads(cli("montecarlo", "furuta-delay", "--n", "16", "--vary", "controller.delay_aware=false,true",
+                         "--out", str(tmp_path / "sweep"), "--no-plots", "--json").stdout)
+    cells = {c["controller.delay_aware"]: c for c in out["sweep"]["cells"]}
+    assert cells[False]["success_rate"] < 0.5 and cells[True]["success_rate"] == 1.0
+    assert (tmp_path / "sweep" / "sweep.csv").read_text().startswith("controller.delay_aware,success_rate")
+    assert (tmp_path / "sweep" / "cells" / "02" / "samples.csv").exists()

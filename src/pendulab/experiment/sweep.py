@@ -17,10 +17,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pendulab.errors import ConfigError, unknown_key_error
-from pendulab.experiment import montecarlo as mc
+from pendulab.experiment import montecarlo as mc, runner
 from pendulab.experiment.schema import EXPERIMENT
 from pendulab.io.config import validate
 from pendulab.io.outputs import atomic_write
+from pendulab.sim.loop import prepare
 
 
 @dataclass(frozen=True)
@@ -128,21 +129,25 @@ def _cell(v) -> str:
 
 
 def run(cfg: dict, spec, varies: tuple, *, client=None, progress=None) -> SweepResult:
-    """The Monte Carlo of ``cfg`` at every cell of the grid of ``varies``; Ctrl-C keeps the finished cells."""
+    """The Monte Carlo of ``cfg`` at every cell of the grid of ``varies``; Ctrl-C keeps the finished cells and
+    the finished samples of the cell it stopped."""
     grid = list(itertools.product(*(v.values for v in varies)))
     configs = []
-    for values in grid:  # every cell is checked before any runs
+    for values in grid:  # every cell is checked, and its design made, before any runs
         c = copy.deepcopy(cfg)
         for v, x in zip(varies, values):
             c.setdefault(v.table, {})[v.key] = x
         where = "--vary " + ", ".join(f"{v.label}={x}" for v, x in zip(varies, values))
         configs.append(validate(c, EXPERIMENT, where))
+        setup = runner.build(configs[-1])
+        prepare(setup.sim_plant, **setup.loop)  # the blocks' own checks, before minutes of other cells
     result = SweepResult(tuple(varies))
     say = progress or (lambda d, t: None)
     for i, (values, c) in enumerate(zip(grid, configs)):
         res = mc.run(c, spec, client=client, progress=lambda d, t, i=i: say(i * spec.n + d, len(grid) * spec.n))
+        if len(res.index):  # an interrupted cell keeps the samples it finished (its "completed" says how many)
+            result.cells.append((values, res))
         if res.interrupted:
             result.interrupted = True
             break
-        result.cells.append((values, res))
     return result
