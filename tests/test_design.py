@@ -7,7 +7,7 @@ from scipy.linalg import solve_continuous_are, solve_discrete_are
 from pendulab.analysis.linearize import linearize
 from pendulab.plants import LinearModel
 from pendulab.control import dlqr, lqr, place
-from pendulab.control.statefeedback import discretize
+from pendulab.control.statefeedback import discretize, sampled_cost
 from pendulab.errors import DesignError
 from pendulab.estimation import luenberger
 from pendulab.params import load_linear_model
@@ -28,9 +28,10 @@ def test_lqr_solves_riccati_on_printed_model():
 def test_dlqr_at_1khz_close_to_continuous(furuta):
     lin = linearize(furuta, "upright")
     fd, fc = dlqr(lin, Q_THESIS, 1.0, 1e-3), lqr(lin, Q_THESIS, 1.0)
-    Ad, Bd = discretize(lin.A, lin.B, 1e-3)
-    S = solve_discrete_are(Ad, Bd, Q_THESIS, np.eye(1))
-    np.testing.assert_allclose(fd.K, np.linalg.solve(np.eye(1) + Bd.T @ S @ Bd, Bd.T @ S @ Ad), rtol=1e-8)
+    Ad, Bd, Qd, Rd, Nd = sampled_cost(lin.A, lin.B, Q_THESIS, np.eye(1), 1e-3)  # the continuous cost, sampled
+    assert np.allclose(np.hstack(discretize(lin.A, lin.B, 1e-3)), np.hstack([Ad, Bd]), rtol=1e-12, atol=1e-15)
+    S = solve_discrete_are(Ad, Bd, Qd, Rd, s=Nd)
+    np.testing.assert_allclose(fd.K, np.linalg.solve(Rd + Bd.T @ S @ Bd, Bd.T @ S @ Ad + Nd.T), rtol=1e-8)
     assert np.all(np.abs(fd.closed_loop_eigenvalues) < 1)
     np.testing.assert_allclose(fd.K, fc.K, rtol=0.1)
 

@@ -539,8 +539,8 @@ def _sweep(ctx, cfg, spec, vary, out, dask, no_plots, overwrite, json_out):
         console.print(t)
         console.print(f"wrote {len(files)} files to {out}")
     if result.interrupted:
-        err_console.print(f"interrupted: {len(result.cells)} cells written to {out}, the last with the samples it finished", markup=False,
-                          highlight=False)
+        err_console.print(f"interrupted: {len(result.cells)} cells written to {out}, the last with the samples it "
+                          "finished", markup=False, highlight=False)
         raise typer.Exit(INTERRUPTED)
 
 

@@ -57,7 +57,7 @@ def _mix64(z):
     return z ^ (z >> np.uint64(31))
 
 
-@kernel(inline=False)
+@kernel
 def _counter(seed, k, i):
     """The mixed counter of (seed, sample k, channel i), from which the draws below take their bits."""
     return _mix64(np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(k) * np.uint64(0xD1B54A32D192ED03)
