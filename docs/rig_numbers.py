@@ -52,8 +52,34 @@ def bridge_table() -> str:
     return "\n".join(rows)
 
 
+TRUE = {"Jm": 3e-5, "d1": 2e-3, "d2": 2.5e-4, "ke": 0.09}  # a plant that is not the shipped set
+
+
+def identification_table() -> str:
+    """validate and identify on a log of a plant with the TRUE values (`step_log`), against the shipped set."""
+    import tempfile
+    from pathlib import Path
+
+    from pendulab.identification.logs import identify, read_record, step_log, validate
+
+    shipped = resolve("furuta", "unam2020")
+    true = shipped.model.plant(shipped.params.with_values(**TRUE))
+    with tempfile.TemporaryDirectory() as tmp:
+        record = read_record(step_log(true, Path(tmp) / "log.csv"), shipped, current="i")
+    res = identify(shipped, record, tuple(TRUE))
+    rows = ["| parameter | the log's plant | unam2020 | identified ± 95 % |", "|---|---|---|---|"]
+    rows += [f"| {n} | {TRUE[n]:.4g} | {p:.4g} | {v:.5g} ± {c:.2g} |"
+             for n, v, c, p in zip(res.names, res.values, res.ci95, res.nominal)]
+    fits = ", ".join(f"{c} {b:.1f} % → {a:.1f} %" for c, b, a in zip(res.fit_after.channels, res.fit_before.fit,
+                                                                     res.fit_after.fit))
+    good = validate(true, record)
+    rows += ["", f"Fit of the replay (unam2020 → identified): {fits}; the log's own plant: "
+             + ", ".join(f"{c} {f:.1f} %" for c, f in zip(good.channels, good.fit)) + "."]
+    return "\n".join(rows)
+
+
 def sections() -> list[str]:
-    return [design_table(), bridge_table()]
+    return [design_table(), bridge_table(), identification_table()]
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ Every command that writes a folder follows :class:`pendulab.io.outputs.OutputFol
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 import warnings
@@ -765,6 +766,112 @@ def identify_motor(
         console.print("derived: " + ", ".join(f"{k} = {v:.5g}" for k, v in data["derived"].items()))
     if plot:
         console.print(f"wrote {plot}")
+
+
+def _record(log: Path, model: str, set_name, inputs, outputs, current):
+    from pendulab.identification.logs import read_record  # deferred: CLI start-up
+    from pendulab.systems import resolve  # deferred: CLI start-up
+
+    plant = resolve(model, set_name)
+    split = lambda v: tuple(c.strip() for c in v.split(",")) if v else None  # noqa: E731
+    return plant, read_record(log, plant, split(inputs), split(outputs), current)
+
+
+LogInputOpt = typer.Option(None, "--input", help="The log's input column(s), comma-separated (default: the model's).")
+LogOutputsOpt = typer.Option(None, "--outputs", help="The log's measured position columns, comma-separated, in the "
+                             "model's output order (default: <name>_meas, else <name>).")
+CurrentOpt = typer.Option(None, "--current", help="The log's motor current column (A), compared with (V - ke dq)/R.")
+
+
+@app.command()
+def validate(
+    ctx: typer.Context,
+    log: Path = typer.Argument(..., help="CSV log: t, the input and the measured angles (a trajectory.csv, a rig log)."),
+    model: str = typer.Option(..., "--model", help="System id, e.g. furuta."),
+    set_name: Optional[str] = SetOpt,
+    inputs: Optional[str] = LogInputOpt,
+    outputs: Optional[str] = LogOutputsOpt,
+    current: Optional[str] = CurrentOpt,
+    horizon: Optional[float] = typer.Option(None, "--horizon", help="Restart the replay from the log every S seconds "
+                                            "(a prediction over S; default: one free replay)."),
+    min_fit: float = typer.Option(70.0, "--min-fit", help="Fail (exit 1) when a channel's fit is below this, %."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Folder for validation.json and validate.png."),
+    overwrite: bool = OverwriteOpt,
+    json_out: bool = JsonOpt,
+):
+    """Replay a log's input through the model from its initial state; fit per channel as MATLAB's compare."""
+    from pendulab.identification.logs import validate as replay_fit  # deferred: CLI start-up
+
+    if not (np.isfinite(min_fit) and min_fit <= 100):
+        raise ConfigError(f"--min-fit {min_fit}: must be a finite percentage <= 100")
+    if horizon is not None and not (np.isfinite(horizon) and horizon > 0):
+        raise ConfigError(f"--horizon {horizon}: must be a finite number of seconds > 0")
+    folder = _output(ctx, out, overwrite) if out else contextlib.nullcontext()
+    with folder as f:
+        plant, record = _record(log, model, set_name, inputs, outputs, current)
+        v = replay_fit(plant, record, horizon)
+        data = v.as_dict(min_fit)
+        if f is not None:
+            from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
+            from pendulab.sim.result import to_json  # deferred: CLI start-up
+            from pendulab.viz.plots import plot_validation  # deferred: CLI start-up
+
+            atomic_write(f.path / "validation.json", lambda h: h.write(to_json(data).encode()))
+            plot_validation(v, f.path / "validate.png")
+            f.commit(None, {"log": str(log), "passed": data["passed"]})
+    if json_out:
+        _print_json(data)
+    else:
+        t = Table(title=f"{log.name} against {v.model}" + (f", horizon {horizon:g} s" if horizon else ""))
+        for c in ("channel", "fit %", "max |deviation|", "at s"):
+            t.add_column(c)
+        for name, d in data["channels"].items():
+            t.add_row(name, f"{d['fit_percent']:.1f}", f"{d['max_deviation']:.4g}", f"{d['at_s']:.3f}")
+        console.print(t)
+    if not data["passed"]:
+        worst = min(data["channels"].items(), key=lambda kv: kv[1]["fit_percent"])
+        err_console.print(f"validation failed: {worst[0]} fit {worst[1]['fit_percent']:.1f} % < {min_fit:g} %",
+                          markup=False, highlight=False)
+        raise typer.Exit(1)
+
+
+@identify_app.command("furuta")
+def identify_furuta(
+    log: Path = typer.Argument(..., help="CSV log of the Furuta pendulum: t, V and the measured angles (and current)."),
+    set_name: Optional[str] = SetOpt,
+    fit: Optional[str] = typer.Option(None, "--fit", help="Parameters to fit, comma-separated (default: Jm, d1, d2, "
+                                      "and ke with --current; d1 then stands for the arm's whole viscous friction)."),
+    inputs: Optional[str] = LogInputOpt,
+    outputs: Optional[str] = LogOutputsOpt,
+    current: Optional[str] = CurrentOpt,
+    horizon: float = typer.Option(0.25, "--horizon", help="Restart interval of the first, coarse fit, s."),
+    json_out: bool = JsonOpt,
+):
+    """Fit the parameters thesis F had to assume (Jm, bm, d1, d2, ke) to a log: bounded least squares on the
+    model's replay, 95 % intervals, correlation; refuses parameters the log does not determine."""
+    from pendulab.identification.logs import identify  # deferred: CLI start-up
+
+    if not (np.isfinite(horizon) and horizon > 0):
+        raise ConfigError(f"--horizon {horizon}: must be a finite number of seconds > 0")
+    plant, record = _record(log, "furuta", set_name, inputs, outputs, current)
+    names = tuple(n.strip() for n in fit.split(",")) if fit else ("Jm", "d1", "d2") + (("ke",) if current else ())
+    with _status("identify furuta") as say:
+        say(f"bounded least squares of {', '.join(names)} on the replay of {log.name}")
+        res = identify(plant, record, names, horizon)
+    data = res.as_dict()
+    if json_out:
+        return _print_json(data)
+    t = Table(title=f"Furuta parameters from {log.name}")
+    for c in ("parameter", "value", "± 95 %", "set's value"):
+        t.add_column(c)
+    for n, d in data["parameters"].items():
+        t.add_row(n, f"{d['value']:.5g}", f"{d['ci95']:.2g}", f"{d['nominal']:.5g}")
+    console.print(t)
+    before, after = res.fit_before.fit, res.fit_after.fit
+    console.print("fit %: " + ", ".join(f"{c} {b:.1f} -> {a:.1f}" for c, b, a in zip(res.fit_after.channels, before,
+                                                                                     after)))
+    for note in res.notes:
+        console.print(f"note: {note}", markup=False, highlight=False)
 
 
 @identify_app.command("friction")

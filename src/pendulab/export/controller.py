@@ -49,8 +49,9 @@ from pendulab.version import __version__
 
 PLANT_SIDE = {"quantizer": "encoder quantization", "noise": "measurement noise",
               "measurement_delay": "measurement delay", "input_delay": "input delay",
-              "disturbance": "disturbance"}
-EXPORTED = {"luenberger", "model_copy", "swing_up", "state_feedback", "pfl", "saturation"}
+              "disturbance": "disturbance", "missed_counts": "missed encoder counts", "link": "the host ↔ board link",
+              "pwm": "PWM duty and supply", "deadband": "dead zone", "current_limit": "bridge current limit"}
+EXPORTED = {"luenberger", "model_copy", "swing_up", "state_feedback", "delayed_feedback", "pfl", "saturation"}
 UNAVAILABLE = {"x": "the plant's true state", "xt": "the plant's state between samples", "p": "the plant's own parameters",
                "seed": "the simulation's noise seed", "w": "the disturbance"}
 
@@ -89,6 +90,10 @@ def exported_blocks(loop) -> list:
         if b.key not in EXPORTED:
             raise ExportError(f"block {b.key!r} ({b.role}) has no C export")
         out.append(b)
+    if any(b.key == "input_delay" for b in loop.blocks) and any(b.role == "observer" for b in out):
+        raise ExportError("actuator.delay_samples with an observer: in the loop the observer is driven by the input "
+                          "the plant receives, on the board it would be driven by the command it sends now; a board "
+                          "observer that keeps the commands in flight is not exported yet")
     if not any(b.role in ("observer", "supervisor", "controller") for b in out):
         raise ExportError(f"{loop.meta['name']}: no controller or observer to export (the loop runs open: u = u_ff)")
     for b in out:

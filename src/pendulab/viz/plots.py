@@ -108,6 +108,22 @@ def plot_montecarlo(mc, folder, envelope: int = 40) -> list[Path]:
     return [_save(fig, folder / "montecarlo.png"), *paths]
 
 
+def plot_validation(v, path, label: str = "model") -> Path:
+    """Each channel of a record against the model's replay (``pendulab validate``), with the fit in the title."""
+    plt = _pyplot()
+    n = len(v.channels)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n), sharex=True, squeeze=False)
+    for ax, name, y, yh, fit in zip(axes[:, 0], v.channels, v.y.T, v.yhat.T, v.fit):
+        ax.plot(v.t, y, lw=1, label="record")
+        ax.plot(v.t, yh, "--", lw=1, label=label)
+        ax.set_ylabel(name)
+        ax.set_title(f"{name}: fit {fit:.1f} %", fontsize=9)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def plot_sweep(sweep, folder) -> list[Path]:
     """``sweep.png``: success rate against the first swept key, one line per value of the others."""
     plt = _pyplot()

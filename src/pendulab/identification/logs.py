@@ -1,0 +1,278 @@
+"""A model against a recorded run: validation (the model replays the run's input) and identification of the
+parameters a thesis had to assume (bounded least squares on the replay's error).
+
+**Validation** (:func:`validate`): the model is simulated from the run's initial state (recorded positions,
+rates from a local quadratic fit of the first samples) with the recorded input held over each sample
+period, and each measured channel is compared as MATLAB's ``compare`` does: the fit
+``100 (1 − ‖y − ŷ‖ / ‖y − mean(y)‖)`` %, with the largest deviation and when it happens. With ``horizon``
+the replay restarts from the record every ``horizon`` seconds (a prediction over that horizon: an unstable
+plant, balanced in the record, diverges in a free replay). A log that logs the motor current ``i`` (A) is
+compared on it too, ``i = (V − ke q̇)/R`` of the replay.
+
+**Identification** (:func:`identify`): the named parameters minimize the replay's error over every channel
+(each scaled by its spread), bounded at zero, by SciPy's ``least_squares``; the Jacobian at the optimum
+gives 95 % intervals and the correlation matrix. A parameter the record does not determine (its interval
+wider than its value) is refused: on a Furuta pendulum without inductance the arm's viscous friction d1,
+the motor's bm and the back-EMF through ``km ke/R`` act only as their sum, and only a logged current
+separates ke; a record that nothing excites determines nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.errors import ConfigError, SimulationError
+
+CONFIDENCE = 1.959963984540054  # two-sided 95 % of the normal distribution
+
+
+@dataclass(frozen=True)
+class Record:
+    """A recorded run: uniform instants ``t`` (s), measured positions ``y`` (one column per measured output),
+    inputs ``u`` and, when logged, the motor current ``i`` (A)."""
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    outputs: tuple[str, ...]
+    current: np.ndarray | None = None
+
+    def __post_init__(self):
+        dt = np.diff(self.t)
+        if not np.allclose(dt, dt[0], rtol=1e-6, atol=0):
+            k = int(np.argmax(np.abs(dt - dt[0])))
+            raise ConfigError(f"t, row {k + 1}: step {dt[k]:.6g} s differs from the first {dt[0]:.6g} s: the replay "
+                              "needs uniformly sampled records")
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+
+def read_record(path, plant, inputs=None, outputs=None, current: str | None = None) -> Record:
+    """A :class:`Record` from a CSV log: ``t``, the input columns (default: the model's input names), the measured
+    positions (default: ``<name>_meas``, else ``<name>``, of the model's measured outputs) and an optional current."""
+    from pendulab.identification.friction import read_log  # deferred: the friction fits load SciPy
+    from pendulab.io.records import check_record, read_columns  # deferred: with the record
+
+    inputs = tuple(inputs or plant.input_names)
+    if outputs:
+        cols = read_columns(path, ("t", *outputs, *inputs))
+        t, y, u = check_record(cols["t"], np.column_stack([cols[n] for n in outputs]),
+                               np.column_stack([cols[n] for n in inputs]),
+                               names=(f"outputs {list(outputs)}", f"inputs {list(inputs)}"))
+        names = tuple(outputs)
+    else:
+        t, y, u = read_log(path, plant.output_names, inputs)
+        names = tuple(plant.output_names)
+    if len(names) != len(plant.output_names):
+        raise ConfigError(f"--outputs {list(names)}: {plant.name} measures {len(plant.output_names)} channels "
+                          f"{list(plant.output_names)}")
+    i = None
+    if current:
+        cols = read_columns(path, ("t", current))
+        i = check_record(cols["t"], cols[current][:, None], names=(f"current {current!r}",))[1][:, 0]
+    return Record(t, y, u, names, i)
+
+
+def step_log(plant, path, duration: float = 8.0, dt: float = 1e-3, amplitude: float = 3.0, hold: int = 100,
+             angle_noise: float = 1e-4, current_noise: float = 5e-3, seed: int = 1) -> Path:
+    """A log as a rig would record it, for trying :func:`validate` and :func:`identify` without one: ``plant``
+    from rest, driven by ±``amplitude`` (V) random steps held ``hold`` samples; the angles with ``angle_noise``
+    (rad) and the motor current ``i`` (A, with ``current_noise``) in a CSV of columns ``t, V, <q>_meas, i``."""
+    from pendulab.io.outputs import atomic_write  # deferred: with the file
+    from pendulab.sim import simulate  # deferred: the simulation loads Numba
+
+    t = np.arange(int(round(duration / dt)) + 1) * dt
+    rng = np.random.default_rng(seed)
+    V = amplitude * np.repeat(rng.choice([-1.0, 1.0], size=t.size // hold + 1), hold)[: t.size] * (t > 0.05)
+    r = simulate(plant, np.zeros(plant.nx), duration=duration, dt=dt, u_ff=V[:, None], name="log")
+    y = r.y + rng.normal(0, angle_noise, r.y.shape)
+    i = _current(plant, Record(t, r.y, r.u, plant.output_names), r.x) + rng.normal(0, current_noise, t.size)
+    header = ",".join(["t [s]", "V [V]", *[f"{n}_meas [rad]" for n in plant.output_names], "i [A]"])
+    atomic_write(Path(path), lambda f: np.savetxt(f, np.column_stack([t, r.u[:, 0], y, i]), delimiter=",",
+                                                   header=header, comments="", fmt="%.12g"))
+    return Path(path)
+
+
+def initial_state(plant, record: Record, start: int = 0) -> np.ndarray:
+    """Positions at sample ``start``; rates from a quadratic fit of the 11 samples from there."""
+    n = min(11, record.t.size - start)
+    if n < 3:
+        raise ConfigError("the record needs at least 3 samples from its start to estimate the initial rates")
+    tt = record.t[start:start + n] - record.t[start]
+    rates = np.polyfit(tt, record.y[start:start + n], 2)[1]
+    x0 = np.zeros(plant.nx)
+    nq = plant.C.shape[0]
+    measured = [int(np.argmax(row)) for row in plant.C]
+    x0[measured] = record.y[start]
+    x0[[m + nq for m in measured]] = rates
+    return x0
+
+
+def replay(plant, record: Record, horizon: float | None = None, x0=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(ŷ, x)``: the model's outputs and states at the record's instants, the record's input held per period;
+    restarted from the record every ``horizon`` s (None: one free replay, from ``x0`` if given)."""
+    from pendulab.sim import simulate  # deferred: the simulation loads Numba
+
+    N = record.t.size
+    step = N if horizon is None else max(1, int(round(horizon / record.dt)))
+    yh, xs = np.empty_like(record.y), np.empty((N, plant.nx))
+    for a in range(0, N - 1, step):
+        b = min(a + step, N - 1)
+        start = x0 if a == 0 and x0 is not None else initial_state(plant, record, a)
+        res = simulate(plant, start, duration=(b - a) * record.dt, dt=record.dt,
+                       u_ff=record.u[a:b + 1], name="replay")
+        yh[a:b + 1], xs[a:b + 1] = res.y, res.x
+    return yh, xs
+
+
+def fit_percent(y: np.ndarray, yhat: np.ndarray) -> np.ndarray:
+    """MATLAB ``compare``'s fit per channel: ``100 (1 − ‖y − ŷ‖ / ‖y − mean(y)‖)`` %."""
+    spread = np.linalg.norm(y - y.mean(axis=0), axis=0)
+    return 100.0 * (1.0 - np.linalg.norm(y - yhat, axis=0) / np.where(spread > 0, spread, np.inf))
+
+
+def _current(plant, record: Record, x: np.ndarray) -> np.ndarray:
+    """The motor current the replay draws, ``(V − ke q̇)/R`` (no inductance)."""
+    v = plant.params.values
+    j = plant.input_names.index("V")
+    joint = int(np.argmax(np.abs(plant.compiled.input_matrix(np.zeros(plant.nx), plant.p)[:, j])))
+    return (record.u[:, j] - v["ke"] * x[:, plant.C.shape[0] + joint]) / v["R"]
+
+
+@dataclass
+class Validation:
+    """Per channel: fit (%), largest |deviation| and its time; the record and the replay."""
+
+    channels: tuple[str, ...]
+    fit: np.ndarray
+    max_deviation: np.ndarray
+    at: np.ndarray
+    t: np.ndarray
+    y: np.ndarray
+    yhat: np.ndarray
+    model: str
+    horizon: float | None = None
+
+    def passed(self, min_fit: float) -> bool:
+        return bool(np.all(self.fit >= min_fit))
+
+    def as_dict(self, min_fit: float | None = None) -> dict:
+        d = {"model": self.model, "samples": int(self.t.size), "horizon_s": self.horizon,
+             "channels": {c: {"fit_percent": float(f), "max_deviation": float(m), "at_s": float(a)}
+                          for c, f, m, a in zip(self.channels, self.fit, self.max_deviation, self.at)}}
+        if min_fit is not None:
+            d.update(min_fit_percent=min_fit, passed=self.passed(min_fit))
+        return d
+
+
+def validate(plant, record: Record, horizon: float | None = None, x0=None) -> Validation:
+    """The model replaying the record (see the module doc)."""
+    try:
+        yh, x = replay(plant, record, horizon, x0)
+    except SimulationError as e:
+        raise SimulationError(f"validate: the replay of {plant.describe()} left the admissible states ({e}); "
+                              "try --horizon") from e
+    y, names = record.y, list(record.outputs)
+    if record.current is not None:
+        y, yh, names = np.column_stack([y, record.current]), np.column_stack([yh, _current(plant, record, x)]), \
+            names + ["i"]
+    dev = np.abs(y - yh)
+    k = np.argmax(dev, axis=0)
+    return Validation(tuple(names), fit_percent(y, yh), dev.max(axis=0), record.t[k], record.t, y, yh,
+                      plant.describe(), horizon)
+
+
+@dataclass
+class Identified:
+    """Fitted values with 95 % intervals, their correlation, and the fit before and after."""
+
+    names: tuple[str, ...]
+    values: np.ndarray
+    ci95: np.ndarray
+    correlation: np.ndarray
+    nominal: np.ndarray
+    fit_before: Validation
+    fit_after: Validation
+    notes: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"parameters": {n: {"value": float(v), "ci95": float(c), "nominal": float(p)}
+                               for n, v, c, p in zip(self.names, self.values, self.ci95, self.nominal)},
+                "correlation": self.correlation.tolist(), "fit_before": self.fit_before.as_dict(),
+                "fit_after": self.fit_after.as_dict(), "notes": self.notes}
+
+
+def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizon: float = 0.25) -> Identified:
+    """Bounded least squares of ``names`` on the replay's error: first on replays restarted every ``horizon`` s
+    (a smooth cost from any start), then on the free replay with the initial state fitted too (the record's
+    noisy estimate of it biases a long replay), each channel weighted by its own residual noise; intervals from
+    the last Jacobian."""
+    from scipy.optimize import least_squares  # deferred: SciPy submodules load on use
+
+    ps = plant.params
+    unknown = [n for n in names if n not in ps.values]
+    if unknown:
+        raise ConfigError(f"--fit {list(names)}: {unknown} are not parameters of {plant.name} ({list(ps.values)})")
+    if not np.any(np.ptp(record.u, axis=0) > 1e-9 * max(1.0, float(np.abs(record.u).max()))):
+        raise ConfigError(f"the record's input {list(plant.input_names)} never changes: nothing excites the dynamics "
+                          "to identify")
+    nominal = np.array([ps.values[n] for n in names])
+    scale = np.where(nominal > 0, nominal, 1e-6)
+    y = record.y if record.current is None else np.column_stack([record.y, record.current])
+    spread = np.maximum(np.std(y, axis=0), 1e-12)
+    x0 = initial_state(plant, record)
+    nq = plant.C.shape[0]
+    measured = [int(np.argmax(row)) for row in plant.C]
+    free = measured + [m + nq for m in measured]  # the initial positions and rates, fitted with the parameters
+    p = len(names)
+
+    def model_at(theta):
+        return plant.model.plant(ps.with_values(**dict(zip(names, theta[:p] * scale))))
+
+    def errors(theta, h):
+        start = x0.copy()
+        start[free] = theta[p:] if theta.size > p else x0[free]
+        try:
+            return validate(model_at(theta), record, h, None if h else start).yhat - y
+        except (SimulationError, ConfigError):
+            return np.full(y.shape, 1e3 * spread)
+
+    def residual(theta, h, weight):
+        return (errors(theta, h) / weight).ravel()
+
+    first = least_squares(residual, np.ones(p), bounds=(0, np.inf), diff_step=1e-4, args=(horizon, spread))
+    lower = np.r_[np.zeros(p), np.full(len(free), -np.inf)]
+    sol = least_squares(residual, np.r_[first.x, x0[free]], bounds=(lower, np.inf), diff_step=1e-4,
+                        args=(None, spread))
+    # each channel weighted by its own residual noise, so the intervals use the noise the record has
+    noise = np.maximum(np.sqrt(np.mean(errors(sol.x, None) ** 2, axis=0)), 1e-9 * spread)
+    sol = least_squares(residual, sol.x, bounds=(lower, np.inf), diff_step=1e-4, args=(None, noise))
+    s2 = 2 * sol.cost / max(y.size - sol.x.size, 1)
+    try:
+        cov = s2 * np.linalg.inv(sol.jac.T @ sol.jac)[:p, :p]
+    except np.linalg.LinAlgError:
+        cov = np.full((p, p), np.inf)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    values, ci = sol.x[:p] * scale, CONFIDENCE * sd * scale
+    loose = [k for k in range(p) if not ci[k] < abs(values[k])]
+    if loose:
+        k = loose[0]
+        others = [j for j in range(p) if j != k]
+        partner = names[max(others, key=lambda j: abs(corr[k, j]))] if others else None
+        raise ConfigError(
+            f"--fit {list(names)}: the record does not determine {names[k]} (95 % interval ±{ci[k]:.3g} around "
+            f"{values[k]:.3g}" + (f"; correlation {corr[k, names.index(partner)]:+.4f} with {partner}" if partner else "")
+            + "): excite the motion more, fit fewer parameters (on the Furuta pendulum d1, bm and the back-EMF "
+            "km ke/R act only as their sum), or log the motor current (--current) to separate ke")
+    fitted = model_at(sol.x)
+    start = x0.copy()
+    start[free] = sol.x[p:]
+    return Identified(tuple(names), values, ci, corr, nominal,
+                      validate(plant, record), validate(fitted, record, None, start), fitted.params.notes())

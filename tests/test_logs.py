@@ -1,0 +1,74 @@
+"""A model against a recorded run: `pendulab validate` (the replay's fit per channel) and `pendulab identify
+furuta` (the parameters thesis F assumed, fitted back from a log of a plant that has other values)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pendulab.errors import ConfigError
+from pendulab.identification.logs import Record, identify, read_record, step_log, validate
+from pendulab.systems import get_system
+from test_cli import cli
+
+TRUE = {"Jm": 3e-5, "d1": 2e-3, "d2": 2.5e-4, "ke": 0.09}  # each 1.9-3× the unam2020 set's
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    """8 s of the Furuta pendulum hanging, driven by ±3 V random steps, from a plant with the TRUE values; angles
+    with 1e-4 rad and the current with 5 mA of noise."""
+    model = get_system("furuta").model("thesis")
+    true = model.plant(model.parameters("unam2020").with_values(**TRUE))
+    return step_log(true, tmp_path_factory.mktemp("log") / "log.csv"), true
+
+
+def test_identify_finds_the_plants_values_within_their_intervals(log):
+    path, _ = log
+    plant = get_system("furuta").model("thesis").plant("unam2020")
+    res = identify(plant, read_record(path, plant, current="i"), names=tuple(TRUE))
+    for name, value, ci in zip(res.names, res.values, res.ci95):
+        assert abs(value - TRUE[name]) < 2 * ci, name  # 2 × the 95 % interval: 4 standard errors
+        assert ci < 0.02 * TRUE[name], name  # and the interval is tight: the record determines each
+    assert np.all(res.fit_after.fit > 98) and res.fit_before.fit.min() < 50
+    assert res.correlation.shape == (4, 4) and np.allclose(np.diag(res.correlation), 1)
+
+
+def test_identify_refuses_what_the_log_cannot_tell_apart(log):
+    path, _ = log
+    plant = get_system("furuta").model("thesis").plant("unam2020")
+    with pytest.raises(ConfigError, match=r"does not determine (bm|d1|ke) .*act only as their sum"):
+        identify(plant, read_record(path, plant, current="i"), names=("Jm", "bm", "d1", "d2", "ke"))
+    with pytest.raises(ConfigError, match="does not determine"):  # without the current, ke hides in the damping
+        identify(plant, read_record(path, plant), names=("Jm", "d1", "d2", "ke"))
+    rec = read_record(path, plant)
+    still = Record(rec.t, rec.y, np.zeros_like(rec.u), rec.outputs)
+    with pytest.raises(ConfigError, match="never changes"):
+        identify(plant, still)
+
+
+def test_validate_passes_the_right_model_and_fails_another_with_its_fit(log, tmp_path):
+    path, true = log
+    good = validate(true, read_record(path, true, current="i"))
+    assert np.all(good.fit > 90)  # the free replay drifts only by the initial rates estimated from noisy angles
+    out = cli("validate", str(path), "--model", "furuta", "--current", "i", "--out", str(tmp_path / "v"), check=False)
+    assert out.returncode == 1 and out.stderr.strip().startswith("validation failed: q2 fit")
+    d = json.loads((tmp_path / "v" / "validation.json").read_text())
+    assert d["passed"] is False and set(d["channels"]) == {"q1", "q2", "i"}
+    assert d["channels"]["q2"]["fit_percent"] < 70 and (tmp_path / "v" / "validate.png").exists()
+    bad = path.parent / "uneven.csv"
+    lines = path.read_text().splitlines()
+    lines[10] = lines[10].replace(lines[10].split(",")[0], str(float(lines[10].split(",")[0]) + 2e-4), 1)
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ConfigError, match="uniformly sampled"):
+        read_record(bad, true)
+
+
+def test_identify_cli_contract(log):
+    path, _ = log
+    d = json.loads(cli("identify", "furuta", str(path), "--current", "i", "--json").stdout)
+    assert set(d["parameters"]) == set(TRUE) and {"value", "ci95", "nominal"} <= set(d["parameters"]["ke"])
+    assert "km/ke" in d["notes"][0]
+    out = cli("identify", "furuta", str(path), "--fit", "Jm,bm,d1,d2,ke", check=False)
+    last = out.stderr.strip().splitlines()[-1]  # after the status lines: one line naming the parameter
+    assert out.returncode == 2 and last.startswith("error: --fit") and "does not determine" in last
