@@ -684,6 +684,85 @@ def export_c(
                   markup=False, highlight=False)
 
 
+rig_app = typer.Typer(help="The way onto a rig: the board's emulator and the host loop (docs/rig.md).",
+                      no_args_is_help=True)
+app.add_typer(rig_app, name="rig")
+
+
+@rig_app.command("emulate")
+def rig_emulate(
+    config: str = typer.Argument(..., help="Experiment TOML file or shipped name: its plant, sensors, drive and link."),
+    pty: bool = typer.Option(False, "--pty", help="Serve on a pseudo-terminal (the default)."),
+    tcp: Optional[str] = typer.Option(None, "--tcp", help="Serve on a local TCP socket HOST:PORT instead."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the board's random draws (lost commands, missed counts, noise)."),
+):
+    """Run the experiment's digital twin as a board, in real time, speaking the protocol; the first line of stdout
+    is the device to give `pendulab rig run --port`. Ends on the host's STOP, Ctrl-C or SIGTERM."""
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.io.outputs import stop_requested  # deferred: CLI start-up
+    from pendulab.rig.board import Board, Pty, Tcp, serve  # deferred: CLI start-up
+    from pendulab.sim.loop import check_seed  # deferred: CLI start-up
+
+    if pty and tcp:
+        raise ConfigError("--pty and --tcp: give one")
+    board = Board(experiment.build(config), seed=check_seed(seed))
+    link = Tcp(tcp) if tcp else Pty()
+    try:
+        typer.echo(f"device {link.device}")
+        sys.stdout.flush()
+        with stop_requested() as stopped:
+            counts = serve(board, link, stopped, say=lambda t: err_console.print(f"emulator: {t}", markup=False,
+                                                                                highlight=False))
+    finally:
+        link.close()
+    err_console.print("emulator: " + ", ".join(f"{k} {v}" for k, v in counts.items()), markup=False, highlight=False)
+
+
+@rig_app.command("run")
+def rig_run(
+    ctx: typer.Context,
+    config: str = typer.Argument(..., help="Experiment TOML file or shipped name: its observer and controller run here."),
+    port: str = typer.Option(..., "--port", help="The board's serial device, the emulator's /dev/pts/N, or "
+                             "socket://HOST:PORT."),
+    baud: int = typer.Option(115200, "--baud", help="Serial baud rate."),
+    duration: float = typer.Option(..., "--duration", help="Length of the run, s."),
+    out: Path = typer.Option(Path("out/rig"), "--out", help="Folder for rig_log.csv and summary.json."),
+    overwrite: bool = OverwriteOpt,
+    json_out: bool = JsonOpt,
+):
+    """Run the experiment's observer and controller against a board: HELLO, one command per measurement, STOP;
+    every sample logged. Ctrl-C, a lost link or a board fault send STOP and write the log (exit 130, 1, 1)."""
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.io.outputs import atomic_write, stop_requested  # deferred: CLI start-up
+    from pendulab.rig.host import run as run_host, write_log  # deferred: CLI start-up
+    from pendulab.sim.result import to_json  # deferred: CLI start-up
+
+    if not (np.isfinite(duration) and duration > 0):
+        raise ConfigError(f"--duration {duration}: must be a finite number of seconds > 0")
+    if baud <= 0:
+        raise ConfigError(f"--baud {baud}: must be > 0")
+    setup = experiment.build(config)
+    with _output(ctx, out, overwrite) as folder:
+        with stop_requested() as stopped:
+            rows, summary = run_host(setup, port, duration, baud, stopped,
+                                     say=lambda t: err_console.print(f"rig: {t}", markup=False, highlight=False))
+        write_log(rows, setup, folder.path / "rig_log.csv")
+        atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))
+        files = folder.commit(setup.config, {"experiment": setup.name, "ended": summary["ended"]})
+    if json_out:
+        _print_json({**summary, "files": [str(f) for f in files]})
+    else:
+        c = summary["compute_us"]
+        console.print(f"{summary['samples']} samples at {summary['rate_hz']} Hz: final deviation "
+                      f"{summary['final_deviation']:.4g} rad, success {summary['success']}; compute median "
+                      f"{c.get('median', float('nan')):.0f} µs, p99 {c.get('p99', float('nan')):.0f} µs; deadline misses "
+                      f"{summary['deadline_misses']}, dropped measurements {summary['dropped_measurements']}; "
+                      f"wrote {len(files)} files to {out}", markup=False, highlight=False)
+    if summary["ended"] != "completed":
+        err_console.print(f"rig: {summary['ended']}; the log up to there is in {out}", markup=False, highlight=False)
+        raise typer.Exit(INTERRUPTED if summary["ended"] == "interrupted" else 1)
+
+
 cache_app = typer.Typer(help="The generated-code cache ($PENDULAB_CACHE_DIR, default ~/.cache/pendulab).",
                         no_args_is_help=True)
 app.add_typer(cache_app, name="cache")

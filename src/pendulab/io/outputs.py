@@ -94,6 +94,22 @@ def recorded_interrupt():
         signal.signal(signal.SIGINT, previous)
 
 
+@contextmanager
+def stop_requested():
+    """Inside the block SIGINT (Ctrl-C) and SIGTERM raise nothing: the yielded ``stopped()`` turns true, for a
+    real-time loop that must finish its sample, say STOP and write what it has. Main thread only."""
+    received = []
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    previous = {sig: signal.signal(sig, lambda s, f: received.append(s)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield lambda: bool(received)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def config_hash(config) -> str:
     """SHA-256 of a configuration in canonical JSON (sorted keys), for ``run.json``."""
     text = json.dumps(config, sort_keys=True, default=str, separators=(",", ":"))

@@ -120,8 +120,13 @@ class LinkBlock(Block):
         return Link(**cfg["link"]) if "link" in cfg else None
 
     def ref_command(self, z, s):
+        self.ref_link(z, s, arrived=True)
+
+    def ref_link(self, z, s, arrived: bool) -> bool:
+        """The board's side of sample ``s.k``: ``s.u`` if it ``arrived`` and the link does not lose it, else the
+        held command (or 0); 0 after the watchdog's fault. Returns whether the command was lost."""
         P, Z = self.params, z.Z
-        lost = False
+        lost = not arrived
         if Z[0] > 0:
             lost, Z[0] = True, Z[0] - 1
         elif reference_uniform(s.seed, s.k, STREAM) < P.start:
@@ -137,3 +142,4 @@ class LinkBlock(Block):
         if Z[2] > 0:
             s.u[:] = 0.0
         s.rec["LINK"][s.k] = (0.0 if lost else 1.0, Z[2])
+        return lost

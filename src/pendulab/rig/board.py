@@ -1,0 +1,247 @@
+"""The digital twin as a board: an experiment's plant behind its sensors and drive, one sample at a time.
+
+:class:`Board` is what ``pendulab rig emulate`` serves. At sample ``k`` it applies the command that answered
+measurement ``k − 1`` (a board applies a command at its next sample interrupt: the rig's one sample of
+delay; ``[actuator] delay_samples = d`` adds ``d − 1`` more), through the link (a lost or missing command:
+held or zeroed, the watchdog), saturation, PWM, dead zone and current limit. It then reads the encoders
+(quantizer, missed counts, noise, measurement delay) as counts and integrates the plant over the period
+(RK4, ``[simulation] substeps``). The blocks run their NumPy hooks, the reference loop's code.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from types import SimpleNamespace
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.rig.protocol import FAULTS, Hello, Measurement
+from pendulab.sim.loop import prepare
+
+WATCHDOG = next(code for code, name in FAULTS.items() if name == "watchdog")
+
+
+class _Sink(dict):
+    """Records the blocks write (``rec[name][k] = value``): the board keeps only the latest."""
+
+    def __missing__(self, name):
+        self[name] = row = _Latest()
+        return row
+
+
+class _Latest:
+    def __setitem__(self, k, value):
+        self.value = np.asarray(value, float)
+
+
+class Board:
+    """An experiment's plant and its rig-side blocks, advanced one sample per :meth:`sample` call."""
+
+    def __init__(self, setup, seed: int = 0):
+        plant = setup.sim_plant
+        if not hasattr(plant, "compiled"):
+            raise ConfigError(f"{plant.name} is a linear model: a board drives the nonlinear plant")
+        loop = prepare(plant, **setup.loop)
+        if loop.FR.size:
+            raise ConfigError(f"{setup.name}: the board integrates the plant without a [friction] table")
+        self.loop, self.plant, self.dt = loop, plant, loop.dt
+        keys = {b.key: b for b in loop.blocks}
+        if "quantizer" not in keys:
+            raise ConfigError(f"{setup.name}: a board reads encoders; give [sensors] encoder_ppr")
+        self.q = keys["quantizer"].params.q
+        if np.any(self.q <= 0):
+            raise ConfigError(f"{setup.name}: every measured channel must be an encoder angle for the board to send counts")
+        self.counts_per_rev = tuple(int(round(2 * np.pi / q)) for q in self.q)
+        self.sensors = [b for b in loop.blocks if b.role == "sensor"]
+        self.link = keys.get("link")
+        self.drive = [b for b in loop.blocks if b.role == "actuator" and b.key not in ("link", "input_delay")]
+        extra = keys["input_delay"].params.n - 1 if "input_delay" in keys else 0
+        self.in_flight = deque([loop.L.u_ref.copy()] * extra)
+        self.z = {b.key: b.ref_start() for b in loop.blocks}
+        self.s = SimpleNamespace(L=loop.L, ts=loop.dt, seed=seed, p=plant.p, k=0, rec=_Sink(),
+                                 u=loop.L.u_ref.copy(), y=np.zeros(loop.L.Cm.shape[0]))
+        self.x = np.asarray(setup.x0, float).copy()
+        self.held = loop.L.u_ref.copy()
+        plant.rhs(self.x, self.held)  # load the compiled model before the first sample's deadline
+        self.fault = False
+        self.k = 0
+
+    def hello(self) -> Hello:
+        supply = next((b.params.supply for b in self.drive if b.key == "pwm"), 24.0)
+        return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply))
+
+    def sample(self, command: float | None, timestamp_us: int) -> tuple[Measurement, np.ndarray, bool]:
+        """Apply ``command`` (None: none arrived) over period k, read the encoders at k and integrate to k + 1.
+        Returns the measurement, the voltage applied over the period and whether the watchdog tripped now."""
+        s, k = self.s, self.k
+        s.k, s.x = k, self.x
+        arrived = command is not None
+        s.u = np.array([command], float) if arrived else self.held.copy()
+        was = self.fault
+        if self.link is not None:
+            self.link.ref_link(self.z["link"], s, arrived)
+            self.fault = bool(self.z["link"].Z[2] > 0)
+        if arrived:
+            self.held = np.array([command], float)
+        if self.in_flight:
+            self.in_flight.append(s.u.copy())
+            s.u = self.in_flight.popleft()
+        for b in self.drive:
+            b.ref_command(self.z[b.key], s)
+        u = s.u.copy()
+        s.y = self.loop.L.Cm @ self.x
+        for b in self.sensors:
+            b.ref_sample(self.z[b.key], s)
+        counts = tuple(int(c) for c in np.round(s.y / self.q))
+        flags = (1 << (WATCHDOG - 1)) if self.fault else 0
+        self._integrate(u)
+        self.k += 1
+        return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF), u, self.fault and not was
+
+    def _integrate(self, u) -> None:
+        f = lambda x: self.plant.rhs(x, u)  # noqa: E731
+        n = max(self.loop.substeps, 1)
+        h = self.dt / n
+        x = self.x
+        for _ in range(n):
+            k1 = f(x)
+            k2 = f(x + h / 2 * k1)
+            k3 = f(x + h / 2 * k2)
+            k4 = f(x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.x = x
+
+
+class Pty:
+    """The board's end of a pseudo-terminal in raw mode; the host opens :attr:`device` like a serial port."""
+
+    def __init__(self):
+        import os  # deferred: the emulator only
+        import tty  # deferred: the emulator only
+
+        self.fd, slave = os.openpty()
+        tty.setraw(slave)
+        self.device = os.ttyname(slave)
+        self._slave = slave
+
+    def read(self, timeout: float) -> bytes:
+        import os  # deferred: the emulator only
+        import select  # deferred: the emulator only
+
+        ready, _, _ = select.select([self.fd], [], [], max(timeout, 0.0))
+        return os.read(self.fd, 4096) if ready else b""
+
+    def write(self, data: bytes) -> None:
+        import os  # deferred: the emulator only
+
+        os.write(self.fd, data)
+
+    def close(self) -> None:
+        import os  # deferred: the emulator only
+
+        for fd in (self.fd, self._slave):
+            os.close(fd)
+
+
+class Tcp:
+    """The board's end of a local TCP socket: it listens on ``host:port`` and serves one host."""
+
+    def __init__(self, address: str):
+        import socket  # deferred: the emulator only
+
+        host, _, port = address.rpartition(":")
+        if not host or not port.isdigit():
+            raise ConfigError(f"--tcp {address!r}: must be HOST:PORT, e.g. 127.0.0.1:5555")
+        self.server = socket.create_server((host, int(port)))
+        self.device = f"socket://{host}:{self.server.getsockname()[1]}"
+        self.conn = None
+
+    def read(self, timeout: float) -> bytes:
+        import select  # deferred: the emulator only
+
+        if self.conn is None:
+            ready, _, _ = select.select([self.server], [], [], max(timeout, 0.0))
+            if ready:
+                self.conn, _ = self.server.accept()
+            return b""
+        ready, _, _ = select.select([self.conn], [], [], max(timeout, 0.0))
+        if not ready:
+            return b""
+        data = self.conn.recv(4096)
+        if not data:  # the host closed: wait for the next one
+            self.conn.close()
+            self.conn = None
+        return data
+
+    def write(self, data: bytes) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.sendall(data)
+            except OSError:
+                self.conn = None
+
+    def close(self) -> None:
+        for s in (self.conn, self.server):
+            if s is not None:
+                s.close()
+
+
+def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
+    """Run ``board`` in real time at its rate behind ``link`` (:class:`Pty` or :class:`Tcp`) until the host sends
+    STOP or ``stopped()``: HELLO every 0.1 s until the host answers with its HELLO, then a MEASUREMENT per
+    sample, the commands that answer them, a FAULT when the watchdog trips. Returns counts of what happened."""
+    import gc  # deferred: the emulator only
+    import time  # deferred: the emulator only
+
+    from pendulab.rig.protocol import Command, Decoder, Fault, Stop, encode  # deferred: the emulator only
+
+    decoder, hello = Decoder(), encode(board.hello())
+    started = None
+    while started is None and not stopped():  # announce until the host says HELLO
+        link.write(hello)
+        deadline = time.perf_counter() + 0.1
+        while started is None and time.perf_counter() < deadline and not stopped():
+            for m in decoder.feed(link.read(deadline - time.perf_counter())):
+                if isinstance(m, Hello):
+                    started = time.perf_counter()
+                elif isinstance(m, Stop):
+                    return {"samples": 0, "commands": 0, "stopped_by": "host"}
+    say("host connected")
+    started = first = time.perf_counter()  # the first sample is now: nothing slow (printing) comes between
+    dt, command, answered, trips, late, stale = board.dt, None, 0, 0, 0, 0
+    host_stop = False
+    gc.collect()
+    gc.disable()  # no collector pause inside the real-time loop
+    try:
+        while not stopped() and not host_stop:
+            k = board.k
+            t_k = started + k * dt
+            for msg in decoder.feed(link.read(0.0)):  # whatever arrived while the last sample was computed
+                if isinstance(msg, Command):
+                    command, answered, stale = msg.value, answered + 1, stale + (msg.echo != ((k - 1) & 0xFFFF))
+                host_stop = host_stop or isinstance(msg, Stop)
+            if (behind := time.perf_counter() - t_k) > dt:  # a late sample moves the schedule, as a missed interrupt
+                late += 1
+                started += behind
+                t_k += behind
+            m, _, tripped = board.sample(command, int((time.perf_counter() - first) * 1e6))  # the board's own clock
+            link.write(encode(m))
+            if tripped:
+                trips += 1
+                link.write(encode(Fault(WATCHDOG, k & 0xFFFF)))
+                say(f"watchdog: no command for {board.link.params.watchdog} samples at sample {k}; 0 V, fault latched")
+            command = None
+            end = t_k + dt
+            while not host_stop and (now := time.perf_counter()) < end:  # the latest command before the next sample
+                for msg in decoder.feed(link.read(end - now)):
+                    if isinstance(msg, Command):
+                        command, answered, stale = msg.value, answered + 1, stale + (msg.echo != (k & 0xFFFF))
+                    host_stop = host_stop or isinstance(msg, Stop)
+    finally:
+        gc.enable()
+    if host_stop:
+        stop_by = "host"
+    return {"samples": board.k, "commands": answered, "stale_commands": stale, "watchdog_trips": trips,
+            "late_samples": late,
+            "stopped_by": stop_by, "rejected": dict(decoder.rejected)}

@@ -1,0 +1,241 @@
+"""The host's side of the rig: the experiment's observer, supervisor and controller on each measurement.
+
+:class:`HostLoop` decides; ``step(y) -> command``. It runs the blocks' NumPy hooks, the code of the
+reference loop (:func:`pendulab.sim.simulate_reference`), which the compiled loop equals
+(``tests/test_reference.py``), so a decision on the rig is the one the simulation makes from the same
+measurement. The observer is driven by the input the host knows the plant receives: its own command
+``max(delay_samples, 1)`` samples ago (a board applies a command at its next sample), clipped to the
+experiment's limits.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from types import SimpleNamespace
+
+import numpy as np
+
+from pendulab.errors import ConfigError
+from pendulab.rig.board import _Sink
+from pendulab.sim.loop import prepare
+
+DECIDING = ("observer", "supervisor", "controller")
+
+
+class HostLoop:
+    """An experiment's decision blocks, stepped one measurement at a time (the experiment's input units)."""
+
+    def __init__(self, setup):
+        loop = prepare(setup.plant, **setup.loop)
+        self.blocks = [b for role in DECIDING for b in loop.blocks if b.role == role]
+        if not any(b.role == "observer" for b in self.blocks):
+            raise ConfigError(f"{setup.name}: the rig measures the angles only; the host needs an [observer]")
+        if not loop.L.feedback_estimate:
+            raise ConfigError(f"{setup.name}: observer.feedback = 'state' needs the plant's true state, which a host "
+                              "does not have")
+        keys = {b.key: b for b in loop.blocks}
+        sat = keys.get("saturation")
+        self.u_min = sat.params.u_min if sat else np.full(loop.L.u_ref.size, -np.inf)
+        self.u_max = sat.params.u_max if sat else np.full(loop.L.u_ref.size, np.inf)
+        delay = keys["input_delay"].params.n if "input_delay" in keys else 1
+        self.in_flight = deque([loop.L.u_ref.copy()] * delay)
+        self.loop = loop
+        self.z = {b.key: b.ref_start() for b in self.blocks}
+        nx, nu = loop.L.x_ref.size, loop.L.u_ref.size
+        self.s = SimpleNamespace(L=loop.L, x_ref=loop.L.x_ref, ts=loop.dt, seed=0, K=loop.K, pc=loop.pc,
+                                 p=setup.plant.p if hasattr(setup.plant, "p") else None, rec=_Sink(), k=0,
+                                 e=np.zeros(nx), xh=np.zeros(nx), d=np.zeros(nx), v=np.zeros(nu), u=np.zeros(nu),
+                                 w=np.zeros(loop.notes["nq"]), gh=np.zeros(loop.notes["nq"]))
+        self.k = 0
+
+    @property
+    def estimate(self) -> np.ndarray:
+        return self.s.xh.copy()
+
+    def step(self, y) -> np.ndarray:
+        """The command for measurement ``y`` (the measured outputs, SI units), and the loop's state advanced."""
+        s, L = self.s, self.loop.L
+        s.k, s.y = self.k, np.asarray(y, float).copy()
+        for b in self.blocks:
+            if b.role == "observer":
+                b.ref_sample(self.z[b.key], s)
+        s.d = s.e.copy()
+        for b in self.blocks:
+            if b.role in ("supervisor", "controller"):
+                b.ref_sample(self.z[b.key], s)
+        if not any(b.role == "controller" for b in self.blocks):
+            s.v = L.u_ref.copy()
+        for b in self.blocks:
+            if b.role in ("observer", "supervisor"):
+                b.ref_command(self.z[b.key], s)
+        command = np.minimum(np.maximum(s.v, self.u_min), self.u_max)
+        self.in_flight.append(command.copy())
+        s.u = self.in_flight.popleft()
+        for b in self.blocks:
+            b.ref_update(self.z[b.key], s)
+        self.k += 1
+        return command
+
+
+LOST_AFTER = 0.25  # s without a measurement before the host calls the link lost
+
+
+class RigError(ConfigError):
+    """The run ended on the rig's side (a fault, a lost link); the log up to there is complete."""
+
+
+def open_port(port: str, baud: int):
+    """A pyserial port: a device path (``/dev/ttyUSB0``, the emulator's ``/dev/pts/N``) or ``socket://HOST:PORT``
+    (``tcp://`` accepted)."""
+    import serial  # deferred: the host loop only
+
+    url = "socket://" + port[len("tcp://"):] if port.startswith("tcp://") else port
+    try:
+        return serial.serial_for_url(url, baudrate=baud, timeout=0)
+    except (serial.SerialException, ValueError, OSError) as e:
+        raise ConfigError(f"--port {port!r}: cannot open it ({e})") from None
+
+
+def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None):
+    """Connect (HELLO: version and rate checked), answer every measurement for ``duration`` s, send STOP.
+    Returns ``(rows, summary)``; ``rows`` holds every sample even when the run ends early (then ``summary``
+    says why, and :class:`RigError` follows once the caller has written them)."""
+    import gc  # deferred: the host loop only
+    import time  # deferred: the host loop only
+
+    from pendulab.rig.protocol import VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, encode  # deferred: the host loop only
+
+    host = HostLoop(setup)
+    rate = int(round(1 / host.loop.dt))
+    ser = open_port(port, baud)
+    decoder, rows, ended = Decoder(), [], None
+    try:
+        hello, deadline = None, time.perf_counter() + 5.0
+        while hello is None and time.perf_counter() < deadline and not stopped():
+            for m in decoder.feed(ser.read(4096) or b""):
+                if isinstance(m, Hello):
+                    hello = m
+            time.sleep(0.001)
+        if hello is None:
+            other = sum(n for r, n in decoder.rejected.items() if r.startswith("protocol version"))
+            raise ConfigError(f"--port {port}: " + (f"the peer speaks another protocol version ({other} packets refused; "
+                              f"pendulab speaks version {VERSION})" if other else "no HELLO within 5 s (is the board "
+                              "or `pendulab rig emulate` running there?)"))
+        if hello.rate_hz != rate:
+            raise ConfigError(f"--port {port}: the board samples at {hello.rate_hz} Hz, {setup.name} at {rate} Hz "
+                              "([simulation] sample_rate must match)")
+        q = 2 * np.pi / np.asarray(hello.counts_per_rev, float)
+        if q.size != host.loop.L.Cm.shape[0]:
+            raise ConfigError(f"--port {port}: the board sends {q.size} encoder channels, {setup.name} measures "
+                              f"{host.loop.L.Cm.shape[0]}")
+        ser.write(encode(Hello(rate, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
+        ser.timeout = 0.002  # a read returns as soon as a byte arrives
+        say(f"connected: {rate} Hz, {list(hello.counts_per_rev)} counts/rev")
+        dt, total = 1.0 / rate, int(round(duration * rate))
+        gc.collect()
+        gc.disable()  # no collector pause inside the real-time loop (enabled again below)
+        t0, last_seen, expected, offset, faults = time.perf_counter(), time.perf_counter(), 0, None, 0
+        y = None
+        while len(rows) < total and ended is None:
+            if stopped():
+                ended = "interrupted"
+                break
+            msgs = decoder.feed(ser.read(max(ser.in_waiting, 1)))  # waits (up to the port's timeout) for a byte
+            now = time.perf_counter()
+            if not msgs and now - last_seen > max(LOST_AFTER, 50 * dt):
+                ended = f"link lost: no measurement from {port} for {now - last_seen:.2f} s after sample {expected - 1}"
+                break
+            for m in msgs:
+                if isinstance(m, Fault):
+                    ended = f"the board latched a fault ({m.code}: watchdog) at sample {expected}"
+                    faults += 1
+                if not isinstance(m, Measurement):
+                    continue
+                last_seen = received = time.perf_counter()
+                gap = (m.seq - expected) & 0xFFFF
+                for _ in range(gap if y is not None and gap < 0x8000 else 0):  # lost measurements: hold the last
+                    held = host.step(y)  # the host's timeline goes on; no command is sent for it
+                    rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True))
+                    expected += 1
+                if offset is None:
+                    offset = received - m.timestamp_us * 1e-6
+                y = np.asarray(m.counts, float) * q
+                c0 = time.perf_counter()
+                v = host.step(y)
+                compute = time.perf_counter() - c0
+                ser.write(encode(Command(float(v[0]), m.seq)))
+                sent = time.perf_counter()
+                miss = sent > offset + m.timestamp_us * 1e-6 + dt
+                rows.append(_row(expected, m, received - t0, compute, y, host, v, sent - received, miss, False))
+                expected += 1
+                if len(rows) >= total:
+                    break
+        if ended is None and len(rows) < total:
+            ended = "interrupted"
+    finally:
+        gc.enable()
+        try:
+            ser.write(encode(Stop()))
+            ser.flush()
+        except Exception:  # noqa: BLE001 - the link may be gone; the log is what matters now
+            pass
+        ser.close()
+    return rows, _summary(setup, host, rows, decoder, ended)
+
+
+def _row(k, m, received, compute, y, host, v, latency, miss, lost) -> dict:
+    return {"k": k, "board_t": np.nan if m is None else m.timestamp_us * 1e-6, "received": received,
+            "counts": None if m is None else m.counts, "faults": 0 if m is None else m.faults, "y": y.copy(),
+            "xhat": host.estimate, "command": np.array(v, float), "compute": compute, "latency": latency,
+            "deadline_miss": miss, "lost": lost}
+
+
+def _stats(v) -> dict:
+    v = np.asarray([x for x in v if np.isfinite(x)], float) * 1e6
+    return {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)), "max": float(v.max())} if v.size else {}
+
+
+def _summary(setup, host, rows, decoder, ended) -> dict:
+    L = host.loop.L
+    final = np.nan
+    if rows:
+        dev = rows[-1]["y"] - L.y_eq
+        wrap = np.array([L.wrap[int(np.argmax(row))] for row in L.Cm])
+        dev = np.where(wrap > 0, dev - wrap * np.round(dev / np.where(wrap > 0, wrap, 1)), dev)
+        final = float(np.abs(dev).max())
+    limit = setup.config.get("expect", {}).get("final_deviation_below", np.deg2rad(2.0))
+    received = np.array([r["received"] for r in rows if not r["lost"]])
+    return {
+        "experiment": setup.name, "samples": len(rows), "rate_hz": int(round(1 / host.loop.dt)),
+        "deadline_misses": int(sum(r["deadline_miss"] for r in rows)),
+        "dropped_measurements": int(sum(r["lost"] for r in rows)),
+        "watchdog_trips": int(any(r["faults"] for r in rows) or (ended or "").startswith("the board latched")),
+        "final_deviation": final, "final_deviation_limit": float(limit),
+        "success": bool(ended is None and rows and final <= limit), "ended": ended or "completed",
+        "compute_us": _stats(r["compute"] for r in rows), "reply_us": _stats(r["latency"] for r in rows),
+        "jitter_us": _stats(np.abs(np.diff(received) - host.loop.dt)) if received.size > 1 else {},
+        "rejected_frames": dict(decoder.rejected),
+    }
+
+
+def write_log(rows, setup, path) -> None:
+    """``rig_log.csv``: one row per sample, every column with its unit (:func:`pendulab.io.records.split_header`)."""
+    from pendulab.io.outputs import atomic_write  # deferred: with the log
+
+    plant = setup.plant
+    outs = [plant.state_names[int(np.argmax(r))] for r in np.atleast_2d(plant.C)]
+    header = ["k", "t [s]", "received [s]", *[f"counts_{n}" for n in outs], *[f"{n}_meas [rad]" for n in outs],
+              *[f"{n}_hat" for n in plant.state_names], *[f"{n} [V]" for n in plant.input_names],
+              "compute [s]", "reply [s]", "deadline_miss", "lost", "faults"]
+    dt = setup.loop["dt"]
+
+    def line(r):
+        counts = r["counts"] or [""] * len(outs)
+        t = r["k"] * dt
+        cells = [r["k"], f"{t:.9g}", f"{r['received']:.9g}", *counts, *(f"{v:.17g}" for v in r["y"]),
+                 *(f"{v:.17g}" for v in r["xhat"]), *(f"{v:.17g}" for v in r["command"]), f"{r['compute']:.6g}",
+                 f"{r['latency']:.6g}", int(r["deadline_miss"]), int(r["lost"]), r["faults"]]
+        return ",".join(str(c) for c in cells)
+
+    text = "\n".join([",".join(header), *(line(r) for r in rows)]) + "\n"
+    atomic_write(path, lambda f: f.write(text.encode()))
