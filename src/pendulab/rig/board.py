@@ -210,7 +210,7 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
     say("host connected")
     started = first = time.perf_counter()  # the first sample is now: nothing slow (printing) comes between
     dt, command, answered, trips, late, stale = board.dt, None, 0, 0, 0, 0
-    host_stop = False
+    host_stop, stop_by = False, "signal"
     gc.collect()
     gc.disable()  # no collector pause inside the real-time loop
     try:

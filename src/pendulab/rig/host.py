@@ -25,8 +25,10 @@ DECIDING = ("observer", "supervisor", "controller")
 class HostLoop:
     """An experiment's decision blocks, stepped one measurement at a time (the experiment's input units)."""
 
-    def __init__(self, setup):
-        loop = prepare(setup.plant, **setup.loop)
+    def __init__(self, setup, duration: float | None = None):
+        """``setup``: a built experiment (:func:`pendulab.experiment.build`); ``duration``: how long it will run
+        (s; default: the experiment's), for the feed-forward table the controller reads."""
+        loop = prepare(setup.plant, **{**setup.loop, **({"duration": duration} if duration else {})})
         self.blocks = [b for role in DECIDING for b in loop.blocks if b.role == role]
         if not any(b.role == "observer" for b in self.blocks):
             raise ConfigError(f"{setup.name}: the rig measures the angles only; the host needs an [observer]")
@@ -103,9 +105,13 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
     import gc  # deferred: the host loop only
     import time  # deferred: the host loop only
 
+    import serial  # deferred: the host loop only
+
     from pendulab.rig.protocol import VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, encode  # deferred: the host loop only
 
-    host = HostLoop(setup)
+    warm = HostLoop(setup, duration)  # a first step runs code paths once (NumPy's, the blocks'), before any deadline
+    warm.step(warm.loop.L.y_eq)
+    host = HostLoop(setup, duration)
     rate = int(round(1 / host.loop.dt))
     ser = open_port(port, baud)
     decoder, rows, ended = Decoder(), [], None
@@ -128,19 +134,24 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
         if q.size != host.loop.L.Cm.shape[0]:
             raise ConfigError(f"--port {port}: the board sends {q.size} encoder channels, {setup.name} measures "
                               f"{host.loop.L.Cm.shape[0]}")
-        ser.write(encode(Hello(rate, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
-        ser.timeout = 0.002  # a read returns as soon as a byte arrives
         say(f"connected: {rate} Hz, {list(hello.counts_per_rev)} counts/rev")
         dt, total = 1.0 / rate, int(round(duration * rate))
         gc.collect()
         gc.disable()  # no collector pause inside the real-time loop (enabled again below)
+        ser.timeout = 0.002  # a read returns as soon as a byte arrives
+        ser.reset_input_buffer()  # the board's announcements; it samples from our HELLO on
+        ser.write(encode(Hello(rate, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
         t0, last_seen, expected, offset, faults = time.perf_counter(), time.perf_counter(), 0, None, 0
         y = None
         while len(rows) < total and ended is None:
             if stopped():
                 ended = "interrupted"
                 break
-            msgs = decoder.feed(ser.read(max(ser.in_waiting, 1)))  # waits (up to the port's timeout) for a byte
+            try:
+                msgs = decoder.feed(ser.read(max(ser.in_waiting, 1)))  # waits (up to the port's timeout) for a byte
+            except (serial.SerialException, OSError) as e:
+                ended = f"link lost: {port} closed after sample {expected - 1} ({e})"
+                break
             now = time.perf_counter()
             if not msgs and now - last_seen > max(LOST_AFTER, 50 * dt):
                 ended = f"link lost: no measurement from {port} for {now - last_seen:.2f} s after sample {expected - 1}"

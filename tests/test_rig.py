@@ -1,0 +1,151 @@
+"""The way onto a rig without hardware: `pendulab rig emulate` (the twin as a board behind a pty) and
+`pendulab rig run` (the host loop), end to end; the watchdog; the errors a host meets."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pendulab import experiment
+from pendulab.rig import protocol
+from pendulab.rig.board import Board, Pty
+from pendulab.rig.host import HostLoop
+from pendulab.io.records import read_columns
+from test_cli import cli
+
+SHIPPED = Path(experiment.__file__).parents[1] / "experiments" / "furuta-rig.toml"
+
+
+@pytest.fixture(scope="module")
+def rig200(tmp_path_factory):
+    """furuta-rig at 200 Hz (a 10-sample watchdog, 50 ms): real time that a loaded test machine keeps."""
+    text = SHIPPED.read_text().replace("sample_rate = 1000.0", "sample_rate = 200.0").replace(
+        "watchdog_samples = 20", "watchdog_samples = 10").replace('name = "furuta-rig"', 'name = "furuta-rig-200"')
+    path = tmp_path_factory.mktemp("rig") / "furuta-rig-200.toml"
+    path.write_text(text)
+    return path
+
+
+def emulator(config, *args):
+    """Start `pendulab rig emulate CONFIG --pty`; returns the process and the device it prints first."""
+    proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "rig", "emulate", str(config), "--pty", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ)
+    line = proc.stdout.readline().split()
+    assert line and line[0] == "device", proc.stderr.read()
+    return proc, line[1]
+
+
+def test_host_balances_the_emulated_rig_and_its_log_replays(rig200, tmp_path):
+    proc, device = emulator(rig200)
+    try:
+        out = cli("rig", "run", str(rig200), "--port", device, "--duration", "3", "--out", str(tmp_path / "run"),
+                  "--json")
+    finally:
+        proc.wait(timeout=20)
+    s = json.loads(out.stdout)
+    for key in ("samples", "deadline_misses", "dropped_measurements", "watchdog_trips", "final_deviation", "success"):
+        assert key in s
+    assert s["success"] and s["samples"] == 600 and s["watchdog_trips"] == 0 and s["ended"] == "completed"
+    assert "commands" in proc.stderr.read()  # the emulator ends on the host's STOP with its counts
+    log = read_columns(tmp_path / "run" / "rig_log.csv")
+    assert log["k"].size == 600 and np.all(np.diff(log["k"]) == 1)
+    host = HostLoop(experiment.build(rig200))  # the decisions again, offline, from the logged measurements
+    again = np.array([host.step([q1, q2])[0] for q1, q2 in zip(log["q1_meas"], log["q2_meas"])])
+    assert np.allclose(again, log["V"], rtol=0, atol=1e-12)
+
+
+def test_watchdog_zeroes_the_voltage_and_latches():
+    board = Board(experiment.build("furuta-rig"), seed=3)
+    for _ in range(50):
+        board.sample(5.0, 0)
+    volts = [board.sample(None, 0)[1][0] for _ in range(30)]
+    assert np.all(np.array(volts[20:]) == 0.0) and board.fault  # within watchdog_samples = 20 of the last command
+    assert board.sample(5.0, 0)[1][0] == 0.0  # latched: a new command does not clear it
+    m = board.sample(5.0, 0)[0]
+    assert m.faults & 1 and len(m.counts) == 2
+
+
+def test_host_exits_with_the_fault_when_it_stops_answering(rig200, tmp_path):
+    """A host that goes quiet: the board trips its watchdog, says FAULT, and the next host hears it."""
+    import serial
+
+    proc, device = emulator(rig200)
+    try:
+        port = serial.Serial(device, timeout=0.002)
+        dec, got, answered, seen = protocol.Decoder(), [], 0, 0
+        deadline = time.time() + 10
+        while not any(isinstance(m, protocol.Fault) for m in got) and time.time() < deadline:
+            msgs = dec.feed(port.read(max(port.in_waiting, 1)))
+            got += msgs
+            if any(isinstance(m, protocol.Hello) for m in msgs) and answered == 0:
+                port.write(protocol.encode(protocol.Hello(200, (8000, 8000))))
+            for m in msgs:
+                if isinstance(m, protocol.Measurement) and answered < 5:
+                    port.write(protocol.encode(protocol.Command(1.0, m.seq)))
+                    answered, seen = answered + 1, max(m.seq for m in msgs if isinstance(m, protocol.Measurement))
+        fault = next(m for m in got if isinstance(m, protocol.Fault))
+        assert fault.code == 1 and 9 <= fault.seq - seen <= 10 + 3  # 10 samples after the last command went out
+        flagged = [m for m in got if isinstance(m, protocol.Measurement) and m.faults & 1]
+        assert flagged and min(m.seq for m in flagged) == fault.seq
+        port.write(protocol.encode(protocol.Stop()))
+        port.close()
+        assert proc.wait(timeout=20) == 0
+    finally:
+        proc.terminate()
+
+
+def test_host_says_what_is_wrong_with_the_port(rig200, tmp_path):
+    r = cli("rig", "run", "furuta-rig", "--port", "/dev/does-not-exist", "--duration", "1", "--out",
+            str(tmp_path / "a"), check=False)
+    assert r.returncode == 2 and "/dev/does-not-exist" in r.stderr and not (tmp_path / "a").exists()
+    proc, device = emulator(rig200)  # a 200 Hz board, a 1 kHz experiment
+    try:
+        r = cli("rig", "run", "furuta-rig", "--port", device, "--duration", "1", "--out", str(tmp_path / "b"),
+                check=False)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    assert r.returncode == 2 and "samples at 200 Hz, furuta-rig at 1000 Hz" in r.stderr
+    other = Pty()  # a peer that speaks version 2
+    frame = protocol.encode(protocol.Hello(1000, (8000, 8000)))
+    packet = bytearray(protocol.cobs_decode(frame[1:-1])[:-2])
+    packet[0] = 2
+    bad = b"\x00" + protocol.cobs_encode(bytes(packet) + protocol.CRC.pack(protocol.crc16(bytes(packet)))) + b"\x00"
+    announcing = threading.Event()
+
+    def announce():  # as a board does, until answered (pyserial empties the input when it opens the port)
+        while not announcing.wait(0.05):
+            other.write(bad)
+
+    thread = threading.Thread(target=announce)
+    thread.start()
+    try:
+        r = cli("rig", "run", "furuta-rig", "--port", other.device, "--duration", "1", "--out", str(tmp_path / "c"),
+                check=False)
+    finally:
+        announcing.set()
+        thread.join()
+        other.close()
+    assert r.returncode == 2 and "another protocol version" in r.stderr
+    for args, match in ((["--duration", "nan"], "--duration nan"), (["--duration", "-1"], "--duration -1"),
+                        (["--duration", "1", "--baud", "0"], "--baud 0")):
+        r = cli("rig", "run", "furuta-rig", "--port", "/dev/null", *args, "--out", str(tmp_path / "d"), check=False)
+        assert r.returncode == 2 and match in r.stderr
+
+
+def test_host_reports_a_lost_link_and_keeps_the_log(rig200, tmp_path):
+    proc, device = emulator(rig200)
+    threading.Timer(2.0, proc.kill).start()  # the board goes away mid-run
+    r = cli("rig", "run", str(rig200), "--port", device, "--duration", "10", "--out", str(tmp_path / "run"),
+            check=False)
+    proc.wait(timeout=20)
+    assert r.returncode == 1 and "link lost" in r.stderr
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    log = read_columns(tmp_path / "run" / "rig_log.csv")
+    assert s["ended"].startswith("link lost") and not s["success"] and log["k"].size == s["samples"] > 100
