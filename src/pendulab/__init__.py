@@ -8,10 +8,11 @@ is defined, see the API reference):
 - design: :func:`lqr`, :func:`dlqr`, :func:`place`, :func:`pfl`, :func:`energy_swing_up`,
   :func:`supervisor`, :func:`luenberger`, :func:`sliding_mode`, :func:`nonlinear_luenberger`;
 - simulation: :func:`simulate`, :func:`simulate_batch`, :func:`simulate_reference`,
-  :func:`observe`, :class:`Encoder`, :class:`BatchMetric`, :class:`UserController`,
+  :func:`observe`, :class:`Encoder`, :class:`Link`, :class:`BatchMetric`, :class:`UserController`,
   :class:`UserObserver`;
 - experiments: :class:`Experiment`, :func:`run_experiment`;
 - firmware: :func:`export_c` (the controller as C99), :class:`CLibrary` (that C, built and called);
+- the rig: :class:`HostLoop` (the host's decisions, ``step(y) -> command``) and the module ``pl.rig``;
 - results: :class:`SimulationResult`, :class:`BatchResult`, :class:`ExperimentRun`,
   :class:`StateFeedback`, :class:`LuenbergerObserver`, :class:`ModelObserver`.
 
@@ -37,10 +38,11 @@ API = {
     "sliding_mode": ("pendulab.estimation.model_observer", "sliding_mode_observer"),
     "nonlinear_luenberger": "pendulab.estimation.model_observer", "ModelObserver": "pendulab.estimation.model_observer",
     "simulate": "pendulab.sim", "simulate_batch": "pendulab.sim", "simulate_reference": "pendulab.sim",
-    "observe": "pendulab.sim", "Encoder": "pendulab.sim", "BatchMetric": "pendulab.sim", "BatchResult": "pendulab.sim",
+    "observe": "pendulab.sim", "Encoder": "pendulab.sim", "Link": "pendulab.sim", "BatchMetric": "pendulab.sim", "BatchResult": "pendulab.sim",
     "SimulationResult": "pendulab.sim", "UserController": "pendulab.sim", "UserObserver": "pendulab.sim",
     "Experiment": "pendulab.experiment", "run_experiment": ("pendulab.experiment", "run"),
     "ExperimentRun": "pendulab.experiment", "export_c": "pendulab.export", "CLibrary": "pendulab.export",
+    "HostLoop": "pendulab.rig", "rig": ("pendulab.rig", None),
 }
 
 __all__ = ["__version__", *API]
@@ -58,11 +60,14 @@ if typing.TYPE_CHECKING:  # for editors and type checkers; at run time the names
     from pendulab.experiment import Experiment, ExperimentRun
     from pendulab.experiment import run as run_experiment
     from pendulab.export import CLibrary, export_c
+    from pendulab import rig
     from pendulab.plants import LinearModel, Plant
+    from pendulab.rig import HostLoop
     from pendulab.sim import (
         BatchMetric,
         BatchResult,
         Encoder,
+        Link,
         SimulationResult,
         UserController,
         UserObserver,
@@ -78,7 +83,7 @@ def __getattr__(name: str):
     if name not in API:
         raise AttributeError(f"module 'pendulab' has no attribute {name!r}")
     module, attr = API[name] if isinstance(API[name], tuple) else (API[name], name)
-    value = getattr(importlib.import_module(module), attr)
+    value = importlib.import_module(module) if attr is None else getattr(importlib.import_module(module), attr)
     globals()[name] = value
     return value
 

@@ -163,7 +163,10 @@ class Tcp:
         if self.conn is None:
             ready, _, _ = select.select([self.server], [], [], max(timeout, 0.0))
             if ready:
+                import socket  # deferred: the emulator only
+
                 self.conn, _ = self.server.accept()
+                self.conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # a frame goes out when written
             return b""
         ready, _, _ = select.select([self.conn], [], [], max(timeout, 0.0))
         if not ready:

@@ -197,7 +197,8 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
 def _row(k, m, received, compute, y, host, v, latency, miss, lost) -> dict:
     return {"k": k, "board_t": np.nan if m is None else m.timestamp_us * 1e-6, "received": received,
             "counts": None if m is None else m.counts, "faults": 0 if m is None else m.faults, "y": y.copy(),
-            "xhat": host.estimate, "command": np.array(v, float), "compute": compute, "latency": latency,
+            "xhat": host.estimate, "command": np.array(v, float), "applied": host.s.u.copy(), "compute": compute,
+            "latency": latency,
             "deadline_miss": miss, "lost": lost}
 
 
@@ -230,13 +231,18 @@ def _summary(setup, host, rows, decoder, ended) -> dict:
 
 
 def write_log(rows, setup, path) -> None:
-    """``rig_log.csv``: one row per sample, every column with its unit (:func:`pendulab.io.records.split_header`)."""
+    """``rig_log.csv``: one row per sample, every column with its unit (:func:`pendulab.io.records.split_header`):
+    ``k``, ``t`` (k / rate), ``received`` (host clock), the counts and angles measured, the estimate, the command
+    sent (``V``) and the input the host knows the plant receives over the period (``V_applied``: the command
+    ``max(delay_samples, 1)`` samples earlier, what ``pendulab validate --input V_applied`` replays), compute
+    and reply times, deadline miss, lost measurement, fault flags."""
     from pendulab.io.outputs import atomic_write  # deferred: with the log
 
     plant = setup.plant
     outs = [plant.state_names[int(np.argmax(r))] for r in np.atleast_2d(plant.C)]
     header = ["k", "t [s]", "received [s]", *[f"counts_{n}" for n in outs], *[f"{n}_meas [rad]" for n in outs],
               *[f"{n}_hat" for n in plant.state_names], *[f"{n} [V]" for n in plant.input_names],
+              *[f"{n}_applied [V]" for n in plant.input_names],
               "compute [s]", "reply [s]", "deadline_miss", "lost", "faults"]
     dt = setup.loop["dt"]
 
@@ -244,7 +250,8 @@ def write_log(rows, setup, path) -> None:
         counts = r["counts"] or [""] * len(outs)
         t = r["k"] * dt
         cells = [r["k"], f"{t:.9g}", f"{r['received']:.9g}", *counts, *(f"{v:.17g}" for v in r["y"]),
-                 *(f"{v:.17g}" for v in r["xhat"]), *(f"{v:.17g}" for v in r["command"]), f"{r['compute']:.6g}",
+                 *(f"{v:.17g}" for v in r["xhat"]), *(f"{v:.17g}" for v in r["command"]),
+                 *(f"{v:.17g}" for v in r["applied"]), f"{r['compute']:.6g}",
                  f"{r['latency']:.6g}", int(r["deadline_miss"]), int(r["lost"]), r["faults"]]
         return ",".join(str(c) for c in cells)
 
