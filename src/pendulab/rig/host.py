@@ -1,9 +1,9 @@
 """The host's side of the rig: the experiment's observer, supervisor and controller on each measurement.
 
-:class:`HostLoop` decides; ``step(y) -> command``. It runs the blocks' NumPy hooks, the code of the
-reference loop (:func:`pendulab.sim.simulate_reference`), which the compiled loop equals
-(``tests/test_reference.py``), so a decision on the rig is the one the simulation makes from the same
-measurement. The observer is driven by the input the host knows the plant receives: its own command
+:class:`HostLoop` decides; ``step(y) -> command``. Its decision is the reference loop's own
+(:func:`pendulab.sim.reference.decide`, which :func:`pendulab.sim.simulate_reference` calls at every
+sample; the compiled loop equals that loop, ``tests/test_reference.py``), so a decision on the rig is
+the one the simulation makes from the same measurement. The observer is driven by the input the host knows the plant receives: its own command
 ``max(delay_samples, 1)`` samples ago (a board applies a command at its next sample), clipped to the
 experiment's limits.
 """
@@ -18,6 +18,7 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.rig.board import _Sink
 from pendulab.sim.loop import prepare
+from pendulab.sim.reference import decide
 
 DECIDING = ("observer", "supervisor", "controller")
 
@@ -56,20 +57,9 @@ class HostLoop:
 
     def step(self, y) -> np.ndarray:
         """The command for measurement ``y`` (the measured outputs, SI units), and the loop's state advanced."""
-        s, L = self.s, self.loop.L
+        s = self.s
         s.k, s.y = self.k, np.asarray(y, float).copy()
-        for b in self.blocks:
-            if b.role == "observer":
-                b.ref_sample(self.z[b.key], s)
-        s.d = s.e.copy()
-        for b in self.blocks:
-            if b.role in ("supervisor", "controller"):
-                b.ref_sample(self.z[b.key], s)
-        if not any(b.role == "controller" for b in self.blocks):
-            s.v = L.u_ref.copy()
-        for b in self.blocks:
-            if b.role in ("observer", "supervisor"):
-                b.ref_command(self.z[b.key], s)
+        decide(self.blocks, self.z, s)
         command = np.minimum(np.maximum(s.v, self.u_min), self.u_max)
         self.in_flight.append(command.copy())
         s.u = self.in_flight.popleft()

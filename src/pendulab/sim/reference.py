@@ -61,6 +61,26 @@ def plant_derivative(plant, x, u, w, FR):
     return np.concatenate([f, zd])
 
 
+def decide(blocks, z, s) -> None:
+    """The decision of sample ``s.k``, from the measurement ``s.y`` to the command ``s.v``: the observer's
+    estimate, the deviation fed back (``s.e``, or the true ``s.x`` without an observer or with
+    ``feedback = 'state'``), the supervisor and controller, then the observer's and supervisor's command
+    hooks. Shared by this loop and the rig's host (:class:`pendulab.rig.HostLoop`)."""
+    observer = next((b for b in blocks if b.role == "observer"), None)
+    if observer is not None:
+        observer.ref_sample(z[observer.key], s)
+    nx = s.L.x_ref.size
+    s.d = s.e.copy() if observer is not None and s.L.feedback_estimate else s.x[:nx] - s.L.x_ref
+    for b in blocks:
+        if b.role in ("supervisor", "controller"):
+            b.ref_sample(z[b.key], s)
+    if not any(b.role == "controller" for b in blocks):
+        s.v = s.L.u_ff[s.k].copy()
+    for b in blocks:
+        if b.role in ("observer", "supervisor"):
+            b.ref_command(z[b.key], s)
+
+
 def simulate_reference(plant, x0, *, seed=None, **loop):
     """Run the loop of :func:`pendulab.sim.simulate` in Python; returns the same SimulationResult."""
     lp = prepare(plant, **loop)
@@ -94,20 +114,9 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         for b in sensors:
             b.ref_sample(z[b.key], s)
         rec["Y"][k] = s.y
+        decide(blocks, z, s)
         if observer is not None:
-            observer.ref_sample(z[observer.key], s)
             rec["XH"][k] = s.xh
-            s.d = s.e.copy() if lp.L.feedback_estimate else x[:nx] - lp.L.x_ref
-        else:
-            s.d = x[:nx] - lp.L.x_ref
-        for b in blocks:
-            if b.role in ("supervisor", "controller"):
-                b.ref_sample(z[b.key], s)
-        if not any(b.role == "controller" for b in blocks):
-            s.v = lp.L.u_ff[k].copy()
-        for b in blocks:
-            if b.role in ("observer", "supervisor"):
-                b.ref_command(z[b.key], s)
         s.u = s.v.copy()
         for b in blocks:
             if b.role == "actuator":
