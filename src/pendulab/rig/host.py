@@ -97,7 +97,8 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
 
     import serial  # deferred: the host loop only
 
-    from pendulab.rig.protocol import VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, encode  # deferred: the host loop only
+    from pendulab.rig.protocol import (  # deferred: the host loop only
+        FAULTS, VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, encode)
 
     warm = HostLoop(setup, duration)  # a first step runs code paths once (NumPy's, the blocks'), before any deadline
     warm.step(warm.loop.L.y_eq)
@@ -148,7 +149,7 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
                 break
             for m in msgs:
                 if isinstance(m, Fault):
-                    ended = f"the board latched a fault ({m.code}: watchdog) at sample {expected}"
+                    ended = f"the board latched a fault ({m.code}: {FAULTS.get(m.code, 'unknown')}) at sample {expected}"
                     faults += 1
                 if not isinstance(m, Measurement):
                     continue
