@@ -242,3 +242,47 @@ def test_the_sweep_shows_the_delay_aware_design_holding_where_the_plain_one_fail
     assert cells[False]["success_rate"] < 0.5 and cells[True]["success_rate"] == 1.0
     assert (tmp_path / "sweep" / "sweep.csv").read_text().startswith("controller.delay_aware,success_rate")
     assert (tmp_path / "sweep" / "cells" / "02" / "samples.csv").exists()
+
+
+def test_the_predictor_estimates_the_state_now_across_a_measurement_delay(tmp_path):
+    text = """name = "predict"
+[model]
+name = "furuta"
+parameter_set = "unam2020"
+[simulation]
+duration = 4.0
+sample_rate = 200.0
+initial_state = [0.0, 175.0, 0.0, 0.0]
+angle_unit = "deg"
+seed = 1
+[controller]
+type = "dlqr"
+Q = "100*diag(25, 25, 1, 1)"
+R = 1
+[observer]
+type = "luenberger"
+poles = [-40.0, -45.0, -50.0, -55.0]
+discrete = true
+predict = true
+[actuator]
+limit = 24.0
+[sensors]
+delay_samples = 3
+"""
+    path = tmp_path / "predict.toml"
+    path.write_text(text)
+    errors = {}
+    for predict in (True, False):
+        path.write_text(text.replace("predict = true", f"predict = {str(predict).lower()}"))
+        setup = experiment.build(path)
+        run = simulate(setup.sim_plant, setup.x0, seed=1, **setup.loop)
+        errors[predict] = np.abs(run.x - run.xhat)[100:].max()
+        if predict:
+            ref = simulate_reference(setup.sim_plant, setup.x0, seed=1, **setup.loop)
+            assert np.allclose(run.xhat, ref.xhat, rtol=0, atol=1e-12) and np.allclose(run.x, ref.x, rtol=0, atol=1e-12)
+            assert run.meta["observer"].get("predict") and np.abs(run.deviation()[-1]).max() < 0.01
+    assert errors[True] < errors[False] / 10  # the plain observer estimates the state 3 samples ago
+    path.write_text(text.replace("delay_samples = 3", "delay_samples = 0"))
+    with pytest.raises(ConfigError, match="observer.predict = true predicts across a measurement delay"):
+        setup = experiment.build(path)
+        simulate(setup.sim_plant, setup.x0, seed=1, **setup.loop)

@@ -31,6 +31,7 @@ class LuenbergerObserver:
     u_eq: np.ndarray
     poles: np.ndarray
     dt: float | None = None
+    predict: bool = False  # run as a predictor across the loop's measurement delay (sim.blocks.luenberger_predictor)
     _sampled: dict = field(default_factory=dict, repr=False, compare=False)  # dt -> (A_o, B_u, B_y); "eig"
 
     def error_eigenvalues(self) -> np.ndarray:
@@ -60,6 +61,8 @@ class LuenbergerObserver:
         d = {"L": self.L.tolist(), "error_eigenvalues": self._sampled["eig"]}
         if self.dt is not None:
             d["dt"] = self.dt
+        if self.predict:
+            d["predict"] = True
         return d
 
 

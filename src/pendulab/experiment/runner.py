@@ -36,7 +36,7 @@ declare them.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -211,6 +211,8 @@ def build(config, name: str | None = None) -> Setup:
     if okind == "luenberger":
         observer = luenberger(design_model, _required(obs_cfg, "poles", "observer", "a luenberger observer"),
                               dt=dt if obs_cfg.get("discrete", False) else None)
+        if obs_cfg.get("predict", False):
+            observer = replace(observer, predict=True)
     elif okind == "nonlinear-luenberger":
         observer = nonlinear_luenberger(_observer_model(plant, obs_cfg), design_model,
                                         _required(obs_cfg, "poles", "observer", "a nonlinear-luenberger observer"),

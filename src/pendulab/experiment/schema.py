@@ -62,6 +62,8 @@ OBSERVER = {
     "type": Key(str, "'luenberger', 'nonlinear-luenberger', 'sliding-mode' or 'none'", "", "none"),
     "poles": Key(list, "observer poles (Luenberger designs)", "rad/s"),
     "discrete": Key(bool, "design the Luenberger gain on the sampled model", "", False),
+    "predict": Key(bool, "Luenberger: predict across the measurement delay (sensors.delay_samples) with the inputs "
+                   "applied since, so the estimate is of the state now", "", False),
     "initial_estimate": Key(list, "the observer's initial estimate (angles in simulation.angle_unit; default: the "
                             "measured positions, zero rates)", "SI or deg"),
     "feedback": Key(str, "what the controller feeds back: 'estimate' or 'state' (the plant's true state; default: "

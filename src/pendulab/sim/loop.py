@@ -237,6 +237,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
     if xhat0 is not None:
         ctx.notes["xhat0"] = vector(xhat0, nx, "initial_estimate")
     ctx.notes["compensate"] = bool(compensate)
+    ctx.notes["measurement_delay"] = block_keywords.get("measurement_delay") or 0  # what a predicting observer spans
 
     blocks = _build_role("observer", observer, ctx, ("observer",))
     blocks += _build_role("controller", controller, ctx, ("supervisor",)) if isinstance(controller, Supervisor) else []

@@ -1,7 +1,8 @@
 """The loop's blocks, registered in chain order: the one place where a block is added.
 
 Sensors: :mod:`.quantizer` (encoders), :mod:`.missed_counts`, :mod:`.noise`, :mod:`.measurement_delay`; observers:
-:mod:`.luenberger`, :mod:`.model_copy` (sliding-mode, nonlinear Luenberger); supervisor:
+:mod:`.luenberger`, :mod:`.luenberger_predictor` (across a measurement delay), :mod:`.model_copy`
+(sliding-mode, nonlinear Luenberger); supervisor:
 :mod:`.swing_up`; controllers: :mod:`.state_feedback`, :mod:`.delayed_feedback`, :mod:`.pfl`; actuators:
 :mod:`.saturation`, :mod:`.input_delay`, :mod:`.link` (lost commands, watchdog), :mod:`.pwm` (supply, duty
 resolution), :mod:`.deadband`, :mod:`.current_limit`; :mod:`.disturbance`; :mod:`.user` (a user's own controller or observer);
@@ -23,6 +24,7 @@ from pendulab.sim.blocks.foreign import Foreign
 from pendulab.sim.blocks.input_delay import InputDelay
 from pendulab.sim.blocks.link import Link, LinkBlock
 from pendulab.sim.blocks.luenberger import Luenberger
+from pendulab.sim.blocks.luenberger_predictor import LuenbergerPredictor
 from pendulab.sim.blocks.measurement_delay import MeasurementDelay
 from pendulab.sim.blocks.missed_counts import MissedCounts
 from pendulab.sim.blocks.model_copy import ModelCopy
@@ -41,6 +43,7 @@ REGISTRY: tuple[type[Block], ...] = (
     Noise,
     MeasurementDelay,
     Luenberger,
+    LuenbergerPredictor,
     ModelCopy,
     UserObserverBlock,
     Foreign,

@@ -55,7 +55,7 @@ class Luenberger(Block):
 
     @classmethod
     def build(cls, observer, ctx):
-        if not isinstance(observer, LuenbergerObserver):
+        if not isinstance(observer, LuenbergerObserver) or observer.predict:  # a predictor: .luenberger_predictor
             return None
         Ao, Bo_u, Bo_y = observer.sampled(ctx.dt)
         xh0 = ctx.notes.get("xhat0")
