@@ -200,6 +200,7 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
     from pendulab.rig.protocol import Command, Decoder, Fault, Stop, encode  # deferred: the emulator only
 
     decoder, hello = Decoder(), encode(board.hello())
+    say(f"announcing at {int(round(1 / board.dt))} Hz; waiting for a host")  # (the first message loads the printer)
     started = None
     while started is None and not stopped():  # announce until the host says HELLO
         link.write(hello)

@@ -70,6 +70,7 @@ class HostLoop:
 
 
 LOST_AFTER = 0.25  # s without a measurement before the host calls the link lost
+FIRST_WITHIN = 5.0  # s the first measurement may take after the HELLOs (a board starting up)
 
 
 class RigError(ConfigError):
@@ -144,7 +145,7 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
                 ended = f"link lost: {port} closed after sample {expected - 1} ({e})"
                 break
             now = time.perf_counter()
-            if not msgs and now - last_seen > max(LOST_AFTER, 50 * dt):
+            if not msgs and now - last_seen > (max(LOST_AFTER, 50 * dt) if y is not None else FIRST_WITHIN):
                 ended = f"link lost: no measurement from {port} for {now - last_seen:.2f} s after sample {expected - 1}"
                 break
             for m in msgs:
