@@ -3,6 +3,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -16,7 +17,9 @@ from pendulab import experiment
 from pendulab.rig import protocol
 from pendulab.rig.board import Board, Pty
 from pendulab.rig.host import HostLoop
+from pendulab.errors import ConfigError
 from pendulab.io.records import read_columns
+from pendulab.sim import simulate
 from test_cli import cli
 
 SHIPPED = Path(experiment.__file__).parents[1] / "experiments" / "furuta-rig.toml"
@@ -30,6 +33,47 @@ def rig200(tmp_path_factory):
     path = tmp_path_factory.mktemp("rig") / "furuta-rig-200.toml"
     path.write_text(text)
     return path
+
+
+def host_variant(name, tmp_path, extra=""):
+    """Shipped experiment ``name`` without what only the board applies (link, PWM, current limit), its input
+    delayed one sample at least (a board applies a command at its next sample), plus ``extra`` lines."""
+    text = (SHIPPED.parent / f"{name}.toml").read_text()
+    text = re.sub(r"\n\[link\][^\[]*", "\n", text)
+    text = re.sub(r"\n(supply_voltage|pwm_bits|current_limit|deadband) = [^\n]*", "", text)
+    if "delay_samples" not in text.partition("[actuator]")[2].partition("\n[")[0]:
+        text = text.replace("[actuator]\n", "[actuator]\ndelay_samples = 1\n")
+    path = tmp_path / f"{name}-host.toml"
+    path.write_text(re.sub(r"(\n\[observer\]\n)", r"\1" + extra, text))
+    return path
+
+
+@pytest.mark.parametrize("name", ["furuta-rig", pytest.param("furuta-delay", marks=pytest.mark.slow),
+                                  pytest.param("furuta-swingup", marks=pytest.mark.slow),
+                                  pytest.param("fivebar-compound-pfl-observer", marks=pytest.mark.slow)])
+def test_host_decides_as_the_compiled_simulation_to_the_bit(name, tmp_path):
+    """Fed the measurements of a compiled rollout, the host sends the commands the rollout applied (one sample
+    or more later) and ends on its estimate: Luenberger, predictor, swing-up supervisor, model copy and PFL."""
+    setup = experiment.build(host_variant(name, tmp_path))
+    run = simulate(setup.plant, setup.x0, seed=setup.seed, **setup.loop)
+    host = HostLoop(setup)
+    commands = np.array([host.step(y) for y in run.y])
+    assert np.array_equal(commands[: -host.delay], run.u[host.delay:])
+    assert np.array_equal(host.estimate, run.xhat[-1])
+    host.reset()
+    assert np.array_equal(host.step(run.y[0]), commands[0])
+    with pytest.raises(ConfigError, match=f"needs {run.y.shape[1]} values"):
+        host.step([0.0])
+    host.k = run.y.shape[0]
+    with pytest.raises(ConfigError, match=f"past the {run.y.shape[0] - 1} periods"):
+        host.step(run.y[0])
+
+
+def test_host_refuses_an_observer_that_reads_the_plant(tmp_path):
+    for extra in ('model_at = "plant"\n', "continuous = true\n"):
+        path = host_variant("fivebar-compound-pfl-observer", tmp_path, extra)
+        with pytest.raises(ConfigError, match="reads the plant's true state"):
+            HostLoop(experiment.build(path))
 
 
 def emulator(config, *args):
@@ -141,7 +185,15 @@ def test_host_says_what_is_wrong_with_the_port(rig200, tmp_path):
 
 def test_host_reports_a_lost_link_and_keeps_the_log(rig200, tmp_path):
     proc, device = emulator(rig200)
-    threading.Timer(2.0, proc.kill).start()  # the board goes away mid-run
+
+    def kill_when_running():  # the board goes away mid-run: 1 s after the host connected
+        for line in proc.stderr:
+            if "host connected" in line:
+                time.sleep(1.0)
+                break
+        proc.kill()
+
+    threading.Thread(target=kill_when_running).start()
     r = cli("rig", "run", str(rig200), "--port", device, "--duration", "10", "--out", str(tmp_path / "run"),
             check=False)
     proc.wait(timeout=20)

@@ -1,70 +1,94 @@
 """The host's side of the rig: the experiment's observer, supervisor and controller on each measurement.
 
-:class:`HostLoop` decides; ``step(y) -> command``. Its decision is the reference loop's own
-(:func:`pendulab.sim.reference.decide`, which :func:`pendulab.sim.simulate_reference` calls at every
-sample; the compiled loop equals that loop, ``tests/test_reference.py``), so a decision on the rig is
-the one the simulation makes from the same measurement. The observer is driven by the input the host knows the plant receives: its own command
-``max(delay_samples, 1)`` samples ago (a board applies a command at its next sample), clipped to the
-experiment's limits.
+:class:`HostLoop` decides; ``step(y) -> command``. It runs the compiled loop's own decision code: the
+generated ``host_step`` (:func:`pendulab.sim.assemble.host_source`) emits the lines the simulation's
+``run`` executes between measuring and actuating, on the same block kernels, so a decision on the rig
+is, to the bit, the one the compiled simulation makes from the same measurement
+(``tests/test_rig.py``). The observer is driven by the input the host knows the plant receives: its own
+command ``max(delay_samples, 1)`` samples ago (a board applies a command at its next sample), clipped
+to the experiment's limits.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
-from types import SimpleNamespace
 
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.rig.board import _Sink
 from pendulab.sim.loop import prepare
-from pendulab.sim.reference import decide
 
 DECIDING = ("observer", "supervisor", "controller")
 
 
+def _fresh(state):
+    """A copy of a block's initial state (an array, or a NamedTuple of arrays)."""
+    return type(state)(*(a.copy() for a in state)) if isinstance(state, tuple) else state.copy()
+
+
 class HostLoop:
-    """An experiment's decision blocks, stepped one measurement at a time (the experiment's input units)."""
+    """An experiment's decision blocks, compiled, stepped one measurement at a time (the experiment's units)."""
 
     def __init__(self, setup, duration: float | None = None):
         """``setup``: a built experiment (:func:`pendulab.experiment.build`); ``duration``: how long it will run
         (s; default: the experiment's), for the feed-forward table the controller reads."""
         loop = prepare(setup.plant, **{**setup.loop, **({"duration": duration} if duration else {})})
-        self.blocks = [b for role in DECIDING for b in loop.blocks if b.role == role]
-        if not any(b.role == "observer" for b in self.blocks):
+        blocks = tuple(b for b in loop.blocks if b.role in DECIDING)
+        if not any(b.role == "observer" for b in blocks):
             raise ConfigError(f"{setup.name}: the rig measures the angles only; the host needs an [observer]")
         if not loop.L.feedback_estimate:
             raise ConfigError(f"{setup.name}: observer.feedback = 'state' needs the plant's true state, which a host "
                               "does not have")
+        oracle = [b.key for b in blocks if b.reads_plant]
+        if oracle:
+            raise ConfigError(f"{setup.name}: the {oracle[0]} block reads the plant's true state (observer "
+                              "model_at = 'plant' or continuous = true), which a host does not have")
+        config = dataclasses.replace(loop.config, blocks=blocks, host=True, friction=False, nxp=loop.plant.nx,
+                                     decimated=False, injected={g: f for b in blocks for g, f in b.functions.items()})
+        self.module = dataclasses.replace(loop, config=config).module
         keys = {b.key: b for b in loop.blocks}
         sat = keys.get("saturation")
         self.u_min = sat.params.u_min if sat else np.full(loop.L.u_ref.size, -np.inf)
         self.u_max = sat.params.u_max if sat else np.full(loop.L.u_ref.size, np.inf)
-        delay = keys["input_delay"].params.n if "input_delay" in keys else 1
-        self.in_flight = deque([loop.L.u_ref.copy()] * delay)
-        self.loop = loop
-        self.z = {b.key: b.ref_start() for b in self.blocks}
-        nx, nu = loop.L.x_ref.size, loop.L.u_ref.size
-        self.s = SimpleNamespace(L=loop.L, x_ref=loop.L.x_ref, ts=loop.dt, seed=0, K=loop.K, pc=loop.pc,
-                                 p=setup.plant.p if hasattr(setup.plant, "p") else None, rec=_Sink(), k=0,
-                                 e=np.zeros(nx), xh=np.zeros(nx), d=np.zeros(nx), v=np.zeros(nu), u=np.zeros(nu),
-                                 w=np.zeros(loop.notes["nq"]), gh=np.zeros(loop.notes["nq"]))
+        self.delay = keys["input_delay"].params.n if "input_delay" in keys else 1
+        self.loop, self.blocks = loop, blocks
+        self.p = np.asarray(setup.plant.p, float) if hasattr(setup.plant, "p") else np.zeros(0)
+        self.records = dataclasses.replace(loop, config=config).records(1)
+        nx, nu, nq = loop.L.x_ref.size, loop.L.u_ref.size, loop.notes["nq"]
+        self.signals = [np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nu), np.zeros(nq),
+                        np.zeros(nq)]  # x (never read: feedback is the estimate), e, xh, d, v, w, gh
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to sample 0: the blocks' initial states, the operating-point input in flight."""
+        states = []
+        for b in self.blocks:
+            states += [b.params, _fresh(b.state)] + ([b.continuous.copy()] if b.continuous.size else [])
+        self._blocks_and_signals = (*states, *self.records.values(), *self.signals)  # host_step's last arguments
+        self.in_flight = deque([self.loop.L.u_ref.copy()] * self.delay)
+        self.applied = self.loop.L.u_ref.copy()
         self.k = 0
 
     @property
     def estimate(self) -> np.ndarray:
-        return self.s.xh.copy()
+        """The state estimate of the latest sample (absolute)."""
+        return self.signals[2].copy()
 
     def step(self, y) -> np.ndarray:
         """The command for measurement ``y`` (the measured outputs, SI units), and the loop's state advanced."""
-        s = self.s
-        s.k, s.y = self.k, np.asarray(y, float).copy()
-        decide(self.blocks, self.z, s)
-        command = np.minimum(np.maximum(s.v, self.u_min), self.u_max)
-        self.in_flight.append(command.copy())
-        s.u = self.in_flight.popleft()
-        for b in self.blocks:
-            b.ref_update(self.z[b.key], s)
+        L = self.loop.L
+        if self.k >= L.u_ff.shape[0]:
+            raise ConfigError(f"sample {self.k}: past the {L.u_ff.shape[0] - 1} periods this HostLoop was made for "
+                              "(HostLoop(setup, duration))")
+        y = np.array(y, float).reshape(-1)
+        if y.shape != L.y_eq.shape:
+            raise ConfigError(f"measurement = {y.tolist()}: needs {L.y_eq.size} values")
+        self.applied = self.in_flight.popleft()  # the input the plant receives over the coming period
+        self.module.host_step(self.k, y, self.applied, self.loop.dt, max(self.loop.substeps, 1), L, self.loop.K,
+                              self.loop.pc, self.p, *self._blocks_and_signals)
+        command = np.minimum(np.maximum(self.signals[4], self.u_min), self.u_max)
+        self.in_flight.append(command)
         self.k += 1
         return command
 
@@ -101,9 +125,9 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
     from pendulab.rig.protocol import (  # deferred: the host loop only
         FAULTS, VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, encode)
 
-    warm = HostLoop(setup, duration)  # a first step runs code paths once (NumPy's, the blocks'), before any deadline
-    warm.step(warm.loop.L.y_eq)
     host = HostLoop(setup, duration)
+    host.step(host.loop.L.y_eq)  # compiles (or loads) the step and runs its code paths once, before any deadline
+    host.reset()
     rate = int(round(1 / host.loop.dt))
     ser = open_port(port, baud)
     decoder, rows, ended = Decoder(), [], None
@@ -189,7 +213,7 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
 def _row(k, m, received, compute, y, host, v, latency, miss, lost) -> dict:
     return {"k": k, "board_t": np.nan if m is None else m.timestamp_us * 1e-6, "received": received,
             "counts": None if m is None else m.counts, "faults": 0 if m is None else m.faults, "y": y.copy(),
-            "xhat": host.estimate, "command": np.array(v, float), "applied": host.s.u.copy(), "compute": compute,
+            "xhat": host.estimate, "command": np.array(v, float), "applied": host.applied.copy(), "compute": compute,
             "latency": latency,
             "deadline_miss": miss, "lost": lost}
 

@@ -10,7 +10,9 @@ step written out from its tableau (:mod:`pendulab.sim.integrators`), and four dr
   friction and no continuous block state, ``LANES`` rollouts advanced in lock-step, the
   sines of their angles by SIMD; per rollout the same arithmetic as ``run``, bit for bit;
 - ``observe`` (observer-only configurations, :mod:`pendulab.sim.replay`): the observer over
-  a recorded run.
+  a recorded run;
+- ``host_step`` (host configurations, :class:`pendulab.rig.HostLoop`): one sample of the
+  decision blocks on a measurement, the lines ``run`` executes between measuring and actuating.
 
 A configuration pays only for its blocks: the drivers call each block's hooks in the order
 of :mod:`pendulab.sim.blocks.base`, sized by compile-time constants. The module's file is
@@ -49,12 +51,13 @@ class Configuration:
     ny: int
     decimated: bool = False  # the records keep every m-th sample (and the sensors then run in the loop)
     observe_only: bool = False  # the observer alone, over recorded runs (pendulab.sim.replay)
+    host: bool = False  # the decision blocks alone, stepped on measured samples (pendulab.rig.HostLoop)
     injected: dict = field(default_factory=dict)  # user functions bound into the module
 
     def signature(self) -> tuple:
         """What the generated source depends on besides the code of pendulab itself."""
         return (self.code.__name__, tuple(b.signature() for b in self.blocks), self.tableau.name, self.nxp,
-                self.friction, self.ny, self.decimated, self.observe_only)
+                self.friction, self.ny, self.decimated, self.observe_only, self.host)
 
     def by_role(self, role: str) -> list:
         return [b for b in self.blocks if b.role == role]
@@ -80,7 +83,7 @@ class Configuration:
         """Whether batches of this configuration can advance in lock-step lanes."""
         return (self.tableau.error is None and hasattr(self.code, "trig_args") and not self.friction
                 and not self.continuous and all(isinstance(b.state, np.ndarray) for b in self.blocks)
-                and not self.observe_only)
+                and not self.observe_only and not self.host)
 
 
 # --- naming ---------------------------------------------------------------------------------
@@ -157,12 +160,24 @@ def _indent(lines, n: int) -> list[str]:
 
 
 def sample_lines(cfg: Configuration) -> list[str]:
-    """Sample and command phases at sample ``k`` into record row ``r``: measurement, estimate,
-    deviation, supervisor, controller, actuators; records X, Y, XH, U."""
+    """Sample and command phases at sample ``k`` into record row ``r``: measurement, decision,
+    actuators; records X, Y, XH, U."""
     lines = ["for i in range(NX):", "    X[r, i] = x[i]"]
     if cfg.consumes_y:
         lines += ["linear_output(L.Cm, x, y)"] + [_call(b, "sample") for b in cfg.by_role("sensor")]
         lines += ["for i in range(NY):", "    Y[r, i] = y[i]"]
+    lines += decision_lines(cfg)
+    lines += ["for j in range(NU):", "    u[j] = v[j]"]
+    lines += [_call(b, "command") for b in cfg.by_role("actuator")]
+    lines += ["for j in range(NU):", "    U[r, j] = u[j]"]
+    return lines
+
+
+def decision_lines(cfg: Configuration) -> list[str]:
+    """From the measurement ``y`` to the command ``v``: estimate (record XH), deviation, supervisor,
+    controller, the observer's and supervisor's command hooks. The simulation's ``run`` and the
+    host's ``host_step`` both emit these lines."""
+    lines = []
     obs = cfg.observer
     if obs is not None:
         lines += [_call(obs, "sample"), "for i in range(NX):", "    XH[r, i] = xh[i]",
@@ -175,9 +190,6 @@ def sample_lines(cfg: Configuration) -> list[str]:
     lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
     lines += [_call(b, "command") for role in ("observer", "supervisor") for b in cfg.by_role(role)
               if "command" in b.hooks]
-    lines += ["for j in range(NU):", "    u[j] = v[j]"]
-    lines += [_call(b, "command") for b in cfg.by_role("actuator")]
-    lines += ["for j in range(NU):", "    U[r, j] = u[j]"]
     return lines
 
 
@@ -383,6 +395,35 @@ def observe_source(cfg: Configuration, cache: bool) -> str:
                       '    """The observer over recorded measurements Y and inputs U."""', *_indent(body, 4)]) + "\n"
 
 
+def host_source(cfg: Configuration, cache: bool) -> str:
+    """``host_step``: sample ``k`` of the decision blocks on the measurement ``y``, the input ``u`` the plant
+    receives over the coming period given; the blocks' states ``Z_*``, ``S_*`` are advanced in place."""
+    args = []
+    for b in cfg.blocks:
+        args += [f"P_{b.key}", f"Z_{b.key}"] + ([f"S_{b.key}"] if b.continuous.size else [])
+    sig = ["k", "y", "u", "ts", "nsub", "L", "K", "pc", "p", *args, *record_names(cfg), "x", "e", "xh", "d", "v",
+           "w", "gh"]
+    body = ["r = 0", "seed = 0", "h = ts / nsub", "wm = np.empty(WM_SHAPE)", "wv = np.empty(NWV)",
+            "fw = np.empty(3 * NQ)"]
+    body += decision_lines(cfg) + phase_lines(cfg, "update")
+    if cfg.continuous:  # integrated alone, as in the loop's stages (per component the same arithmetic)
+        states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}") for b in cfg.continuous]
+        for b in cfg.continuous:
+            body += [f"st_{b.key} = np.empty(S_{b.key}.size)"]
+            body += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(cfg.tableau.stages)]
+
+        def derivative(j, stage, ks, tau):
+            return "; ".join(_call(b, "derivative", {"xt": "x", "S": a, "out": o, "tau": tau})
+                             for b, a, o in zip(cfg.continuous, stage, ks))
+
+        body += ["for sub in range(nsub):", "    tau = sub * h",
+                 *_indent(fixed_step_lines(cfg.tableau, states, derivative), 4)]
+    body += phase_lines(cfg, "after")
+    return "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def host_step({', '.join(sig)}):",
+                      '    """One sample of the decision blocks: y in, the command v out, the blocks\' states advanced."""',
+                      *_indent(body, 4)]) + "\n"
+
+
 def module_source(cfg: Configuration, cache: bool = True) -> str:
     """The loop module of ``cfg``."""
     imports = {}
@@ -407,8 +448,8 @@ def module_source(cfg: Configuration, cache: bool = True) -> str:
         if f.__name__ not in seen:
             seen.add(f.__name__)
             parts.append(kernel_source(f, cache))
-    if cfg.observe_only:
-        parts.append(observe_source(cfg, cache))
+    if cfg.observe_only or cfg.host:
+        parts.append(observe_source(cfg, cache) if cfg.observe_only else host_source(cfg, cache))
         return "\n\n".join(parts)
     params = None
     if cfg.friction or cfg.continuous:

@@ -65,7 +65,7 @@ def decide(blocks, z, s) -> None:
     """The decision of sample ``s.k``, from the measurement ``s.y`` to the command ``s.v``: the observer's
     estimate, the deviation fed back (``s.e``, or the true ``s.x`` without an observer or with
     ``feedback = 'state'``), the supervisor and controller, then the observer's and supervisor's command
-    hooks. Shared by this loop and the rig's host (:class:`pendulab.rig.HostLoop`)."""
+    hooks (the reference of :func:`pendulab.sim.assemble.decision_lines`)."""
     observer = next((b for b in blocks if b.role == "observer"), None)
     if observer is not None:
         observer.ref_sample(z[observer.key], s)

@@ -172,6 +172,11 @@ class Block:
         """The keyword value an experiment file gives (its ``schema`` entries), or None."""
         return None
 
+    @property
+    def reads_plant(self) -> bool:
+        """Whether the block reads the plant's true state (a simulation-only oracle no rig provides)."""
+        return False
+
     def signature(self) -> tuple:
         """What fixes the generated code besides the plant: the block and the shapes of its states."""
         shapes = tuple(np.shape(a) for a in self.state) if isinstance(self.state, tuple) else self.state.shape

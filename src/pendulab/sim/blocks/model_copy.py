@@ -177,6 +177,10 @@ class ModelCopy(Block):
         return cls(params, state=state, continuous=np.concatenate([xh0, np.zeros(ny)]),
                    meta={"observer": observer.as_dict()})
 
+    @property
+    def reads_plant(self) -> bool:
+        return bool(self.params.continuous) or self.params.model_at == MODEL_AT_PLANT
+
     # --- reference path ---------------------------------------------------------------
 
     def ref_start(self):
