@@ -115,11 +115,17 @@ def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretization ``(Φ, Γ)`` at period ``dt`` (s)."""
     from scipy.linalg import expm  # deferred: SciPy submodules load on use
 
-    n, m = B.shape
-    Mx = np.zeros((n + m, n + m))
-    Mx[:n, :n], Mx[:n, n:] = A, B
-    E = expm(Mx * dt)
+    n = A.shape[0]
+    E = expm(_hold_generator(A, B) * dt)
     return E[:n, :n], E[:n, n:]
+
+
+def _hold_generator(A, B) -> np.ndarray:
+    """``[[A, B], [0, 0]]``: the input held over a period; its exponential is ``[[Φ, Γ], [0, I]]``."""
+    n, m = B.shape
+    F = np.zeros((n + m, n + m))
+    F[:n, :n], F[:n, n:] = A, B
+    return F
 
 
 def sampled_cost(A, B, Q, R, dt: float) -> tuple[np.ndarray, ...]:
@@ -128,8 +134,7 @@ def sampled_cost(A, B, Q, R, dt: float) -> tuple[np.ndarray, ...]:
     from scipy.linalg import expm  # deferred: SciPy submodules load on use
 
     n, m = B.shape
-    F = np.zeros((n + m, n + m))
-    F[:n, :n], F[:n, n:] = A, B
+    F = _hold_generator(A, B)
     W = np.zeros((n + m, n + m))
     W[:n, :n], W[n:, n:] = Q, R
     E = expm(np.block([[-F.T, W], [np.zeros_like(F), F]]) * dt)

@@ -17,6 +17,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.rig.protocol import FAULTS, Hello, Measurement
+from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.loop import prepare
 
 WATCHDOG = next(code for code, name in FAULTS.items() if name == "watchdog")
@@ -63,6 +64,7 @@ class Board:
                                  u=loop.L.u_ref.copy(), y=np.zeros(loop.L.Cm.shape[0]))
         self.x = np.asarray(setup.x0, float).copy()
         self.held = loop.L.u_ref.copy()
+        self.h_try = loop.dt / 4.0  # the adaptive integrator's first step
         plant.rhs(self.x, self.held)  # load the compiled model before the first sample's deadline
         self.fault = False
         self.k = 0
@@ -100,17 +102,15 @@ class Board:
         return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF), u, self.fault and not was
 
     def _integrate(self, u) -> None:
-        f = lambda x: self.plant.rhs(x, u)  # noqa: E731
-        n = max(self.loop.substeps, 1)
-        h = self.dt / n
-        x = self.x
-        for _ in range(n):
-            k1 = f(x)
-            k2 = f(x + h / 2 * k1)
-            k3 = f(x + h / 2 * k2)
-            k4 = f(x + h * k3)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.x = x
+        """The plant over one period with the experiment's integrator (the reference loop's NumPy steps)."""
+        loop = self.loop
+        if loop.substeps == 0:
+            self.x, self.h_try = adaptive_interval(lambda x: self.plant.rhs(x, u), self.x, self.dt, self.h_try,
+                                                   *loop.tol, loop.config.tableau)
+            return
+        h = self.dt / loop.substeps
+        for sub in range(loop.substeps):
+            self.x = rk_step(lambda tau, x: self.plant.rhs(x, u), self.x, h, loop.config.tableau, sub * h)
 
 
 class Pty:

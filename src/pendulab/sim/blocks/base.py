@@ -41,10 +41,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from pendulab.errors import ConfigError
 from pendulab.sim.kernels import hook_arguments, kernel, kernel_source
 
-__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "ROLES", "SIGNALS", "hook_arguments", "kernel",
-           "kernel_source", "record"]
+__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "ROLES", "SIGNALS", "check_number", "hook_arguments",
+           "kernel", "kernel_source", "record"]
 
 ROLES = ("sensor", "observer", "supervisor", "controller", "actuator", "disturbance")
 PHASES = ("sample", "command", "update", "derivative", "after")
@@ -108,6 +109,15 @@ def record(cls, **values):
     if unknown:
         raise TypeError(f"{cls.__name__}: no fields {sorted(unknown)}")
     return cls(**out)
+
+
+def check_number(value, field: str, rule: str, ok, whole: bool = False):
+    """``value`` as an int (``whole``) or a float, if it is one (not a bool) and ``ok(value)``; otherwise a
+    ConfigError ``field = value: must be rule``."""
+    kinds = (int, np.integer) if whole else (int, float, np.integer, np.floating)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not ok(value):
+        raise ConfigError(f"{field} = {value!r}: must be {rule}")
+    return int(value) if whole else float(value)
 
 
 @functools.cache

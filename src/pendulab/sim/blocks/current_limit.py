@@ -16,7 +16,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
 
 class CurrentLimitParams(typing.NamedTuple):
@@ -47,8 +47,7 @@ class CurrentLimit(Block):
     def build(cls, limit, ctx):
         if limit is None:
             return None
-        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not 0 < limit < math.inf:
-            raise ConfigError(f"actuator.current_limit = {limit!r}: must be a finite number > 0 A")
+        limit = check_number(limit, "actuator.current_limit", "a finite number > 0 A", lambda v: 0 < v < math.inf)
         plant = ctx.plant
         names = getattr(getattr(plant, "compiled", None), "param_names", ())
         if not {"R", "ke"} <= set(names) or "V" not in plant.input_names:

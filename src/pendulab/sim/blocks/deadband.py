@@ -9,9 +9,8 @@ from __future__ import annotations
 import math
 import typing
 
-from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
 
 class DeadbandParams(typing.NamedTuple):
@@ -37,8 +36,7 @@ class Deadband(Block):
     def build(cls, width, ctx):
         if width is None or width == 0:
             return None
-        if isinstance(width, bool) or not isinstance(width, (int, float)) or not 0 <= width < math.inf:
-            raise ConfigError(f"actuator.deadband = {width!r}: must be a finite number >= 0")
+        width = check_number(width, "actuator.deadband", "a finite number >= 0", lambda v: 0 <= v < math.inf)
         return cls(record(DeadbandParams, width=width), meta={"deadband": float(width)})
 
     @classmethod

@@ -21,7 +21,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 from pendulab.sim.kernels import reference_uniform
 
 STREAM = 1 << 20  # the channel index of the link's draws (sensor channels draw 0 .. NY − 1)
@@ -38,13 +38,9 @@ class Link:
     on_drop: str = "hold"
 
     def __post_init__(self):
-        f = self.drop_rate
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 <= f < 1:
-            raise ConfigError(f"link.drop_rate = {f!r}: must be a fraction in [0, 1)")
+        check_number(self.drop_rate, "link.drop_rate", "a fraction in [0, 1)", lambda v: 0 <= v < 1)
         for name, low in (("burst_length", 1), ("watchdog_samples", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
-                raise ConfigError(f"link.{name} = {v!r}: must be a whole number >= {low}")
+            check_number(getattr(self, name), f"link.{name}", f"a whole number >= {low}", lambda v: v >= low, whole=True)
         if self.on_drop not in ("hold", "zero"):
             raise ConfigError(f"link.on_drop = {self.on_drop!r}: must be 'hold' or 'zero'")
 

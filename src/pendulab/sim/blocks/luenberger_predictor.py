@@ -18,6 +18,7 @@ from pendulab.control.statefeedback import discretize
 from pendulab.errors import ConfigError
 from pendulab.estimation.luenberger import LuenbergerObserver
 from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.luenberger import initial_deviation, luenberger_correct
 
 
 class PredictorParams(typing.NamedTuple):
@@ -36,17 +37,8 @@ def predictor_estimate(P, L, Z, y, e, xh):
     q = h + P.m * NU  # the prediction
     for j in range(NY):
         Z[2 * NX + j] = y[j] - L.y_eq[j]
+    luenberger_correct(P, Z, h)
     for i in range(NX):
-        s = 0.0
-        for j in range(NX):
-            s += P.Ao[i, j] * Z[j]
-        for j in range(NU):
-            s += P.Bo_u[i, j] * Z[h + j]
-        for j in range(NY):
-            s += P.Bo_y[i, j] * Z[2 * NX + j]
-        Z[NX + i] = s
-    for i in range(NX):
-        Z[i] = Z[NX + i]
         Z[q + i] = Z[i]
     for step in range(1, P.m):
         for i in range(NX):
@@ -78,19 +70,18 @@ class LuenbergerPredictor(Block):
     role = "observer"
     keyword = "observer"
     hooks = {"sample": predictor_estimate, "update": predictor_update}
+    helpers = (luenberger_correct,)
 
     @classmethod
     def build(cls, observer, ctx):
         if not isinstance(observer, LuenbergerObserver) or not observer.predict:
             return None
         m = ctx.notes.get("measurement_delay", 0)
-        if not isinstance(m, (int, np.integer)) or isinstance(m, bool) or m <= 0:
+        if not m:  # (a checked whole number: the measurement delay's own block checks it)
             raise ConfigError("observer.predict = true predicts across a measurement delay: give [sensors] delay_samples")
         Ao, Bo_u, Bo_y = observer.sampled(ctx.dt)
         Phi, Gam = discretize(observer.A, observer.B, ctx.dt)  # the design's continuous model, sampled
-        xh0 = ctx.notes.get("xhat0")
-        z0 = np.zeros(ctx.nx) if xh0 is None else xh0 - ctx.x_ref
-        state = np.concatenate([z0, np.zeros(ctx.nx + ctx.ny + m * ctx.nu + ctx.nx)])
+        state = np.concatenate([initial_deviation(ctx), np.zeros(ctx.nx + ctx.ny + m * ctx.nu + ctx.nx)])
         return cls(record(PredictorParams, Ao=Ao, Bo_u=Bo_u, Bo_y=Bo_y, Phi=Phi, Gam=Gam, m=m), state=state,
                    meta={"observer": observer.as_dict(), "predicted_samples": m})
 

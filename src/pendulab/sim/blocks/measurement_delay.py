@@ -13,9 +13,8 @@ from collections import deque
 
 import numpy as np
 
-from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
 
 class DelayParams(typing.NamedTuple):
@@ -44,9 +43,7 @@ def delay_measurement(P, Z, k, y):
 
 def check_delay(value, field: str) -> int:
     """A delay in samples: a whole number >= 0."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ConfigError(f"{field} = {value!r}: must be a whole number of samples >= 0")
-    return int(value)
+    return check_number(value, field, "a whole number of samples >= 0", lambda v: v >= 0, whole=True)
 
 
 class MeasurementDelay(Block):

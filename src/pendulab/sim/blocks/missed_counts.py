@@ -17,7 +17,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 from pendulab.sim.kernels import reference_uniform
 
 
@@ -52,8 +52,7 @@ class MissedCounts(Block):
     def build(cls, rate, ctx):
         if rate is None or rate == 0:
             return None
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 <= rate <= 1:
-            raise ConfigError(f"sensors.missed_count_rate = {rate!r}: must be a probability in [0, 1]")
+        rate = check_number(rate, "sensors.missed_count_rate", "a probability in [0, 1]", lambda v: 0 <= v <= 1)
         q = ctx.notes.get("encoder_resolution")
         if q is None:
             raise ConfigError("sensors.missed_count_rate needs an encoder: give sensors.encoder_ppr")

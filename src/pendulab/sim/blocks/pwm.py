@@ -16,7 +16,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
 
 class PwmParams(typing.NamedTuple):
@@ -32,13 +32,6 @@ def pwm(P, u):
         if P.steps > 0.0:
             duty = math.copysign(math.floor(abs(duty) * P.steps + 0.5) / P.steps, duty)
         u[j] = duty * P.supply
-
-
-def _positive(value, field: str, kind=float):
-    ok = not isinstance(value, bool) and isinstance(value, (int, float) if kind is float else (int, np.integer))
-    if not ok or not (0 < value < math.inf):
-        raise ConfigError(f"actuator.{field} = {value!r}: must be a finite {'number' if kind is float else 'whole number'} > 0")
-    return kind(value)
 
 
 class Pwm(Block):
@@ -57,11 +50,9 @@ class Pwm(Block):
         if value is None:
             return None
         supply, bits = value
-        supply = _positive(supply, "supply_voltage")
+        supply = check_number(supply, "actuator.supply_voltage", "a finite number > 0", lambda v: 0 < v < math.inf)
         if bits is not None:
-            bits = _positive(bits, "pwm_bits", int)
-            if bits > 32:
-                raise ConfigError(f"actuator.pwm_bits = {bits}: must be <= 32")
+            bits = check_number(bits, "actuator.pwm_bits", "a whole number in [1, 32]", lambda v: 1 <= v <= 32, whole=True)
         units = getattr(ctx.plant, "input_units", None) or ()
         if any(unit != "V" for unit in units):
             raise ConfigError(f"actuator.supply_voltage: a PWM bridge drives voltage inputs; {ctx.plant.name}'s inputs "

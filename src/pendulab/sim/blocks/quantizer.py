@@ -16,7 +16,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
 
 @dataclass(frozen=True)
@@ -31,9 +31,7 @@ class Encoder:
 
     def __post_init__(self):
         for name in ("ppr", "decoding"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ConfigError(f"encoder {name} = {value!r}: must be a whole number >= 1")
+            check_number(getattr(self, name), f"encoder {name}", "a whole number >= 1", lambda v: v >= 1, whole=True)
 
     @property
     def resolution(self) -> float:

@@ -26,7 +26,7 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 from pendulab.errors import ConfigError
-from pendulab.sim.blocks.base import Block, kernel
+from pendulab.sim.blocks.base import Block, check_number, kernel
 
 
 @dataclass(frozen=True)
@@ -39,8 +39,7 @@ class UserController:
     def __post_init__(self):
         if not callable(self.step):
             raise ConfigError(f"controller = {self.step!r}: must be a function (t, x, y, z, u)")
-        if isinstance(self.memory, bool) or not isinstance(self.memory, (int, np.integer)) or self.memory < 0:
-            raise ConfigError(f"memory = {self.memory!r}: must be a whole number >= 0")
+        check_number(self.memory, "memory", "a whole number >= 0", lambda v: v >= 0, whole=True)
 
 
 @dataclass(frozen=True)
