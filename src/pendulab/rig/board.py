@@ -63,7 +63,7 @@ class Board:
         self.s = SimpleNamespace(L=loop.L, ts=loop.dt, seed=seed, p=plant.p, k=0, rec=_Sink(),
                                  u=loop.L.u_ref.copy(), y=np.zeros(loop.L.Cm.shape[0]))
         self.x = np.asarray(setup.x0, float).copy()
-        self.held = loop.L.u_ref.copy()
+        self.held = self.applied = loop.L.u_ref.copy()
         self.h_try = loop.dt / 4.0  # the adaptive integrator's first step
         plant.rhs(self.x, self.held)  # load the compiled model before the first sample's deadline
         self.fault = False
@@ -74,8 +74,9 @@ class Board:
         return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply))
 
     def sample(self, command: float | None, timestamp_us: int) -> tuple[Measurement, np.ndarray, bool]:
-        """Apply ``command`` (None: none arrived) over period k, read the encoders at k and integrate to k + 1.
-        Returns the measurement, the voltage applied over the period and whether the watchdog tripped now."""
+        """Read the encoders at sample k and apply ``command`` (None: none arrived) over period k, which
+        :meth:`advance` then integrates (a board sends its measurement before anything else). Returns the
+        measurement, the voltage applied over the period and whether the watchdog tripped now."""
         s, k = self.s, self.k
         s.k, s.x = k, self.x
         arrived = command is not None
@@ -97,13 +98,14 @@ class Board:
             b.ref_sample(self.z[b.key], s)
         counts = tuple(int(c) for c in np.round(s.y / self.q))
         flags = (1 << (WATCHDOG - 1)) if self.fault else 0
-        self._integrate(u)
+        self.applied = u
         self.k += 1
         return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF), u, self.fault and not was
 
-    def _integrate(self, u) -> None:
-        """The plant over one period with the experiment's integrator (the reference loop's NumPy steps)."""
-        loop = self.loop
+    def advance(self) -> None:
+        """The plant over the period of the latest sample, under the input applied then (the experiment's
+        integrator, the reference loop's NumPy steps)."""
+        loop, u = self.loop, self.applied
         if loop.substeps == 0:
             self.x, self.h_try = adaptive_interval(lambda x: self.plant.rhs(x, u), self.x, self.dt, self.h_try,
                                                    *loop.tol, loop.config.tableau)
@@ -235,6 +237,7 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
                 trips += 1
                 link.write(encode(Fault(WATCHDOG, k & 0xFFFF)))
                 say(f"watchdog: no command for {board.link.params.watchdog} samples at sample {k}; 0 V, fault latched")
+            board.advance()
             command = None
             end = t_k + dt
             while not host_stop and (now := time.perf_counter()) < end:  # the latest command before the next sample
