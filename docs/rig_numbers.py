@@ -52,6 +52,19 @@ def bridge_table() -> str:
     return "\n".join(rows)
 
 
+def motor_constants() -> str:
+    """The note `pendulab params furuta` prints about km and ke, with its consequence for the model."""
+    v = resolve("furuta", "unam2020").params.values
+    km, ke, R = v["km"], v["ke"], v["R"]
+    return (f"`pendulab params furuta` prints a note: the shipped set has km = {km:.4g} N·m/A (the thesis's, F §3.2.1) "
+            f"and ke = {ke:.4g} V·s/rad (Table 3.1's rated point), {km / ke:.3g}× apart, while in SI units a DC "
+            "motor's torque and back-EMF constants are the same constant (the power km·i·ω leaving the shaft is "
+            "the power ke·ω·i entering the armature). The model keeps both as the thesis's data give them; the "
+            f"consequence is in the back-EMF damping km·ke/R = {km * ke / R:.3g} N·m·s/rad, which with ke = km "
+            f"would be {km / ke:.3g}× larger ({km * km / R:.3g} N·m·s/rad), while the input gain km/R is "
+            "unaffected. One of the two values is wrong, and only a run recorded on the rig can tell which.")
+
+
 TRUE = {"Jm": 3e-5, "d1": 2e-3, "d2": 2.5e-4, "ke": 0.09}  # a plant that is not the shipped set
 
 
@@ -79,7 +92,7 @@ def identification_table() -> str:
 
 
 def sections() -> list[str]:
-    return [design_table(), bridge_table(), identification_table()]
+    return [design_table(), bridge_table(), motor_constants(), identification_table()]
 
 
 if __name__ == "__main__":

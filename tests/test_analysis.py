@@ -7,7 +7,8 @@ from conftest import random_states
 from pendulab.analysis.linearize import linearize
 from pendulab.analysis.lti import controllability, observability
 from pendulab.errors import EquilibriumError
-from pendulab.params import load_linear_model, printed_matrices
+from pendulab import printed
+from pendulab.params import load_linear_model
 
 
 def central_differences(plant, x, u, h=1e-6):
@@ -86,28 +87,19 @@ def test_q1_free_family_of_equilibria(furuta):
     np.testing.assert_allclose(lin.A, linearize(furuta, "upright").A, atol=1e-10)
 
 
-# Thesis F eqs. 2.51, 2.53, 2.56, 2.57, as printed (one source: pendulab/data/furuta_printed_matrices.toml).
-PRINTED = printed_matrices()
-MC_250, MC_252 = PRINTED["eq_2_51"]["matrix"], PRINTED["eq_2_53"]["matrix"]
-MO_250, MO_252 = PRINTED["eq_2_56"]["matrix"], PRINTED["eq_2_57"]["matrix"]
-
-
-def _printed_digits_tolerance(printed):
-    """Half a unit in the last printed digit, plus the thesis's ~2e-5 relative rounding spread."""
-    P = np.asarray(printed, float)
-    return 2.5e-5 * np.abs(P) + 0.5e-4
-
-
-@pytest.mark.parametrize("name, Mc, Mo", [("furuta-thesis-2.50", MC_250, MO_250), ("furuta-thesis-2.52", MC_252, MO_252)])
-def test_printed_controllability_and_observability_matrices(name, Mc, Mo):
+@pytest.mark.parametrize("case, name, quantities", [
+    ("furuta-observer", "furuta-thesis-2.50", ("controllability_2_51", "observability_2_56")),
+    ("furuta-lqr", "furuta-thesis-2.52", ("controllability_2_53", "observability_2_57"))])
+def test_printed_controllability_and_observability_matrices(case, name, quantities):
+    """F eqs. 2.51, 2.53, 2.56, 2.57 as printed (pendulab/data/printed.toml): every entry agrees to the printed
+    digits or within the thesis's rounding of A, B (3e-5 relative), but the one typo."""
     lin = load_linear_model(name)
     ct, ob = controllability(lin.A, lin.B), observability(lin.A, lin.C)
     assert ct.full and ob.full and ct.rank == 4 and ob.rank == 4
-    P = np.asarray(Mc, float)
-    coarse = np.abs(P) >= 60  # entries printed with one decimal (or none)
-    tol = np.where(coarse, 0.05 + 2.5e-5 * np.abs(P), _printed_digits_tolerance(P))
-    assert np.all(np.abs(ct.matrix - P) <= tol), ct.matrix - P
-    assert np.all(np.abs(ob.matrix - np.asarray(Mo)) <= _printed_digits_tolerance(Mo)), ob.matrix - np.asarray(Mo)
+    rows = printed.compare(case, quantities[0], ct.matrix) + printed.compare(case, quantities[1], ob.matrix)
+    assert len(rows) >= 24 and all(r.verdict != "unexplained" for r in rows)
+    assert [r.quantity for r in rows if r.verdict == "explained" and r.relative > 3e-5] == (
+        ["controllability matrix 2.51[4,4]"] if case == "furuta-observer" else [])
 
 
 def test_printed_model_2_51_typo_entry():

@@ -23,7 +23,7 @@ LAYERS = [
     ("pendulab.control",),
     ("pendulab.estimation",),
     ("pendulab.identification.motor", "pendulab.identification.excitation"),
-    ("pendulab.params",),
+    ("pendulab.params", "pendulab.printed"),
     ("pendulab.systems",),
     ("pendulab.sim",),
     ("pendulab.identification",),  # friction from a recorded run: it runs the loop's compiled observer

@@ -8,7 +8,6 @@ import pytest
 from pendulab.analysis.linearize import linearize
 from pendulab.control import lqr
 from pendulab.estimation import luenberger
-from pendulab.identification.motor import characterize
 from pendulab.params import load_linear_model
 from pendulab.sim import simulate
 
@@ -24,10 +23,19 @@ def assert_in_doc(text):
     assert text in DOC, f"{text!r} not found in docs/furuta.md"
 
 
+def _numbers(page):
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "docs" / f"{page}_numbers.py"
+    spec = importlib.util.spec_from_file_location(f"{page}_numbers", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def test_motor_numbers():
-    c = characterize()
-    for value in (c.R, c.resistance_affine.slope, c.torque_per_volt.slope, c.torque_per_volt_affine.slope, c.ke):
-        assert_in_doc(f"{value:.5g}")
+    assert_in_doc(_numbers("furuta").motor_table())
+    assert_in_doc("thesis's own (F §3.2.1: R = 9.6172 Ω, km = 0.09501 N·m/A)")
 
 
 def test_gravity_entries_and_gains(furuta):
@@ -49,12 +57,7 @@ def test_printed_gain_balances_nonlinear_plant(furuta):
 
 @pytest.mark.slow
 def test_fivebar_tables_are_current():
-    import importlib.util
-
-    path = Path(__file__).parents[1] / "docs" / "fivebar_numbers.py"
-    spec = importlib.util.spec_from_file_location("fivebar_numbers", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _numbers("fivebar")
     text = (Path(__file__).parents[1] / "docs" / "fivebar.md").read_text()
     assert mod.sections() in text
     assert mod.experiments_table() in text
@@ -92,14 +95,9 @@ def test_light_pendulum_friction_recovers_from_thesis_state():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("page", ["observers", "swingup", "rig"])
+@pytest.mark.parametrize("page", ["observers", "swingup", "rig", "furuta"])
 def test_generated_tables_are_current(page):
-    import importlib.util
-
-    path = Path(__file__).parents[1] / "docs" / f"{page}_numbers.py"
-    spec = importlib.util.spec_from_file_location(f"{page}_numbers", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _numbers(page)
     text = (Path(__file__).parents[1] / "docs" / f"{page}.md").read_text()
     for section in mod.sections():
         assert section in text

@@ -10,10 +10,13 @@ from pendulab.errors import ConfigError
 from pendulab.systems import get_system, resolve
 
 
-def test_shipped_set_uses_pendulab_motor_regression(furuta):
+def test_shipped_set_uses_the_thesis_motor_and_the_rated_point_ke(furuta):
+    """R and km as F §3.2.1 gives them (the thesis's regression of its tables, to the printed digits, is
+    tests/test_printed.py); ke from the rated point with the thesis's regression of R."""
     c = characterize()
     v = furuta.params.values
-    assert v["R"] == pytest.approx(c.R) and v["km"] == pytest.approx(c.km) and v["ke"] == pytest.approx(c.ke)
+    assert v["R"] == 9.6172 and v["km"] == 0.09501 and v["ke"] == pytest.approx(c.parameters("thesis")["ke"])
+    assert abs(c.estimates("thesis")["R"] / v["R"] - 1) < 5e-5
     assert c.resistance.slope_ci95[0] < c.R < c.resistance.slope_ci95[1]
     assert 0 < c.resistance.r_squared <= 1
     assert v["m1"] == 0.107 and v["Iyy2"] == 2.06864e-4

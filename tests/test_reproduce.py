@@ -35,12 +35,14 @@ def test_reports_are_written_and_self_contained(reports):
 def test_thesis_numbers_sit_next_to_pendulabs(reports):
     _, reps = reports
     obs = next(r for r in reps if r.case == "furuta-observer")
-    poles = [r for r in obs.thesis if r.quantity.startswith("observer error pole")]
-    assert len(poles) == 4 and max(r.relative for r in poles) < 1e-6
+    poles = [r for r in obs.thesis if r.quantity.startswith("observer error poles")]
+    assert len(poles) == 4 and max(r.relative for r in poles) < 1e-6 and {r.verdict for r in poles} == {"agrees"}
     typo = next(r for r in obs.thesis if r.quantity.endswith("2.51[4,4]"))
-    assert typo.thesis == -128.80 and typo.pendulab == pytest.approx(-1288.0, abs=0.05) and "decimal" in typo.note
+    assert typo.printed == "-128.80" and typo.pendulab == pytest.approx(-1288.0, abs=0.05)
+    assert typo.verdict == "explained" and "decimal" in typo.cause.text
     motor = next(r for r in reps if r.case == "motor-characterization")
-    assert all(r.thesis is None and "withheld" in r.note for r in motor.thesis)
+    assert [r.printed for r in motor.thesis] == ["9.6172", "0.0098797", "0.09501"]
+    assert all(r.verdict == "explained" and r.relative < 1e-3 for r in motor.thesis)
 
 
 def test_rerunning_a_case_gives_the_same_numbers(reports, tmp_path):
@@ -80,4 +82,5 @@ def test_unknown_case_is_refused(tmp_path):
 def test_reproduce_all_is_the_test_of_record(tmp_path):
     res = CliRunner().invoke(app, ["reproduce", "all", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert f"{len(reproduce.CASES)} of {len(reproduce.CASES)} cases pass" in (tmp_path / "index.html").read_text()
+    index = (tmp_path / "index.html").read_text()
+    assert f"{len(reproduce.CASES)} of {len(reproduce.CASES)} cases pass" in index and "0 differ unexplained" in index

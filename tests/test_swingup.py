@@ -76,7 +76,7 @@ def test_region_of_attraction_is_conservative_on_fresh_samples(swingup):
 
 
 def test_kernel_equals_reference_with_supervisor(swingup):
-    """To 1e-10 through the hand-over (at 2.9 s); the swing is chaotic enough that rounding
+    """To 1e-10 through the hand-over (at 3.0 s); the swing is chaotic enough that rounding
     differences grow beyond that later, so the comparison stops at 3.2 s."""
     loop = {**swingup.loop, "duration": 3.2}
     r = simulate(swingup.plant, np.zeros(4), seed=1, **loop)

@@ -224,9 +224,9 @@ def test_params_notes_that_the_motor_constants_disagree():
 
     system = get_system("furuta")
     (note,) = load_parameter_set(system, "unam2020").notes()
-    assert "km/ke = 2.45" in note and "2.45× more" in note
+    assert "km/ke = 1.96" in note and "1.96× more" in note
     assert load_parameter_set(system, "unam2020").values["i_peak"] == 5.0
-    consistent = load_parameter_set(system, "unam2020").with_values(ke=0.11823)
+    consistent = load_parameter_set(system, "unam2020").with_values(ke=0.09501)
     assert consistent.notes() == []
 
 
@@ -236,11 +236,12 @@ def test_the_sweep_shows_the_delay_aware_design_holding_where_the_plain_one_fail
 
     from test_cli import cli
 
-    out = json.loads(cli("montecarlo", "furuta-delay", "--n", "16", "--vary", "controller.delay_aware=false,true",
+    out = json.loads(cli("montecarlo", "furuta-delay", "--n", "16", "--vary", "actuator.delay_samples=4", "--vary",
+                         "controller.delay_aware=false,true",
                          "--out", str(tmp_path / "sweep"), "--no-plots", "--json").stdout)
     cells = {c["controller.delay_aware"]: c for c in out["sweep"]["cells"]}
     assert cells[False]["success_rate"] < 0.5 and cells[True]["success_rate"] == 1.0
-    assert (tmp_path / "sweep" / "sweep.csv").read_text().startswith("controller.delay_aware,success_rate")
+    assert (tmp_path / "sweep" / "sweep.csv").read_text().startswith("actuator.delay_samples,controller.delay_aware,")
     assert (tmp_path / "sweep" / "cells" / "02" / "samples.csv").exists()
 
 

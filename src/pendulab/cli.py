@@ -817,8 +817,9 @@ def identify_motor(
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write the data and both regressions to this PNG."),
     json_out: bool = JsonOpt,
 ):
-    """DC-motor R and km/R from the locked-rotor and static-deflection tests (thesis F §3.2.1)."""
-    from pendulab.identification.motor import characterize  # deferred: CLI start-up
+    """DC-motor R and km/R from the locked-rotor and static-deflection tests (thesis F §3.2.1), by each
+    regression: through the origin, affine, and the thesis's (current on voltage, R = 1/slope)."""
+    from pendulab.identification.motor import METHODS, characterize  # deferred: CLI start-up
     from pendulab.io.records import read_columns  # deferred: CLI start-up
 
     c = characterize(read_columns(locked_rotor, ("voltage_V", "current_A")) if locked_rotor else None,
@@ -827,6 +828,7 @@ def identify_motor(
             "R_ohm_affine": c.resistance_affine, "km_over_R_affine": c.torque_per_volt_affine}
     data = {k: {"value": f.slope, "stderr": f.slope_stderr, "ci95": list(f.slope_ci95), "intercept": f.intercept,
                 "r_squared": f.r_squared, "n": f.n} for k, f in fits.items()}
+    data["methods"] = {m: {**c.estimates(m), "regression": text} for m, text in METHODS.items()}
     if static is None:
         data["derived"] = c.parameters()
     if plot:
@@ -841,6 +843,15 @@ def identify_motor(
     for k, f in fits.items():
         t.add_row(k, f"{f.slope:.5g}", f"[{f.slope_ci95[0]:.4g}, {f.slope_ci95[1]:.4g}]", f"{f.intercept:.4g}", f"{f.r_squared:.4f}")
     console.print(t)
+    m = Table(title="by regression")
+    for col in ("method", "R (ohm)", "95 % CI", "km/R (N m/V)", "95 % CI", "km (N m/A)"):
+        m.add_column(col)
+    for k, e in data["methods"].items():
+        m.add_row(k, f"{e['R']:.5g}", "[{:.4g}, {:.4g}]".format(*e["R_ci95"]), f"{e['km_over_R']:.5g}",
+                  "[{:.4g}, {:.4g}]".format(*e["km_over_R_ci95"]), f"{e['km']:.5g}")
+    console.print(m)
+    for k, e in data["methods"].items():
+        console.print(f"{k}: {e['regression']}")
     if "derived" in data:
         console.print("derived: " + ", ".join(f"{k} = {v:.5g}" for k, v in data["derived"].items()))
     if plot:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import base64
 import html
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +23,11 @@ import numpy as np
 from pendulab import experiment
 from pendulab.analysis.lti import controllability, observability
 from pendulab.control import lqr
+from pendulab.estimation.luenberger import luenberger
 from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.identification.motor import characterize
-from pendulab.params import load_linear_model, printed_matrices
+from pendulab.params import load_linear_model
+from pendulab.printed import compare, tally
 from pendulab.version import __version__
 from pendulab.viz.animation import frames_of, write_html
 from pendulab.viz.plots import (
@@ -40,21 +42,6 @@ from pendulab.viz.plots import (
 
 
 @dataclass
-class Row:
-    """One published number: the thesis's (None when the shipped copy withholds it) and pendulab's."""
-
-    quantity: str
-    thesis: float | None
-    pendulab: float
-    source: str
-    note: str = ""
-
-    @property
-    def relative(self) -> float | None:
-        return None if self.thesis in (None, 0) else abs(self.pendulab - self.thesis) / abs(self.thesis)
-
-
-@dataclass
 class Report:
     case: str
     title: str
@@ -62,7 +49,7 @@ class Report:
     setup: dict
     checks: list  # (name, value, limit, passed)
     numbers: dict  # key numbers of the run
-    thesis: list[Row]
+    thesis: list  # printed numbers beside pendulab's (pendulab.printed.Comparison)
     figures: list[Path] = field(default_factory=list)
     notes: str = ""
     animation: Path | None = None  # the 3D player of the run (also embedded in index.html)
@@ -110,6 +97,9 @@ def _setup(cfg: dict, run) -> dict:
     s = {"pendulab version": __version__, "experiment": cfg.get("name"), "model": meta.get("plant"),
          "parameter set": meta.get("parameter_set"), "seed": meta.get("seed"), "dt (s)": meta.get("dt"),
          "initial state": np.round(run.result.x[0], 6).tolist()}
+    if meta.get("parameter_set") is None and getattr(plant, "source", None):  # a printed linear model
+        s["parameter set"] = f"none: {plant.name} is a linear model"
+        s["linear model"] = plant.source
     if plant is not None and getattr(plant, "params", None) is not None:
         s["parameters"] = {k: float(v) for k, v in (meta.get("plant_parameters") or plant.params.values).items()}
     for key in ("controller", "observer"):
@@ -121,14 +111,15 @@ def _setup(cfg: dict, run) -> dict:
 def _motor(case: str, out: Path) -> Report:
     c = characterize()
     fig = plot_motor(c, out / "motor.png")
-    numbers = {"R through the origin (Ω)": c.R, "R with intercept (Ω)": c.resistance_affine.slope,
-               "km/R through the origin (N m/V)": c.torque_per_volt.slope,
-               "km/R with intercept (N m/V)": c.torque_per_volt_affine.slope, "ke from the rated point (V s/rad)": c.ke}
-    rows = [Row("R (F §3.2.1, Fig. 3.8)", None, c.R, "F §3.2.1",
-                "withheld in the shipped copy; pendulab's through-origin fit (the affine fit gives "
-                f"{c.resistance_affine.slope:.4g})"),
-            Row("km/R (F eq. 3.1, Fig. 3.9)", None, c.torque_per_volt.slope, "F §3.2.1",
-                f"withheld; the affine fit gives {c.torque_per_volt_affine.slope:.3g}")]
+    numbers = {}
+    for method in ("origin", "affine", "thesis"):
+        e = c.estimates(method)
+        numbers.update({f"R, {method} (Ω)": e["R"], f"km/R, {method} (N m/V)": e["km_over_R"],
+                        f"km, {method} (N m/A)": e["km"]})
+    numbers["ke from the rated point, origin R (V s/rad)"] = c.ke
+    thesis = c.estimates("thesis")
+    rows = [*compare(case, "R", thesis["R"]), *compare(case, "km_over_R", thesis["km_over_R"]),
+            *compare(case, "km", thesis["km"])]
     checks = [("R 95 % interval excludes 0", float(-c.resistance.slope_ci95[0]), 0.0, c.resistance.slope_ci95[0] > 0),
               ("R² of V = R i", 1 - c.resistance.r_squared, 0.1, c.resistance.r_squared > 0.9)]
     return Report(case, "DC-motor characterization: locked-rotor and static-deflection tests (thesis F §3.2.1)",
@@ -136,43 +127,38 @@ def _motor(case: str, out: Path) -> Report:
                   checks, numbers, rows, [fig])
 
 
-def _printed_matrix_rows(rep: Report, model: str) -> None:
-    """Every entry of the thesis's printed controllability/observability matrices of ``model``."""
+def _printed_matrix_rows(rep: Report, model: str, quantities) -> None:
+    """The thesis's printed controllability/observability matrices of the printed linear ``model``, entry by entry."""
     lin = load_linear_model(model)
-    for eq, item in printed_matrices().items():
-        if item["model"] != model:
-            continue
-        M = (controllability(lin.A, lin.B) if item["kind"] == "controllability" else observability(lin.A, lin.C)).matrix
-        typos = {(int(r) - 1, int(c) - 1): v for r, c, v in item.get("typos", [])}
-        for (i, j), v in np.ndenumerate(np.asarray(item["matrix"], float)):
-            if v not in (0.0, 1.0):
-                note = ""
-                if (i, j) in typos:
-                    note = f"a shifted decimal point: the product is {v:g} (docs/furuta.md)"
-                    v = typos[(i, j)]
-                rep.thesis.append(Row(f"{item['kind']} matrix {eq.replace('eq_', '').replace('_', '.')}[{i + 1},{j + 1}]",
-                                      v, float(M[i, j]), f"F eq. {eq[3:].replace('_', '.')}", note))
+    for q in quantities:
+        M = controllability(lin.A, lin.B) if q.startswith("controllability") else observability(lin.A, lin.C)
+        rep.thesis += compare(rep.case, q, M.matrix)
 
 
 def _furuta_lqr_rows(rep: Report, run, out: Path) -> None:
-    _printed_matrix_rows(rep, "furuta-thesis-2.52")
-    K = lqr(load_linear_model("furuta-thesis-2.52"), 100 * np.diag([25.0, 25, 1, 1]), 1.0).K[0]
-    rep.thesis += [Row(f"LQR gain K[{j + 1}] on the printed model 2.52", None, float(k), "F §4.2",
-                       "withheld; pendulab's lqr(A, B, Q, R) on the printed A, B") for j, k in enumerate(K)]
-    rep.thesis += [Row(f"LQR gain K[{j + 1}] on the table-derived model", None, float(k), "F Tables 3.5/3.6",
-                       "the printed 2.52 cannot be derived from the tables (docs/furuta.md, item 1)")
-                   for j, k in enumerate(run.controller.K[0])]
+    _printed_matrix_rows(rep, "furuta-thesis-2.52", ("controllability_2_53", "observability_2_57"))
+    Q = 100 * np.diag([25.0, 25, 1, 1])
+    upright, hanging = load_linear_model("furuta-thesis-2.52"), load_linear_model("furuta-thesis-2.50")
+    mixed = replace(upright, B=hanging.B)  # the hypothesis: the A of 2.52 with the B of 2.50
+    rep.thesis += compare(rep.case, "K", lqr(upright, Q, 1.0).K, hypothesis=lqr(mixed, Q, 1.0).K)
+    for j, k in enumerate(run.controller.K[0]):
+        rep.numbers[f"LQR gain K[{j + 1}] on the table-derived model"] = float(k)
+
+
+def _furuta_gain_rows(rep: Report, run, out: Path) -> None:
+    rep.thesis += compare("furuta-lqr", "K", run.controller.K)  # the printed K, against the gain this model gives
+    rep.notes = ("The model is the one thesis F's lqr was given (docs/furuta.md, the LQR gain); the initial "
+                 "condition is the thesis's [0 180 0 0] deg read as a deviation from the operating point.")
 
 
 def _furuta_observer_rows(rep: Report, run, out: Path) -> None:
-    poles = sorted(run.result.meta["experiment"]["observer"]["poles"])
     dt = run.result.meta["dt"]
     z = np.asarray(run.observer.error_eigenvalues(), complex)
     s = np.sort((np.log(z) / dt).real) if run.observer.dt is not None else np.sort(z.real)
-    _printed_matrix_rows(rep, "furuta-thesis-2.50")
-    rep.thesis += [Row(f"observer error pole {i + 1} (rad/s)", p, float(v), "F §4.1",
-                       "the discrete design places z = exp(s dt); shown as ln(z)/dt")
-                   for i, (p, v) in enumerate(zip(poles, s))]
+    _printed_matrix_rows(rep, "furuta-thesis-2.50", ("controllability_2_51", "observability_2_56"))
+    rep.thesis += compare(rep.case, "poles", s)
+    poles = run.result.meta["experiment"]["observer"]["poles"]  # the experiment's (the thesis's) design poles
+    rep.thesis += compare(rep.case, "L", luenberger(load_linear_model("furuta-thesis-2.50"), poles).L)
 
 
 def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
@@ -182,8 +168,9 @@ def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
     obs = run.observer
     acc = np.array([np.linalg.solve(obs.plant.compiled.mass(x, obs.p), g) for x, g in zip(r.x, gamma)])
     for i, n in enumerate(r.output_names):
-        rep.thesis.append(Row(f"C3 on {n} vs peak |M̂⁻¹γ| (rad/s²)", float(obs.c3[i]), float(np.abs(acc[:, i]).max()),
-                              "B §3.4", "the thesis's C3 sits just above the peak uncertainty (docs/observers.md)"))
+        rep.numbers[f"C3 on {n} (rad/s²)"] = float(obs.c3[i])
+        rep.numbers[f"peak |M̂⁻¹γ| on {n} (rad/s²)"] = float(np.abs(acc[:, i]).max())
+    rep.notes = "The thesis's C3 sits just above the peak uncertainty it must dominate (docs/observers.md)."
 
 
 def _friction_rows(rep: Report, run, out: Path) -> None:
@@ -194,15 +181,15 @@ def _friction_rows(rep: Report, run, out: Path) -> None:
         for k, v in it["fit"].parameters.items():
             rep.numbers[f"{k} on {j} (identified)"] = v
             rep.numbers[f"{k} on {j} (true, simulated plant)"] = it["truth"][k]
-            rep.thesis.append(Row(f"{k} on {j}", None, v, "B §4.3",
-                                  "withheld; the thesis identified a lab record, pendulab a simulated plant of known friction"))
+    rep.notes = ("The thesis identified a lab record (B §4.3.2), pendulab a simulated plant of known friction: the "
+                 "identified values are pendulab's against that plant's (key numbers), not against the thesis's.")
 
 
 def _fivebar_lqr_rows(rep: Report, run, out: Path) -> None:
-    for j, k in enumerate(run.controller.K.ravel()):
+    K = run.controller.K
+    for (i, j), k in np.ndenumerate(K):
         if abs(k) > 1e-9:
-            rep.thesis.append(Row(f"gain K[{j // run.controller.K.shape[1] + 1},{j % run.controller.K.shape[1] + 1}]",
-                                  None, float(k), "B eqs. 94-100", "withheld; docs/fivebar.md tabulates them"))
+            rep.numbers[f"gain K[{i + 1},{j + 1}]"] = float(k)
 
 
 def _swingup_rows(rep: Report, run, out: Path) -> None:
@@ -218,6 +205,7 @@ CASES = {
     "furuta-drop": ("furuta-drop", None),
     "furuta-observer": ("furuta-observer", _furuta_observer_rows),
     "furuta-lqr": ("furuta-lqr", _furuta_lqr_rows),
+    "furuta-lqr-thesis-gain": ("furuta-lqr-thesis-gain", _furuta_gain_rows),
     "motor-characterization": (None, None),
     "fivebar-observer": ("fivebar-observer", _fivebar_observer_rows),
     "fivebar-observer-fast": ("fivebar-observer-fast", _fivebar_observer_rows),
@@ -268,16 +256,29 @@ def run_all(out, cases=None, progress=None) -> list[Report]:
 # --- writing -----------------------------------------------------------------------------
 
 def _fmt(v) -> str:
-    if v is None:
-        return "withheld"
     if isinstance(v, (float, np.floating)):
         return f"{v:.6g}"
     return str(v)
 
 
+THESIS_HEAD = ["quantity", "source", "thesis", "pendulab", "relative difference", "verdict", "cause"]
+
+
 def _thesis_table(rep: Report) -> list[list[str]]:
-    return [[r.quantity, r.source, _fmt(r.thesis), _fmt(r.pendulab),
-             "–" if r.relative is None else f"{r.relative:.2%}", r.note] for r in rep.thesis]
+    rows = []
+    for c in rep.thesis:
+        cause = "" if c.cause is None or c.verdict == "agrees" else c.cause.text
+        if cause and c.hypothesis is not None:
+            cause += f" (hypothesis: {c.hypothesis:.7g})"
+        rel = "–" if c.relative is None else f"{c.relative:.2e}"
+        rows.append([c.quantity, c.source, c.printed, f"{c.pendulab:.7g}", rel, c.verdict, cause])
+    return rows
+
+
+def _tally_line(rep: Report) -> str:
+    n = tally(rep.thesis)
+    return (f"{len(rep.thesis)} printed numbers: {n['agrees']} agree to the printed digits, {n['explained']} differ "
+            f"with the cause given, {n['unexplained']} differ unexplained.")
 
 
 def _markdown(rep: Report) -> str:
@@ -294,7 +295,7 @@ def _markdown(rep: Report) -> str:
              "", "## Key numbers", "", table(["quantity", "value"], [[k, _fmt(v)] for k, v in rep.numbers.items()]),
              "", "## The thesis's numbers", ""]
     if rep.thesis:
-        lines.append(table(["quantity", "source", "thesis", "pendulab", "relative difference", "note"], _thesis_table(rep)))
+        lines += [_tally_line(rep), "", table(THESIS_HEAD, _thesis_table(rep))]
     if rep.notes:
         lines += ["", rep.notes]
     lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.name})" for f in rep.figures]
@@ -325,8 +326,8 @@ def _html(rep: Report) -> str:
     figs = "".join(f'<figure><img alt="{f.stem}" src="data:image/png;base64,'
                    f'{base64.b64encode(f.read_bytes()).decode()}"><figcaption>{f.stem}</figcaption></figure>'
                    for f in rep.figures)
-    thesis = _html_table(["quantity", "source", "thesis", "pendulab", "relative difference", "note"],
-                         _thesis_table(rep)) if rep.thesis else ""
+    thesis = (f"<p>{html.escape(_tally_line(rep))}</p>" + _html_table(THESIS_HEAD, _thesis_table(rep))
+              if rep.thesis else "")
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(rep.case)}</title>"
             f"<style>{STYLE}</style></head><body><h1>{html.escape(rep.case)} {_badge(rep.passed)}</h1>"
             f"<p>{html.escape(rep.title)}</p><p>Source: {html.escape(rep.source)}</p><h2>Setup</h2>"
@@ -341,10 +342,17 @@ def _html(rep: Report) -> str:
 
 
 def _index(reports: list[Report]) -> str:
+    def counts(r):
+        n = tally(r.thesis)
+        return [f"<td>{len(r.thesis)}</td><td>{n['agrees']}</td><td>{n['explained']}</td><td>{n['unexplained']}</td>"]
+
     rows = "".join(f"<tr><td><a href='{r.case}/index.html'>{html.escape(r.case)}</a></td><td>{_badge(r.passed)}</td>"
-                   f"<td>{html.escape(r.title[:140])}</td></tr>" for r in reports)
+                   + counts(r)[0] + f"<td>{html.escape(r.title[:140])}</td></tr>" for r in reports)
     n = sum(r.passed for r in reports)
+    total = tally(c for r in reports for c in r.thesis)
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>pendulab reproduction</title>"
             f"<style>{STYLE}</style></head><body><h1>pendulab {__version__}: reproduction of the theses</h1>"
-            f"<p>{n} of {len(reports)} cases pass.</p><table><tr><th>case</th><th>result</th><th>experiment</th></tr>"
-            f"{rows}</table></body></html>")
+            f"<p>{n} of {len(reports)} cases pass. Printed numbers: {total['agrees']} agree to the printed digits, "
+            f"{total['explained']} differ with the cause given, {total['unexplained']} differ unexplained.</p>"
+            "<table><tr><th>case</th><th>result</th><th>printed numbers</th><th>agree</th><th>explained</th>"
+            f"<th>unexplained</th><th>experiment</th></tr>{rows}</table></body></html>")

@@ -4,8 +4,10 @@
 - Static deflection (Table 3.3): a pendulum of known ``m g l`` on the shaft settles at φ
   with ``m g l sin φ = (km/R) V`` (F eq. 3.1) ⇒ torque-per-volt ``km/R`` (N·m/V).
 
-Both are straight-line fits through the origin (the physics has no offset); the
-affine fits are reported beside them. ``ke`` is not measured by the thesis: it is
+Three ways to fit them (:data:`METHODS`): through the origin (the physics has no offset:
+pendulab's own), affine, and the thesis's: the regressions that reproduce F's printed R and km/R
+from the tables as closely as the printed digits allow (current on voltage with an intercept,
+``R = 1/slope``; torque on voltage with an intercept). ``ke`` is not measured by the thesis: it is
 derived from the nameplate rated point (Table 3.1: 24 V, 0.648 A, 3506 rpm) as
 ``ke = (V − R i)/ω``.
 """
@@ -53,6 +55,14 @@ class LineFit:
                    0.0 if through_origin else float(theta[1]), float(1 - resid @ resid / ss_tot), len(y))
 
 
+METHODS = {
+    "origin": "V = R i and tau = (km/R) V, through the origin (the physics has no offset)",
+    "affine": "V = R i + c and tau = (km/R) V + c",
+    "thesis": "i = V/R + c (the current regressed on the voltage, R = 1/slope) and tau = (km/R) V + c: "
+              "the regressions that reproduce thesis F's printed R and km/R from its tables",
+}
+
+
 def read_table(name: str) -> dict[str, np.ndarray]:
     """A shipped CSV table (comment lines start with ``#``) as named columns."""
     return parse_columns(resources.files("pendulab.data").joinpath(name).read_text().splitlines(), name)
@@ -66,6 +76,7 @@ class MotorCharacterization:
     torque_per_volt: LineFit
     resistance_affine: LineFit
     torque_per_volt_affine: LineFit
+    conductance_affine: LineFit  # i = V/R + c: the thesis's regression (slope 1/R)
     locked_current: np.ndarray
     locked_voltage: np.ndarray
     static_voltage: np.ndarray
@@ -89,9 +100,25 @@ class MotorCharacterization:
         """Gravity moment of the test pendulum, mean of ``τg / sin φ`` over Table 3.3 (N·m)."""
         return float(np.mean(self.static_torque / np.sin(np.deg2rad(self.static_angle_deg))))
 
-    def parameters(self) -> dict[str, float]:
-        """Values used by parameter sets that say ``from = "motor-characterization"``."""
-        return {"R": self.R, "km": self.km, "ke": self.ke, "mgl": self.mgl}
+    def estimates(self, method: str) -> dict:
+        """R (Ω), km/R (N·m/V) and km (N·m/A) by one of :data:`METHODS`, with 95 % intervals of R and km/R."""
+        if method == "thesis":
+            g = self.conductance_affine
+            R, R_ci = 1.0 / g.slope, (1.0 / g.slope_ci95[1], 1.0 / g.slope_ci95[0])
+            tv = self.torque_per_volt_affine
+        else:
+            r, tv = ((self.resistance, self.torque_per_volt) if method == "origin" else
+                     (self.resistance_affine, self.torque_per_volt_affine))
+            R, R_ci = r.slope, r.slope_ci95
+        return {"R": R, "R_ci95": list(R_ci), "km_over_R": tv.slope, "km_over_R_ci95": list(tv.slope_ci95),
+                "km": R * tv.slope}
+
+    def parameters(self, method: str = "origin") -> dict[str, float]:
+        """Values used by parameter sets that say ``from = "motor-characterization"`` (and ``method``): R, km,
+        ke from the rated point with that R, m g l."""
+        est = self.estimates(method)
+        ke = (RATED_VOLTAGE - est["R"] * RATED_CURRENT) / RATED_SPEED
+        return {"R": est["R"], "km": est["km"], "ke": ke, "mgl": self.mgl}
 
 
 def characterize(locked_rotor: dict | None = None, static: dict | None = None) -> MotorCharacterization:
@@ -105,6 +132,7 @@ def characterize(locked_rotor: dict | None = None, static: dict | None = None) -
         torque_per_volt=LineFit.fit(st["voltage_V"], st["torque_Nm"]),
         resistance_affine=LineFit.fit(lr["current_A"], lr["voltage_V"], through_origin=False),
         torque_per_volt_affine=LineFit.fit(st["voltage_V"], st["torque_Nm"], through_origin=False),
+        conductance_affine=LineFit.fit(lr["voltage_V"], lr["current_A"], through_origin=False),
         locked_current=lr["current_A"], locked_voltage=lr["voltage_V"], static_voltage=st["voltage_V"],
         static_angle_deg=st.get("angle_deg", np.full(st["voltage_V"].size, np.nan)), static_torque=st["torque_Nm"],
     )

@@ -10,7 +10,8 @@ source (a file with ``base = "<other set>"`` lists only what it changes)::
     R  = { from = "motor-characterization", unit = "ohm", source = "..." }
 
 ``from = "motor-characterization"`` takes the value that pendulab's own regression
-computes from the shipped test data (:mod:`pendulab.identification.motor`).
+computes from the shipped test data (:mod:`pendulab.identification.motor`; ``method`` names the
+regression, default ``"origin"``).
 
 A user's own file in the same format is accepted wherever a set name is (a path ending in
 ``.toml``, or any existing file); ``pendulab params SYSTEM --set NAME --toml`` prints a shipped
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
-from pendulab.identification.motor import characterize
+from pendulab.identification.motor import METHODS, characterize
 from pendulab.io.config import Key, Mapping, read_toml, validate
 from pendulab.plants import LinearModel
 
@@ -143,6 +144,8 @@ ENTRY = {
     "value": Key(float, "the value, in the unit the system declares"),
     "from": Key(str, "instead of a value: 'motor-characterization' takes pendulab's own regression of thesis F's "
                 "motor tables"),
+    "method": Key(str, "with from: the regression, 'origin', 'affine' or 'thesis' (pendulab.identification.motor)",
+                  "", "origin"),
     "unit": Key(str, "the SI unit the system declares for this parameter (required)"),
     "source": Key(str, "where the value comes from", "", ""),
 }
@@ -209,9 +212,12 @@ def load_parameter_set(system, name: str) -> ParameterSet:
         if "from" in entry:
             if entry["from"] != "motor-characterization":
                 raise ConfigError(f"{key}.from = {entry['from']!r} in {where}: only 'motor-characterization' is known")
+            method = entry.get("method", "origin")
+            if method not in METHODS:
+                raise unknown_key_error(ConfigError, f"{key}.method in {where}", method, list(METHODS))
             if derived is None:
-                derived = characterize().parameters()
-            values[key] = derived[key]
+                derived = characterize()
+            values[key] = derived.parameters(method)[key]
         else:
             if "value" not in entry:
                 raise ParameterError(f"{key} in {where}: give its value (or from = 'motor-characterization')")
@@ -277,10 +283,3 @@ def load_linear_model(name: str):
         name=name, source=d["source"], system=d.get("system", ""), angles=tuple(d.get("angles", ())),
         input_units=tuple(d.get("input_units", ())),
     )
-
-
-def printed_matrices() -> dict:
-    """Thesis F's printed controllability and observability matrices of the printed linear
-    models, by equation (``pendulab/data/furuta_printed_matrices.toml``)."""
-    text = resources.files("pendulab.data").joinpath("furuta_printed_matrices.toml").read_text()
-    return tomllib.loads(text)
