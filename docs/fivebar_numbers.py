@@ -9,6 +9,7 @@ import numpy as np
 from pendulab.analysis.linearize import linearize
 from pendulab.control import lqr, pfl
 from pendulab.io.matrices import parse_matrix
+from pendulab.printed import compare, decimals, printed as printed_entry
 from pendulab.systems import resolve
 
 
@@ -33,6 +34,125 @@ def experiments_table() -> str:
                     f"{m['states']['q3']['itae']:.4g} | {'' if q4 is None else format(q4['settling_time'], '.3f')} | "
                     f"{m['peak_input']['tau1']:.3f} | {m['peak_input']['tau5']:.3f} |")
     return "\n".join(rows) + "\n"
+
+
+ESTIMATED = ("fv3", "fv4", "cy")  # what eqs. 94-95 were computed with, unlike Table 1
+
+
+def _printed(case, quantity) -> tuple[np.ndarray, np.ndarray]:
+    """A printed matrix and the half unit of each entry's last digit."""
+    rows = [r.split() for r in printed_entry(case, quantity)["printed"]]
+    return (np.array([[float(t) for t in r] for r in rows]),
+            np.array([[0.5 * 10.0 ** -decimals(t) for t in r] for r in rows]))
+
+
+def estimate() -> tuple[np.ndarray, np.ndarray]:
+    """fv3, fv4, cy from the printed A and B of eqs. 94-95 by least squares, each entry weighted by its rounding;
+    the 95 % intervals of the rounding alone (uniform within half a digit)."""
+    base = resolve("fivebar-spherical", "cicese2020")
+    (A, uA), (B, uB) = _printed("fivebar-spherical-lqr", "A"), _printed("fivebar-spherical-lqr", "B")
+    target, half = np.concatenate([A.ravel(), B[:, [0, 3]].ravel()]), np.concatenate([uA.ravel(), uB[:, [0, 3]].ravel()])
+
+    def model(p):
+        lin = linearize(base.model.plant(base.params.with_values(**dict(zip(ESTIMATED, p)))), "upright")
+        return np.concatenate([lin.A.ravel(), lin.B.ravel()])
+
+    p = np.array([5e-4, 5e-4, base.params.values["cy"]])
+    for _ in range(4):  # Gauss-Newton on the weighted residuals
+        f0 = model(p)
+        J = np.column_stack([(model(p + np.eye(3)[k] * 1e-4 * p[k]) - f0) / (1e-4 * p[k]) for k in range(3)]) / half[:, None]
+        p = p + np.linalg.lstsq(J, (target - f0) / half, rcond=None)[0]
+    cov = np.linalg.inv(J.T @ J) / 3.0
+    return p, 1.96 * np.sqrt(np.diag(cov))
+
+
+def single_parameter_line() -> str:
+    """With the pendulum friction estimated, which one Table 1 parameter, changed alone, explains the rest of
+    eqs. 94-95: the largest remaining residual of each, in half-digits."""
+    base = resolve("fivebar-spherical", "cicese2020")
+    fv = dict(zip(ESTIMATED[:2], estimate()[0][:2]))
+    (A, uA), (B, uB) = _printed("fivebar-spherical-lqr", "A"), _printed("fivebar-spherical-lqr", "B")
+    target, half = np.concatenate([A.ravel(), B[:, [0, 3]].ravel()]), np.concatenate([uA.ravel(), uB[:, [0, 3]].ravel()])
+
+    def residual(**values):
+        lin = linearize(base.model.plant(base.params.with_values(**fv, **values)), "upright")
+        return (np.concatenate([lin.A.ravel(), lin.B.ravel()]) - target) / half
+
+    r0, worst = residual(), {}
+    for name, value in base.params.values.items():
+        if value == 0 or name in ESTIMATED[:2]:
+            continue
+        d = (residual(**{name: value * (1 + 1e-4)}) - r0) / 1e-4
+        if d @ d > 0:
+            worst[name] = np.abs(r0 - (d @ r0) / (d @ d) * d).max()
+    ranked = sorted(worst, key=worst.get)
+    return (f"With the pendulum friction estimated and Table 1 otherwise, the largest residual is {np.abs(r0).max():.0f} "
+            f"half-digits; changing one more parameter alone, {ranked[0]} leaves {worst[ranked[0]]:.1f}, the next best "
+            f"({ranked[1]}) {worst[ranked[1]]:.0f}.")
+
+
+def printed_model_table() -> str:
+    """The estimate beside Table 1 and the shipped set, and what the shipped set reproduces of thesis B."""
+    p, ci = estimate()
+    table1, shipped = resolve("fivebar-spherical", "cicese2020").params, resolve("fivebar-spherical", "cicese2020-printed").params
+    rows = ["| parameter | Table 1 | estimated from eqs. 94-95 (95 % of the rounding) | cicese2020-printed |", "|---|---|---|---|"]
+    rows += [f"| {n} | {table1.values[n]:.6g} | {v:.6g} ± {c:.2g} | {shipped.values[n]:.6g} |"
+             for n, v, c in zip(ESTIMATED, p, ci)]
+    checks = ["", "| printed | entries | agree to the printed digits, Table 1 | within one unit of the last digit, "
+              "cicese2020-printed |", "|---|---|---|---|"]
+    for system, rows_of in (("fivebar-spherical", ("A", "B", "K", "Lambda1", "Lambda2", "Lambda3")),
+                            ("fivebar-compound", ("A", "K", "Lambda1", "Lambda2", "Lambda3"))):
+        (lin, K, P), (lin_h, K_h, P_h) = (_design(system, s) for s in ("cicese2020", "cicese2020-printed"))
+        n = lin.nx // 2
+        free = [j for j in range(n) if j not in P.actuated]
+        values = lambda lin, K, P: {"A": lin.A, "K": K.K, "Lambda1": P.Lam[:, free], "Lambda2": P.Lam[:, n:],  # noqa: E731
+                                    "Lambda3": P.Lam3, "B": np.insert(lin.B, [1, 1], 0.0, axis=1)}
+        v, h = values(lin, K, P), values(lin_h, K_h, P_h)
+        for q in rows_of:
+            case = f"{system}-{'lqr' if q in ('A', 'B', 'K') else 'pfl'}"
+            rs = compare(case, q, v[q], hypothesis=h[q])
+            within = sum(abs(r.hypothesis - r.value) <= 2 * 0.5 * 10.0 ** -decimals(r.printed) * (1 + 1e-9) for r in rs)
+            checks.append(f"| {rs[0].quantity.partition('[')[0]} | {len(rs)} | {sum(r.verdict == 'agrees' for r in rs)} "
+                          f"| {within} |")
+    return "\n".join(rows + ["", single_parameter_line()] + checks)
+
+
+H0 = np.array([0, 0.1, 0.01, -0.1, 0, 0, 0, 0])  # the thesis's initial state, B §5.5.1
+
+
+def divergence_line() -> str:
+    """What happens to the Table 1 closed loop from H0: where it stops, how far from a singular configuration."""
+    from pendulab.errors import SimulationError
+    from pendulab.sim import simulate
+
+    plant = resolve("fivebar-spherical", "cicese2020")
+    lin, K, _ = _design("fivebar-spherical", "cicese2020")
+    try:
+        simulate(plant, H0, duration=2.0, controller=K)
+        return "The Table 1 closed loop converges from H(0)."
+    except SimulationError as e:
+        r = e.partial
+    names = plant.compiled.full_names[: plant.compiled.nqf]
+    sane = np.abs(r.u).max(axis=1) < 1e4  # before the numbers themselves blow up
+    gap = []
+    for x in r.x[sane]:
+        q = dict(zip(names, plant.compiled.kinematics(x, plant.p)[0]))
+        gap.append(abs(np.sin(q["q6"] - q["q2"])))
+    linear = simulate(lin, lin.x_eq + H0, duration=2.0, controller=K)
+    return (f"With the LQR of eq. 96 on Table 1, the nonlinear loop from H(0) stops at t = {r.t[-1] + r.t[1]:.3f} s with "
+            f"a non-finite state: the torques it commands, {np.abs(r.u[0]).max():.0f} N·m at the start, pass 100 N·m "
+            f"at {r.t[np.argmax(np.abs(r.u).max(axis=1) > 100)]:.3f} s and 10⁴ N·m at "
+            f"{r.t[np.argmax(~sane)]:.3f} s. Up to then the linkage stays far from its singular configurations: "
+            f"|sin(q6 − q2)| ≥ {min(gap):.2f} (0 is singular). The linear closed loop "
+            f"from the same state swings link 1 by up to {np.abs(linear.x[:, 0]).max():.2f} rad: the nonlinear "
+            "loop leaves the region where the linearization holds, and diverges.")
+
+
+def _design(system: str, parameter_set: str):
+    plant = resolve(system, parameter_set)
+    lin = linearize(plant, "upright")
+    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", lin.nx, "Q"), np.eye(lin.nu))
+    return lin, K, pfl(plant, lin, K)
 
 
 def sections() -> str:

@@ -62,8 +62,24 @@ def gain_table() -> str:
     return "\n".join(rows)
 
 
+def observer_line() -> str:
+    """The printed observer gain of F §4.1 against its printed poles (two printed numbers, checked against each
+    other) and pendulab's design for the same poles."""
+    from pendulab.estimation import luenberger
+
+    hanging = load_linear_model("furuta-thesis-2.50")
+    poles = np.sort(np.array(printed_entry("furuta-observer", "poles")["printed"][0].split(), float))
+    L_printed = np.array([r.split() for r in printed_entry("furuta-observer", "L")["printed"]], float)
+    placed = np.sort(np.linalg.eigvals(hanging.A - L_printed @ hanging.C).real)
+    L = luenberger(hanging, poles).L
+    return (f"The printed L puts the eigenvalues of A − LC at {_vec(placed, 1)} rad/s, within "
+            f"{np.max(np.abs(placed / poles - 1)):.1%} of the printed poles (L is printed to 2–4 significant figures). "
+            f"pendulab's design for the same poles has first row [{L[0, 0]:.2f}, {L[0, 1]:.3f}] "
+            f"(`pendulab.estimation.luenberger`, continuous design).")
+
+
 def sections() -> list[str]:
-    return [motor_table(), gain_table()]
+    return [motor_table(), gain_table(), observer_line()]
 
 
 if __name__ == "__main__":

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from pendulab.analysis.linearize import linearize
-from pendulab.control import lqr
+from pendulab.control import lqr, pfl
+from pendulab.io.matrices import parse_matrix
 from pendulab.estimation import luenberger
 from pendulab.params import load_linear_model
 from pendulab.sim import simulate
+from pendulab.systems import resolve
 
 DOC = (Path(__file__).parents[1] / "docs" / "furuta.md").read_text()
 Q = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
@@ -61,13 +63,14 @@ def test_fivebar_tables_are_current():
     text = (Path(__file__).parents[1] / "docs" / "fivebar.md").read_text()
     assert mod.sections() in text
     assert mod.experiments_table() in text
+    assert mod.printed_model_table() in text and mod.divergence_line() in text
+    p, ci = mod.estimate()  # the shipped set lies within the estimate's rounding interval
+    shipped = resolve("fivebar-spherical", "cicese2020-printed").params.values
+    assert all(abs(shipped[n] - v) <= c for n, v, c in zip(mod.ESTIMATED, p, ci))
 
 
-def test_thesis_initial_state_folds_the_linkage():
-    from pendulab.control import pfl
+def test_table1_closed_loop_diverges_far_from_a_singular_configuration():
     from pendulab.errors import SimulationError
-    from pendulab.io.matrices import parse_matrix
-    from pendulab.systems import resolve
 
     plant = resolve("fivebar-spherical", "cicese2020")
     lin = linearize(plant, "upright")
@@ -76,22 +79,24 @@ def test_thesis_initial_state_folds_the_linkage():
     for ctrl in (K, pfl(plant, lin, K)):
         with pytest.raises(SimulationError, match="simulation stopped near t = .* non-finite") as info:
             simulate(plant, H0, duration=2.0, controller=ctrl)
-        assert 0 < info.value.partial.t.size < 2001 and np.all(np.isfinite(info.value.partial.x))
+        r = info.value.partial
+        assert 0 < r.t.size < 2001 and np.all(np.isfinite(r.x))
+        names = plant.compiled.full_names[: plant.compiled.nqf]
+        for x in r.x[np.abs(r.u).max(axis=1) < 1e4]:
+            q = dict(zip(names, plant.compiled.kinematics(x, plant.p)[0]))
+            assert abs(np.sin(q["q6"] - q["q2"])) > 0.3  # never near l2 l6 sin(q6 - q2) = 0
         r = simulate(plant, 0.01 * H0, duration=10.0, controller=ctrl)
         assert np.abs(r.x[-1, :4]).max() < 2e-3
 
 
-def test_light_pendulum_friction_recovers_from_thesis_state():
-    from pendulab.io.matrices import parse_matrix
-    from pendulab.systems import resolve
-
-    nominal = resolve("fivebar-spherical", "cicese2020")
-    plant = nominal.model.plant(nominal.params.with_values(fv3=0.002, fv4=0.002))
+def test_the_printed_set_recovers_from_the_thesis_state():
+    plant = resolve("fivebar-spherical", "cicese2020-printed")
     lin = linearize(plant, "upright")
     K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", 8, "Q"), np.eye(2))
-    r = simulate(plant, [0, 0.1, 0.01, -0.1, 0, 0, 0, 0], duration=10.0, controller=K)
-    assert np.abs(r.x[-1, :4]).max() < 1e-2
-    assert np.abs(r.u).max() < 2.0
+    for ctrl in (K, pfl(plant, lin, K)):
+        r = simulate(plant, [0, 0.1, 0.01, -0.1, 0, 0, 0, 0], duration=10.0, controller=ctrl)
+        assert np.abs(r.x[-1, :4]).max() < 1e-2
+        assert np.abs(r.u).max() < 2.0
 
 
 @pytest.mark.slow

@@ -46,7 +46,7 @@ def test_every_printed_number_of_a_case_is_reported_and_none_is_unexplained(repo
         assert any(q == label or q.startswith(label + "[") for q in listed), f"{case}: {quantity} is not reported"
     assert printed.tally(rep.thesis)["unexplained"] == 0, [c for c in rep.thesis if c.verdict == "unexplained"]
     for c in rep.thesis:  # a cause given for one entry is needed there: it does not agree without it
-        entry = next(e for q, e in printed._data()[case].items() if c.quantity.startswith(e.get("label", q)))
+        entry = next(e for q, e in printed._data()[c.case].items() if c.quantity.startswith(e.get("label", q)))
         key = c.quantity.rpartition("[")[2].rstrip("]")
         if key in entry.get("causes", {}):
             assert c.verdict == "explained", c
@@ -89,3 +89,20 @@ def test_the_printed_furuta_gain_is_lqr_on_the_upright_a_with_the_hanging_b():
     rows = printed.compare("furuta-lqr", "K", lqr(upright, Q, 1.0).K, hypothesis=K)
     assert [r.verdict for r in rows] == ["agrees", "explained", "explained", "explained"]
     assert np.linalg.eigvals(upright.A - upright.B @ K[None, :]).real.max() > 100  # it does not balance 2.52
+
+
+@pytest.mark.parametrize("case", ["fivebar-spherical-lqr", "fivebar-spherical-pfl", "fivebar-compound-lqr",
+                                  "fivebar-compound-pfl"])
+def test_thesis_b_models_and_gains_come_from_the_printed_set(case):
+    """Eqs. 94-104: Table 1 does not give them (the pendulum damping), cicese2020-printed does, to one unit in the
+    last printed digit, including the gains and the compound model the estimate did not use."""
+    rows = reproduce.fivebar_comparisons(case, case.rsplit("-", 1)[0])
+    listed = {r.quantity.partition("[")[0] for r in rows}
+    assert all(printed.printed(case, q).get("label", q) in listed for q in printed._data()[case])
+    assert printed.tally(rows)["unexplained"] == 0 and printed.tally(rows)["explained"] > len(rows) / 2
+
+
+def test_the_friction_identification_reports_the_printed_values(tmp_path):
+    rep = reproduce.run_case("fivebar-friction-id", tmp_path)
+    assert [r.printed for r in rep.thesis] == ["0.0040", "0.0533", "0.0285", "0.0369"]
+    assert printed.tally(rep.thesis)["unexplained"] == 0

@@ -10,9 +10,10 @@ A comparison's verdict is
 - ``agrees``: pendulab's number rounds to the printed digits;
 - ``explained``: it does not, and the cause holds. A cause may say what the thesis should have
   printed (``corrected``), may come with pendulab's computation of what the thesis did (the
-  report's ``hypothesis``), and may bound the difference (``within``, relative); the cause holds
-  when the hypothesis (else pendulab's number) agrees with the corrected (else the printed) value
-  to its digits, or within the bound. A cause with none of these is a statement the docs argue;
+  report's ``hypothesis``), and may bound the difference (``within``, relative; ``units``, in units
+  of the last printed digit); the cause holds when the hypothesis (else pendulab's number) agrees
+  with the corrected (else the printed) value to its digits, or within the bound. A cause with none
+  of these is a statement the docs argue;
 - ``unexplained``: it does not, and no cause holds.
 """
 
@@ -33,6 +34,7 @@ class Cause:
     text: str
     corrected: str | None = None  # what the thesis should have printed
     within: float | None = None  # bound on |value − target| / |target|
+    units: float | None = None  # bound on |value − target| in units of the target's last printed digit
 
 
 @dataclass(frozen=True)
@@ -63,12 +65,14 @@ class Comparison:
         c = self.cause
         if c is None:
             return "unexplained"
-        if c.corrected is None and c.within is None and self.hypothesis is None:
+        if c.corrected is None and c.within is None and c.units is None and self.hypothesis is None:
             return "explained"
         target = c.corrected if c.corrected is not None else self.printed
         candidate = self.pendulab if self.hypothesis is None else self.hypothesis
         if c.within is not None:
             ok = abs(candidate - float(target)) <= c.within * abs(float(target))
+        elif c.units is not None:
+            ok = abs(candidate - float(target)) <= c.units * 10.0 ** (-decimals(target)) * (1 + 1e-9)
         else:
             ok = agrees(target, candidate)
         return "explained" if ok else "unexplained"
@@ -105,7 +109,7 @@ def printed(case: str, quantity: str) -> dict:
 
 
 def _cause(entry) -> Cause | None:
-    return None if entry is None else Cause(entry["text"], entry.get("corrected"), entry.get("within"))
+    return None if entry is None else Cause(entry["text"], entry.get("corrected"), entry.get("within"), entry.get("units"))
 
 
 def compare(case: str, quantity: str, value, hypothesis=None, label: str | None = None) -> list[Comparison]:

@@ -21,13 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from pendulab import experiment
+from pendulab.analysis.linearize import linearize
 from pendulab.analysis.lti import controllability, observability
-from pendulab.control import lqr
+from pendulab.control import lqr, pfl
 from pendulab.estimation.luenberger import luenberger
 from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.identification.motor import characterize
+from pendulab.io.matrices import parse_matrix
 from pendulab.params import load_linear_model
-from pendulab.printed import compare, tally
+from pendulab.printed import compare, printed as printed_entry, tally
+from pendulab.systems import resolve
 from pendulab.version import __version__
 from pendulab.viz.animation import frames_of, write_html
 from pendulab.viz.plots import (
@@ -181,15 +184,53 @@ def _friction_rows(rep: Report, run, out: Path) -> None:
         for k, v in it["fit"].parameters.items():
             rep.numbers[f"{k} on {j} (identified)"] = v
             rep.numbers[f"{k} on {j} (true, simulated plant)"] = it["truth"][k]
-    rep.notes = ("The thesis identified a lab record (B §4.3.2), pendulab a simulated plant of known friction: the "
-                 "identified values are pendulab's against that plant's (key numbers), not against the thesis's.")
+    for k in ("fv", "fc", "sigma0"):
+        if _has_printed(rep.case, k):
+            rep.thesis += compare(rep.case, k, [[run.identification[j]["fit"].parameters[k] for j in ("q1", "q5")]])
+    rep.notes = ("The thesis identified a lab record (B §4.3), pendulab a simulated plant of known friction: the "
+                 "identified values are pendulab's against that plant's (key numbers), beside the thesis's.")
+
+
+def _fivebar_design(system: str, parameter_set: str):
+    """``(lin, K, pfl)`` of thesis B's design (Q = blockdiag(8 I, 0.2 I), R = I) on ``system`` with the set."""
+    plant = resolve(system, parameter_set)
+    lin = linearize(plant, "upright")
+    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", lin.nx, "Q"), np.eye(lin.nu))
+    return lin, K, pfl(plant, lin, K)
+
+
+def _has_printed(case: str, quantity: str) -> bool:
+    try:
+        printed_entry(case, quantity)
+    except KeyError:
+        return False
+    return True
+
+
+def fivebar_comparisons(case: str, system: str) -> list:
+    """Eqs. 94-104 of ``case`` beside pendulab's design on Table 1, the hypothesis on the set cicese2020-printed."""
+    (lin, K, P), (lin_h, K_h, P_h) = _fivebar_design(system, "cicese2020"), _fivebar_design(system, "cicese2020-printed")
+    n = lin.nx // 2
+    lqr_case, rows = f"{system}-lqr", []
+    if case == lqr_case:
+        rows += compare(case, "A", lin.A, hypothesis=lin_h.A)
+        if _has_printed(case, "B"):  # printed as the torques on every joint
+            joints = lambda B, act: np.column_stack([B[:, list(act).index(j)] if j in act else np.zeros(lin.nx)  # noqa: E731
+                                                     for j in range(n)])
+            rows += compare(case, "B", joints(lin.B, P.actuated), hypothesis=joints(lin_h.B, P_h.actuated))
+    else:
+        unactuated = [j for j in range(n) if j not in P.actuated]
+        rows += compare(case, "Lambda1", P.Lam[:, unactuated], hypothesis=P_h.Lam[:, unactuated])
+        rows += compare(case, "Lambda2", P.Lam[:, n:], hypothesis=P_h.Lam[:, n:])
+        rows += compare(case, "Lambda3", P.Lam3, hypothesis=P_h.Lam3)
+    return rows + compare(lqr_case, "K", K.K, hypothesis=K_h.K)  # the PFL's outer loop uses the same K (B §5.5)
 
 
 def _fivebar_lqr_rows(rep: Report, run, out: Path) -> None:
-    K = run.controller.K
-    for (i, j), k in np.ndenumerate(K):
+    rep.thesis += fivebar_comparisons(rep.case, run.result.meta["model"])
+    for (i, j), k in np.ndenumerate(run.controller.K):
         if abs(k) > 1e-9:
-            rep.numbers[f"gain K[{i + 1},{j + 1}]"] = float(k)
+            rep.numbers[f"gain K[{i + 1},{j + 1}] of the run's design"] = float(k)
 
 
 def _swingup_rows(rep: Report, run, out: Path) -> None:

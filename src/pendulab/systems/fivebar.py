@@ -193,7 +193,7 @@ def _system(system_id: str, title: str, source: str, equilibrium: str) -> System
         id=system_id, title=title, source=source, params=PARAMS,
         variants={"thesis": "thesis B model (slender planar links, hollow-cylinder pendulum)"},
         build=lambda variant, branch="thesis": build(system_id, branch),
-        parameter_sets={"cicese2020": "thesis", "cicese2020-lowfriction": "thesis"}, equilibria={equilibrium: rest},
+        parameter_sets={"cicese2020": "thesis", "cicese2020-lowfriction": "thesis", "cicese2020-printed": "thesis"}, equilibria={equilibrium: rest},
         angles={"fivebar": (0, 1), "fivebar-compound": (0, 1, 2)}.get(system_id, (0, 1, 2, 3)),
         sign_conventions="planar angles absolute, CCW about Z; q3, q4 relative to link 2 (B eqs. 22-25)",
         options={"branch": "thesis"}, compiled_class=ConstrainedCompiledModel,
