@@ -10,6 +10,7 @@ from pendulab.analysis.linearize import linearize
 from pendulab.control import lqr, pfl
 from pendulab.io.matrices import parse_matrix
 from pendulab.printed import compare, decimals, printed as printed_entry
+from pendulab.reproduce import fivebar_design
 from pendulab.systems import resolve
 
 
@@ -96,13 +97,13 @@ def printed_model_table() -> str:
     p, ci = estimate()
     table1, shipped = resolve("fivebar-spherical", "cicese2020").params, resolve("fivebar-spherical", "cicese2020-printed").params
     rows = ["| parameter | Table 1 | estimated from eqs. 94-95 (95 % of the rounding) | cicese2020-printed |", "|---|---|---|---|"]
-    rows += [f"| {n} | {table1.values[n]:.6g} | {v:.6g} ± {c:.2g} | {shipped.values[n]:.6g} |"
+    rows += [f"| {n} | {table1.values[n]:.7g} | {v:.7g} ± {c:.2g} | {shipped.values[n]:.7g} |"
              for n, v, c in zip(ESTIMATED, p, ci)]
     checks = ["", "| printed | entries | agree to the printed digits, Table 1 | within one unit of the last digit, "
               "cicese2020-printed |", "|---|---|---|---|"]
     for system, rows_of in (("fivebar-spherical", ("A", "B", "K", "Lambda1", "Lambda2", "Lambda3")),
                             ("fivebar-compound", ("A", "K", "Lambda1", "Lambda2", "Lambda3"))):
-        (lin, K, P), (lin_h, K_h, P_h) = (_design(system, s) for s in ("cicese2020", "cicese2020-printed"))
+        (lin, K, P), (lin_h, K_h, P_h) = (fivebar_design(system, s) for s in ("cicese2020", "cicese2020-printed"))
         n = lin.nx // 2
         free = [j for j in range(n) if j not in P.actuated]
         values = lambda lin, K, P: {"A": lin.A, "K": K.K, "Lambda1": P.Lam[:, free], "Lambda2": P.Lam[:, n:],  # noqa: E731
@@ -126,7 +127,7 @@ def divergence_line() -> str:
     from pendulab.sim import simulate
 
     plant = resolve("fivebar-spherical", "cicese2020")
-    lin, K, _ = _design("fivebar-spherical", "cicese2020")
+    lin, K, _ = fivebar_design("fivebar-spherical", "cicese2020")
     try:
         simulate(plant, H0, duration=2.0, controller=K)
         return "The Table 1 closed loop converges from H(0)."
@@ -146,13 +147,6 @@ def divergence_line() -> str:
             f"|sin(q6 − q2)| ≥ {min(gap):.2f} (0 is singular). The linear closed loop "
             f"from the same state swings link 1 by up to {np.abs(linear.x[:, 0]).max():.2f} rad: the nonlinear "
             "loop leaves the region where the linearization holds, and diverges.")
-
-
-def _design(system: str, parameter_set: str):
-    plant = resolve(system, parameter_set)
-    lin = linearize(plant, "upright")
-    K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", lin.nx, "Q"), np.eye(lin.nu))
-    return lin, K, pfl(plant, lin, K)
 
 
 def sections() -> str:

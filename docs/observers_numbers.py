@@ -15,9 +15,17 @@ ID_RUNS = ("fivebar-friction-id", "fivebar-friction-id-dahl")
 
 def checks_table() -> str:
     rows = ["| experiment | check | pendulab | limit |", "|---|---|---|---|"]
+    held = {}
     for name in OBSERVER_RUNS:
-        for c in experiment.run(name).checks:
+        run = experiment.run(name)
+        for c in run.checks:
             rows.append(f"| {name} | {c.name.replace('|', '∣')} | {c.value:.3g} | {c.limit:.3g} |")
+        if name.startswith("fivebar-spherical"):
+            r = run.result
+            held[name] = np.abs(r.x[r.t >= r.t[-1] - 5.0, : r.x.shape[1] // 2]).max()
+    rows += ["", "With the observer in the loop the spherical-pendulum runs do not settle: they hold an oscillation, "
+             "the largest ∣position∣ over their last 5 s being " + ", ".join(f"{v:.3g} rad ({n})" for n, v in held.items())
+             + ". Their final deviation is a sample of it; the check bounds the oscillation."]
     return "\n".join(rows)
 
 

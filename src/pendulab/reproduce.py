@@ -191,7 +191,7 @@ def _friction_rows(rep: Report, run, out: Path) -> None:
                  "identified values are pendulab's against that plant's (key numbers), beside the thesis's.")
 
 
-def _fivebar_design(system: str, parameter_set: str):
+def fivebar_design(system: str, parameter_set: str):
     """``(lin, K, pfl)`` of thesis B's design (Q = blockdiag(8 I, 0.2 I), R = I) on ``system`` with the set."""
     plant = resolve(system, parameter_set)
     lin = linearize(plant, "upright")
@@ -209,7 +209,7 @@ def _has_printed(case: str, quantity: str) -> bool:
 
 def fivebar_comparisons(case: str, system: str) -> list:
     """Eqs. 94-104 of ``case`` beside pendulab's design on Table 1, the hypothesis on the set cicese2020-printed."""
-    (lin, K, P), (lin_h, K_h, P_h) = _fivebar_design(system, "cicese2020"), _fivebar_design(system, "cicese2020-printed")
+    (lin, K, P), (lin_h, K_h, P_h) = fivebar_design(system, "cicese2020"), fivebar_design(system, "cicese2020-printed")
     n = lin.nx // 2
     lqr_case, rows = f"{system}-lqr", []
     if case == lqr_case:
