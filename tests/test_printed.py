@@ -4,12 +4,12 @@ import json
 
 import numpy as np
 import pytest
+from test_cli import cli
 
 from pendulab import printed, reproduce
 from pendulab.control import lqr
 from pendulab.params import load_linear_model
 from pendulab.printed import Cause, Comparison, agrees, decimals
-from test_cli import cli
 
 CASES = ["motor-characterization", "furuta-observer", "furuta-lqr"]
 

@@ -12,15 +12,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli import cli
 
 from pendulab import experiment
+from pendulab.errors import ConfigError
+from pendulab.io.records import read_columns
 from pendulab.rig import protocol
 from pendulab.rig.board import Board, Pty
 from pendulab.rig.host import HostLoop
-from pendulab.errors import ConfigError
-from pendulab.io.records import read_columns
 from pendulab.sim import simulate
-from test_cli import cli
 
 SHIPPED = Path(experiment.__file__).parents[1] / "experiments" / "furuta-rig.toml"
 

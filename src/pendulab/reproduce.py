@@ -15,7 +15,7 @@ from __future__ import annotations
 import base64
 import html
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +24,8 @@ from pendulab import experiment
 from pendulab.analysis.linearize import linearize
 from pendulab.analysis.lti import controllability, observability
 from pendulab.control import lqr, pfl
-from pendulab.estimation.luenberger import luenberger
 from pendulab.errors import ConfigError, unknown_key_error
+from pendulab.estimation.luenberger import luenberger
 from pendulab.identification.motor import characterize
 from pendulab.io.matrices import parse_matrix
 from pendulab.params import load_linear_model
@@ -141,8 +141,8 @@ def _printed_matrix_rows(rep: Report, model: str, quantities) -> None:
 def _furuta_lqr_rows(rep: Report, run, out: Path) -> None:
     _printed_matrix_rows(rep, "furuta-thesis-2.52", ("controllability_2_53", "observability_2_57"))
     Q = 100 * np.diag([25.0, 25, 1, 1])
-    upright, hanging = load_linear_model("furuta-thesis-2.52"), load_linear_model("furuta-thesis-2.50")
-    mixed = replace(upright, B=hanging.B)  # the hypothesis: the A of 2.52 with the B of 2.50
+    upright = load_linear_model("furuta-thesis-2.52")
+    mixed = load_linear_model("furuta-thesis-2.52-lqr")  # the hypothesis: the A of 2.52 with the B of 2.50
     rep.thesis += compare(rep.case, "K", lqr(upright, Q, 1.0).K, hypothesis=lqr(mixed, Q, 1.0).K)
     for j, k in enumerate(run.controller.K[0]):
         rep.numbers[f"LQR gain K[{j + 1}] on the table-derived model"] = float(k)
