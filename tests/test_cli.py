@@ -110,7 +110,7 @@ def test_identify_motor_with_user_files_and_plot(tmp_path):
     lr = tmp_path / "lr.csv"
     lr.write_text("# my test\nvoltage_V,current_A\n1,0.1\n2,0.2\n3,0.31\n")
     st = tmp_path / "st.csv"
-    st.write_text("voltage_V,torque_Nm\n1,0.01\n2,0.02\n")
+    st.write_text("voltage_V,torque_Nm\n1,0.01\n2,0.02\n3,0.03\n")
     png = tmp_path / "motor.png"
     d = json.loads(cli("identify", "motor", "--locked-rotor", str(lr), "--static", str(st), "--plot", str(png),
                        "--json").stdout)
@@ -120,6 +120,11 @@ def test_identify_motor_with_user_files_and_plot(tmp_path):
     bad.write_text("voltage_V,current_A\n1,0.1\n2,x\n")
     out = cli("identify", "motor", "--locked-rotor", str(bad), check=False)
     assert out.returncode == 2 and "row 2, column 'current_A'" in out.stderr
+    for text, match in (("1,nan\n2,0.2\n3,0.3\n", "row 1, column 'current_A' = nan: must be a finite number"),
+                        ("1,0.1\n2,0.2\n", "2 rows: a regression with an intercept needs at least 3")):
+        bad.write_text("voltage_V,current_A\n" + text)
+        out = cli("identify", "motor", "--locked-rotor", str(bad), check=False)
+        assert out.returncode == 2 and match in out.stderr and "Traceback" not in out.stderr
 
 
 def test_identify_friction_on_a_recorded_run(tmp_path):

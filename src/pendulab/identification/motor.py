@@ -19,6 +19,7 @@ from importlib import resources
 
 import numpy as np
 
+from pendulab.errors import ConfigError
 from pendulab.io.records import parse_columns
 
 RATED_VOLTAGE = 24.0  # V, F Table 3.1
@@ -121,12 +122,26 @@ class MotorCharacterization:
         return {"R": est["R"], "km": est["km"], "ke": ke, "mgl": self.mgl}
 
 
+def _checked(table: dict, columns: tuple, what: str) -> dict:
+    """``table`` if its ``columns`` are there, finite, and at least 3 rows long (an intercept and a slope leave
+    the fit one degree of freedom for its interval)."""
+    for c in columns:
+        if c not in table:
+            raise ConfigError(f"{what}: no column {c!r} (it needs {', '.join(columns)})")
+        v = np.asarray(table[c], float)
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise ConfigError(f"{what}: row {bad[0] + 1}, column {c!r} = {v[bad[0]]}: must be a finite number")
+    if len(table[columns[0]]) < 3:
+        raise ConfigError(f"{what}: {len(table[columns[0]])} rows: a regression with an intercept needs at least 3")
+    return table
+
+
 def characterize(locked_rotor: dict | None = None, static: dict | None = None) -> MotorCharacterization:
     """Fit R and km/R from the locked-rotor and static-deflection tables (default: thesis F's)."""
-    lr = locked_rotor or read_table("motor_locked_rotor.csv")
-    st = static or read_table("motor_static_deflection.csv")
-    if "torque_Nm" not in st:
-        raise ValueError("static-deflection data need torque_Nm (m g l sin phi)")
+    lr = _checked(locked_rotor or read_table("motor_locked_rotor.csv"), ("voltage_V", "current_A"), "locked-rotor table")
+    st = _checked(static or read_table("motor_static_deflection.csv"), ("voltage_V", "torque_Nm"),
+                  "static-deflection table")
     return MotorCharacterization(
         resistance=LineFit.fit(lr["current_A"], lr["voltage_V"]),
         torque_per_volt=LineFit.fit(st["voltage_V"], st["torque_Nm"]),
