@@ -46,7 +46,8 @@ class HostLoop:
                               "model_at = 'plant' or continuous = true), which a host does not have")
         config = dataclasses.replace(loop.config, blocks=blocks, host=True, friction=False, nxp=loop.plant.nx,
                                      decimated=False, injected={g: f for b in blocks for g, f in b.functions.items()})
-        self.module = dataclasses.replace(loop, config=config).module
+        decision = dataclasses.replace(loop, config=config)
+        self.module = decision.module
         keys = {b.key: b for b in loop.blocks}
         sat = keys.get("saturation")
         self.u_min = sat.params.u_min if sat else np.full(loop.L.u_ref.size, -np.inf)
@@ -54,7 +55,7 @@ class HostLoop:
         self.delay = keys["input_delay"].params.n if "input_delay" in keys else 1
         self.loop, self.blocks = loop, blocks
         self.p = np.asarray(setup.plant.p, float) if hasattr(setup.plant, "p") else np.zeros(0)
-        self.records = dataclasses.replace(loop, config=config).records(1)
+        self.records = decision.records(1)
         nx, nu, nq = loop.L.x_ref.size, loop.L.u_ref.size, loop.notes["nq"]
         self.signals = [np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nu), np.zeros(nq),
                         np.zeros(nq)]  # x (never read: feedback is the estimate), e, xh, d, v, w, gh
