@@ -7,10 +7,8 @@ docs/fivebar.md contains exactly this output.
 import numpy as np
 
 from pendulab.analysis.linearize import linearize
-from pendulab.control import lqr, pfl
-from pendulab.io.matrices import parse_matrix
-from pendulab.printed import compare, decimals, printed as printed_entry
-from pendulab.reproduce import fivebar_design
+from pendulab.printed import decimals, printed as printed_entry
+from pendulab.reproduce import fivebar_comparisons, fivebar_design
 from pendulab.systems import resolve
 
 
@@ -101,20 +99,15 @@ def printed_model_table() -> str:
              for n, v, c in zip(ESTIMATED, p, ci)]
     checks = ["", "| printed | entries | agree to the printed digits, Table 1 | within one unit of the last digit, "
               "cicese2020-printed |", "|---|---|---|---|"]
-    for system, rows_of in (("fivebar-spherical", ("A", "B", "K", "Lambda1", "Lambda2", "Lambda3")),
-                            ("fivebar-compound", ("A", "K", "Lambda1", "Lambda2", "Lambda3"))):
-        (lin, K, P), (lin_h, K_h, P_h) = (fivebar_design(system, s) for s in ("cicese2020", "cicese2020-printed"))
-        n = lin.nx // 2
-        free = [j for j in range(n) if j not in P.actuated]
-        values = lambda lin, K, P: {"A": lin.A, "K": K.K, "Lambda1": P.Lam[:, free], "Lambda2": P.Lam[:, n:],  # noqa: E731
-                                    "Lambda3": P.Lam3, "B": np.insert(lin.B, [1, 1], 0.0, axis=1)}
-        v, h = values(lin, K, P), values(lin_h, K_h, P_h)
-        for q in rows_of:
-            case = f"{system}-{'lqr' if q in ('A', 'B', 'K') else 'pfl'}"
-            rs = compare(case, q, v[q], hypothesis=h[q])
+    for system in ("fivebar-spherical", "fivebar-compound"):  # the comparisons the reports make, per quantity
+        groups = {}
+        for case in (f"{system}-lqr", f"{system}-pfl"):
+            for r in fivebar_comparisons(case, system):
+                groups.setdefault(r.quantity.partition("[")[0], {})[r.quantity] = r  # K is in both: once
+        for label, by_entry in groups.items():
+            rs = list(by_entry.values())
             within = sum(abs(r.hypothesis - r.value) <= 2 * 0.5 * 10.0 ** -decimals(r.printed) * (1 + 1e-9) for r in rs)
-            checks.append(f"| {rs[0].quantity.partition('[')[0]} | {len(rs)} | {sum(r.verdict == 'agrees' for r in rs)} "
-                          f"| {within} |")
+            checks.append(f"| {label} | {len(rs)} | {sum(r.verdict == 'agrees' for r in rs)} | {within} |")
     return "\n".join(rows + ["", single_parameter_line()] + checks)
 
 
@@ -152,11 +145,8 @@ def divergence_line() -> str:
 def sections() -> str:
     out = []
     for name in ("fivebar-spherical", "fivebar-compound"):
-        plant = resolve(name, "cicese2020")
-        lin = linearize(plant, "upright")
+        lin, K, P = fivebar_design(name, "cicese2020")
         n = lin.nx // 2
-        K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", lin.nx, "Q"), np.eye(lin.nu))
-        P = pfl(plant, lin, K)
         ev = ", ".join(f"{e.real:.4g}{e.imag:+.3g}j" if abs(e.imag) > 1e-9 else f"{e.real:.4g}"
                        for e in np.sort_complex(K.closed_loop_eigenvalues))
         out += [

@@ -108,6 +108,11 @@ def printed(case: str, quantity: str) -> dict:
     return _data()[case][quantity]
 
 
+def has(case: str, quantity: str) -> bool:
+    """Whether the thesis prints ``quantity`` for ``case``."""
+    return quantity in _data().get(case, {})
+
+
 def _cause(entry) -> Cause | None:
     return None if entry is None else Cause(entry["text"], entry.get("corrected"), entry.get("within"), entry.get("units"))
 

@@ -29,7 +29,7 @@ from pendulab.estimation.luenberger import luenberger
 from pendulab.identification.motor import characterize
 from pendulab.io.matrices import parse_matrix
 from pendulab.params import load_linear_model
-from pendulab.printed import compare, printed as printed_entry, tally
+from pendulab.printed import compare, has as has_printed, tally
 from pendulab.systems import resolve
 from pendulab.version import __version__
 from pendulab.viz.animation import frames_of, write_html
@@ -185,7 +185,7 @@ def _friction_rows(rep: Report, run, out: Path) -> None:
             rep.numbers[f"{k} on {j} (identified)"] = v
             rep.numbers[f"{k} on {j} (true, simulated plant)"] = it["truth"][k]
     for k in ("fv", "fc", "sigma0"):
-        if _has_printed(rep.case, k):
+        if has_printed(rep.case, k):
             rep.thesis += compare(rep.case, k, [[run.identification[j]["fit"].parameters[k] for j in ("q1", "q5")]])
     rep.notes = ("The thesis identified a lab record (B §4.3), pendulab a simulated plant of known friction: the "
                  "identified values are pendulab's against that plant's (key numbers), beside the thesis's.")
@@ -199,14 +199,6 @@ def fivebar_design(system: str, parameter_set: str):
     return lin, K, pfl(plant, lin, K)
 
 
-def _has_printed(case: str, quantity: str) -> bool:
-    try:
-        printed_entry(case, quantity)
-    except KeyError:
-        return False
-    return True
-
-
 def fivebar_comparisons(case: str, system: str) -> list:
     """Eqs. 94-104 of ``case`` beside pendulab's design on Table 1, the hypothesis on the set cicese2020-printed."""
     (lin, K, P), (lin_h, K_h, P_h) = fivebar_design(system, "cicese2020"), fivebar_design(system, "cicese2020-printed")
@@ -214,7 +206,7 @@ def fivebar_comparisons(case: str, system: str) -> list:
     lqr_case, rows = f"{system}-lqr", []
     if case == lqr_case:
         rows += compare(case, "A", lin.A, hypothesis=lin_h.A)
-        if _has_printed(case, "B"):  # printed as the torques on every joint
+        if has_printed(case, "B"):  # printed as the torques on every joint
             joints = lambda B, act: np.column_stack([B[:, list(act).index(j)] if j in act else np.zeros(lin.nx)  # noqa: E731
                                                      for j in range(n)])
             rows += compare(case, "B", joints(lin.B, P.actuated), hypothesis=joints(lin_h.B, P_h.actuated))
