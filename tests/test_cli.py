@@ -121,7 +121,8 @@ def test_identify_motor_with_user_files_and_plot(tmp_path):
     out = cli("identify", "motor", "--locked-rotor", str(bad), check=False)
     assert out.returncode == 2 and "row 2, column 'current_A'" in out.stderr
     for text, match in (("1,nan\n2,0.2\n3,0.3\n", "row 1, column 'current_A' = nan: must be a finite number"),
-                        ("1,0.1\n2,0.2\n", "2 rows: a regression with an intercept needs at least 3")):
+                        ("1,0.1\n2,0.2\n", "2 rows: a regression with an intercept needs at least 3"),
+                        ("0,0\n0,0\n0,0\n", "column 'voltage_V' takes the one value 0: a regression needs it to vary")):
         bad.write_text("voltage_V,current_A\n" + text)
         out = cli("identify", "motor", "--locked-rotor", str(bad), check=False)
         assert out.returncode == 2 and match in out.stderr and "Traceback" not in out.stderr

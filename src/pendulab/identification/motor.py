@@ -123,8 +123,8 @@ class MotorCharacterization:
 
 
 def _checked(table: dict, columns: tuple, what: str) -> dict:
-    """``table`` if its ``columns`` are there, finite, and at least 3 rows long (an intercept and a slope leave
-    the fit one degree of freedom for its interval)."""
+    """``table`` if its ``columns`` are there, finite, not constant, and at least 3 rows long (an intercept and
+    a slope leave the fit one degree of freedom for its interval)."""
     for c in columns:
         if c not in table:
             raise ConfigError(f"{what}: no column {c!r} (it needs {', '.join(columns)})")
@@ -132,6 +132,8 @@ def _checked(table: dict, columns: tuple, what: str) -> dict:
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             raise ConfigError(f"{what}: row {bad[0] + 1}, column {c!r} = {v[bad[0]]}: must be a finite number")
+        if np.unique(v).size < 2:  # every column is a regressor of one of the fits
+            raise ConfigError(f"{what}: column {c!r} takes the one value {v[0]:g}: a regression needs it to vary")
     if len(table[columns[0]]) < 3:
         raise ConfigError(f"{what}: {len(table[columns[0]])} rows: a regression with an intercept needs at least 3")
     return table
