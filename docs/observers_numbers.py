@@ -6,10 +6,12 @@ docs/observers.md contains exactly this output.
 
 import numpy as np
 
-from pendulab import experiment
+from pendulab import experiment, reproduce
+from pendulab.estimation.model_observer import UNCERTAINTY_ORDERS
 
 OBSERVER_RUNS = ("fivebar-observer", "fivebar-observer-fast", "fivebar-spherical-lqr-observer",
-                 "fivebar-spherical-pfl-observer", "fivebar-compound-lqr-observer", "fivebar-compound-pfl-observer")
+                 "fivebar-spherical-pfl-observer", "fivebar-compound-lqr-observer", "fivebar-compound-pfl-observer-calm",
+                 "fivebar-compound-pfl-observer")
 ID_RUNS = ("fivebar-friction-id", "fivebar-friction-id-dahl")
 
 
@@ -57,24 +59,48 @@ def margin_table() -> str:
 
 def filter_order_table() -> str:
     """NRMSE of γ̂ on q1 (t ≥ 1 s) when the low-pass acts on the force (pendulab) or on the
-    acceleration injection before multiplying by M̂ (the thesis's order, B eq. 50), same run."""
-    from pendulab.estimation.filters import Butterworth
-
+    injection before multiplying by M̂ (the thesis's order, B eq. 50): the run in each order (γ̂ does not act
+    on these open-loop runs, so the motion is the same)."""
     rows = ["| experiment | filter the force −M̂ C3 sign e1 (pendulab) | filter C3 sign e1, then × −M̂ (thesis) |",
             "|---|---|---|"]
     for name in ("fivebar-observer", "fivebar-observer-fast"):
-        run = experiment.run(name)
-        r, obs = run.result, run.observer
-        M = np.array([obs.plant.compiled.mass(x, obs.p) for x in r.xhat])
-        acc = -np.linalg.solve(M, r.injection[..., None])[..., 0]  # mean C3 sign(e1) per period
-        low = Butterworth(obs.wc).filter(r.t, acc)  # row k: after the input of period k, as γ̂ at k + 1
-        thesis = -np.einsum("kij,kj->ki", M, np.vstack([np.zeros((1, acc.shape[1])), low[:-1]]))
+        runs = {o: reproduce.run_in_order(name, o) for o in UNCERTAINTY_ORDERS}
+        r = runs[UNCERTAINTY_ORDERS[0]].result
         gamma = 0.15 * np.sin(2 * np.pi * r.t)
         k = r.t >= 1.0
 
         def nrmse(g):
             return np.sqrt(np.mean((g[k, 0] - gamma[k]) ** 2)) / np.ptp(gamma[k])
-        rows.append(f"| {name} | {nrmse(r.gamma_hat):.3f} | {nrmse(thesis):.3f} |")
+        rows.append(f"| {name} | " + " | ".join(f"{nrmse(g.result.gamma_hat):.3f}" for g in runs.values()) + " |")
+    return "\n".join(rows)
+
+
+LOOP_RUNS = ("fivebar-spherical-lqr-observer", "fivebar-spherical-pfl-observer", "fivebar-compound-lqr-observer",
+             "fivebar-compound-pfl-observer-calm", "fivebar-compound-pfl-observer")
+
+
+def loop_order_table() -> str:
+    """B §5.5 with the observer in the loop: γ̂ in both orders on each run's motion, and each loop run in both."""
+    a, b = UNCERTAINTY_ORDERS
+    rows = ["| experiment (B figures) | joint | peak ∣γ̂∣, N·m | largest ∣γ̂ difference∣ of the orders, N·m | "
+            "RMS difference / RMS γ̂, t ≥ 1 s |", "|---|---|---|---|---|"]
+    held = []
+    for name in LOOP_RUNS:
+        run = experiment.run(name)
+        r, replay = run.result, reproduce.order_replay(run)
+        figs = experiment.load(name)["description"].split("(Figs. ")[1].split(")")[0]
+        k = r.t >= 1.0
+        for i, n in enumerate(r.output_names):
+            ga, d = replay[a][:, i], replay[b][:, i] - replay[a][:, i]
+            rows.append(f"| {name} ({figs}) | {n} | {np.abs(ga).max():.3g} | {np.abs(d).max():.2g} | "
+                        f"{np.sqrt(np.mean(d[k] ** 2) / np.mean(ga[k] ** 2)):.1%} |")
+        other = reproduce.run_in_order(name, b)
+        late = r.t >= r.t[-1] - 5.0
+        held.append(f"{name}: {np.abs(r.x[late, : r.x.shape[1] // 2]).max():.3g} / "
+                    f"{np.abs(other.result.x[late, : r.x.shape[1] // 2]).max():.3g} rad "
+                    f"({'passes' if other.passed else 'fails'} its checks in the thesis's order)")
+    rows += ["", f"Each loop run in the two orders ({a} / {b}), largest ∣position∣ over its last 5 s: "
+             + "; ".join(held) + "."]
     return "\n".join(rows)
 
 
@@ -108,7 +134,8 @@ def ablation_table() -> str:
 
 
 def sections() -> list[str]:
-    return [margin_table(), filter_order_table(), checks_table(), identification_table(), ablation_table()]
+    return [margin_table(), filter_order_table(), loop_order_table(), checks_table(), identification_table(),
+            ablation_table()]
 
 
 if __name__ == "__main__":

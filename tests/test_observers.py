@@ -23,10 +23,12 @@ def _gamma(t):
     return np.column_stack([0.15 * np.sin(2 * np.pi * t), 0 * t])
 
 
-@pytest.mark.parametrize("continuous, model_at", [(False, "estimate"), (False, "measured"), (True, "plant")])
-def test_kernel_equals_reference_with_observer_and_friction(fivebar, continuous, model_at):
+@pytest.mark.parametrize("continuous, model_at, order", [(False, "estimate", "multiply-then-filter"),
+                                                        (False, "measured", "filter-then-multiply"),
+                                                        (True, "plant", "multiply-then-filter")])
+def test_kernel_equals_reference_with_observer_and_friction(fivebar, continuous, model_at, order):
     obs = sliding_mode_observer(fivebar, [100, 100], [2500, 2500], [150, 60], wc=80.0, model_at=model_at,
-                                continuous=continuous)
+                                continuous=continuous, uncertainty_order=order)
     fr = JointFriction({"q1": (Coulomb(0.01),), "q5": (Dahl(2.0, 0.02),)})
     kw = dict(duration=0.3, dt=1e-3, substeps=2, observer=obs, xhat0=[0.01, -0.01, 0, 0], friction=fr,
               encoder=Encoder(), u_ff=lambda t: [0.05 * np.sin(6 * t), 0.1 * np.cos(4 * t)],
@@ -44,6 +46,32 @@ def test_offline_observer_is_the_loops_observer(fivebar):
     rec = observe(obs, r.t, r.y, r.u, xhat0=[0.02, 0, 0, 0])
     np.testing.assert_allclose(rec.xhat, r.xhat, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.gamma_hat, r.gamma_hat, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", ["multiply-then-filter", "filter-then-multiply"])
+def test_uncertainty_orders_filter_the_named_factor(fivebar, order):
+    """γ̂ at sample k + 1 is the low-pass of the period-k force (pendulab's order) or −M̂(x̂ at k + 1) times the
+    low-pass of the period-k injection C3 sign(e1) (B eq. 50's), rebuilt here from the recorded injection."""
+    from pendulab.estimation.filters import Butterworth
+
+    obs = sliding_mode_observer(fivebar, [100, 100], [2500, 2500], [300, 40], wc=50.0, uncertainty_order=order)
+    r = simulate(fivebar, np.zeros(4), duration=1.0, substeps=2, observer=obs, xhat0=[0.02, 0, 0, 0],
+                 disturbance=lambda t: -_gamma(np.array([t]))[0], u_ff=lambda t: [0.1 * np.sin(5 * t), 0.0])
+    M = np.array([fivebar.compiled.mass(x, fivebar.p) for x in r.xhat])
+    if order == "multiply-then-filter":
+        low = Butterworth(50.0).filter(r.t, r.injection)
+    else:
+        acc = -np.linalg.solve(M[1:], r.injection[:-1, :, None])[..., 0]  # period k's force is −M̂(x̂ at k + 1) a
+        low = -np.einsum("kij,kj->ki", M[1:], Butterworth(50.0).filter(r.t[:-1], acc))
+        low = np.vstack([low, np.zeros((1, 2))])
+    np.testing.assert_allclose(r.gamma_hat[1:], low[:-1], rtol=1e-9, atol=1e-12)
+    other = "filter-then-multiply" if order == "multiply-then-filter" else "multiply-then-filter"
+    r2 = simulate(fivebar, np.zeros(4), duration=1.0, substeps=2, xhat0=[0.02, 0, 0, 0],
+                  observer=sliding_mode_observer(fivebar, [100, 100], [2500, 2500], [300, 40], wc=50.0,
+                                                 uncertainty_order=other),
+                  disturbance=lambda t: -_gamma(np.array([t]))[0], u_ff=lambda t: [0.1 * np.sin(5 * t), 0.0])
+    np.testing.assert_array_equal(r2.xhat, r.xhat)  # the order changes the estimate γ̂ only
+    assert np.abs(r2.gamma_hat - r.gamma_hat).max() > 1e-4
 
 
 @pytest.mark.parametrize("name", ["fivebar-observer", "fivebar-observer-fast"])

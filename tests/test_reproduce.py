@@ -84,3 +84,23 @@ def test_reproduce_all_is_the_test_of_record(tmp_path):
     assert res.exit_code == 0, res.output
     index = (tmp_path / "index.html").read_text()
     assert f"{len(reproduce.CASES)} of {len(reproduce.CASES)} cases pass" in index and "0 differ unexplained" in index
+
+
+@pytest.mark.slow
+def test_observer_in_the_loop_reports_set_the_printed_design_beside_both_orders(tmp_path):
+    """B §5.5.2 (Figs. 32-34): the printed gains of eqs. 100 and 104, γ̂ in both filter orders on the run's motion
+    (the replay in the run's own order is the run's γ̂ bit for bit), and the loop run in each order."""
+    import numpy as np
+
+    from pendulab import experiment, printed
+
+    rep = reproduce.run_case("fivebar-compound-pfl-observer-calm", tmp_path)
+    assert rep.passed and printed.tally(rep.thesis)["unexplained"] == 0
+    assert {r.source for r in rep.thesis} == {"B eq. 100", "B eq. 104"}
+    assert (tmp_path / rep.case / "uncertainty.png").exists()
+    assert sum("on the same motion" in k for k in rep.numbers) == 3
+    assert sum("loop with γ̂" in k for k in rep.numbers) == 2 and "filter-then-multiply" in rep.notes
+    run = experiment.run("fivebar-compound-pfl-observer-calm")
+    replay = reproduce.order_replay(run)
+    np.testing.assert_array_equal(replay["multiply-then-filter"], run.result.gamma_hat)
+    assert 0 < np.abs(replay["filter-then-multiply"] - run.result.gamma_hat).max() < 0.05 * np.abs(run.result.gamma_hat).max()

@@ -15,7 +15,7 @@ from __future__ import annotations
 import base64
 import html
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +26,12 @@ from pendulab.analysis.lti import controllability, observability
 from pendulab.control import lqr, pfl
 from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation.luenberger import luenberger
+from pendulab.estimation.model_observer import UNCERTAINTY_ORDERS
 from pendulab.identification.motor import characterize
 from pendulab.io.matrices import parse_matrix
 from pendulab.params import load_linear_model
 from pendulab.printed import compare, has as has_printed, tally
+from pendulab.sim import observe
 from pendulab.systems import resolve
 from pendulab.version import __version__
 from pendulab.viz.animation import frames_of, write_html
@@ -167,7 +169,7 @@ def _furuta_observer_rows(rep: Report, run, out: Path) -> None:
 def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
     r = run.result
     gamma = np.column_stack([0.15 * np.sin(2 * np.pi * r.t), 0 * r.t])
-    rep.figures.append(plot_uncertainty(r.t, gamma, r.gamma_hat, r.output_names, out / "uncertainty.png"))
+    rep.figures.append(plot_uncertainty(r.t, {"γ": gamma, "γ̂": r.gamma_hat}, r.output_names, out / "uncertainty.png"))
     obs = run.observer
     acc = np.array([np.linalg.solve(obs.plant.compiled.mass(x, obs.p), g) for x, g in zip(r.x, gamma)])
     for i, n in enumerate(r.output_names):
@@ -218,11 +220,58 @@ def fivebar_comparisons(case: str, system: str) -> list:
     return rows + compare(lqr_case, "K", K.K, hypothesis=K_h.K)  # the PFL's outer loop uses the same K (B §5.5)
 
 
-def _fivebar_lqr_rows(rep: Report, run, out: Path) -> None:
-    rep.thesis += fivebar_comparisons(rep.case, run.result.meta["model"])
+def _fivebar_lqr_rows(rep: Report, run, out: Path, design_case: str | None = None) -> None:
+    rep.thesis += fivebar_comparisons(design_case or rep.case, run.result.meta["model"])
     for (i, j), k in np.ndenumerate(run.controller.K):
         if abs(k) > 1e-9:
             rep.numbers[f"gain K[{i + 1},{j + 1}] of the run's design"] = float(k)
+
+
+def run_in_order(name: str, order: str):
+    """Experiment ``name`` with its sliding-mode observer's uncertainty estimate in filter ``order``."""
+    cfg = experiment.load(name)
+    cfg["observer"]["uncertainty_order"] = order
+    return experiment.run(cfg)
+
+
+def order_replay(run) -> dict:
+    """``{order: γ̂}``: the run's observer replayed over its recorded outputs and inputs with the uncertainty
+    estimate in each filter order (the loop's compiled observer, :func:`pendulab.sim.observe`; in the run's own
+    order it gives the run's γ̂ bit for bit). With the estimate compensated, a loop run in the other order moves
+    differently: this compares the two orders on one motion."""
+    r = run.result
+    if r.meta["integrator"] != "rk4":
+        raise ConfigError(f"integrator = {r.meta['integrator']!r}: the replay integrates the observer with rk4")
+    obs = replace(run.observer, substeps=r.meta["substeps"])
+    return {o: observe(replace(obs, uncertainty_order=o), r.t, r.y, r.u, xhat0=r.xhat[0]).gamma_hat
+            for o in UNCERTAINTY_ORDERS}
+
+
+def _loop_observer_rows(rep: Report, run, out: Path) -> None:
+    """B §5.5 with the observer in the loop (Figs. 26-37): the printed design beside pendulab's, and γ̂ in both orders."""
+    design = rep.case.removesuffix("-calm").removesuffix("-observer")
+    _fivebar_lqr_rows(rep, run, out, design)
+    replay = order_replay(run)
+    r, names = run.result, run.result.output_names
+    other = next(o for o in UNCERTAINTY_ORDERS if o != run.observer.uncertainty_order)
+    runs = {run.observer.uncertainty_order: run, other: run_in_order(rep.case, other)}
+    taps = [d["t"] for d in r.meta["experiment"].get("disturbance", [])]
+    rep.figures.append(plot_uncertainty(r.t, {f"γ̂ {o}": g for o, g in replay.items()}, names,
+                                        out / "uncertainty.png", marks=taps))
+    late = r.t >= r.t[-1] - 5.0
+    for o, g in runs.items():
+        rep.numbers[f"largest |position| over the last 5 s, loop with γ̂ {o} (rad)"] = \
+            float(np.abs(g.result.x[late, : len(names)]).max())
+    (first, a), (second, b) = replay.items()
+    peak, diff = np.abs(a).max(axis=0), np.abs(b - a).max(axis=0)
+    for n, pk, d in zip(names, peak, diff):
+        rep.numbers[f"peak |γ̂ {n}|, {first} (N·m)"] = float(pk)
+        rep.numbers[f"largest |γ̂ {n}, {second} − {first}| on the same motion (N·m)"] = float(d)
+    worst = int(np.argmax(diff / peak))
+    rep.notes = ("Thesis B prints no number for these figures (the seed has their captions, not their curves): its "
+                 "printed gains are compared below. Its uncertainty estimate is printed filter-then-multiply (eq. 50); "
+                 f"on this run's motion the two orders differ by at most {diff[worst]:.2g} N·m on {names[worst]} "
+                 f"({diff[worst] / peak[worst]:.1%} of that γ̂'s peak): docs/observers.md.")
 
 
 def _swingup_rows(rep: Report, run, out: Path) -> None:
@@ -248,6 +297,11 @@ CASES = {
     "fivebar-spherical-pfl": ("fivebar-spherical-pfl", _fivebar_lqr_rows),
     "fivebar-compound-lqr": ("fivebar-compound-lqr", _fivebar_lqr_rows),
     "fivebar-compound-pfl": ("fivebar-compound-pfl", _fivebar_lqr_rows),
+    "fivebar-spherical-lqr-observer": ("fivebar-spherical-lqr-observer", _loop_observer_rows),
+    "fivebar-spherical-pfl-observer": ("fivebar-spherical-pfl-observer", _loop_observer_rows),
+    "fivebar-compound-lqr-observer": ("fivebar-compound-lqr-observer", _loop_observer_rows),
+    "fivebar-compound-pfl-observer-calm": ("fivebar-compound-pfl-observer-calm", _loop_observer_rows),
+    "fivebar-compound-pfl-observer": ("fivebar-compound-pfl-observer", _loop_observer_rows),
     "furuta-swingup": ("furuta-swingup", _swingup_rows),
 }
 

@@ -9,9 +9,11 @@ nominal set), corrected by the output error ``e = y − C x̂``:
   ``S = [0; C3]``; the equivalent injection gives the uncertainty estimate (B eq. 50)
   ``γ̂ = LPF[−M̂(η̂) C3 sign(e1)]`` for the convention ``M̂ η̈ = τ − Ĉ η̇ − Ĝ − γ`` (γ a force
   that, like friction, opposes), with a second-order Butterworth low-pass at ``ωc``. The
-  thesis filters ``C3 sign(e1)`` and multiplies by ``M̂`` afterwards; over the large motions
-  of its own experiment (M̂ changes by a factor of several within the filter's delay) that
-  order is wrong by up to 10× the signal, so pendulab filters the force (docs/observers.md).
+  thesis filters ``C3 sign(e1)`` and multiplies by ``M̂`` afterwards (``uncertainty_order =
+  "filter-then-multiply"``); over the large motions of its observer experiment (M̂ changes by
+  a factor of several within the filter's delay) that order is wrong by up to 10× the
+  signal, so pendulab filters the force by default ("multiply-then-filter",
+  docs/observers.md).
   The filter runs at the sample rate on the period mean of the injection (its exact ZOH
   input), so the offline zero-phase variant filters the very same samples;
 - nonlinear Luenberger: ``S = 0``, ``L`` placed on the linearization.
@@ -34,6 +36,7 @@ from pendulab.estimation.luenberger import luenberger
 from pendulab.estimation.sliding_mode import check_c3, check_gain
 
 MODEL_AT = ("estimate", "measured", "plant")  # order: the kernel's MODEL_AT_* codes
+UNCERTAINTY_ORDERS = ("multiply-then-filter", "filter-then-multiply")  # order: the kernel's code (0: the force)
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,9 @@ class ModelObserver:
     own state, B eq. 44 as printed: ``f(η, η̇)``; a simulation-only oracle that reproduces the
     thesis's error dynamics exactly). ``continuous``: the observer sees ``y(t)`` continuously
     (an analog observer, as in the thesis's simulations) instead of the held samples.
+    ``uncertainty_order``: low-pass the force ``−M̂ c3 sign(e)`` ("multiply-then-filter") or
+    the injection ``c3 sign(e)``, multiplied by ``−M̂`` afterwards ("filter-then-multiply",
+    B eq. 50 as printed).
     """
 
     kind: str  # "sliding-mode" | "luenberger"
@@ -58,6 +64,7 @@ class ModelObserver:
     model_at: str = "estimate"
     continuous: bool = False
     window: int = 1  # digital: between samples, extend the secant over this many periods (0: hold)
+    uncertainty_order: str = "multiply-then-filter"
     x_eq: np.ndarray | None = None
     u_eq: np.ndarray | None = None
     info: dict = field(default_factory=dict)
@@ -65,6 +72,9 @@ class ModelObserver:
     def __post_init__(self):
         if self.model_at not in MODEL_AT:
             raise DesignError(f"model_at = {self.model_at!r}: must be one of {list(MODEL_AT)}")
+        if self.uncertainty_order not in UNCERTAINTY_ORDERS:
+            raise DesignError(f"uncertainty_order = {self.uncertainty_order!r}: must be one of "
+                              f"{list(UNCERTAINTY_ORDERS)}")
 
     @property
     def model_code(self) -> int:
@@ -86,7 +96,8 @@ class ModelObserver:
 
     def as_dict(self) -> dict:
         return {"type": self.kind, "L": self.L.tolist(), "S": self.S.tolist(), "wc": self.wc,
-                "model_at": self.model_at, "continuous": self.continuous, "window": self.window, "model": self.plant.describe(), **self.info}
+                "model_at": self.model_at, "continuous": self.continuous, "window": self.window,
+                "uncertainty_order": self.uncertainty_order, "model": self.plant.describe(), **self.info}
 
 
 def without_friction(plant):
@@ -107,12 +118,13 @@ def _mechanical(plant, what: str):
 
 def sliding_mode_observer(plant, C1, C2, C3, *, wc: float = 0.0, mu=None, theta: float = 0.5,
                           substeps: int = 10, model_at: str = "estimate", continuous: bool = False,
-                          window: int = 1) -> ModelObserver:
+                          window: int = 1, uncertainty_order: str = "multiply-then-filter") -> ModelObserver:
     """Discontinuous observer of B eq. 44 on ``plant``'s model, measuring every position.
 
     ``C1, C2, C3`` positive diagonal (matrices or diagonals); ``wc`` the Butterworth cut-off
     of the uncertainty estimate (rad/s, 0 for none); ``mu`` a disturbance bound per channel
-    to check ``C3`` against Theorem 1 (warns below the bound; ``info`` keeps the bounds).
+    to check ``C3`` against Theorem 1 (warns below the bound; ``info`` keeps the bounds);
+    ``uncertainty_order`` which of the estimate's two factors is filtered (:class:`ModelObserver`).
     """
     nq = _mechanical(plant, "the sliding-mode observer")
     C1, C2, C3 = (check_gain(n, G) for n, G in (("C1", C1), ("C2", C2), ("C3", C3)))
@@ -131,7 +143,7 @@ def sliding_mode_observer(plant, C1, C2, C3, *, wc: float = 0.0, mu=None, theta:
     Z = np.zeros((nq, nq))
     return ModelObserver("sliding-mode", plant, np.hstack([np.eye(nq), Z]), np.vstack([C1, C2]), np.vstack([Z, C3]),
                          np.diag(C3).copy(), float(wc), int(substeps), model_at, bool(continuous), int(window),
-                         info=info)
+                         uncertainty_order, info=info)
 
 
 def nonlinear_luenberger(plant, lin, poles, *, C=None, substeps: int = 4, continuous: bool = False) -> ModelObserver:

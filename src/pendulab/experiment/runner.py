@@ -10,7 +10,8 @@ name = "furuta-lqr"
 [controller]  type = "lqr" | "dlqr" | "place" | "pfl" | "none", Q = "100*diag(25,25,1,1)", R = 1, poles = [...]
 [observer]    type = "luenberger" | "nonlinear-luenberger" | "sliding-mode" | "none", poles = [...],
               discrete = false, initial_estimate = [...], feedback = "estimate" | "state"
-              (sliding-mode: pole or C1, C2; C3, wc, mu, model_at, continuous, window, compensate)
+              (sliding-mode: pole or C1, C2; C3, wc, mu, model_at, continuous, window, uncertainty_order,
+               compensate)
 [swing_up]    kE = 50.0, limit = 12.0, kp = 4.0, kd = 0.3   # energy swing-up under a supervisor
 [actuator]    limit = 24.0, delay_samples = 0    # or u_min = [...], u_max = [...]
 [sensors]     encoder_ppr = 2000, decoding = 4, noise_std = 0.0, delay_samples = 0
@@ -410,7 +411,8 @@ def _sliding_mode(plant, obs: dict):
     C3 = parse_matrix(obs["C3"], nq, "observer.C3")
     return sliding_mode_observer(_observer_model(plant, obs), C1, C2, C3, wc=float(obs.get("wc", 0.0)),
                                  mu=obs.get("mu"), model_at=obs.get("model_at", "estimate"),
-                                 continuous=obs.get("continuous", False), window=obs.get("window", 1))
+                                 continuous=obs.get("continuous", False), window=obs.get("window", 1),
+                                 uncertainty_order=obs.get("uncertainty_order", "multiply-then-filter"))
 
 
 def _per_joint(value, names, field: str) -> np.ndarray:

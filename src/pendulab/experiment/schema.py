@@ -79,6 +79,9 @@ OBSERVER = {
                     "estimate"),
     "continuous": Key(bool, "integrate the model copy with the plant's stages (an analog observer)", "", False),
     "window": Key(int, "sliding-mode: samples averaged by the uncertainty estimate", "", 1),
+    "uncertainty_order": Key(str, "sliding-mode: low-pass the force −M̂ C3 sign(e1) ('multiply-then-filter') or "
+                             "C3 sign(e1), then × −M̂ ('filter-then-multiply', thesis B eq. 50)", "",
+                             "multiply-then-filter"),
     "model_friction": Key(bool, "the observer's model copy includes the plant's friction", "", True),
     "compensate": Key(bool, "PFL: cancel the observer's uncertainty estimate", "", False),
 }

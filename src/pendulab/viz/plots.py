@@ -170,20 +170,19 @@ def plot_motor(c, path) -> Path:
     return _save(fig, Path(path))
 
 
-def plot_uncertainty(t, true, estimate, names, path, t_from: float = 0.0) -> Path:
-    """Induced uncertainty γ and its estimate γ̂ per joint (B Figs. 13, 16)."""
+def plot_uncertainty(t, curves: dict, names, path, marks=()) -> Path:
+    """Uncertainty curves per joint, ``{label: (n × joints)}`` (N·m; the induced γ and the estimate
+    γ̂ of B Figs. 13, 16, or γ̂ in both filter orders, Figs. 34, 37); dotted lines at ``marks`` (s)."""
     plt = _pyplot()
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.2 * len(names)), sharex=True, squeeze=False)
     for i, (ax, n) in enumerate(zip(axes[:, 0], names)):
-        if true is not None:
-            ax.plot(t, true[:, i], label=f"γ {n}")
-        ax.plot(t, estimate[:, i], label=f"γ̂ {n}", alpha=0.85)
+        for label, values in curves.items():
+            ax.plot(t, values[:, i], label=f"{label} {n}", alpha=0.85)
+        for m in marks:
+            ax.axvline(m, color="0.5", lw=0.8, ls=":")
         ax.set_ylabel("N·m")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")
-    if t_from:
-        for ax in axes[:, 0]:
-            ax.axvline(t_from, color="0.5", lw=0.8, ls=":")
     fig.tight_layout()
     return _save(fig, Path(path))
 

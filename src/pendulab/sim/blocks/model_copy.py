@@ -11,10 +11,11 @@ observer extends the last reading by its secant over ``window`` periods, ``y_k +
 the plant's own state (2, B eq. 44 as printed: a simulation-only oracle).
 
 After each period the mean injection is mapped to joint forces,
-``g = −M̂(x̂) · mean(c3 sign e)`` (B eq. 50 before its low-pass: filtering forces rather than
-accelerations keeps the estimate right while M̂ changes along the motion), and low-passed
-by the observer's Butterworth sections: γ̂ at sample k + 1 is the filter's output after the
-input of period k (records ``GH``; ``VR`` keeps ``g``).
+``g = −M̂(x̂) · mean(c3 sign e)``, and low-passed by the observer's Butterworth sections
+(``P.order`` 0; filtering forces rather than accelerations keeps the estimate right while M̂
+changes along the motion): γ̂ at sample k + 1 is the filter's output after the input of
+period k (records ``GH``; ``VR`` keeps ``g``). With ``P.order`` 1 (B eq. 50 as printed) the
+mean injection is low-passed and γ̂ = −M̂(x̂) times the filter's output.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.estimation.model_observer import ModelObserver
+from pendulab.estimation.model_observer import UNCERTAINTY_ORDERS, ModelObserver
 from pendulab.sim.blocks.base import Block, kernel, record
 
 MODEL_AT_ESTIMATE, MODEL_AT_MEASURED, MODEL_AT_PLANT = 0, 1, 2
@@ -41,6 +42,7 @@ class ModelCopyParams(typing.NamedTuple):
     continuous: bool
     window: int  # secant over this many periods (0: hold)
     sos: np.ndarray  # uncertainty low-pass, second-order sections (sections × 6); none: no estimate
+    order: int  # 0: low-pass the force −M̂ c3 sign e; 1: low-pass c3 sign e, then × −M̂
 
 
 class ModelCopyState(typing.NamedTuple):
@@ -53,6 +55,7 @@ class ModelCopyState(typing.NamedTuple):
     xm: np.ndarray  # scratch: where the model is evaluated
     zw: np.ndarray  # scratch: zero disturbance for the copy
     Mb: np.ndarray  # scratch: M̂ (NY × NY)
+    fa: np.ndarray  # scratch: the low-passed injection (order 1)
 
 
 @kernel
@@ -132,15 +135,25 @@ def model_copy_rhs(P, Z, S, tau, xt, u, out, wm, wv):
 
 @kernel
 def model_copy_uncertainty(P, Z, S, r, ts, VR):
-    """``VR[r] = g = −M̂(x̂) (a − a0) / ts``, then the low-pass: ``Z.gh`` = its output."""
+    """``VR[r] = g = −M̂(x̂) (a − a0) / ts``, then ``Z.gh`` = the low-pass of g (order 0) or
+    ``−M̂(x̂)`` times the low-pass of ``(a − a0) / ts`` (order 1)."""
     mass(S, P.po, Z.Mb)
     for i in range(NY):
         acc = 0.0
         for j in range(NY):
             acc -= Z.Mb[i, j] * (S[NX + j] - Z.a0[j]) / ts
         VR[r, i] = acc
-    for i in range(NY):
-        Z.gh[i] = sos_step(P.sos, Z.zf, i, VR[r, i])
+    if P.order == 0:
+        for i in range(NY):
+            Z.gh[i] = sos_step(P.sos, Z.zf, i, VR[r, i])
+    else:
+        for i in range(NY):
+            Z.fa[i] = sos_step(P.sos, Z.zf, i, (S[NX + i] - Z.a0[i]) / ts)
+        for i in range(NY):
+            acc = 0.0
+            for j in range(NY):
+                acc -= Z.Mb[i, j] * Z.fa[j]
+            Z.gh[i] = acc
 
 
 class ModelCopy(Block):
@@ -168,10 +181,10 @@ class ModelCopy(Block):
                               f"most its {ctx.nq} positions")
         params = record(ModelCopyParams, po=observer.p, Cm=observer.C, Lo=observer.L, So=observer.S, c3=observer.c3,
                         model_at=observer.model_code, continuous=observer.continuous, window=observer.window,
-                        sos=sos)
+                        sos=sos, order=UNCERTAINTY_ORDERS.index(observer.uncertainty_order))
         state = ModelCopyState(np.zeros((ny, sos.shape[0], 2)), np.zeros(ny), np.zeros(ny), np.zeros(2 * ny),
                                np.zeros((observer.window + 1, ny)), np.zeros(2 * ny), np.zeros(ctx.nx),
-                               np.zeros(ctx.nq), np.zeros((ny, ny)))
+                               np.zeros(ctx.nq), np.zeros((ny, ny)), np.zeros(ny))
         if observer.wc > 0:
             ctx.notes["gamma_hat"] = True
         return cls(params, state=state, continuous=np.concatenate([xh0, np.zeros(ny)]),
@@ -222,8 +235,9 @@ class ModelCopy(Block):
 
         P = self.params
         nx = P.Cm.shape[1]
-        g = -s.plant.compiled.mass(z.S[:nx], P.po) @ (z.S[nx:] - z.a0) / s.ts
-        s.rec["VR"][s.k] = g
+        M = s.plant.compiled.mass(z.S[:nx], P.po)
+        a = (z.S[nx:] - z.a0) / s.ts
+        s.rec["VR"][s.k] = -M @ a
         if P.sos.shape[0]:
-            out, z.zf = sosfilt(P.sos, g[None, :], axis=0, zi=z.zf)
-            z.gh = out[0]
+            out, z.zf = sosfilt(P.sos, (a if P.order else -M @ a)[None, :], axis=0, zi=z.zf)
+            z.gh = -M @ out[0] if P.order else out[0]
