@@ -126,3 +126,14 @@ def test_rank_deficient_pair_is_reported():
     B = np.array([[1.0], [0.0]])
     t = controllability(A, B)
     assert not t.full and t.rank == 1 and t.condition == float("inf")
+
+
+@pytest.mark.parametrize("system", ["furuta", "fivebar-spherical"])
+def test_kalman_matrices_are_python_controls_bit_for_bit(system):
+    import control
+
+    from pendulab.systems import resolve
+
+    lin = linearize(resolve(system, None), "upright")
+    np.testing.assert_array_equal(controllability(lin.A, lin.B).matrix, control.ctrb(lin.A, lin.B))
+    np.testing.assert_array_equal(observability(lin.A, lin.C).matrix, control.obsv(lin.A, lin.C))

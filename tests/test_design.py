@@ -11,6 +11,7 @@ from pendulab.control.statefeedback import discretize, sampled_cost
 from pendulab.errors import DesignError
 from pendulab.estimation import luenberger
 from pendulab.params import load_linear_model
+from pendulab.systems import resolve
 
 Q_THESIS = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
 
@@ -79,6 +80,22 @@ def test_affine_model_simulates_its_drift(furuta):
     aff, nonlin = simulate(lin, x, duration=0.01), simulate(furuta, x, duration=0.01)
     assert aff.x[-1, 2] == pytest.approx(0.01 * lin.f0[2], rel=0.01)
     assert aff.x[-1, 2] == pytest.approx(nonlin.x[-1, 2], rel=0.01)
+
+
+@pytest.mark.parametrize("system", ["furuta", "fivebar-spherical"])
+def test_lqr_and_dlqr_are_python_controls_bit_for_bit(system):
+    """pendulab solves the Riccati equations with SciPy as python-control does without Slycot: the same bits."""
+    import control
+
+    lin = linearize(resolve(system, None), "upright")
+    Q, R = np.diag(np.linspace(1.0, 50.0, lin.nx)), np.eye(lin.nu)
+    ours = lqr(lin, Q, R)
+    for a, b in zip((ours.K, ours.S, ours.closed_loop_eigenvalues), control.lqr(lin.A, lin.B, Q, R)):
+        np.testing.assert_array_equal(a, b)
+    d = dlqr(lin, Q, R, 0.01)
+    Ad, Bd, Qd, Rd, Nd = sampled_cost(lin.A, lin.B, Q, R, 0.01)
+    for a, b in zip((d.K, d.S, d.closed_loop_eigenvalues), control.dlqr(Ad, Bd, Qd, Rd, Nd)):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_linear_model_is_a_named_python_control_system(furuta):

@@ -14,6 +14,7 @@ module with ``rhs``), ``p``, ``rhs``, ``jacobians``, ``equilibrium``, ``check_st
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -32,7 +33,7 @@ class Plant:
     def __init__(self, model, params):
         self.model = model
         self.params = params
-        self.p = model.compiled.extend(params.vector(model))
+        self.p = model.compiled.interpreted.extend(params.vector(model))
         self.compiled = model.compiled
         self.code = model.compiled.code
         self.state_names = model.state_names
@@ -46,6 +47,16 @@ class Plant:
     @property
     def nx(self) -> int:
         return self.compiled.nx
+
+    @cached_property
+    def interpreted(self) -> "Plant":
+        """This plant with its model run as Python (``CompiledModel.interpreted``): for one-off evaluations
+        (a linearization) that should not wait for a compilation."""
+        twin = copy.copy(self)
+        twin.compiled = self.compiled.interpreted
+        twin.code = twin.compiled.code
+        twin.__dict__.pop("interpreted", None)
+        return twin
 
     @cached_property
     def angular(self) -> np.ndarray:

@@ -22,6 +22,7 @@ def linearize(plant, at="upright", *, affine: bool = False, C: np.ndarray | None
     """
     if isinstance(plant, LinearModel):
         return plant
+    plant = plant.interpreted  # one evaluation at one point: no compilation
     if isinstance(at, tuple) and len(at) == 2:
         x0, u0 = (np.asarray(v, float) for v in at)
         plant.check_state(x0)

@@ -1,4 +1,7 @@
-"""Controllability and observability with rank and conditioning (python-control underneath)."""
+"""Controllability and observability with rank and conditioning.
+
+The Kalman matrices are built by python-control's recurrence (``ctrb``, ``obsv``; equal bit for bit,
+tested) without importing it: its seconds of start-up are most of a command that needs one test."""
 
 from __future__ import annotations
 
@@ -38,19 +41,29 @@ def _rank_test(A: np.ndarray, B: np.ndarray, Mat: np.ndarray) -> RankTest:
     return RankTest(Mat, rank, rank == n, cond, s)
 
 
+def kalman_matrix(A, B) -> np.ndarray:
+    """``[B AB … A^(n−1) B]``, each block ``A`` times the one before."""
+    n, m = B.shape
+    Mat = np.zeros((n, n * m))
+    Mat[:, :m] = B
+    for k in range(1, n):
+        Mat[:, k * m:(k + 1) * m] = np.dot(A, Mat[:, (k - 1) * m:k * m])
+    return Mat
+
+
 def controllability(A, B) -> RankTest:
     """``[B AB … A^(n−1) B]`` (thesis F eq. 2.49) and its rank test."""
-    import control  # deferred: python-control takes about 1 s to import
-
     A, B = np.asarray(A, float), np.asarray(B, float)
-    return _rank_test(A, B, np.asarray(control.ctrb(A, B)))
+    return _rank_test(A, B, kalman_matrix(A, B))
 
 
 def observability(A, C) -> RankTest:
     """``[C; CA; …; CA^(n−1)]`` (thesis F eq. 2.55) and its rank test."""
-    import control  # deferred: python-control takes about 1 s to import
-
     A, C = np.asarray(A, float), np.asarray(C, float)
-    Mat = np.asarray(control.obsv(A, C))
+    n, p = A.shape[0], C.shape[0]
+    Mat = np.zeros((n * p, n))
+    Mat[:p] = C
+    for k in range(1, n):
+        Mat[k * p:(k + 1) * p] = np.dot(Mat[(k - 1) * p:k * p], A)
     test = _rank_test(A.T, C.T, Mat.T)  # the dual pair: the rows of [C; CA; …] are the columns of its Kalman matrix
     return RankTest(Mat, test.rank, test.full, test.condition, test.singular_values)

@@ -1,8 +1,10 @@
 """State-feedback design on a linear model: continuous and discrete LQR, pole placement.
 
 Every design returns a :class:`StateFeedback` ``u = u_eq − K (x − x_eq)`` that
-``pendulab.sim.simulate`` takes as it is. Computations are python-control's
-(``lqr``, ``dlqr``, ``place``); this module validates the request and records it.
+``pendulab.sim.simulate`` takes as it is. The Riccati equations are solved by SciPy exactly as
+python-control's ``lqr`` and ``dlqr`` solve them without Slycot (equal bit for bit, tested),
+which spares a command that needs one gain the seconds python-control takes to import; pole
+placement is python-control's ``place``. This module validates the request and records it.
 
 The discrete LQR keeps the continuous cost ``∫ δxᵀQδx + δuᵀRδu dt``: Van Loan's method maps it
 to the sampled one exactly under the zero-order hold (state, input and cross weights), so Q and R
@@ -90,7 +92,7 @@ def _check_controllable(A, B, what: str) -> None:
 
 
 def _riccati(solve, what: str, A, B, Q, R):
-    """``solve(A, B, Q, R)`` (python-control), its numerical failure as a DesignError."""
+    """``solve(A, B, Q, R)``, its numerical failure as a DesignError."""
     try:
         return solve(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError, ArithmeticError) as e:
@@ -103,12 +105,21 @@ def _riccati(solve, what: str, A, B, Q, R):
 
 def lqr(lin, Q, R) -> StateFeedback:
     """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel)."""
-    import control  # deferred: python-control takes about 1 s to import
-
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     _check_controllable(lin.A, lin.B, "LQR")
-    K, S, E = _riccati(control.lqr, "LQR", lin.A, lin.B, Q, R)
-    return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "lqr", None, Q, R, np.asarray(S))
+    K, S, E = _riccati(_care_gain, "LQR", lin.A, lin.B, Q, R)
+    return StateFeedback(K, lin.x_eq, lin.u_eq, E, "lqr", None, Q, R, S)
+
+
+def _care_gain(A, B, Q, R):
+    """SciPy's continuous Riccati solution, the gain ``R⁻¹BᵀS`` and the closed-loop eigenvalues: what
+    ``control.lqr`` computes without Slycot, bit for bit (tests), without importing python-control (seconds
+    of start-up that a command needing one gain would otherwise pay)."""
+    from scipy.linalg import solve_continuous_are  # deferred: SciPy submodules load on use
+
+    S = solve_continuous_are(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ S)
+    return K, S, np.linalg.eig(A - B @ K)[0]
 
 
 def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -160,8 +171,6 @@ def delayed_model(Ad, Bd, d: int) -> tuple[np.ndarray, np.ndarray]:
 def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
     """Discrete LQR at period ``dt`` minimizing the continuous cost of ``Q``, ``R`` (Van Loan) on the
     ZOH-sampled model, with ``delay_samples`` samples of input delay; eigenvalues are ``z``-plane."""
-    import control  # deferred: python-control takes about 1 s to import
-
     if not (dt > 0 and np.isfinite(dt)):
         raise DesignError(f"dt = {dt!r}: sample period must be a finite number > 0 s")
     d = delay_samples
@@ -171,8 +180,8 @@ def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
     Ad, Bd, Qd, Rd, Nd = sampled_cost(lin.A, lin.B, Q, R, dt)
     _check_controllable(Ad, Bd, "discrete LQR")
     if d == 0:
-        K, S, E = _riccati(lambda A, B, Q, R: control.dlqr(A, B, Q, R, Nd), "discrete LQR", Ad, Bd, Qd, Rd)
-        return StateFeedback(np.asarray(K), lin.x_eq, lin.u_eq, np.asarray(E), "dlqr", dt, Q, R, np.asarray(S))
+        K, S, E = _riccati(lambda A, B, Q, R: _dare_gain(A, B, Q, R, Nd), "discrete LQR", Ad, Bd, Qd, Rd)
+        return StateFeedback(K, lin.x_eq, lin.u_eq, E, "dlqr", dt, Q, R, S)
     # the input acting over period k is u_{k−d}, the last slot of z: its weights move onto the state;
     # its own weight Rd goes on the command, d samples early (the same sum, up to the commands in flight at k = 0)
     A, B = delayed_model(Ad, Bd, d)
@@ -183,13 +192,14 @@ def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
     return StateFeedback(K[:, :n], lin.x_eq, lin.u_eq, E, "dlqr", dt, Q, R, S, d, K[:, n:])
 
 
-def _dare_gain(A, B, Q, R):
-    """SciPy's discrete Riccati solution (its Q need not be semidefinite), the gain and closed-loop eigenvalues."""
-    from scipy.linalg import solve_discrete_are  # deferred: SciPy submodules load on use
+def _dare_gain(A, B, Q, R, N=None):
+    """SciPy's discrete Riccati solution (its Q need not be semidefinite) with cross weight ``N``, the gain
+    ``(R + BᵀSB)⁻¹(BᵀSA + Nᵀ)`` and the closed-loop eigenvalues (``control.dlqr``'s without Slycot, bit for bit)."""
+    from scipy.linalg import eigvals, solve, solve_discrete_are  # deferred: SciPy submodules load on use
 
-    S = solve_discrete_are(A, B, Q, R)
-    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
-    E = np.linalg.eigvals(A - B @ K)
+    S = solve_discrete_are(A, B, Q, R, s=N)
+    K = solve(B.T @ S @ B + R, B.T @ S @ A + (0 if N is None else N.T))
+    E = eigvals(A - B @ K)
     if not np.all(np.abs(E) < 1):
         raise ValueError(f"the closed loop is not stable (largest |z| = {np.abs(E).max():.6g})")
     return K, S, E

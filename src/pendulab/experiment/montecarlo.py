@@ -21,6 +21,7 @@ import numpy as np
 from pendulab.errors import ConfigError, SimulationError
 from pendulab.experiment import runner
 from pendulab.io.outputs import atomic_write, recorded_interrupt
+from pendulab.params import parameter_rows
 from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, BatchMetric, run_prepared
 from pendulab.sim.loop import prepare
@@ -78,17 +79,18 @@ def spec_from_config(cfg: dict, **overrides) -> MonteCarloSpec:
     return MonteCarloSpec(**vals)
 
 
-def drawn_parameters(params, spec: MonteCarloSpec, index: int):
-    """The parameter set of rollout ``index``: ``params`` perturbed with the rollout's seed."""
-    return params.perturbed(spec.spread, draw_seed(spec.seed, index), units=spec.vary)
+def drawn_parameters(params, spec: MonteCarloSpec, index: int, seed: int | None = None):
+    """The parameter set of rollout ``index``: ``params`` perturbed with the rollout's seed (``seed``, when the
+    caller has it already)."""
+    return params.perturbed(spec.spread, draw_seed(spec.seed, index) if seed is None else seed, units=spec.vary)
 
 
 def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.ndarray, dict]:
     """Parameter vectors, seeds and the varied values (name -> one per rollout) of the rollouts ``indices``."""
     base = setup.sim_plant
     seeds = np.array([draw_seed(spec.seed, r) for r in indices], dtype=np.int64)
-    draws = [drawn_parameters(base.params, spec, r) for r in indices]
-    P = np.array([base.model.plant(d).p for d in draws]).reshape(len(draws), -1)
+    draws = [drawn_parameters(base.params, spec, r, int(s)) for r, s in zip(indices, seeds)]
+    P = parameter_rows(base.model, draws)
     names = [k for k in base.params.values if base.params.units.get(k) in spec.vary]
     return P, seeds, {k: np.array([d.values[k] for d in draws]) for k in names}
 

@@ -33,10 +33,19 @@ class LineFit:
 
     slope: float
     slope_stderr: float
-    slope_ci95: tuple[float, float]
     intercept: float
     r_squared: float
     n: int
+    dof: int  # residual degrees of freedom
+
+    @property
+    def slope_ci95(self) -> tuple[float, float]:
+        """Student-t 95 % interval of the slope (computed on use: SciPy's special functions take a
+        noticeable part of a second to import, which a parameter set read from these fits need not pay)."""
+        from scipy.special import stdtrit  # deferred: SciPy submodules load on use
+
+        t = stdtrit(self.dof, 0.975)
+        return float(self.slope - t * self.slope_stderr), float(self.slope + t * self.slope_stderr)
 
     @classmethod
     def fit(cls, x: np.ndarray, y: np.ndarray, through_origin: bool = True) -> "LineFit":
@@ -47,13 +56,9 @@ class LineFit:
         dof = len(y) - Phi.shape[1]
         s2 = resid @ resid / dof if dof > 0 else np.nan  # no residual freedom: the error is undefined, not 0
         cov = s2 * np.linalg.inv(Phi.T @ Phi)
-        se = float(np.sqrt(cov[0, 0]))
-        from scipy.special import stdtrit  # deferred: SciPy submodules load on use
-
-        t = stdtrit(dof, 0.975)
         ss_tot = (y**2).sum() if through_origin else ((y - y.mean()) ** 2).sum()
-        return cls(float(theta[0]), se, (float(theta[0] - t * se), float(theta[0] + t * se)),
-                   0.0 if through_origin else float(theta[1]), float(1 - resid @ resid / ss_tot), len(y))
+        return cls(float(theta[0]), float(np.sqrt(cov[0, 0])), 0.0 if through_origin else float(theta[1]),
+                   float(1 - resid @ resid / ss_tot), len(y), dof)
 
 
 METHODS = {
@@ -101,25 +106,28 @@ class MotorCharacterization:
         """Gravity moment of the test pendulum, mean of ``τg / sin φ`` over Table 3.3 (N·m)."""
         return float(np.mean(self.static_torque / np.sin(np.deg2rad(self.static_angle_deg))))
 
+    def _fits(self, method: str) -> tuple[LineFit, LineFit]:
+        """The fits of R (or of 1/R, ``thesis``) and of km/R by ``method``."""
+        if method == "thesis":
+            return self.conductance_affine, self.torque_per_volt_affine
+        return ((self.resistance, self.torque_per_volt) if method == "origin" else
+                (self.resistance_affine, self.torque_per_volt_affine))
+
     def estimates(self, method: str) -> dict:
         """R (Ω), km/R (N·m/V) and km (N·m/A) by one of :data:`METHODS`, with 95 % intervals of R and km/R."""
-        if method == "thesis":
-            g = self.conductance_affine
-            R, R_ci = 1.0 / g.slope, (1.0 / g.slope_ci95[1], 1.0 / g.slope_ci95[0])
-            tv = self.torque_per_volt_affine
-        else:
-            r, tv = ((self.resistance, self.torque_per_volt) if method == "origin" else
-                     (self.resistance_affine, self.torque_per_volt_affine))
-            R, R_ci = r.slope, r.slope_ci95
-        return {"R": R, "R_ci95": list(R_ci), "km_over_R": tv.slope, "km_over_R_ci95": list(tv.slope_ci95),
-                "km": R * tv.slope}
+        r, tv = self._fits(method)
+        lo, hi = r.slope_ci95
+        est = self.parameters(method)
+        return {"R": est["R"], "R_ci95": [1.0 / hi, 1.0 / lo] if method == "thesis" else [lo, hi],
+                "km_over_R": tv.slope, "km_over_R_ci95": list(tv.slope_ci95), "km": est["km"]}
 
     def parameters(self, method: str = "origin") -> dict[str, float]:
         """Values used by parameter sets that say ``from = "motor-characterization"`` (and ``method``): R, km,
         ke from the rated point with that R, m g l."""
-        est = self.estimates(method)
-        ke = (RATED_VOLTAGE - est["R"] * RATED_CURRENT) / RATED_SPEED
-        return {"R": est["R"], "km": est["km"], "ke": ke, "mgl": self.mgl}
+        r, tv = self._fits(method)
+        R = 1.0 / r.slope if method == "thesis" else r.slope
+        ke = (RATED_VOLTAGE - R * RATED_CURRENT) / RATED_SPEED
+        return {"R": R, "km": R * tv.slope, "ke": ke, "mgl": self.mgl}
 
 
 def _checked(table: dict, columns: tuple, what: str) -> dict:

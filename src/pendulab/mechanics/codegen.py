@@ -25,7 +25,7 @@ import sys
 import tempfile
 from importlib import resources
 from pathlib import Path
-from types import ModuleType
+from types import FunctionType, ModuleType
 from typing import Callable
 
 from pendulab.mechanics import vecmath
@@ -109,9 +109,8 @@ def cached_module(module_name: str, path: Path, source: Callable[[], str], label
         log.warning("cache: %s; rebuilding it", problem)
         for f in _numba_files(path):
             f.unlink(missing_ok=True)
-    if not loaded and not _numba_files(path):
-        log.info("compiling %s (first run only; up to a minute)", label or path.parent.name)
     if problem or not path.exists():
+        log.info("compiling %s (first run only; up to a minute)", label or path.parent.name)
         text = source()
         path.parent.mkdir(parents=True, exist_ok=True)
         _write_atomic(path, text)
@@ -123,6 +122,28 @@ def cached_module(module_name: str, path: Path, source: Callable[[], str], label
     sys.modules[module_name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def interpreted(module: ModuleType) -> ModuleType:
+    """A twin of the generated ``module`` whose functions run as Python: each compiled function's original,
+    bound to the twin so that it calls the others uncompiled, and the vector sines of
+    :mod:`~pendulab.mechanics.vecmath` in their scalar form. A one-off evaluation (a linearization, the checks
+    of a parameter set) then compiles nothing, where compiling would take seconds to a minute. Its values
+    are the compiled ones up to rounding: libmvec's sines and cosines against libm's (a few ulp)."""
+    twin = sys.modules.get(module.__name__ + "_interpreted")
+    if twin is not None:
+        return twin
+    twin = ModuleType(module.__name__ + "_interpreted", module.__doc__)
+    ns = twin.__dict__
+    for name, value in vars(module).items():
+        py = getattr(value, "py_func", None)
+        if name in vecmath.PYTHON:
+            value = vecmath.PYTHON[name]
+        elif py is not None:
+            value = FunctionType(py.__code__, ns, py.__name__, py.__defaults__, py.__closure__)
+        ns.setdefault(name, value)
+    sys.modules[twin.__name__] = twin
+    return twin
 
 
 def cache_problem(path: Path) -> str | None:

@@ -8,6 +8,7 @@ State ``x = [q, q̇, z]`` (z: actuator states), input ``u``.
 
 from __future__ import annotations
 
+from functools import cached_property
 from types import ModuleType
 
 import numpy as np
@@ -51,6 +52,12 @@ class CompiledModel:
         """Load the cached code for ``material`` or derive ``build()`` and generate it."""
         module = codegen.load_or_generate(name, material, cls.TEMPLATES, lambda: cls.SOURCE(build()))
         return cls(module)
+
+    @cached_property
+    def interpreted(self) -> "CompiledModel":
+        """The same model run as Python (:func:`~pendulab.mechanics.codegen.interpreted`), for one-off
+        evaluations that should not wait for a compilation: linearizations, parameter checks."""
+        return self if self.code.__name__.endswith("_interpreted") else type(self)(codegen.interpreted(self.code))
 
     def extend(self, p) -> np.ndarray:
         """Parameter vector extended by the hoisted parameter-only subexpressions (see codegen)."""

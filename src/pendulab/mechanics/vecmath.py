@@ -9,7 +9,8 @@ libmvec (glibc ≥ 2.22, x86-64) is accurate to 4 ulp rather than glibc's scalar
 The AVX2 routines (4 lanes) are used when Numba compiles for a host with AVX2, the SSE
 ones (2 lanes) otherwise; without libmvec (another libc or architecture) the functions
 fall back to ``math.sin``/``math.cos``, one argument at a time (``WIDTH`` = 1), as they
-do with ``PENDULAB_SINCOS=scalar`` in the environment.
+do with ``PENDULAB_SINCOS=scalar`` in the environment. :data:`PYTHON` holds those scalar
+versions as plain Python, for generated code run uncompiled (``codegen.interpreted``).
 """
 
 from __future__ import annotations
@@ -119,23 +120,28 @@ if WIDTH > 1:
         for j in range(0, n, WIDTH):
             _sincos_block(A, ia + j, T, isin + j, icos + j)
 
-else:
 
-    @njit(cache=True, inline="always", error_model="numpy")
-    def sincos(a):
-        """``(sin a, cos a)``."""
-        return math.sin(a), math.cos(a)
 
-    @njit(cache=True, inline="always", error_model="numpy")
-    def sincos4(a0, a1, a2, a3):
-        """``(sin a0, …, sin a3, cos a0, …, cos a3)``."""
-        return (math.sin(a0), math.sin(a1), math.sin(a2), math.sin(a3),
-                math.cos(a0), math.cos(a1), math.cos(a2), math.cos(a3))
+def _sincos(a):
+    """``(sin a, cos a)``."""
+    return math.sin(a), math.cos(a)
 
-    @njit(cache=True, inline="always", error_model="numpy")
-    def sincos_lanes(A, ia, T, isin, icos, n):
-        """``T[isin + j] = sin A[ia + j]``, ``T[icos + j] = cos A[ia + j]`` for j < n."""
-        for j in range(n):
-            T[isin + j] = math.sin(A[ia + j])
-            T[icos + j] = math.cos(A[ia + j])
 
+def _sincos4(a0, a1, a2, a3):
+    """``(sin a0, …, sin a3, cos a0, …, cos a3)``."""
+    return (math.sin(a0), math.sin(a1), math.sin(a2), math.sin(a3),
+            math.cos(a0), math.cos(a1), math.cos(a2), math.cos(a3))
+
+
+def _sincos_lanes(A, ia, T, isin, icos, n):
+    """``T[isin + j] = sin A[ia + j]``, ``T[icos + j] = cos A[ia + j]`` for j < n."""
+    for j in range(n):
+        T[isin + j] = math.sin(A[ia + j])
+        T[icos + j] = math.cos(A[ia + j])
+
+
+PYTHON = {"sincos": _sincos, "sincos4": _sincos4, "sincos_lanes": _sincos_lanes}  # for uncompiled evaluation
+
+if WIDTH == 1:
+    sincos, sincos4, sincos_lanes = (njit(cache=True, inline="always", error_model="numpy")(f)
+                                     for f in (_sincos, _sincos4, _sincos_lanes))

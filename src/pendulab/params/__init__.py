@@ -51,13 +51,7 @@ class ParameterSet:
 
     def vector(self, model) -> np.ndarray:
         """Values in the order of ``model.compiled.param_names``, after validation."""
-        names = model.compiled.param_names
-        missing = [n for n in names if n not in self.values]
-        if missing:
-            raise ParameterError(f"parameter set {self.name!r} lacks {missing} required by {model.name} ({model.variant})")
-        p = np.array([self.values[n] for n in names], dtype=float)
-        check_physical(model, self, p)
-        return p
+        return _validated_rows(model, [self])[0]
 
     def notes(self) -> list[str]:
         """What is physically inconsistent in the values though each passes its own rule: a DC motor's torque
@@ -81,9 +75,9 @@ class ParameterSet:
         """
         if not 0 <= spread < 1:
             raise ParameterError(f"spread = {spread!r}: must be in [0, 1)")
-        rng = np.random.default_rng(seed)
-        values = {k: v * rng.uniform(1 - spread, 1 + spread) if self.units.get(k) in units else v
-                  for k, v in self.values.items()}
+        varied = [k for k in self.values if self.units.get(k) in units]
+        factors = dict(zip(varied, np.random.default_rng(seed).uniform(1 - spread, 1 + spread, len(varied)).tolist()))
+        values = {k: v * factors[k] if k in factors else v for k, v in self.values.items()}
         return replace(self, values=values, name=f"{self.name}±{spread:g}(seed {seed})")
 
     def with_values(self, **values: float) -> "ParameterSet":
@@ -94,43 +88,82 @@ class ParameterSet:
         return replace(self, values={**self.values, **values}, name=f"{self.name}*")
 
 
-def check_physical(model, params: ParameterSet, p: np.ndarray) -> None:
-    """Apply each parameter's declared rule and the rigid-body inertia conditions."""
-    for name, value in zip(model.compiled.param_names, p.tolist()):
-        spec = model.system.spec(name)
-        if not np.isfinite(value):
-            raise ParameterError(f"{name} = {value!r}: must be a finite number ({spec.unit})")
-        if spec.rule == "positive" and not value > 0:
-            raise ParameterError(f"{name} = {value!r}: {spec.description} must be > 0 ({spec.unit})")
-        if spec.rule == "nonnegative" and not value >= 0:
-            raise ParameterError(f"{name} = {value!r}: {spec.description} must be >= 0 ({spec.unit})")
-    values = dict(zip(model.compiled.param_names, p.tolist()))
+def parameter_rows(model, sets) -> np.ndarray:
+    """One row per parameter set of ``sets``: the vector ``model.plant(s).p`` would hold (validated, extended by
+    the derived parameters), with the checks applied to all rows at once."""
+    return np.array([model.compiled.interpreted.extend(row) for row in _validated_rows(model, sets)]).reshape(len(sets), -1)
+
+
+def _validated_rows(model, sets) -> np.ndarray:
+    names = model.compiled.param_names
+    for s in sets:
+        missing = [n for n in names if n not in s.values]
+        if missing:
+            raise ParameterError(f"parameter set {s.name!r} lacks {missing} required by {model.name} ({model.variant})")
+    P = np.array([[s.values[n] for n in names] for s in sets], dtype=float).reshape(len(sets), len(names))
+    check_physical(model, sets, P)
+    return P
+
+
+def check_physical(model, params, p: np.ndarray) -> None:
+    """Apply each parameter's declared rule and the rigid-body inertia conditions to ``p`` (the
+    values of ``params`` in the model's order), or to each row of ``p`` with ``params`` a list of
+    their sets (a Monte Carlo draw: the checks are done on all rows at once)."""
+    P = np.atleast_2d(np.asarray(p, float))
+    sets = [params] if np.ndim(p) == 1 else list(params)
+    names = model.compiled.param_names
+
+    def fail(row: int, text: str):
+        where = f"parameter set {sets[row].name!r}: " if len(sets) > 1 else ""
+        raise ParameterError(where + text)
+    for j, name in enumerate(names):
+        spec, col = model.system.spec(name), P[:, j]
+        for rule, ok, text in (("", np.isfinite(col), "must be a finite number"),
+                               ("positive", col > 0, f"{spec.description} must be > 0"),
+                               ("nonnegative", col >= 0, f"{spec.description} must be >= 0")):
+            if rule in ("", spec.rule) and not ok.all():
+                row = int(np.argmin(ok))
+                fail(row, f"{name} = {float(col[row])!r}: {text} ({spec.unit})")
+    columns = dict(zip(names, P.T))
     if model.system.check_params is not None:
-        model.system.check_params(values)
-    for name, value in values.items():  # possible but suspicious: a centre of mass beyond its link's far end
-        length = values.get("l" + name[2:]) if name.startswith("lc") else None
-        if length is not None and value > length:
-            warnings.warn(f"{name} = {value!r} m > l{name[2:]} = {length!r} m in parameter set {params.name!r}: the "
-                          "centre of mass lies beyond the link's far end (a counterweighted link?); check the value",
-                          stacklevel=3)
-    for label, I in zip(model.compiled.inertia_labels, model.compiled.inertia_tensors(p)):
-        check_inertia(label, I)
+        for row in range(len(P)):
+            model.system.check_params({k: float(v[row]) for k, v in columns.items()})
+    for name, col in columns.items():  # possible but suspicious: a centre of mass beyond its link's far end
+        length = columns.get("l" + name[2:]) if name.startswith("lc") else None
+        if length is not None and (col > length).any():
+            row = int(np.argmax(col > length))
+            warnings.warn(f"{name} = {float(col[row])!r} m > l{name[2:]} = {float(length[row])!r} m in parameter set "
+                          f"{sets[row].name!r}{f' (and {int((col > length).sum()) - 1} more)' if len(P) > 1 else ''}: "
+                          "the centre of mass lies beyond the link's far end (a counterweighted link?); check the value",
+                          stacklevel=4)
+    if model.compiled.inertia_labels:
+        tensors = np.array([model.compiled.interpreted.inertia_tensors(row) for row in P])  # rows × bodies × 3 × 3
+        for b, label in enumerate(model.compiled.inertia_labels):
+            problem = inertia_problem(tensors[:, b])
+            if problem is not None:
+                fail(problem[0], f"inertia of {label}{problem[1]}")
 
 
-def check_inertia(label: str, I: np.ndarray, tol: float = 1e-12) -> None:
-    """Symmetric, positive semidefinite, principal moments obeying the triangle inequality."""
-    scale = max(np.abs(I).max(), tol)
-    if not np.allclose(I, I.T, atol=tol * scale):
-        raise ParameterError(f"inertia of {label} = {I.tolist()}: tensor must be symmetric")
+def inertia_problem(I: np.ndarray, tol: float = 1e-12) -> tuple[int, str] | None:
+    """The first of the tensors ``I`` (rows × 3 × 3) that is not symmetric, positive semidefinite with
+    principal moments obeying the triangle inequality, and what is wrong: ``(row, text)``; None if all are."""
+    scale = np.maximum(np.abs(I).max(axis=(1, 2)), tol)[:, None]
+    asym = np.abs(I - np.swapaxes(I, 1, 2)).max(axis=2) > tol * scale
+    if asym.any():
+        row = int(np.argmax(asym.any(axis=1)))
+        return row, f" = {I[row].tolist()}: tensor must be symmetric"
     ev = np.linalg.eigvalsh(I)
-    if ev[0] < -tol * scale:
-        raise ParameterError(f"inertia of {label}: principal moments {ev.tolist()} must be >= 0")
-    a, b, c = ev
-    if a + b < c - tol * scale:
-        raise ParameterError(
-            f"inertia of {label}: principal moments {ev.tolist()} violate the triangle inequality "
-            f"I1 + I2 >= I3 ({a + b:.6g} < {c:.6g}); no rigid body has this inertia"
-        )
+    negative = ev[:, 0] < -tol * scale[:, 0]
+    if negative.any():
+        row = int(np.argmax(negative))
+        return row, f": principal moments {ev[row].tolist()} must be >= 0"
+    a, b, c = ev.T
+    bad = a + b < c - tol * scale[:, 0]
+    if bad.any():
+        row = int(np.argmax(bad))
+        return row, (f": principal moments {ev[row].tolist()} violate the triangle inequality I1 + I2 >= I3 "
+                     f"({a[row] + b[row]:.6g} < {c[row]:.6g}); no rigid body has this inertia")
+    return None
 
 
 def _read_toml(package: str, path: str) -> dict:
