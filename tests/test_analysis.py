@@ -137,3 +137,20 @@ def test_kalman_matrices_are_python_controls_bit_for_bit(system):
     lin = linearize(resolve(system, None), "upright")
     np.testing.assert_array_equal(controllability(lin.A, lin.B).matrix, control.ctrb(lin.A, lin.B))
     np.testing.assert_array_equal(observability(lin.A, lin.C).matrix, control.obsv(lin.A, lin.C))
+
+
+@pytest.mark.parametrize("system", ["furuta", "fivebar-spherical", "cartpole"])
+def test_linearization_runs_the_model_uncompiled_with_the_compiled_bits(system, rng):
+    """linearize evaluates the generated model as Python (no compilation for a one-off): at every equilibrium
+    its Jacobians are the compiled code's bit for bit, elsewhere equal up to the vector sines' rounding."""
+    from pendulab.systems import resolve
+
+    plant = resolve(system, None)
+    twin = plant.interpreted
+    assert twin.compiled.code is not plant.compiled.code and not hasattr(twin.code.rhs, "py_func")
+    for at in plant.equilibria:
+        x, u = plant.equilibrium(at)
+        for a, b in zip(twin.jacobians(x, u), plant.jacobians(x, u)):
+            np.testing.assert_array_equal(a, b)
+    x = plant.equilibria[next(iter(plant.equilibria))] + 0.05 * rng.standard_normal(plant.nx)
+    np.testing.assert_allclose(twin.rhs(x, np.ones(plant.nu)), plant.rhs(x, np.ones(plant.nu)), rtol=1e-12, atol=1e-12)

@@ -409,7 +409,7 @@ def demo(ctx: typer.Context, out: Optional[Path] = typer.Option(None, "--out", h
 @app.command()
 def bench(
     repeat: int = typer.Option(5, "--repeat", help="Runs per median."),
-    quick: bool = typer.Option(False, "--quick", help="Skip the slow baselines and run W3 with 1 000 rollouts."),
+    quick: bool = typer.Option(False, "--quick", help="Skip the slow baselines; W3 with 1 000 rollouts, the W4 batch with 100."),
     json_out: bool = JsonOpt,
 ):
     """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo."""
@@ -417,7 +417,8 @@ def bench(
 
     with _status("benchmarking") as say:
         load = loading.run(max(repeat, 5), progress=say)
-        work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say)
+        work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say,
+                         w4_batch=100 if quick else 1000)
     data = {**load, "workloads": work}
     if json_out:
         return _print_json(data)
@@ -427,12 +428,16 @@ def bench(
         t.add_column(c)
     t.add_row("cold model load (derive + generate + compile)", f"{data['cold_load_s']:.2f} s", "")
     t.add_row("warm model load", f"{data['warm_load_s']:.3f} s", "< 1 s")
+    t.add_row("cold process: load + first rollout", f"{data['cold_load_and_first_rollout_s']:.2f} s", "<= 10 s")
     t.add_row("warm process: load + first rollout", f"{data['warm_load_and_first_rollout_s']:.3f} s", "")
+    for name, c in data["commands"].items():
+        t.add_row(f"pendulab {name}, cold cache (start to result)", f"{c['cold_s']:.2f} s", f"<= {c['cold_target_s']:g} s")
+        t.add_row(f"pendulab {name}, warm cache (start to result)", f"{c['warm_s']:.2f} s", f"<= {c['warm_target_s']:g} s")
     for label, r in data["rollout_10s_1kHz"].items():
         t.add_row(f"10 s rollout, {label}", f"{1e3 * r['median_s']:.2f} ms", "< 20 ms")
     sec, ratio = work["seconds"], work["ratios"]
     targets = {"W2_engine_bare": "<= 1.35 x limit", "W2_engine_full_loop": "<= 2 ms", "W3_engine": "<= 6 s",
-               "W4_engine": "<= 20 ms"}
+               "W4_engine": "<= 15 ms"}
     for k, v in sec.items():
         t.add_row(k, f"{1e3 * v:.2f} ms" if v < 1 else f"{v:.2f} s", targets.get(k, ""))
     for k, v in ratio.items():

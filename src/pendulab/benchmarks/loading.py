@@ -6,7 +6,9 @@
   (no SymPy, no compilation);
 - rollout: the 10 s LQR balance at 1 kHz, in-process after warm-up, median of
   ``repeat`` runs; bare loop (full-state LQR + saturation) and full loop
-  (Luenberger observer + encoder quantization + saturation).
+  (Luenberger observer + encoder quantization + saturation);
+- commands (:data:`COMMANDS`): ``pendulab ...`` in a new process, from its start to its result,
+  with an empty cache (cold) and with the cache it left (warm).
 """
 
 from __future__ import annotations
@@ -45,6 +47,20 @@ print(json.dumps({"model_load_s": t1 - t0, "load_and_first_rollout_s": t2 - t0})
 """
 
 
+COMMANDS = {  # what a user runs first: arguments, and the seconds it may take cold and warm (issue 18)
+    "lqr furuta": (["lqr", "furuta", "--Q", "100*diag(25,25,1,1)", "--R", "1"], 5.0, 1.0),
+    "lqr fivebar-spherical": (["lqr", "fivebar-spherical", "--Q", "blockdiag(8 I, 0.2 I)", "--R", "1"], 15.0, 1.0),
+}
+
+
+def command_seconds(args: list[str], cache: str) -> float:
+    """Wall seconds of ``pendulab ARGS`` in a new process using the code cache ``cache``."""
+    env = {**os.environ, "PENDULAB_CACHE_DIR": cache}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "pendulab.cli", *args], env=env, capture_output=True, check=True)
+    return time.perf_counter() - t0
+
+
 def w2_setup(plant, full_loop: bool):
     """A callable that runs the 10 s LQR balance at 1 kHz from 10° off upright."""
     lin = linearize(plant, "upright")
@@ -74,6 +90,13 @@ def run(repeat: int = 7, progress=None) -> dict:
         cold = _child(cache)
         say("warm load (cached code)")
         warm = [_child(cache) for _ in range(3)]
+    commands = {}
+    for name, (args, cold_target, warm_target) in COMMANDS.items():
+        say(f"pendulab {name}: cold, then warm")
+        with tempfile.TemporaryDirectory() as cache:
+            cold_s = command_seconds(args, cache)
+            warm_s = float(np.median([command_seconds(args, cache) for _ in range(3)]))
+        commands[name] = {"cold_s": cold_s, "warm_s": warm_s, "cold_target_s": cold_target, "warm_target_s": warm_target}
     plant = get_system("furuta").model("thesis").plant("unam2020")
     rollouts = {}
     for label, full in (("bare", False), ("full_loop", True)):
@@ -97,7 +120,8 @@ def run(repeat: int = 7, progress=None) -> dict:
         "warm_load_and_first_rollout_s": float(np.median([w["load_and_first_rollout_s"] for w in warm])),
         "warm_process_s": float(np.median([w["process_s"] for w in warm])),
         "rollout_10s_1kHz": rollouts,
-        "targets": {"warm_load_s": 1.0, "rollout_s": 0.020},
+        "commands": commands,
+        "targets": {"warm_load_s": 1.0, "rollout_s": 0.020, "cold_load_and_first_rollout_s": 10.0},
     }
 
 

@@ -6,7 +6,8 @@
 - W3: 10 000 rollouts of the bare W2 loop with ±20 % masses and inertias, both cores; against the
   hand-written kernel run on every core (``limit.w3``), and as the command a user runs (W3-cli:
   ``pendulab montecarlo`` of the same workload, process start to files written);
-- W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0));
+- W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0)); and a batch of
+  ``w4_batch`` of its rollouts in one call on every core (lock-step lanes, as W3);
 - W2 on the Furuta pendulum written as a mechanism file (``furuta-dh.toml``, the same model by its DH rows):
   a mechanism file is no slower than a system written in Python.
 
@@ -97,7 +98,8 @@ def _w3_cli(rollouts: int, repeat: int) -> float:
         return median_time(lambda: command(rollouts), repeat)
 
 
-def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None) -> dict:
+def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None,
+        w4_batch: int = 1000) -> dict:
     """Measure every workload; returns seconds (medians of ``repeat`` runs) and ratios."""
     say = progress or (lambda s: None)
     plant = resolve("furuta", "unam2020")
@@ -165,6 +167,12 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     w4 = lambda: simulate(fb, h0, duration=10.0, controller=fK, seed=0)  # noqa: E731
     w4()
     sec["W4_engine"] = median_time(w4, repeat)
+    say(f"W4: a batch of {w4_batch} rollouts on all cores")
+    H0 = np.tile(h0, (w4_batch, 1))
+    w4b = lambda: simulate_batch(fb, H0, metric=BatchMetric("q3", settle_from=5.0), duration=10.0, controller=fK)  # noqa: E731
+    simulate_batch(fb, H0[:2], metric=BatchMetric("q3", settle_from=5.0), duration=10.0, controller=fK)
+    sec["W4_batch"] = median_time(w4b, 1)
+    out["W4_batch_rollouts"] = w4_batch
 
     if baselines:
         f = bl.lambdified_rhs(plant)
@@ -190,6 +198,8 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     r["W3_engine_per_rollout_vs_single_limit_per_core"] = (sec["W3_engine"] / w3_rollouts) / (
         sec["W2_limit_kernel"] / cores)
     r["W2_bare_loop_only_vs_limit"] = (sec["W2_engine_bare"] - sec["W2_engine_call_overhead"]) / sec["W2_limit_kernel"]
+    r["W4_vs_W2_bare"] = sec["W4_engine"] / sec["W2_engine_bare"]
+    r["W4_batch_per_rollout_vs_W4"] = sec["W4_batch"] / w4_batch / sec["W4_engine"]
     for name in ("student", "python_control", "mujoco"):
         for w in ("W1", "W2"):
             key = f"{w}_{name}"
@@ -198,5 +208,5 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
                 r[f"{key}_over_engine"] = sec[key] / ref
     out["targets"] = {"W3_cli_vs_limit_kernel_max": 1.3, "W3_engine_per_rollout_vs_single_limit_per_core_max": 0.6,
                       "W2_bare_vs_limit_max": 1.35, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
-                      "W2_mujoco_over_engine_min": 30, "W3_max_s": 6.0, "W4_max_s": 0.020}
+                      "W2_mujoco_over_engine_min": 30, "W3_max_s": 6.0, "W4_max_s": 0.015}
     return out
