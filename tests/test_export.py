@@ -20,8 +20,8 @@ GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="needs gcc to compile the exported C (CI has it)")
 FAST = ["furuta-lqr", "furuta-observer"]  # linear observers: cheap to run
 IN_LOOP = ["furuta-swingup", "fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]  # + SIL, slow job
-BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-spherical-lqr-observer", "qube-servo2-lqr",
-              "reaction-wheel-lqr"]  # slow job
+BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-compound-pfl-observer-calm",
+              "fivebar-spherical-lqr-observer", "qube-servo2-lqr", "reaction-wheel-lqr"]  # slow job
 CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in IN_LOOP + BOARD_ONLY]
 
 
