@@ -390,3 +390,24 @@ def test_friction_window_errors(friction_log, window, words):
 ])
 def test_changed_commands_refuse_bad_values(args, words):
     one_line_error(cli(*args, check=False), *words)
+
+
+def test_ctrl_c_while_the_cli_loads_is_one_line(monkeypatch, capsys):
+    """The command's entry point catches an interrupt that lands in pendulab.cli's imports (exit 130)."""
+    import builtins
+    import sys
+
+    from pendulab import launch
+
+    real_import = builtins.__import__
+
+    def interrupted(name, *args, **kwargs):
+        if name == "pendulab.cli":
+            raise KeyboardInterrupt
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "pendulab.cli", raising=False)
+    monkeypatch.setattr(builtins, "__import__", interrupted)
+    with pytest.raises(SystemExit) as e:
+        launch.main()
+    assert e.value.code == 130 and capsys.readouterr().err == "pendulab: interrupted while starting\n"
