@@ -41,6 +41,16 @@ def test_mujoco_model_reproduces_the_drop(setup):
     np.testing.assert_allclose(xm, simulate(plant, drop, duration=1.0).x[-1], atol=1e-6)
 
 
+@pytest.mark.mujoco
+def test_mujoco_rollout_reproduces_the_drops(setup):
+    """MuJoCo's C-level rollout, on two threads, gives pendulab's drops (the bench's batch peer)."""
+    pytest.importorskip("mujoco", reason="MuJoCo is an optional benchmark dependency (make bench installs it)")
+    plant, _, _ = setup
+    X0 = np.column_stack([np.zeros(5), np.deg2rad(np.linspace(170.0, 179.0, 5)), np.zeros(5), np.zeros(5)])
+    xm = bl.mujoco_rollout_w1(bl.mujoco_model(plant.params.values), X0, duration=1.0, threads=2, chunk=2)
+    np.testing.assert_allclose(xm, [simulate(plant, x, duration=1.0).x[-1] for x in X0], atol=1e-6)
+
+
 def test_performance_record_plots_every_release(tmp_path):
     """benchmarks/results holds `pendulab bench --json` per release; history.py plots their ratios."""
     import importlib.util

@@ -409,7 +409,8 @@ def demo(ctx: typer.Context, out: Optional[Path] = typer.Option(None, "--out", h
 @app.command()
 def bench(
     repeat: int = typer.Option(5, "--repeat", help="Runs per median."),
-    quick: bool = typer.Option(False, "--quick", help="Skip the slow baselines; W3 with 1 000 rollouts, the W4 batch with 100."),
+    quick: bool = typer.Option(False, "--quick", help="Skip the slow baselines; W3 and the W1 batch with 1 000 "
+                               "rollouts, the W4 batch with 100."),
     json_out: bool = JsonOpt,
 ):
     """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo."""
@@ -418,7 +419,7 @@ def bench(
     with _status("benchmarking") as say:
         load = loading.run(max(repeat, 5), progress=say)
         work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say,
-                         w4_batch=100 if quick else 1000)
+                         w4_batch=100 if quick else 1000, w1_batch=1000 if quick else 10_000)
     data = {**load, "workloads": work}
     if json_out:
         return _print_json(data)

@@ -5,7 +5,9 @@
 - ``python_control``: python-control's ``nlsys`` + ``input_output_response`` on the
   continuous closed loop (no sampling: its fastest honest use);
 - ``mujoco``: an equivalent MJCF Furuta stepped by ``mj_step`` from a Python loop at 1 kHz
-  with RK4 (optional dependency; ``None`` when MuJoCo is absent).
+  with RK4 (optional dependency; ``None`` when MuJoCo is absent), and, open loop, by MuJoCo's
+  C-level ``mujoco.rollout`` on a thread pool: what a performance-minded MuJoCo user runs for
+  many drops (it records every step's state; chunks keep that buffer small).
 """
 
 from __future__ import annotations
@@ -102,3 +104,26 @@ def mujoco_w2(model, x0, K, x_ref, umax, duration=10.0, dt=1e-3, control=True):
             data.ctrl[0] = min(max(-(K @ (x - x_ref))[0], -umax), umax)
         mujoco.mj_step(model, data)
     return np.concatenate([data.qpos, data.qvel])
+
+
+def mujoco_rollout_w1(model, X0, duration=10.0, dt=1e-3, threads: int = 2, chunk: int = 250) -> np.ndarray:
+    """Open-loop drops from the rows of ``X0`` by ``mujoco.rollout`` on ``threads`` threads, ``chunk``
+    rollouts per call; returns their final states ``[q, q̇]``."""
+    import mujoco  # deferred: MuJoCo is an optional benchmark dependency
+    from mujoco import rollout  # deferred: MuJoCo is an optional benchmark dependency
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS  # [time, qpos, qvel]
+    nstep, n = int(round(duration / dt)), len(X0)
+    data = mujoco.MjData(model)
+    S0 = np.empty((n, mujoco.mj_stateSize(model, spec)))
+    for i, x in enumerate(X0):
+        data.qpos[:], data.qvel[:] = x[:2], x[2:]
+        mujoco.mj_getState(model, data, S0[i], spec)
+    pool = [mujoco.MjData(model) for _ in range(threads)]
+    buf = np.empty((min(chunk, n), nstep, S0.shape[1]))
+    out = np.empty((n, 4))
+    for a in range(0, n, chunk):
+        b = min(a + chunk, n)
+        state, _ = rollout.rollout(model, pool, S0[a:b], nstep=nstep, state=buf[: b - a])
+        out[a:b] = state[:, -1, 1:5]
+    return out

@@ -1,6 +1,6 @@
 """Workloads W1–W4 of issue 5, run side by side in one process and reported as medians and ratios.
 
-- W1: 10 s open-loop drop from 175° (Furuta);
+- W1: 10 s open-loop drop from 175° (Furuta); and a batch of ``w1_batch`` drops (170–179°) in one call;
 - W2: 10 s LQR balance at 1 kHz from 10° off upright, ±24 V (bare: full-state LQR; full loop:
   + Luenberger observer + 2000-pulse ×4 encoders);
 - W3: 10 000 rollouts of the bare W2 loop with ±20 % masses and inertias, both cores; against the
@@ -11,7 +11,8 @@
 - W2 on the Furuta pendulum written as a mechanism file (``furuta-dh.toml``, the same model by its DH rows):
   a mechanism file is no slower than a system written in Python.
 
-Baselines (``pendulab.benchmarks.baselines``) run W1/W2 on the same model and gain; the
+Baselines (``pendulab.benchmarks.baselines``) run W1/W2 on the same model and gain (MuJoCo also
+W1 and the batch of drops by its C-level ``rollout``, in a smaller batch timed per rollout); the
 hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bare W2.
 """
 
@@ -99,7 +100,7 @@ def _w3_cli(rollouts: int, repeat: int) -> float:
 
 
 def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None,
-        w4_batch: int = 1000) -> dict:
+        w4_batch: int = 1000, w1_batch: int = 10_000) -> dict:
     """Measure every workload; returns seconds (medians of ``repeat`` runs) and ratios."""
     say = progress or (lambda s: None)
     plant = resolve("furuta", "unam2020")
@@ -113,6 +114,8 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     sec = out["seconds"]
 
     say("W1/W2: engine")
+    drops = np.column_stack([np.zeros(w1_batch), np.deg2rad(np.linspace(170.0, 179.0, w1_batch)),
+                             np.zeros(w1_batch), np.zeros(w1_batch)])
     w1 = lambda: simulate(plant, drop, duration=10.0)  # noqa: E731
     w2 = lambda: simulate(plant, x0, duration=10.0, controller=ctrl, u_limits=sat, seed=0)  # noqa: E731
     w2f = lambda: simulate(plant, x0, duration=10.0, controller=ctrl, observer=obs, u_limits=sat,  # noqa: E731
@@ -126,6 +129,11 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     sec["W2_engine_call_overhead"] = median_time(
         lambda: simulate(plant, x0, duration=1e-3, controller=ctrl, u_limits=sat, seed=0), repeat)
     sec["W2_engine_full_loop"] = median_time(w2f, repeat)
+    say(f"W1: a batch of {w1_batch} drops on all cores")
+    w1b = lambda: simulate_batch(plant, drops, metric=BatchMetric("q2"), duration=10.0)  # noqa: E731
+    simulate_batch(plant, drops[:2], metric=BatchMetric("q2"), duration=10.0)
+    sec["W1_batch_engine"] = median_time(w1b, 1)
+    out["W1_batch_rollouts"] = w1_batch
 
     say("W2: the Furuta pendulum as a mechanism file")
     with tempfile.TemporaryDirectory() as folder:
@@ -189,6 +197,12 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             say("baselines: MuJoCo mj_step loop")
             sec["W1_mujoco"] = median_time(lambda: bl.mujoco_w2(model, drop, ctrl.K, lin.x_eq, 24.0, control=False), repeat)
             sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
+            say("baselines: MuJoCo's C-level rollout (one drop; a batch of drops on every core)")
+            sec["W1_mujoco_rollout"] = median_time(lambda: bl.mujoco_rollout_w1(model, drop[None], threads=1), repeat)
+            n_mj = max(2, w1_batch // 50)  # MuJoCo's steps cost ~100x pendulab's here: a smaller batch, per rollout
+            sec["W1_batch_mujoco_rollout"] = median_time(
+                lambda: bl.mujoco_rollout_w1(model, drops[:n_mj], threads=os.cpu_count() or 1), 1)
+            out["W1_batch_mujoco_rollouts"] = n_mj
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
     r["W2_mechanism_file_vs_python_system"] = sec["W2_mechanism_file_bare"] / python_system  # measured in turn
@@ -206,6 +220,10 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             if key in sec:
                 ref = sec["W1_engine"] if w == "W1" else sec["W2_engine_full_loop"]
                 r[f"{key}_over_engine"] = sec[key] / ref
+    if "W1_mujoco_rollout" in sec:
+        r["W1_mujoco_rollout_over_engine"] = sec["W1_mujoco_rollout"] / sec["W1_engine"]
+        r["W1_batch_mujoco_rollout_over_engine_per_rollout"] = (
+            sec["W1_batch_mujoco_rollout"] / out["W1_batch_mujoco_rollouts"]) / (sec["W1_batch_engine"] / w1_batch)
     out["targets"] = {"W3_cli_vs_limit_kernel_max": 1.3, "W3_engine_per_rollout_vs_single_limit_per_core_max": 0.6,
                       "W2_bare_vs_limit_max": 1.35, "W2_full_loop_max_s": 0.002, "W2_student_over_engine_min": 1000,
                       "W2_mujoco_over_engine_min": 30, "W3_max_s": 6.0, "W4_max_s": 0.015}
