@@ -96,7 +96,8 @@ def run(repeat: int = 7, progress=None) -> dict:
         with tempfile.TemporaryDirectory() as cache:
             cold_s = command_seconds(args, cache)
             warm_s = float(np.median([command_seconds(args, cache) for _ in range(3)]))
-        commands[name] = {"cold_s": cold_s, "warm_s": warm_s, "cold_target_s": cold_target, "warm_target_s": warm_target}
+        commands[name] = {"cold_s": cold_s, "warm_s": warm_s, "cold_target_s": cold_target,
+                          "warm_target_s": warm_target}
     plant = get_system("furuta").model("thesis").plant("unam2020")
     rollouts = {}
     for label, full in (("bare", False), ("full_loop", True)):
