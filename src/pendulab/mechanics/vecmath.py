@@ -121,7 +121,6 @@ if WIDTH > 1:
             _sincos_block(A, ia + j, T, isin + j, icos + j)
 
 
-
 def _sincos(a):
     """``(sin a, cos a)``."""
     return math.sin(a), math.cos(a)

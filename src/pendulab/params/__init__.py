@@ -148,9 +148,9 @@ def inertia_problem(I: np.ndarray, tol: float = 1e-12) -> tuple[int, str] | None
     """The first of the tensors ``I`` (rows × 3 × 3) that is not symmetric, positive semidefinite with
     principal moments obeying the triangle inequality, and what is wrong: ``(row, text)``; None if all are."""
     scale = np.maximum(np.abs(I).max(axis=(1, 2)), tol)[:, None]
-    asym = np.abs(I - np.swapaxes(I, 1, 2)).max(axis=2) > tol * scale
+    asym = ~np.isclose(I, np.swapaxes(I, 1, 2), atol=tol * scale[:, :, None]).all(axis=(1, 2))  # np.allclose per row
     if asym.any():
-        row = int(np.argmax(asym.any(axis=1)))
+        row = int(np.argmax(asym))
         return row, f" = {I[row].tolist()}: tensor must be symmetric"
     ev = np.linalg.eigvalsh(I)
     negative = ev[:, 0] < -tol * scale[:, 0]
