@@ -105,12 +105,9 @@ def _validated_rows(model, sets) -> np.ndarray:
     return P
 
 
-def check_physical(model, params, p: np.ndarray) -> None:
-    """Apply each parameter's declared rule and the rigid-body inertia conditions to ``p`` (the
-    values of ``params`` in the model's order), or to each row of ``p`` with ``params`` a list of
-    their sets (a Monte Carlo draw: the checks are done on all rows at once)."""
-    P = np.atleast_2d(np.asarray(p, float))
-    sets = [params] if np.ndim(p) == 1 else list(params)
+def check_physical(model, sets, P: np.ndarray) -> None:
+    """Apply each parameter's declared rule and the rigid-body inertia conditions to each row of ``P``
+    (the values of ``sets[row]`` in the model's order), all rows at once."""
     names = model.compiled.param_names
 
     def fail(row: int, text: str):
