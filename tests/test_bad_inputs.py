@@ -411,3 +411,9 @@ def test_ctrl_c_while_the_cli_loads_is_one_line(monkeypatch, capsys):
     with pytest.raises(SystemExit) as e:
         launch.main()
     assert e.value.code == 130 and capsys.readouterr().err == "pendulab: interrupted while starting\n"
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan"])
+def test_bench_refuses_a_repeat_below_one(value):
+    out = cli("bench", "--repeat", value, check=False)
+    assert out.returncode == 2 and "--repeat" in out.stderr and "Traceback" not in out.stderr

@@ -408,7 +408,7 @@ def demo(ctx: typer.Context, out: Optional[Path] = typer.Option(None, "--out", h
 
 @app.command()
 def bench(
-    repeat: int = typer.Option(5, "--repeat", help="Runs per median."),
+    repeat: int = typer.Option(5, "--repeat", min=1, help="Runs per median (>= 1)."),
     quick: bool = typer.Option(False, "--quick", help="Skip the slow baselines; W3 and the W1 batch with 1 000 "
                                "rollouts, the W4 batch with 100."),
     json_out: bool = JsonOpt,
