@@ -8,7 +8,7 @@ WM_SHAPE = (12, NQF, NQF)  # J, dJ/dt, M, C, ρ, ρ̇, Mρ, Mρ̇ + Cρ, M̂, Ĉ
 NWV = 2 * NQF + NQF + NQF + 3 * NQ + NTRIG  # xq, G, pivots, Ĝ, F̂, Coulomb levels, trig table
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
     """Full coordinates and rates ``xq = [q, q̇]``, ``ρ = ∂q/∂η`` and ``ρ̇`` at reduced state ``x``."""
     closure(x, p, xq)
@@ -43,7 +43,7 @@ def kinematics(x, p, xq, rho, rhod):
     rhod[:, :] = Rd[:, :NQ]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def reduced_ws(x, p, wm, wv):
     """Fill the scratch with ``xq``, ``ρ`` and the reduced ``M̂ = ρᵀMρ``, ``Ĉ = ρᵀMρ̇ + ρᵀCρ``, ``Ĝ = ρᵀG``."""
     xq = wv[: 2 * NQF]
@@ -86,7 +86,7 @@ def reduced_ws(x, p, wm, wv):
             Ch[a, b] = c
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def force_ws(x, u, p, wm, wv):
     """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` into ``wv``'s F̂ slot (after :func:`reduced_ws`)."""
     Gh = wv[4 * NQF : 4 * NQF + NQ]
@@ -202,7 +202,7 @@ def rhs_ws(x, u, w, p, out, wm, wv):
         out[NQ + i] = F[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def plant_rhs(x, u, w, p, out, wm, wv):
     """:func:`rhs_ws` out of line: compiled once with the model, for the loops that call it at
     several places (stages of an adaptive step, joint friction, model-copy observers)."""

@@ -1,7 +1,7 @@
 # Small dense linear algebra for generated modules (no allocation, no Python): Cholesky and LU solves.
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def solve_spd(A, b, n):
     """Solve ``A y = b`` in place (``b`` ← y) for symmetric positive definite ``A`` (overwritten).
 
@@ -43,7 +43,7 @@ def solve_spd(A, b, n):
         b[i] = s / A[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def lu_factor(A, piv, n):
     """In-place LU factorization with partial pivoting (row swaps in ``piv``).
 
@@ -74,7 +74,7 @@ def lu_factor(A, piv, n):
                 A[i, j] -= A[i, k] * A[k, j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def lu_solve(A, piv, B, n, c0, c1):
     """Solve ``A X = B[:, c0:c1]`` in place from the factors of :func:`lu_factor` (no slicing views)."""
     for k in range(n):

@@ -2,7 +2,7 @@
 # (``f0``: the drift of an affine linearization, zero at an equilibrium).
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def rhs(x, u, p, out):
     """State derivative of the linear plant whose matrices are packed in ``p``."""
     na = NX * NX
@@ -21,13 +21,13 @@ WM_SHAPE = (1, 1, 1)
 NWV = 1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def rhs_ws(x, u, w, p, out, wm, wv):
     """Linear plants take no generalized disturbance (pendulab.sim refuses one); ``w`` and scratch unused."""
     rhs(x, u, p, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def plant_rhs(x, u, w, p, out, wm, wv):
     """:func:`rhs_ws` out of line: compiled once with the model, for the loops that call it at
     several places (stages of an adaptive step, joint friction, model-copy observers)."""

@@ -39,7 +39,7 @@ def rhs_table(x, T, t, l, S, u, w, p, out, wm, wv):
             out[l + (2 * NQ + i) * S] = zd[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **BORROWED)
 def plant_rhs(x, u, w, p, out, wm, wv):
     """:func:`rhs_ws` out of line: compiled once with the model, for the loops that call it at
     several places (stages of an adaptive step, joint friction, model-copy observers)."""
