@@ -22,6 +22,7 @@ plant's code regenerates it.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import sys
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from types import ModuleType
 import numpy as np
 
 from pendulab.mechanics.codegen import cache_root, cached_module
+from pendulab.mechanics.jitflags import BORROWED
 from pendulab.sim import kernels
 from pendulab.sim.blocks.base import ROLES, Block, hook_arguments, kernel_source
 from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
@@ -159,6 +161,26 @@ def _indent(lines, n: int) -> list[str]:
 # --- the phases of a sample -----------------------------------------------------------------
 
 
+def _driver(name: str, sig: list[str], doc: str, prelude: list[str], loop: list[str], cache: bool,
+            borrowed: bool) -> str:
+    """``name(sig)``: allocates its scratch (``prelude``), then runs ``loop`` in ``name_samples``.
+
+    The sample loop only reads and writes arrays that ``name`` owns, so with ``borrowed`` it is
+    compiled without reference counting (:mod:`pendulab.mechanics.jitflags`): its views of the
+    parameter rows and of the blocks' records cost no atomic instructions per sample. A loop
+    with user functions keeps the counting (a user function may return a new array).
+    """
+    tree = ast.parse("\n".join(prelude))
+    scratch = [t.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
+               if isinstance(t, ast.Name)]
+    args = sig + [n for n in dict.fromkeys(scratch) if n not in sig]
+    flags = ", **BORROWED" if borrowed else ""
+    return "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def {name}({', '.join(sig)}):", "    " + doc,
+                      *_indent(prelude, 4), f"    return {name}_samples({', '.join(args)})", "", "",
+                      f'@njit(cache={cache}, error_model="numpy"{flags})', f"def {name}_samples({', '.join(args)}):",
+                      *_indent(loop, 4)]) + "\n"
+
+
 def sample_lines(cfg: Configuration) -> list[str]:
     """Sample and command phases at sample ``k`` into record row ``r``: measurement, decision,
     actuators; records X, Y, XH, U."""
@@ -269,25 +291,24 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
     body += [_copy_state(f"S_{b.key}", b.continuous) for b in cfg.continuous]
     body += _scratch_lines(cfg)
     body += [f"{name}[:, :] = 0.0  # rows the loop does not reach stay zero" for b in cfg.blocks for name in b.records]
-    body += ["rows = X.shape[0]", "scoring = score.size > 0", "sc = SCORE_START", "fail = -1",
-             "for k in range(N + 1):", "    if not finite_state(x):", "        fail = k", "        break",
-             # row r keeps sample r m, its last write: the samples after (r - 1) m up to r m land in it
-             "    r = min((k + m - 1) // m, rows - 1)" if cfg.decimated else "    r = min(k, rows - 1)"]
+    body += ["rows = X.shape[0]", "scoring = score.size > 0", "sc = SCORE_START", "fail = -1"]
+    samples = ["for k in range(N + 1):", "    if not finite_state(x):", "        fail = k", "        break",
+               # row r keeps sample r m, its last write: the samples after (r - 1) m up to r m land in it
+               "    r = min((k + m - 1) // m, rows - 1)" if cfg.decimated else "    r = min(k, rows - 1)"]
     loop = sample_lines(cfg)
     loop += ["if scoring:", "    sc = score_sample(sc, k, ts, x, L.x_ref, u, L.wrap, metric)", "if k == N:", "    break"]
     loop += phase_lines(cfg, "update") + integration_lines(cfg, params) + phase_lines(cfg, "after")
-    body += _indent(loop, 4)
+    samples += _indent(loop, 4)
     if not cfg.consumes_y:  # nothing in the loop reads y: the sensors run after it, over the recorded states
-        body += ["if rows > N:", "    for k in range(N + 1 if fail < 0 else fail):", "        for i in range(NX):",
-                 "            x[i] = X[k, i]", "        linear_output(L.Cm, x, y)",
-                 *_indent([_call(b, "sample") for b in cfg.by_role("sensor")], 8),
-                 "        for i in range(NY):", "            Y[k, i] = y[i]"]
-    body += ["if scoring:", "    score_final(sc, fail, N, ts, metric, score)", "return fail"]
+        samples += ["if rows > N:", "    for k in range(N + 1 if fail < 0 else fail):", "        for i in range(NX):",
+                    "            x[i] = X[k, i]", "        linear_output(L.Cm, x, y)",
+                    *_indent([_call(b, "sample") for b in cfg.by_role("sensor")], 8),
+                    "        for i in range(NY):", "            Y[k, i] = y[i]"]
+    samples += ["if scoring:", "    score_final(sc, fail, N, ts, metric, score)", "return fail"]
     doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
            'records every sample (decimated configurations: every m-th; one-row records: the latest only, '
            'scored into score). Returns -1 or the first sample whose state is not finite."""')
-    return "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def run({', '.join(sig)}):", "    " + doc,
-                      *_indent(body, 4)]) + "\n"
+    return _driver("run", sig, doc, body, samples, cache, not cfg.injected)
 
 
 def batch_source(cfg: Configuration, cache: bool) -> str:
@@ -345,17 +366,15 @@ def lanes_source(cfg: Configuration, cache: bool) -> str:
         return f"lanes_rhs({args[0]}, PL, UL, w, A, T, {ks[0]}, wm, wv)"
 
     step = fixed_step_lines(cfg.tableau, states, derivative)
-    body += ["for k in range(N + 1):", "    for l in range(LN):", *_indent(lane, 8), "    if k == N:", "        break",
-             "    for _ in range(nsub):", *_indent(step, 8),
-             "for l in range(LN):", "    score_final(score_of(SC, l), fail[l], N, ts, metric, OUT[rows[l]])"]
+    samples = ["for k in range(N + 1):", "    for l in range(LN):", *_indent(lane, 8), "    if k == N:", "        break",
+               "    for _ in range(nsub):", *_indent(step, 8),
+               "for l in range(LN):", "    score_final(score_of(SC, l), fail[l], N, ts, metric, OUT[rows[l]])"]
     sig = ["rows", "X0", "P", "KR", "PC", "seeds", "ts", "nsub", "L", *blocks, "metric", "OUT"]
-    lanes = "\n".join([
-        f'@njit(cache={cache}, error_model="numpy")', f"def lanes({', '.join(sig)}):",
-        '    """Rollouts rows (LANES of them, repeats allowed) in lock-step, scored into OUT[rows[l]] as run scores',
-        "    them, to the last bit: per sample each lane runs the same phases as run; the plant is integrated on",
-        "    states, inputs and parameters stored lane by lane (element i of lane l at l + i LANES). A lane whose",
-        '    state stops being finite is frozen at zero state and input, so its neighbours never compute with NaN."""',
-        *_indent(body, 4)]) + "\n"
+    doc = ('"""Rollouts rows (LANES of them, repeats allowed) in lock-step, scored into OUT[rows[l]] as run scores '
+           "them, to the last bit: per sample each lane runs the same phases as run; the plant is integrated on "
+           "states, inputs and parameters stored lane by lane (element i of lane l at l + i LANES). A lane whose "
+           'state stops being finite is frozen at zero state and input, so its neighbours never compute with NaN."""')
+    lanes = _driver("lanes", sig, doc, body, samples, cache, not cfg.injected)
     bsig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
     batch = "\n".join([
         f'@njit(cache={cache}, parallel=True, error_model="numpy")', f"def lanes_batch({', '.join(bsig)}):",
@@ -438,6 +457,7 @@ def module_source(cfg: Configuration, cache: bool = True) -> str:
     lines = [f'"""Generated by pendulab {__version__}: the loop of {[b.key for b in cfg.blocks]} on '
              f'{cfg.code.__name__} ({cfg.tableau.name}). Do not edit."""',
              "import math", "import numpy as np", "from numba import njit, prange",
+             "from pendulab.mechanics.jitflags import BORROWED",
              f"from {cfg.code.__name__} import *",
              f"from pendulab.sim.kernels import {', '.join(kernels.CONSTANTS)}"]
     lines += [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(imports.items())]
