@@ -81,6 +81,15 @@ class Configuration:
                                      for f in b.hooks.values())
 
     @property
+    def borrows(self) -> bool:
+        """Whether the sample loops can be compiled without reference counting (``run_samples``,
+        ``lanes_samples``): a function called from there is compiled with the same flag, so none of
+        them may allocate. Joint friction, adaptive steps, continuous block states, blocks that call
+        allocating model code and user functions (which may) keep the counting."""
+        return (not self.injected and not self.friction and not self.continuous and self.tableau.error is None
+                and not any(b.allocates for b in self.blocks))
+
+    @property
     def lock_step(self) -> bool:
         """Whether batches of this configuration can advance in lock-step lanes."""
         return (self.tableau.error is None and hasattr(self.code, "trig_args") and not self.friction
@@ -165,10 +174,10 @@ def _driver(name: str, sig: list[str], doc: str, prelude: list[str], loop: list[
             borrowed: bool) -> str:
     """``name(sig)``: allocates its scratch (``prelude``), then runs ``loop`` in ``name_samples``.
 
-    The sample loop only reads and writes arrays that ``name`` owns, so with ``borrowed`` it is
-    compiled without reference counting (:mod:`pendulab.mechanics.jitflags`): its views of the
-    parameter rows and of the blocks' records cost no atomic instructions per sample. A loop
-    with user functions keeps the counting (a user function may return a new array).
+    The sample loop only reads and writes arrays that ``name`` owns, so with ``borrowed``
+    (:attr:`Configuration.borrows`) it is compiled without reference counting
+    (:mod:`pendulab.mechanics.jitflags`): its views of the parameter rows and of the blocks'
+    records cost no atomic instructions per sample.
     """
     tree = ast.parse("\n".join(prelude))
     scratch = [t.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
@@ -308,7 +317,7 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
     doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
            'records every sample (decimated configurations: every m-th; one-row records: the latest only, '
            'scored into score). Returns -1 or the first sample whose state is not finite."""')
-    return _driver("run", sig, doc, body, samples, cache, not cfg.injected)
+    return _driver("run", sig, doc, body, samples, cache, cfg.borrows)
 
 
 def batch_source(cfg: Configuration, cache: bool) -> str:
@@ -374,7 +383,7 @@ def lanes_source(cfg: Configuration, cache: bool) -> str:
            "them, to the last bit: per sample each lane runs the same phases as run; the plant is integrated on "
            "states, inputs and parameters stored lane by lane (element i of lane l at l + i LANES). A lane whose "
            'state stops being finite is frozen at zero state and input, so its neighbours never compute with NaN."""')
-    lanes = _driver("lanes", sig, doc, body, samples, cache, not cfg.injected)
+    lanes = _driver("lanes", sig, doc, body, samples, cache, cfg.borrows)
     bsig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
     batch = "\n".join([
         f'@njit(cache={cache}, parallel=True, error_model="numpy")', f"def lanes_batch({', '.join(bsig)}):",
