@@ -96,3 +96,24 @@ def test_result_files(furuta, design, tmp_path):
     units = mat["units"][0, 0]
     assert str(units["t"][0]) == "s" and [str(s[0]) for s in units["x"].ravel()] == ["rad", "rad", "rad/s", "rad/s"]
     assert [str(s[0]) for s in units["u"].ravel()] == ["V"] and [str(s[0]) for s in units["y"].ravel()] == ["rad", "rad"]
+
+
+def test_hot_paths_borrow_unless_a_callee_allocates(furuta, design):
+    """Without reference counting only where nothing called allocates (pendulab.mechanics.jitflags):
+    Numba would refuse an allocation there, and compiles a first-called function with its caller's flag."""
+    from pendulab.mechanics.jitflags import BORROWED
+    from pendulab.sim.loop import prepare
+    from pendulab.mechanics.friction import JointFriction, Viscous
+
+    if not BORROWED:
+        pytest.skip("this Numba has no flag to compile without reference counting")
+    lin, ctrl, obs = design
+    code = furuta.compiled.code
+    assert code.plant_rhs.targetoptions.get("_nrt") is False
+    assert code.rhs.targetoptions.get("_nrt", True) is True  # allocates its scratch
+    bare = prepare(furuta, duration=0.01, controller=ctrl, u_limits=(-24, 24))
+    assert bare.config.borrows and bare.module.run_samples.targetoptions.get("_nrt") is False
+    assert bare.module.run.targetoptions.get("_nrt", True) is True
+    adaptive = prepare(furuta, duration=0.01, controller=ctrl, integrator="dopri5")
+    rubbing = prepare(furuta, duration=0.01, controller=ctrl, friction=JointFriction({"q1": (Viscous(1e-3),)}))
+    assert not adaptive.config.borrows and not rubbing.config.borrows
