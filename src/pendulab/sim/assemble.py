@@ -4,7 +4,9 @@ A configuration is a plant module, an ordered list of blocks and an integrator. 
 module holds the kernels (:mod:`pendulab.sim.kernels`, the blocks' hooks), the integrator
 step written out from its tableau (:mod:`pendulab.sim.integrators`), and four drivers:
 
-- ``run``: one rollout, recording every sample (or, with one-row records, scoring it);
+- ``run``: one rollout, recording every sample (or, with one-row records, scoring it); it
+  allocates the scratch and runs the samples in ``run_samples`` (``lanes`` likewise), compiled
+  without reference counting where nothing it calls allocates (:attr:`Configuration.borrows`);
 - ``batch``: rollouts in parallel over the cores (Numba ``prange``), each scored on the fly;
 - ``lanes`` / ``lanes_batch``: for open chains with a fixed-step integrator, no joint
   friction and no continuous block state, ``LANES`` rollouts advanced in lock-step, the
@@ -31,7 +33,6 @@ from types import ModuleType
 import numpy as np
 
 from pendulab.mechanics.codegen import cache_root, cached_module
-from pendulab.mechanics.jitflags import BORROWED
 from pendulab.sim import kernels
 from pendulab.sim.blocks.base import ROLES, Block, hook_arguments, kernel_source
 from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
