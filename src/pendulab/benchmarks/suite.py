@@ -124,7 +124,6 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     w1(), w2(), w2f()
     sec["first_call_compile_or_cache_load"] = time.perf_counter() - t0
     sec["W1_engine"] = median_time(w1, repeat)
-    sec["W2_engine_bare"] = median_time(w2, repeat)
     # what a call costs besides the loop (checks, records, result): a one-sample rollout
     sec["W2_engine_call_overhead"] = median_time(
         lambda: simulate(plant, x0, duration=1e-3, controller=ctrl, u_limits=sat, seed=0), repeat)
@@ -147,7 +146,9 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     say("W2: hand-written limit kernel")
     th = limit.thetas(plant.params.values)
     limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10)
-    sec["W2_limit_kernel"] = median_time(lambda: limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10_000), repeat)
+    w2_limit = lambda: limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10_000)  # noqa: E731
+    # the target ratios' two sides timed in turn, under the same load of a shared machine
+    sec["W2_engine_bare"], sec["W2_limit_kernel"] = median_times([w2, w2_limit], repeat)
 
     say(f"W3: {w3_rollouts} rollouts on all cores")
     P = np.array([plant.model.plant(plant.params.perturbed(0.2, s, units=("kg", "kg m^2"))).p
@@ -156,14 +157,13 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     metric = BatchMetric("q2", settle_from=5.0)
     w3 = lambda: simulate_batch(plant, X0, metric=metric, params=P, duration=10.0, controller=ctrl, u_limits=sat)  # noqa: E731
     first = w3()
-    sec["W3_engine"] = median_time(w3, max(1, min(repeat, 3)))
     out["W3_deterministic"] = bool(np.array_equal(first.values, w3().values))
     out["W3_success_rate"] = float(first.success.mean())
     TH = np.array([limit.thetas(plant.params.perturbed(0.2, s, units=("kg", "kg m^2")).values)
                    for s in range(w3_rollouts)])
     w3_limit = lambda: limit.w3(X0, TH, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10_000)  # noqa: E731
     w3_limit()
-    sec["W3_limit_kernel"] = median_time(w3_limit, max(1, min(repeat, 3)))
+    sec["W3_engine"], sec["W3_limit_kernel"] = median_times([w3, w3_limit], max(1, min(repeat, 3)))
     say(f"W3-cli: pendulab montecarlo of the same {w3_rollouts} rollouts, process start to files written")
     sec["W3_cli"] = _w3_cli(w3_rollouts, max(1, min(repeat, 2)))
 
