@@ -7,13 +7,16 @@
   hand-written kernel run on every core (``limit.w3``), and as the command a user runs (W3-cli:
   ``pendulab montecarlo`` of the same workload, process start to files written);
 - W4: the W2 LQR loop on ``fivebar-spherical`` (10 s at 1 kHz, 1 % of the thesis's H(0)); and a batch of
-  ``w4_batch`` of its rollouts in one call on every core (lock-step lanes, as W3);
+  ``w4_batch`` of its rollouts in one call on every core (rollouts in parallel: a closed chain has no
+  lock-step lanes);
 - W2 on the Furuta pendulum written as a mechanism file (``furuta-dh.toml``, the same model by its DH rows):
   a mechanism file is no slower than a system written in Python.
 
 Baselines (``pendulab.benchmarks.baselines``) run W1/W2 on the same model and gain (MuJoCo also
 W1 and the batch of drops by its C-level ``rollout``, in a smaller batch timed per rollout); the
-hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bare W2.
+hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bare W2. The two
+sides of each target ratio (W2 bare and its limit, W3 and ``limit.w3``, W3-cli and ``limit.w3``,
+W4 and W2 bare) are timed in turn, so that a load burst on a shared machine moves both.
 """
 
 from __future__ import annotations
@@ -84,8 +87,9 @@ settle_from = 5.0
 """
 
 
-def _w3_cli(rollouts: int, repeat: int) -> float:
-    """Seconds of ``pendulab montecarlo`` of W3 in a new process, from its start to its files written."""
+def _w3_cli(rollouts: int, repeat: int, limit_kernel) -> tuple[float, float]:
+    """Seconds of ``pendulab montecarlo`` of W3 in a new process, from its start to its files written,
+    and of ``limit_kernel()``, timed in turn."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "w3.toml"
         path.write_text(W3_EXPERIMENT)
@@ -96,7 +100,8 @@ def _w3_cli(rollouts: int, repeat: int) -> float:
                            capture_output=True)
 
         command(2)  # the batch kernel from the cache, as any later run finds it
-        return median_time(lambda: command(rollouts), repeat)
+        cli, limit_s = median_times([lambda: command(rollouts), limit_kernel], repeat)
+    return cli, limit_s
 
 
 def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None,
@@ -165,7 +170,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     w3_limit()
     sec["W3_engine"], sec["W3_limit_kernel"] = median_times([w3, w3_limit], max(1, min(repeat, 3)))
     say(f"W3-cli: pendulab montecarlo of the same {w3_rollouts} rollouts, process start to files written")
-    sec["W3_cli"] = _w3_cli(w3_rollouts, max(1, min(repeat, 2)))
+    sec["W3_cli"], sec["W3_limit_kernel_beside_cli"] = _w3_cli(w3_rollouts, max(1, min(repeat, 2)), w3_limit)
 
     say("W4: fivebar-spherical")
     fb = resolve("fivebar-spherical", "cicese2020")
@@ -174,7 +179,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     h0 = 0.01 * np.array([0, 0.1, 0.01, -0.1, 0, 0, 0, 0])
     w4 = lambda: simulate(fb, h0, duration=10.0, controller=fK, seed=0)  # noqa: E731
     w4()
-    sec["W4_engine"] = median_time(w4, repeat)
+    sec["W4_engine"], sec["W2_engine_bare_beside_W4"] = median_times([w4, w2], repeat)
     say(f"W4: a batch of {w4_batch} rollouts on all cores")
     H0 = np.tile(h0, (w4_batch, 1))
     w4b = lambda: simulate_batch(fb, H0, metric=BatchMetric("q3", settle_from=5.0), duration=10.0, controller=fK)  # noqa: E731
@@ -206,13 +211,13 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
     r["W2_mechanism_file_vs_python_system"] = sec["W2_mechanism_file_bare"] / python_system  # measured in turn
-    r["W3_cli_vs_limit_kernel"] = sec["W3_cli"] / sec["W3_limit_kernel"]
+    r["W3_cli_vs_limit_kernel"] = sec["W3_cli"] / sec["W3_limit_kernel_beside_cli"]  # both sides timed in turn
     r["W3_engine_vs_limit_kernel"] = sec["W3_engine"] / sec["W3_limit_kernel"]
     cores = os.cpu_count() or 1
     r["W3_engine_per_rollout_vs_single_limit_per_core"] = (sec["W3_engine"] / w3_rollouts) / (
         sec["W2_limit_kernel"] / cores)
     r["W2_bare_loop_only_vs_limit"] = (sec["W2_engine_bare"] - sec["W2_engine_call_overhead"]) / sec["W2_limit_kernel"]
-    r["W4_vs_W2_bare"] = sec["W4_engine"] / sec["W2_engine_bare"]
+    r["W4_vs_W2_bare"] = sec["W4_engine"] / sec["W2_engine_bare_beside_W4"]
     r["W4_batch_per_rollout_vs_W4"] = sec["W4_batch"] / w4_batch / sec["W4_engine"]
     for name in ("student", "python_control", "mujoco"):
         for w in ("W1", "W2"):
