@@ -98,22 +98,37 @@ def test_result_files(furuta, design, tmp_path):
     assert [str(s[0]) for s in units["u"].ravel()] == ["V"] and [str(s[0]) for s in units["y"].ravel()] == ["rad", "rad"]
 
 
-def test_hot_paths_borrow_unless_a_callee_allocates(furuta, design):
-    """Without reference counting only where nothing called allocates (pendulab.mechanics.jitflags):
-    Numba would refuse an allocation there, and compiles a first-called function with its caller's flag."""
-    from pendulab.mechanics.jitflags import BORROWED
-    from pendulab.sim.loop import prepare
+def test_hot_paths_borrow_and_allocating_callees_count(furuta, design):
+    """Hot paths compile without reference counting; a function that allocates says so (COUNTED), so
+    that a borrowing caller, whose flag Numba would pass on to it, can still call it
+    (pendulab.mechanics.jitflags). A loop with user functions keeps the counting."""
+    from numba import njit
+
     from pendulab.mechanics.friction import JointFriction, Viscous
+    from pendulab.mechanics.jitflags import BORROWED
+    from pendulab.sim import UserController
+    from pendulab.sim.loop import prepare
 
     if not BORROWED:
         pytest.skip("this Numba has no flag to compile without reference counting")
     lin, ctrl, obs = design
+
+    def nrt(f):
+        return f.targetoptions.get("_nrt")
+
     code = furuta.compiled.code
-    assert code.plant_rhs.targetoptions.get("_nrt") is False
-    assert code.rhs.targetoptions.get("_nrt", True) is True  # allocates its scratch
+    assert nrt(code.plant_rhs) is False and nrt(code.rhs) is True  # rhs allocates its scratch
     bare = prepare(furuta, duration=0.01, controller=ctrl, u_limits=(-24, 24))
-    assert bare.config.borrows and bare.module.run_samples.targetoptions.get("_nrt") is False
-    assert bare.module.run.targetoptions.get("_nrt", True) is True
-    adaptive = prepare(furuta, duration=0.01, controller=ctrl, integrator="dopri5")
+    assert nrt(bare.module.run_samples) is False and nrt(bare.module.run) is None
     rubbing = prepare(furuta, duration=0.01, controller=ctrl, friction=JointFriction({"q1": (Viscous(1e-3),)}))
-    assert not adaptive.config.borrows and not rubbing.config.borrows
+    assert nrt(rubbing.module.run_samples) is False and nrt(rubbing.module.friction_rhs) is True
+
+    @njit
+    def hold(t, x, y, z, u):
+        u[0] = 0.0
+
+    user = prepare(furuta, duration=0.01, controller=UserController(hold))
+    assert not user.config.borrows and nrt(user.module.run_samples) is None
+    friction = simulate(furuta, lin.x_eq + [0, -0.1, 0, 0], duration=0.2, controller=ctrl, u_limits=(-24, 24),
+                        friction=JointFriction({"q1": (Viscous(1e-3),)}), seed=0)
+    assert np.isfinite(friction.x).all()  # the borrowing loop runs the counting friction_rhs

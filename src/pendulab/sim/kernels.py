@@ -18,13 +18,15 @@ import textwrap
 import numpy as np
 
 
-def kernel(fn=None, *, inline: bool = True):
+def kernel(fn=None, *, inline: bool = True, allocates: bool = False):
     """Mark a function as compiled kernel source: the generator copies it into the loop module
     under ``@njit`` (``inline="always"`` unless ``inline=False``, for larger helpers that
-    should be compiled once however many call sites they have)."""
+    should be compiled once however many call sites they have). A helper that allocates its
+    own scratch says ``allocates=True`` (out of line, with reference counting: the sample loop
+    that calls it borrows, :mod:`pendulab.mechanics.jitflags`)."""
 
     def mark(f):
-        f.pendulab_kernel = {"inline": inline}
+        f.pendulab_kernel = {"inline": inline and not allocates, "allocates": allocates}
         return f
 
     return mark(fn) if fn is not None else mark
@@ -35,7 +37,8 @@ def kernel_source(f, cache: bool = True) -> str:
     lines = textwrap.dedent(inspect.getsource(f)).splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith("def "))
     inline = ', inline="always"' if f.pendulab_kernel["inline"] else ""
-    return "\n".join([f'@njit(cache={cache}{inline}, error_model="numpy")', *lines[start:]]) + "\n"
+    counted = ", **COUNTED" if f.pendulab_kernel["allocates"] else ""
+    return "\n".join([f'@njit(cache={cache}{inline}, error_model="numpy"{counted})', *lines[start:]]) + "\n"
 
 
 def hook_arguments(f) -> list[str]:
@@ -134,7 +137,7 @@ def linear_output(Cm, x, y):
         y[i] = s
 
 
-@kernel(inline=False)
+@kernel(inline=False, allocates=True)
 def friction_rhs(x, u, w, p, FR, out, wm, wv, fw):
     """Plant derivative with the joint friction table ``FR`` (pendulab.mechanics.friction).
 

@@ -33,7 +33,7 @@ def kinematics_ws(x, p, xq, rho, rhod, J, Jd, piv):
     lu_solve(J, piv, rhod, NQF, 0, NQ)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def kinematics(x, p, xq, rho, rhod):
     """Allocating form of :func:`kinematics_ws` (for Python callers)."""
     R = np.empty((NQF, NQF))
@@ -209,13 +209,13 @@ def plant_rhs(x, u, w, p, out, wm, wv):
     rhs_ws(x, u, w, p, out, wm, wv)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def rhs(x, u, p, out):
     """Reduced state derivative without disturbance (allocating convenience)."""
     rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def mass(x, p, out):
     """Reduced inertia ``M̂(η) = ρᵀ M ρ``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -223,7 +223,7 @@ def mass(x, p, out):
     out[:, :] = wm[8, :NQ, :NQ]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def coriolis(x, p, out):
     """Reduced Coriolis matrix ``Ĉ = ρᵀ M ρ̇ + ρᵀ C ρ``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -231,7 +231,7 @@ def coriolis(x, p, out):
     out[:, :] = wm[9, :NQ, :NQ]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def gravity(x, p, out):
     """Reduced gravity torques ``Ĝ = ρᵀ G``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -239,7 +239,7 @@ def gravity(x, p, out):
     out[:] = wv[4 * NQF : 4 * NQF + NQ]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def force(x, u, p, out):
     """``F̂ = B u − Ĉ η̇ − Ĝ − D η̇ − F_c sign(η̇)`` so that ``M̂ η̈ = F̂``."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)
@@ -248,7 +248,7 @@ def force(x, u, p, out):
     out[:] = wv[4 * NQF + NQ : 4 * NQF + 2 * NQ]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def energy(x, p):
     """Mechanical energy ``½ η̇ᵀ M̂ η̇ + V`` (J)."""
     wm, wv = np.empty(WM_SHAPE), np.empty(NWV)

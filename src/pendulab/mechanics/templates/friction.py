@@ -7,6 +7,8 @@ import math
 import numpy as np
 from numba import njit
 
+from pendulab.mechanics.jitflags import COUNTED
+
 VISCOUS = 1  # P = [fv]
 SMOOTH_COULOMB = 2  # P = [fc, v_smooth]
 KARNOPP = 3  # P = [fc, fs, vs, delta, v_stick, stick_time]: Coulomb, stiction, Stribeck
@@ -44,7 +46,7 @@ def component_force(kind, P, v, z):
     return 0.0, 0.0, 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def table_force(FR, V, Z):
     """Total friction per joint for rates ``V`` and internal states ``Z`` (Karnopp bands: 0)."""
     F = np.zeros(V.size)

@@ -46,7 +46,7 @@ def plant_rhs(x, u, w, p, out, wm, wv):
     rhs_ws(x, u, w, p, out, wm, wv)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def rhs(x, u, p, out):
     """State derivative without disturbance (allocating convenience)."""
     rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))

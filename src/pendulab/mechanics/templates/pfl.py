@@ -2,7 +2,7 @@
 # Uses the module's ``mass``, ``force`` and ``input_matrix`` and the linalg template.
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **COUNTED)
 def pfl_input(x, v, pc, act, gamma, u):
     """Inputs ``u`` that make the actuated accelerations ``η̈_a = v`` for the model with parameters ``pc``.
 

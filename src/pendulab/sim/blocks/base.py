@@ -163,7 +163,6 @@ class Block:
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
     records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)
     functions: dict = {}  # global name -> function its hooks call (user code; bound into the loop module)
-    allocates: typing.ClassVar[bool] = False  # its hooks call code that allocates (e.g. the model's mass)
 
     def __init__(self, params, state=None, continuous=None, meta: dict | None = None):
         self.params = params

@@ -158,7 +158,6 @@ def model_copy_uncertainty(P, Z, S, r, ts, VR):
 
 class ModelCopy(Block):
     key = "model_copy"
-    allocates = True  # the plant module's mass, energy or pfl_input allocate their scratch
     role = "observer"
     keyword = "observer"
     hooks = {"sample": model_copy_estimate, "update": model_copy_track, "derivative": model_copy_rhs,

@@ -53,7 +53,6 @@ def pfl_command(P, Z, L, K, pc, k, d, gh, v):
 
 class Pfl(Block):
     key = "pfl"
-    allocates = True  # the plant module's mass, energy or pfl_input allocate their scratch
     role = "controller"
     keyword = "controller"
     hooks = {"sample": pfl_command}

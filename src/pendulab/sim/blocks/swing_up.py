@@ -118,7 +118,6 @@ def swing_up_command(P, Z, L, pc, x, xh, gh, v):
 
 class SwingUp(Block):
     key = "swing_up"
-    allocates = True  # the plant module's mass, energy or pfl_input allocate their scratch
     role = "supervisor"
     keyword = "controller"
     hooks = {"sample": swing_up_mode, "command": swing_up_command}
