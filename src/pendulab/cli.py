@@ -413,7 +413,7 @@ def bench(
                                "rollouts, the W4 batch with 100."),
     json_out: bool = JsonOpt,
 ):
-    """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo."""
+    """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo, Drake."""
     from pendulab.benchmarks import loading, suite  # deferred: CLI start-up
 
     with _status("benchmarking") as say:

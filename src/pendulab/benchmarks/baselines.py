@@ -7,7 +7,12 @@
 - ``mujoco``: an equivalent MJCF Furuta stepped by ``mj_step`` from a Python loop at 1 kHz
   with RK4 (optional dependency; ``None`` when MuJoCo is absent), and, open loop, by MuJoCo's
   C-level ``mujoco.rollout`` on a thread pool: what a performance-minded MuJoCo user runs for
-  many drops (it records every step's state; chunks keep that buffer small).
+  many drops (it records every step's state; chunks keep that buffer small); and ``fivebar-spherical``
+  open loop, its loop closed by an equality constraint;
+- ``drake``: the Furuta pendulum as a Drake ``MultibodyPlant`` (optional dependency), its gain from
+  Drake's own ``LinearQuadraticRegulator``, the W2 loop as a Drake diagram (affine controller,
+  saturation, a 1 kHz ``ZeroOrderHold``) run by Drake's ``Simulator``: the continuous plant by
+  fixed-step RK3 at 1 ms (Drake has no RK4), or Drake's discrete-time plant at a 1 ms time step.
 """
 
 from __future__ import annotations
@@ -106,24 +111,170 @@ def mujoco_w2(model, x0, K, x_ref, umax, duration=10.0, dt=1e-3, control=True):
     return np.concatenate([data.qpos, data.qvel])
 
 
-def mujoco_rollout_w1(model, X0, duration=10.0, dt=1e-3, threads: int = 2, chunk: int = 250) -> np.ndarray:
-    """Open-loop drops from the rows of ``X0`` by ``mujoco.rollout`` on ``threads`` threads, ``chunk``
-    rollouts per call; returns their final states ``[q, q̇]``."""
+def mujoco_rollout(model, Q, V, duration=10.0, dt=1e-3, threads: int = 2, chunk: int = 250,
+                   trajectory: bool = False) -> np.ndarray:
+    """Rollouts from the rows of ``Q`` (``qpos``) and ``V`` (``qvel``) by ``mujoco.rollout`` on ``threads``
+    threads, ``chunk`` per call; returns their final states ``[qpos, qvel]``, or with ``trajectory``
+    (one chunk) every step's, shape ``(rollouts, steps, nq + nv)``."""
     import mujoco  # deferred: MuJoCo is an optional benchmark dependency
     from mujoco import rollout  # deferred: MuJoCo is an optional benchmark dependency
 
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS  # [time, qpos, qvel]
-    nstep, n = int(round(duration / dt)), len(X0)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS  # [time, qpos, qvel] (+ activations, none here)
+    nstep, n, nx = int(round(duration / dt)), len(Q), model.nq + model.nv
     data = mujoco.MjData(model)
     S0 = np.empty((n, mujoco.mj_stateSize(model, spec)))
-    for i, x in enumerate(X0):
-        data.qpos[:], data.qvel[:] = x[:2], x[2:]
+    for i, (q, v) in enumerate(zip(Q, V)):
+        data.qpos[:], data.qvel[:] = q, v
         mujoco.mj_getState(model, data, S0[i], spec)
     pool = [mujoco.MjData(model) for _ in range(threads)]
+    if trajectory:
+        return rollout.rollout(model, pool, S0, nstep=nstep)[0][:, :, 1:1 + nx].copy()
     buf = np.empty((min(chunk, n), nstep, S0.shape[1]))
-    out = np.empty((n, 4))
+    out = np.empty((n, nx))
     for a in range(0, n, chunk):
         b = min(a + chunk, n)
         state, _ = rollout.rollout(model, pool, S0[a:b], nstep=nstep, state=buf[: b - a])
-        out[a:b] = state[:, -1, 1:5]
+        out[a:b] = state[:, -1, 1:1 + nx]
     return out
+
+
+def mujoco_fivebar(values: dict):
+    """MJCF ``fivebar-spherical``: two open chains (links 1-2 with the pendulum's two hinges, links
+    5-6) whose ends an equality ``connect`` joins: MuJoCo's soft constraint (default ``solref``) where
+    pendulab closes the loop exactly. Joint order ``q1, q2 − q1, q3, q4, q5, q6 − q5`` (relative hinges)."""
+    try:
+        import mujoco  # deferred: MuJoCo is an optional benchmark dependency
+    except ImportError:
+        return None
+    v = values
+    rr = v["r1"] ** 2 + v["r2"] ** 2
+    ixx, izz = v["m3"] * (rr / 4 + v["l3"] ** 2 / 12), v["m3"] * rr / 2
+
+    def rod(i):  # a slender link along its x axis: only its inertia about Z acts
+        return f'<inertial pos="{v[f"lc{i}"]} 0 0" mass="{v[f"m{i}"]}" diaginertia="1e-12 {v[f"I{i}"]} {v[f"I{i}"]}"/>'
+
+    xml = f"""<mujoco><option timestep="0.001" integrator="RK4" gravity="0 0 -{v['g']}"/>
+<worldbody><body name="link1"><joint name="q1" type="hinge" axis="0 0 1" damping="{v['fv1']}"/>{rod(1)}
+<body name="link2" pos="{v['l1']} 0 0"><joint name="q2" type="hinge" axis="0 0 1"/>{rod(2)}<site name="end2" pos="{v['l2']} 0 0"/>
+<body name="pendulum" pos="{v['l2']} 0 0"><joint name="q3" type="hinge" axis="-1 0 0" damping="{v['fv3']}"/>
+<joint name="q4" type="hinge" axis="0 1 0" damping="{v['fv4']}"/>
+<inertial pos="0 0 {v['l3'] / 2}" mass="{v['m3']}" diaginertia="{ixx} {ixx} {izz}"/></body></body></body>
+<body name="link5" pos="{-v['cx']} {-v['cy']} 0"><joint name="q5" type="hinge" axis="0 0 1" damping="{v['fv5']}"/>{rod(5)}
+<body name="link6" pos="{v['l5']} 0 0"><joint name="q6" type="hinge" axis="0 0 1"/>{rod(6)}<site name="end6" pos="{v['l6']} 0 0"/>
+</body></body></worldbody><equality><connect site1="end2" site2="end6"/></equality></mujoco>"""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def mujoco_fivebar_state(plant, x) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's ``(qpos, qvel)`` of pendulab's ``fivebar-spherical`` state ``x`` (η, η̇): the closed loop."""
+    xq, _, _ = plant.model.compiled.kinematics(x, plant.model.plant(plant.params).p)
+    q, qd = xq[:6], xq[6:]  # q1, q2, q3, q4, q5, q6 and their rates (absolute planar angles)
+    relative = np.array([q[0], q[1] - q[0], q[2], q[3], q[4], q[5] - q[4]])
+    return relative, np.array([qd[0], qd[1] - qd[0], qd[2], qd[3], qd[4], qd[5] - qd[4]])
+
+
+def mujoco_fivebar_open_loop(model, plant, x0, duration=10.0) -> tuple[np.ndarray, float]:
+    """W4 open loop in MuJoCo from pendulab's state ``x0``: the final ``[η, η̇]`` and the largest
+    distance (m) between the two ends the constraint joins, over every step."""
+    import mujoco  # deferred: MuJoCo is an optional benchmark dependency
+
+    qpos, qvel = mujoco_fivebar_state(plant, x0)
+    states = mujoco_rollout(model, qpos[None], qvel[None], duration, threads=1, trajectory=True)[0]
+    data, gap = mujoco.MjData(model), 0.0
+    for s in states:
+        data.qpos[:] = s[:6]
+        mujoco.mj_kinematics(model, data)
+        gap = max(gap, float(np.linalg.norm(data.site_xpos[0] - data.site_xpos[1])))
+    eta = [0, 2, 3, 4]
+    return np.concatenate([states[-1, eta], states[-1, 6:][eta]]), gap
+
+
+def drake_installed() -> bool:
+    import importlib.util  # deferred: only the benchmark asks
+
+    return importlib.util.find_spec("pydrake") is not None
+
+
+def _drake_voltage_plant(builder, values: dict, time_step: float):
+    """Add the Drake Furuta (the MuJoCo model's bodies and joints) and a gain ``km/R`` from volts to
+    torque to ``builder``; returns the plant and the gain, whose input is the voltage."""
+    # deferred: Drake is an optional benchmark dependency
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, RotationalInertia, SpatialInertia
+    from pydrake.systems.primitives import Gain
+
+    v = values
+    p = MultibodyPlant(time_step)
+    arm = p.AddRigidBody("arm", SpatialInertia.MakeFromCentralInertia(
+        v["m1"], [0, v["lc1"], 0], RotationalInertia(v["Iyy1"], 1e-12, v["Iyy1"])))
+    pendulum = p.AddRigidBody("pendulum", SpatialInertia.MakeFromCentralInertia(
+        v["m2"], [0, 0, -v["lc2"]], RotationalInertia(v["Iyy2"], v["Iyy2"], 1e-12)))
+    d1 = v["d1"] + v["bm"] + v["km"] * v["ke"] / v["R"]  # the back-EMF is a viscous torque on q1
+    q1 = p.AddJoint(RevoluteJoint("q1", p.world_frame(), arm.body_frame(), [0, 0, 1], d1))
+    pivot = p.AddFrame(FixedOffsetFrame("pivot", arm.body_frame(), RigidTransform([0, v["l1"], 0])))
+    p.AddJoint(RevoluteJoint("q2", pivot, pendulum.body_frame(), [0, 1, 0], v["d2"]))
+    p.AddJointActuator("motor", q1).set_default_rotor_inertia(v["Jm"])  # gear ratio 1: Jm adds to M11
+    p.mutable_gravity_field().set_gravity_vector([0, 0, -v["g"]])
+    p.Finalize()
+    plant, gain = builder.AddSystem(p), builder.AddSystem(Gain(v["km"] / v["R"], 1))
+    builder.Connect(gain.get_output_port(), plant.get_actuation_input_port())
+    return plant, gain
+
+
+def drake_lqr(values: dict, x_eq, Q, R) -> np.ndarray:
+    """The gain of Drake's ``LinearQuadraticRegulator`` on its plant linearized at ``x_eq`` (volts in)."""
+    from pydrake.systems.controllers import LinearQuadraticRegulator  # deferred: optional dependency
+    from pydrake.systems.framework import DiagramBuilder
+
+    b = DiagramBuilder()
+    plant, gain = _drake_voltage_plant(b, values, 0.0)
+    b.ExportInput(gain.get_input_port())
+    b.ExportOutput(plant.get_state_output_port())
+    system = b.Build()
+    context = system.CreateDefaultContext()
+    context.SetContinuousState(x_eq)
+    system.get_input_port().FixValue(context, [0.0])
+    return -LinearQuadraticRegulator(system, context, np.asarray(Q, float), np.asarray(R, float)).D()
+
+
+def drake_loop(values: dict, K, x_ref, umax, dt=1e-3, discrete=False):
+    """The W2 loop ``u = sat(−K (x − x_ref))`` as a Drake diagram sampled at ``dt``; returns the
+    diagram and its plant (continuous, behind a ``ZeroOrderHold``; or discrete with time step ``dt``)."""
+    from pydrake.systems.framework import DiagramBuilder  # deferred: optional dependency
+    from pydrake.systems.primitives import AffineSystem, Saturation, ZeroOrderHold
+
+    K = np.atleast_2d(np.asarray(K, float))
+    b = DiagramBuilder()
+    plant, gain = _drake_voltage_plant(b, values, dt if discrete else 0.0)
+    ctrl = b.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros(0), np.zeros((1, 0)), -K,
+                                    K @ np.asarray(x_ref, float)))
+    sat = b.AddSystem(Saturation([-umax], [umax]))
+    b.Connect(plant.get_state_output_port(), ctrl.get_input_port())
+    b.Connect(ctrl.get_output_port(), sat.get_input_port())
+    if discrete:  # the discrete plant samples its input at each of its steps
+        b.Connect(sat.get_output_port(), gain.get_input_port())
+    else:
+        hold = b.AddSystem(ZeroOrderHold(dt, 1))
+        b.Connect(sat.get_output_port(), hold.get_input_port())
+        b.Connect(hold.get_output_port(), gain.get_input_port())
+    return b.Build(), plant
+
+
+def drake_w2(loop, x0, duration=10.0, dt=1e-3, accuracy=None) -> np.ndarray:
+    """Run ``drake_loop``'s diagram from ``x0`` by Drake's ``Simulator``: RK3 at fixed step ``dt``, or
+    error-controlled to ``accuracy``; returns the final state ``[q, q̇]``."""
+    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator  # deferred: optional dependency
+
+    diagram, plant = loop
+    sim = Simulator(diagram)
+    context = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    plant.SetPositionsAndVelocities(context, np.asarray(x0, float))
+    integrator = ResetIntegratorFromFlags(sim, "runge_kutta3", dt)
+    if accuracy is None:
+        integrator.set_fixed_step_mode(True)
+    else:
+        integrator.set_target_accuracy(accuracy)
+    sim.Initialize()
+    sim.AdvanceTo(duration)
+    return plant.GetPositionsAndVelocities(context).copy()

@@ -13,7 +13,8 @@
   a mechanism file is no slower than a system written in Python.
 
 Baselines (``pendulab.benchmarks.baselines``) run W1/W2 on the same model and gain (MuJoCo also
-W1 and the batch of drops by its C-level ``rollout``, in a smaller batch timed per rollout); the
+W1 and the batch of drops by its C-level ``rollout``, in a smaller batch timed per rollout; Drake W2 only,
+with its own LQR gain, whose difference from pendulab's is reported); the
 hand-written Numba kernel (``pendulab.benchmarks.limit``) is the "limit" for bare W2. The two
 sides of each target ratio (W2 bare and its limit, W3 and ``limit.w3``, W3-cli and ``limit.w3``,
 W4 and W2 bare) are timed in turn, so that a load burst on a shared machine moves both.
@@ -110,7 +111,8 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     say = progress or (lambda s: None)
     plant = resolve("furuta", "unam2020")
     lin = linearize(plant, "upright")
-    ctrl = lqr(lin, 100 * np.diag([25.0, 25.0, 1.0, 1.0]), 1.0)
+    Q, R = 100 * np.diag([25.0, 25.0, 1.0, 1.0]), np.eye(1)
+    ctrl = lqr(lin, Q, R)
     obs = luenberger(lin, [-40, -45, -50, -55])
     x0 = lin.x_eq + np.array([0.0, -np.deg2rad(10.0), 0.0, 0.0])
     drop = np.array([0.0, np.deg2rad(175.0), 0.0, 0.0])
@@ -178,6 +180,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     fK = lqr(flin, parse_matrix("blockdiag(8 I, 0.2 I)", 8, "Q"), np.eye(2))
     h0 = 0.01 * np.array([0, 0.1, 0.01, -0.1, 0, 0, 0, 0])
     w4 = lambda: simulate(fb, h0, duration=10.0, controller=fK, seed=0)  # noqa: E731
+    w4o = lambda: simulate(fb, h0, duration=10.0)  # noqa: E731  (open loop: the MuJoCo five-bar's workload)
     w4()
     sec["W4_engine"], sec["W2_engine_bare_beside_W4"] = median_times([w4, w2], repeat)
     say(f"W4: a batch of {w4_batch} rollouts on all cores")
@@ -203,11 +206,27 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             sec["W1_mujoco"] = median_time(lambda: bl.mujoco_w2(model, drop, ctrl.K, lin.x_eq, 24.0, control=False), repeat)
             sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
             say("baselines: MuJoCo's C-level rollout (one drop; a batch of drops on every core)")
-            sec["W1_mujoco_rollout"] = median_time(lambda: bl.mujoco_rollout_w1(model, drop[None], threads=1), repeat)
+            sec["W1_mujoco_rollout"] = median_time(lambda: bl.mujoco_rollout(model, drop[None, :2], drop[None, 2:], threads=1), repeat)
             n_mj = max(2, w1_batch // 50)  # MuJoCo's steps cost ~100x pendulab's here: a smaller batch, per rollout
             sec["W1_batch_mujoco_rollout"] = median_time(
-                lambda: bl.mujoco_rollout_w1(model, drops[:n_mj], threads=os.cpu_count() or 1), 1)
+                lambda: bl.mujoco_rollout(model, drops[:n_mj, :2], drops[:n_mj, 2:], threads=os.cpu_count() or 1), 1)
             out["W1_batch_mujoco_rollouts"] = n_mj
+            say("baselines: MuJoCo five-bar, its loop closed by an equality constraint (W4 open loop)")
+            fb_mj = bl.mujoco_fivebar(fb.params.values)
+            x_mj, out["W4_open_loop_mujoco_constraint_gap_m"] = bl.mujoco_fivebar_open_loop(fb_mj, fb, h0)
+            out["W4_open_loop_mujoco_deviation"] = float(np.abs(x_mj - w4o().x[-1]).max())
+            qpos, qvel = bl.mujoco_fivebar_state(fb, h0)
+            sec["W4_open_loop_engine"], sec["W4_open_loop_mujoco_rollout"] = median_times(
+                [w4o, lambda: bl.mujoco_rollout(fb_mj, qpos[None], qvel[None], threads=1)], repeat)
+        if not bl.drake_installed():
+            out["skipped"]["drake"] = "Drake is not installed (pip install drake, or make bench)"
+        else:
+            say("baselines: Drake MultibodyPlant, its LQR and Simulator (continuous plant; discrete plant)")
+            Kd = bl.drake_lqr(plant.params.values, lin.x_eq, Q, R)
+            out["W2_drake_lqr_gain_relative_difference"] = float(np.abs(Kd - ctrl.K).max() / np.abs(ctrl.K).max())
+            for key, discrete in (("W2_drake", False), ("W2_drake_discrete", True)):
+                loop = bl.drake_loop(plant.params.values, Kd, lin.x_eq, 24.0, discrete=discrete)
+                sec[key] = median_time(lambda: bl.drake_w2(loop, x0), repeat)
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
     r["W2_mechanism_file_vs_python_system"] = sec["W2_mechanism_file_bare"] / python_system  # measured in turn
@@ -219,12 +238,14 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     r["W2_bare_loop_only_vs_limit"] = (sec["W2_engine_bare"] - sec["W2_engine_call_overhead"]) / sec["W2_limit_kernel"]
     r["W4_vs_W2_bare"] = sec["W4_engine"] / sec["W2_engine_bare_beside_W4"]
     r["W4_batch_per_rollout_vs_W4"] = sec["W4_batch"] / w4_batch / sec["W4_engine"]
-    for name in ("student", "python_control", "mujoco"):
+    for name in ("student", "python_control", "mujoco", "drake", "drake_discrete"):
         for w in ("W1", "W2"):
             key = f"{w}_{name}"
             if key in sec:
                 ref = sec["W1_engine"] if w == "W1" else sec["W2_engine_full_loop"]
                 r[f"{key}_over_engine"] = sec[key] / ref
+    if "W4_open_loop_mujoco_rollout" in sec:
+        r["W4_open_loop_mujoco_rollout_over_engine"] = sec["W4_open_loop_mujoco_rollout"] / sec["W4_open_loop_engine"]
     if "W1_mujoco_rollout" in sec:
         r["W1_mujoco_rollout_over_engine"] = sec["W1_mujoco_rollout"] / sec["W1_engine"]
         r["W1_batch_mujoco_rollout_over_engine_per_rollout"] = (
