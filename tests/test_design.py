@@ -98,6 +98,21 @@ def test_lqr_and_dlqr_are_python_controls_bit_for_bit(system):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.filterwarnings("ignore:Convergence was not reached")  # Tits-Yang on two inputs: both alike
+@pytest.mark.parametrize("system", ["furuta", "fivebar-spherical"])
+def test_pole_placement_and_observer_are_python_controls_bit_for_bit(system):
+    """pendulab places poles by SciPy's Tits-Yang as python-control's ``place`` does: the same bits."""
+    import control
+
+    lin = linearize(resolve(system, None), "upright")
+    real = -np.linspace(3.0, 9.0, lin.nx).astype(complex)  # as check_poles hands them on
+    pair = np.concatenate([[-2 + 3j, -2 - 3j], real[2:]])
+    for poles in (real, pair):
+        np.testing.assert_array_equal(place(lin, poles).K, control.place(lin.A, lin.B, poles))
+        observer = 10 * poles
+        np.testing.assert_array_equal(luenberger(lin, observer).L, control.place(lin.A.T, lin.C.T, observer).T)
+
+
 def test_linear_model_is_a_named_python_control_system(furuta):
     import control
 

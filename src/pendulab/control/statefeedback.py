@@ -226,11 +226,14 @@ def check_poles(poles, n: int, m: int, field: str) -> np.ndarray:
 
 
 def place_gain(A, B, poles, field: str) -> np.ndarray:
-    """python-control's ``place`` (Tits–Yang), its refusals as DesignError naming ``field``."""
-    import control  # deferred: python-control takes about 1 s to import
+    """Pole placement by Tits–Yang, called exactly as python-control's ``place`` calls SciPy's
+    ``place_poles`` (the same bits, without python-control's second of import); its refusals
+    as DesignError naming ``field``."""
+    from scipy.signal import place_poles  # deferred: SciPy's signal package takes about 0.5 s to import
 
     try:
-        return np.asarray(control.place(A, B, poles))
+        return place_poles(np.asarray(A, float), np.asarray(B, float), np.atleast_1d(np.squeeze(np.asarray(poles))),
+                           method="YT").gain_matrix
     except (ValueError, np.linalg.LinAlgError) as e:
         raise DesignError(f"{field} = {np.asarray(poles).tolist()}: cannot be placed ({e})") from e
 
