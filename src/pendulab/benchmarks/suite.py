@@ -107,7 +107,8 @@ def _w3_cli(rollouts: int, repeat: int, limit_kernel) -> tuple[float, float]:
 
 def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, progress=None,
         w4_batch: int = 1000, w1_batch: int = 10_000) -> dict:
-    """Measure every workload; returns seconds (medians of ``repeat`` runs) and ratios."""
+    """Measure every workload; returns seconds (medians of ``repeat`` runs; of ``10 repeat + 1`` for the
+    millisecond workloads W1 and W2) and ratios."""
     say = progress or (lambda s: None)
     plant = resolve("furuta", "unam2020")
     lin = linearize(plant, "upright")
@@ -130,11 +131,12 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     t0 = time.perf_counter()
     w1(), w2(), w2f()
     sec["first_call_compile_or_cache_load"] = time.perf_counter() - t0
-    sec["W1_engine"] = median_time(w1, repeat)
+    short = 10 * repeat + 1  # runs per median of the millisecond workloads: a burst of load moves only a few
+    sec["W1_engine"] = median_time(w1, short)
     # what a call costs besides the loop (checks, records, result): a one-sample rollout
     sec["W2_engine_call_overhead"] = median_time(
-        lambda: simulate(plant, x0, duration=1e-3, controller=ctrl, u_limits=sat, seed=0), repeat)
-    sec["W2_engine_full_loop"] = median_time(w2f, repeat)
+        lambda: simulate(plant, x0, duration=1e-3, controller=ctrl, u_limits=sat, seed=0), short)
+    sec["W2_engine_full_loop"] = median_time(w2f, short)
     say(f"W1: a batch of {w1_batch} drops on all cores")
     w1b = lambda: simulate_batch(plant, drops, metric=BatchMetric("q2"), duration=10.0)  # noqa: E731
     simulate_batch(plant, drops[:2], metric=BatchMetric("q2"), duration=10.0)
@@ -148,14 +150,14 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
         mine = resolve(str(Path(str(resources.files("pendulab.benchmarks"))) / "furuta-dh.toml"), str(values))
     w2m = lambda: simulate(mine, x0, duration=10.0, controller=ctrl, u_limits=sat, seed=0)  # noqa: E731
     w2m()
-    python_system, sec["W2_mechanism_file_bare"] = median_times([w2, w2m], 2 * repeat + 1)
+    python_system, sec["W2_mechanism_file_bare"] = median_times([w2, w2m], short)
 
     say("W2: hand-written limit kernel")
     th = limit.thetas(plant.params.values)
     limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10)
     w2_limit = lambda: limit.w2(x0, th, ctrl.K[0], lin.x_eq, 24.0, 1e-3, 10_000)  # noqa: E731
     # the target ratios' two sides timed in turn, under the same load of a shared machine
-    sec["W2_engine_bare"], sec["W2_limit_kernel"] = median_times([w2, w2_limit], repeat)
+    sec["W2_engine_bare"], sec["W2_limit_kernel"] = median_times([w2, w2_limit], short)
 
     say(f"W3: {w3_rollouts} rollouts on all cores")
     P = np.array([plant.model.plant(plant.params.perturbed(0.2, s, units=("kg", "kg m^2"))).p
