@@ -102,12 +102,12 @@ class Loop:
     record_every: int = 1  # keep every n-th sample in the records (and the last)
     notes: dict = field(default_factory=dict)
 
-    @property
+    @cached_property
     def recorded_times(self) -> np.ndarray:
         """The instants the records keep: every ``record_every``-th sample and the last."""
         N = self.t.size - 1
         m = self.record_every
-        return self.t[np.minimum(np.arange(-(-N // m) + 1) * m, N)]
+        return self.t if m == 1 else self.t[np.minimum(np.arange(-(-N // m) + 1) * m, N)]
 
     def recorded_rows(self, fail: int) -> int:
         """How many rows of the records are complete when sample ``fail`` failed (−1: none did)."""
