@@ -198,11 +198,11 @@ def drake_installed() -> bool:
 def _drake_voltage_plant(builder, values: dict, time_step: float):
     """Add the Drake Furuta (the MuJoCo model's bodies and joints) and a gain ``km/R`` from volts to
     torque to ``builder``; returns the plant and the gain, whose input is the voltage."""
-    # deferred: Drake is an optional benchmark dependency
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, RotationalInertia, SpatialInertia
-    from pydrake.systems.primitives import Gain
+    from pydrake.math import RigidTransform  # deferred: optional (Drake)
+    from pydrake.multibody.plant import MultibodyPlant  # deferred: optional (Drake)
+    from pydrake.multibody.tree import (  # deferred: optional (Drake)
+        FixedOffsetFrame, RevoluteJoint, RotationalInertia, SpatialInertia)
+    from pydrake.systems.primitives import Gain  # deferred: optional (Drake)
 
     v = values
     p = MultibodyPlant(time_step)
@@ -224,8 +224,8 @@ def _drake_voltage_plant(builder, values: dict, time_step: float):
 
 def drake_lqr(values: dict, x_eq, Q, R) -> np.ndarray:
     """The gain of Drake's ``LinearQuadraticRegulator`` on its plant linearized at ``x_eq`` (volts in)."""
-    from pydrake.systems.controllers import LinearQuadraticRegulator  # deferred: optional dependency
-    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.controllers import LinearQuadraticRegulator  # deferred: optional (Drake)
+    from pydrake.systems.framework import DiagramBuilder  # deferred: optional (Drake)
 
     b = DiagramBuilder()
     plant, gain = _drake_voltage_plant(b, values, 0.0)
@@ -241,8 +241,8 @@ def drake_lqr(values: dict, x_eq, Q, R) -> np.ndarray:
 def drake_loop(values: dict, K, x_ref, umax, dt=1e-3, discrete=False):
     """The W2 loop ``u = sat(−K (x − x_ref))`` as a Drake diagram sampled at ``dt``; returns the
     diagram and its plant (continuous, behind a ``ZeroOrderHold``; or discrete with time step ``dt``)."""
-    from pydrake.systems.framework import DiagramBuilder  # deferred: optional dependency
-    from pydrake.systems.primitives import AffineSystem, Saturation, ZeroOrderHold
+    from pydrake.systems.framework import DiagramBuilder  # deferred: optional (Drake)
+    from pydrake.systems.primitives import AffineSystem, Saturation, ZeroOrderHold  # deferred: optional (Drake)
 
     K = np.atleast_2d(np.asarray(K, float))
     b = DiagramBuilder()
@@ -264,7 +264,7 @@ def drake_loop(values: dict, K, x_ref, umax, dt=1e-3, discrete=False):
 def drake_w2(loop, x0, duration=10.0, dt=1e-3, accuracy=None) -> np.ndarray:
     """Run ``drake_loop``'s diagram from ``x0`` by Drake's ``Simulator``: RK3 at fixed step ``dt``, or
     error-controlled to ``accuracy``; returns the final state ``[q, q̇]``."""
-    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator  # deferred: optional dependency
+    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator  # deferred: optional (Drake)
 
     diagram, plant = loop
     sim = Simulator(diagram)
