@@ -119,5 +119,8 @@ def test_bench_suite_measures_every_workload_and_peer():
             assert set(keys) <= set(sec) and peer not in out["skipped"]
     if "W2_drake" in sec:
         assert out["W2_drake_lqr_gain_relative_difference"] < 1e-8
+        assert out["W2_drake_deviation_at_1s"] < 1e-6 < out["W2_drake_discrete_deviation_at_1s"] < 2e-3
+    if "W2_mujoco" in sec:
+        assert out["W2_mujoco_deviation_at_1s"] < 1e-6
     if "W4_open_loop_mujoco_rollout" in sec:
         assert out["W4_open_loop_mujoco_deviation"] < 1e-5 and 0 < out["W4_open_loop_mujoco_constraint_gap_m"] < 1e-6

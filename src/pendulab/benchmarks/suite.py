@@ -193,6 +193,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     out["W4_batch_rollouts"] = w4_batch
 
     if baselines:
+        w2_1s = simulate(plant, x0, duration=1.0, controller=ctrl, u_limits=sat, seed=0).x[-1]  # what a peer reproduces
         f = bl.lambdified_rhs(plant)
         say("baselines: student code (SymPy lambdify + solve_ivp per sample)")
         sec["W1_student"] = median_time(lambda: bl.student_w1(f, drop), repeat)
@@ -207,6 +208,8 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             say("baselines: MuJoCo mj_step loop")
             sec["W1_mujoco"] = median_time(lambda: bl.mujoco_w2(model, drop, ctrl.K, lin.x_eq, 24.0, control=False), repeat)
             sec["W2_mujoco"] = median_time(lambda: bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0), repeat)
+            out["W2_mujoco_deviation_at_1s"] = float(np.abs(
+                bl.mujoco_w2(model, x0, ctrl.K, lin.x_eq, 24.0, duration=1.0) - w2_1s).max())
             say("baselines: MuJoCo's C-level rollout (one drop; a batch of drops on every core)")
             sec["W1_mujoco_rollout"] = median_time(lambda: bl.mujoco_rollout(model, drop[None, :2], drop[None, 2:], threads=1), repeat)
             n_mj = max(2, w1_batch // 50)  # MuJoCo's steps cost ~100x pendulab's here: a smaller batch, per rollout
@@ -228,6 +231,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
             out["W2_drake_lqr_gain_relative_difference"] = float(np.abs(Kd - ctrl.K).max() / np.abs(ctrl.K).max())
             for key, discrete in (("W2_drake", False), ("W2_drake_discrete", True)):
                 loop = bl.drake_loop(plant.params.values, Kd, lin.x_eq, 24.0, discrete=discrete)
+                out[f"{key}_deviation_at_1s"] = float(np.abs(bl.drake_w2(loop, x0, 1.0) - w2_1s).max())
                 sec[key] = median_time(lambda: bl.drake_w2(loop, x0), repeat)
     r = out["ratios"]
     r["W2_bare_vs_limit"] = sec["W2_engine_bare"] / sec["W2_limit_kernel"]
