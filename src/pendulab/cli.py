@@ -446,6 +446,9 @@ def bench(
                 "W2_mechanism_file_vs_python_system": "~ 1 x", "W3_cli_vs_limit_kernel": "<= 1.3 x",
                 "W3_engine_per_rollout_vs_single_limit_per_core": "<= 0.6 x"}
         t.add_row(k, f"{v:.2f} x" if v < 10 else f"{v:.0f} x", goal.get(k, ""))
+    for k, v in work.items():  # how closely each peer reproduces pendulab (states in rad, rad/s; gap in m)
+        if "deviation" in k or k.endswith(("_gap_m", "_relative_difference")):
+            t.add_row(k, f"{v:.2g}", "")
     for k, v in work["skipped"].items():
         t.add_row(f"skipped: {k}", v, "")
     console.print(t)
