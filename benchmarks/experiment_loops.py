@@ -27,11 +27,12 @@ def main() -> None:
     out = {}
     for name in args.names:
         s = runner.build(runner.load(name))
-        result = simulate(s.sim_plant, s.x0, seed=s.seed, **s.loop)
+        run = lambda: simulate(s.sim_plant, s.x0, seed=s.seed, **s.loop)  # noqa: E731
+        result = run()
         times = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
-            simulate(s.sim_plant, s.x0, seed=s.seed, **s.loop)
+            run()
             times.append(time.perf_counter() - t0)
         out[name] = {"median_s": float(np.median(times)), "sum_abs_x": float(np.abs(result.x).sum())}
         if args.save:

@@ -424,7 +424,7 @@ def bench(
     if json_out:
         return _print_json(data)
     t = Table(title=f"pendulab bench ({data['machine']['cores']} cores, Python {data['machine']['python']}; "
-                    f"medians of {repeat}; of {10 * repeat + 1} for W1 and W2)")
+                    f"medians of {repeat}; of {work['repeat_millisecond_workloads']} for W1 and W2)")
     for c in ("measurement", "value", "target"):
         t.add_column(c)
     t.add_row("cold model load (derive + generate + compile)", f"{data['cold_load_s']:.2f} s", "")

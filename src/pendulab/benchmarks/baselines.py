@@ -142,10 +142,8 @@ def mujoco_fivebar(values: dict):
     """MJCF ``fivebar-spherical``: two open chains (links 1-2 with the pendulum's two hinges, links
     5-6) whose ends an equality ``connect`` joins: MuJoCo's soft constraint (default ``solref``) where
     pendulab closes the loop exactly. Joint order ``q1, q2 − q1, q3, q4, q5, q6 − q5`` (relative hinges)."""
-    try:
-        import mujoco  # deferred: MuJoCo is an optional benchmark dependency
-    except ImportError:
-        return None
+    import mujoco  # deferred: MuJoCo is an optional benchmark dependency
+
     v = values
     rr = v["r1"] ** 2 + v["r2"] ** 2
     ixx, izz = v["m3"] * (rr / 4 + v["l3"] ** 2 / 12), v["m3"] * rr / 2
@@ -167,10 +165,10 @@ def mujoco_fivebar(values: dict):
 
 def mujoco_fivebar_state(plant, x) -> tuple[np.ndarray, np.ndarray]:
     """MuJoCo's ``(qpos, qvel)`` of pendulab's ``fivebar-spherical`` state ``x`` (η, η̇): the closed loop."""
-    xq, _, _ = plant.model.compiled.kinematics(x, plant.model.plant(plant.params).p)
-    q, qd = xq[:6], xq[6:]  # q1, q2, q3, q4, q5, q6 and their rates (absolute planar angles)
-    relative = np.array([q[0], q[1] - q[0], q[2], q[3], q[4], q[5] - q[4]])
-    return relative, np.array([qd[0], qd[1] - qd[0], qd[2], qd[3], qd[4], qd[5] - qd[4]])
+    xq, _, _ = plant.compiled.kinematics(x, plant.p)  # q1, q2, q3, q4, q5, q6 (absolute planar), then rates
+    relative = np.eye(6)
+    relative[1, 0] = relative[5, 4] = -1.0  # q2 − q1, q6 − q5
+    return relative @ xq[:6], relative @ xq[6:]
 
 
 def mujoco_fivebar_open_loop(model, plant, x0, duration=10.0) -> tuple[np.ndarray, float]:

@@ -131,7 +131,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     t0 = time.perf_counter()
     w1(), w2(), w2f()
     sec["first_call_compile_or_cache_load"] = time.perf_counter() - t0
-    short = 10 * repeat + 1  # runs per median of the millisecond workloads: a burst of load moves only a few
+    short = out["repeat_millisecond_workloads"] = 10 * repeat + 1  # a burst of load moves only a few of them
     sec["W1_engine"] = median_time(w1, short)
     # what a call costs besides the loop (checks, records, result): a one-sample rollout
     sec["W2_engine_call_overhead"] = median_time(

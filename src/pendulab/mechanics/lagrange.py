@@ -14,6 +14,7 @@ of the first kind (so ``Ṁ − 2C`` is skew-symmetric) and ``G = ∂V/∂q``.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass, field, replace
 
@@ -81,20 +82,6 @@ def _tidy(expr: sp.Expr, simplify: bool) -> sp.Expr:
     return sp.expand_trig(sp.trigsimp(sp.expand(expr))) if simplify else expr
 
 
-def _once(simplify_entry):
-    """``simplify_entry`` remembered per expression: the mirrored entries of a symmetric matrix
-    (identical expressions) are simplified once, which is a third of the spherical five-bar's
-    derivation."""
-    done: dict = {}
-
-    def entry(e):
-        if e not in done:
-            done[e] = simplify_entry(e)
-        return done[e]
-
-    return entry
-
-
 @dataclass(frozen=True)
 class MechanicalModel:
     """Symbolic model ``M q̈ + C q̇ + D q̇ + G = B u + Q_z``, ``ż = f_z`` (see module doc)."""
@@ -144,11 +131,11 @@ class MechanicalModel:
         """
         n = len(q)
         if simplify == "inertia":
-            M = sp.hessian(T, qd).applyfunc(_once(sp.trigsimp))
+            M = sp.hessian(T, qd).applyfunc(functools.cache(sp.trigsimp))  # M[i, j] is M[j, i]: simplified once
             C = christoffel_coriolis(M, q, qd)
             G = sp.Matrix([sp.trigsimp(sp.diff(V, qi)) for qi in q])
         else:
-            M = sp.hessian(T, qd).applyfunc(_once(lambda e: _tidy(e, simplify)))
+            M = sp.hessian(T, qd).applyfunc(functools.cache(lambda e: _tidy(e, simplify)))
             C = christoffel_coriolis(M, q, qd).applyfunc(lambda e: _tidy(e, simplify))
             G = sp.Matrix([_tidy(sp.diff(V, qi), simplify) for qi in q])
         u = tuple(sp.Symbol(f"u_{s}") for s in inputs)
