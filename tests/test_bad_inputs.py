@@ -417,3 +417,16 @@ def test_ctrl_c_while_the_cli_loads_is_one_line(monkeypatch, capsys):
 def test_bench_refuses_a_repeat_below_one(value):
     out = cli("bench", "--repeat", value, check=False)
     assert out.returncode == 2 and "--repeat" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.slow
+def test_sigint_stops_the_bench_with_130_and_one_line():
+    proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "bench", "--quick"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    for line in proc.stderr:  # plain progress lines: stderr is not a terminal
+        if "warm load" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, rest = proc.communicate(timeout=300)
+    assert proc.returncode == 130, rest
+    assert "bench interrupted" in rest and "Traceback" not in rest and out == ""

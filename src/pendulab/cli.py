@@ -416,10 +416,14 @@ def bench(
     """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo, Drake."""
     from pendulab.benchmarks import loading, suite  # deferred: CLI start-up
 
-    with _status("benchmarking") as say:
-        load = loading.run(max(repeat, 5), progress=say)
-        work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say,
-                         w4_batch=100 if quick else 1000, w1_batch=1000 if quick else 10_000)
+    try:
+        with _status("benchmarking") as say:
+            load = loading.run(max(repeat, 5), progress=say)
+            work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say,
+                             w4_batch=100 if quick else 1000, w1_batch=1000 if quick else 10_000)
+    except KeyboardInterrupt:
+        err_console.print("bench interrupted: no measurement is reported (it writes nothing)")
+        raise typer.Exit(130) from None
     data = {**load, "workloads": work}
     if json_out:
         return _print_json(data)
