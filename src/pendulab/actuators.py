@@ -21,8 +21,6 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from pendulab.mechanics.lagrange import MechanicalModel
-
 
 @dataclass(frozen=True)
 class DCMotor:
@@ -36,15 +34,15 @@ class DCMotor:
         names = ["R", "km", "ke", "Jm", "bm"] + (["L"] if self.inductance else [])
         return tuple(sp.Symbol(n, positive=True) for n in names)
 
-    def attach(self, model: MechanicalModel) -> MechanicalModel:
-        """Return ``model`` with this motor folded into joint ``self.joint``."""
+    def attach(self, model):
+        """Return ``model`` (a :class:`~pendulab.mechanics.lagrange.MechanicalModel` or a
+        :class:`~pendulab.mechanics.recursive.TreeModel`) with this motor folded into joint ``self.joint``."""
         syms = self.symbols()
         R, km, ke, Jm, bm = syms[:5]
         j, n = self.joint, model.nq
         E = sp.zeros(n, n)
         E[j, j] = 1
-        M = model.M + Jm * E
-        T = model.T + Jm * model.qd[j] ** 2 / 2
+        model = model.with_added_inertia(Jm * E)
         u_new = sp.Symbol(f"u_{self.input_name}")
         e_j = sp.zeros(n, 1)
         e_j[j] = 1
@@ -52,7 +50,7 @@ class DCMotor:
             D = model.D + (bm + km * ke / R) * E
             B = model.B.row_join(km / R * e_j)
             return model.with_changes(
-                M=M, T=T, D=D, B=B, params=model.params + syms,
+                D=D, B=B, params=model.params + syms,
                 inputs=model.inputs + (self.input_name,), u=model.u + (u_new,),
             )
         L = syms[5]
@@ -61,6 +59,6 @@ class DCMotor:
         B = model.B.row_join(sp.zeros(n, 1))
         zdot = model.zdot.col_join(sp.Matrix([(u_new - R * i - ke * model.qd[j]) / L]))
         return model.with_changes(
-            M=M, T=T, D=D, B=B, Qz=model.Qz + km * i * e_j, z=model.z + (i,), zdot=zdot,
+            D=D, B=B, Qz=model.Qz + km * i * e_j, z=model.z + (i,), zdot=zdot,
             params=model.params + syms, inputs=model.inputs + (self.input_name,), u=model.u + (u_new,),
         )

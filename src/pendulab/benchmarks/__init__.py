@@ -1,3 +1,4 @@
 """Benchmarks behind ``pendulab bench``: the workloads W1-W4 (:mod:`.suite`), model load and rollout times
-(:mod:`.loading`), the hand-written limit kernel (:mod:`.limit`) and the baselines (:mod:`.baselines`:
-student code, python-control, MuJoCo)."""
+(:mod:`.loading`), the cold derivation of a user's mechanism by its size (:mod:`.derivation`), the
+hand-written limit kernel (:mod:`.limit`) and the baselines (:mod:`.baselines`: student code,
+python-control, MuJoCo)."""

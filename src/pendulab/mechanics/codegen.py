@@ -28,7 +28,7 @@ from pathlib import Path
 from types import FunctionType, ModuleType
 from typing import Callable
 
-from pendulab.mechanics import vecmath
+from pendulab.mechanics import progress, vecmath
 from pendulab.mechanics.jitflags import BORROWED
 from pendulab.version import __version__
 
@@ -114,7 +114,8 @@ def cached_module(module_name: str, path: Path, source: Callable[[], str], label
             f.unlink(missing_ok=True)
     if problem or not path.exists():
         log.info("compiling %s (first run only; up to a minute)", label or path.parent.name)
-        text = source()
+        with progress.reporting(f"generating {label or path.parent.name}"):
+            text = source()
         path.parent.mkdir(parents=True, exist_ok=True)
         _write_atomic(path, text)
         _write_atomic(_checksum_path(path), hashlib.sha256(text.encode()).hexdigest())
@@ -366,8 +367,10 @@ LANE_INDEX = re.compile(r"(?<![\w\]])([xpu])\[(\d+)\]")
 
 def function_source(name: str, args: str, targets: list[tuple[str, object]], returns: str | None = None,
                     hoist: ParameterHoist | None = None, trig: TrigTable | None = None, lanes: bool = False,
-                    staged: bool = False) -> str:
-    """Source of one ``@njit`` function assigning ``expr`` to each ``target`` after CSE.
+                    staged: bool = False, rows: dict | None = None) -> str:
+    """Source of one ``@njit`` function assigning ``expr`` to each ``target`` after CSE, or, with
+    ``rows`` (the straight-line code of a :class:`~pendulab.mechanics.recursive.Tape`), after the rows
+    the targets read, in tape order (the tape is its own common-subexpression elimination).
 
     Small functions on the integration hot path (``HOT_INLINE``) are inlined at Numba IR level:
     no call overhead. Every generated function only writes into arrays it is given, so it is
@@ -383,6 +386,8 @@ def function_source(name: str, args: str, targets: list[tuple[str, object]], ret
 
     printer = PythonCodePrinter({"fully_qualified_modules": True, "standard": "python3"})
     exprs = [sp.sympify(e) for _, e in targets]
+    if rows:
+        return _tape_function_source(name, args, targets, exprs, rows, returns, hoist, trig, lanes, printer)
     if trig is not None:
         exprs = [trig(e) for e in exprs]
     st = StagedTrig() if staged else None
@@ -392,8 +397,8 @@ def function_source(name: str, args: str, targets: list[tuple[str, object]], ret
     if hoist is not None:
         exprs = [hoist(e) for e in exprs]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), optimizations="basic")
-    inline = ', inline="always"' if name in HOT_INLINE else ""
-    lines = [f"@njit(cache=True{inline}, error_model=\"numpy\", **BORROWED)", f"def {name}({args}):"]
+    lines = _header(name, args)
+
     def pr(e):
         text = printer.doprint(e)
         return LANE_INDEX.sub(r"\1[l + \2 * S]", text) if lanes else text
@@ -411,8 +416,41 @@ def function_source(name: str, args: str, targets: list[tuple[str, object]], ret
     return "\n".join(lines) + "\n"
 
 
+def _header(name: str, args: str) -> list[str]:
+    inline = ', inline="always"' if name in HOT_INLINE else ""
+    return [f"@njit(cache=True{inline}, error_model=\"numpy\", **BORROWED)", f"def {name}({args}):"]
+
+
+def _tape_function_source(name, args, targets, exprs, rows, returns, hoist, trig, lanes, printer) -> str:
+    """:func:`function_source` of targets that read the rows of a tape."""
+    need, stack = set(), [s for e in exprs for s in e.free_symbols if s in rows]
+    while stack:
+        s = stack.pop()
+        if s not in need:
+            need.add(s)
+            stack += [a for a in rows[s].free_symbols if a in rows and a not in need]
+    order = [s for s in rows if s in need]  # rows is in tape order
+
+    def emit(e):
+        if trig is not None:
+            e = trig(e)
+        if hoist is not None:
+            e = hoist(e)
+        text = printer.doprint(e)
+        return LANE_INDEX.sub(r"\1[l + \2 * S]", text) if lanes else text
+
+    lines = _header(name, args) + [f"    {s} = {emit(rows[s])}" for s in order]
+    lines += [f"    {t} = {emit(e)}" for (t, _), e in zip(targets, exprs)]
+    if returns:
+        lines.append(f"    return {returns}")
+    if len(lines) == 2:
+        lines.append("    pass")
+    return "\n".join(lines) + "\n"
+
+
 def mechanical_source(model) -> str:
-    """Model-specific source for a :class:`~pendulab.mechanics.lagrange.MechanicalModel`."""
+    """Model-specific source for a :class:`~pendulab.mechanics.lagrange.MechanicalModel` or a
+    :class:`~pendulab.mechanics.recursive.TreeModel`, from its :class:`~pendulab.mechanics.lagrange.Dynamics`."""
     import sympy as sp  # deferred: SymPy, cold cache only
 
     nq, nz, nu = model.nq, len(model.z), len(model.u)
@@ -428,15 +466,10 @@ def mechanical_source(model) -> str:
     def matrix_targets(var, Mat):
         return [(f"{var}[{i}, {j}]", S(Mat[i, j])) for i in range(Mat.rows) for j in range(Mat.cols)]
 
-    F = model.generalized_force()
-    x_sym = sp.Matrix(states)
-    u_sym = sp.Matrix(model.u) if nu else sp.zeros(0, 1)
-    Fx = F.jacobian(x_sym)
-    Fu = F.jacobian(u_sym) if nu else sp.zeros(nq, 0)
-    Zx = model.zdot.jacobian(x_sym) if nz else sp.zeros(0, n)
-    Zu = model.zdot.jacobian(u_sym) if nz and nu else sp.zeros(nz, nu)
-    dM = [(f"out[{k}, {i}, {j}]", S(model.M[i, j].diff(model.q[k])))
-          for k in range(nq) for i in range(nq) for j in range(nq)]
+    progress.stage("deriving the dynamics")
+    d = model.dynamics()
+    rows = {s: S(e) for s, e in d.rows.items()}
+    dM = [(f"out[{k}, {i}, {j}]", S(d.dM[k][i, j])) for k in range(nq) for i in range(nq) for j in range(nq)]
     inertia = [(f"out[{b}, {i}, {j}]", S(I[i, j]))
                for b, (_, I) in enumerate(model.inertias) for i in range(3) for j in range(3)]
     names = [str(s) for s in states]
@@ -445,33 +478,33 @@ def mechanical_source(model) -> str:
         f"STATE_NAMES = {tuple(names)!r}\nINPUT_NAMES = {tuple(model.inputs)!r}\n"
         f"PARAM_NAMES = {tuple(str(s) for s in model.params)!r}\n"
         f"INERTIA_LABELS = {tuple(label for label, _ in model.inertias)!r}\n"
-        f"POINT_NAMES = {tuple(name for name, _ in model.points)!r}\n\n"
+        f"POINT_NAMES = {tuple(point[0] for point in model.points)!r}\n\n"
     )
     H = ParameterHoist(len(model.params))
     # the hot path reads the sines of the state's angles from a table (lanes: one per rollout)
     T = TrigTable(lanes=True, varies=lambda a: any(str(v).startswith("x[") for v in a.free_symbols))
 
-    def fs(*args, **kw):
-        return function_source(*args, hoist=H, **kw)
+    def fs(name, *args, **kw):
+        progress.stage(f"writing {name}")
+        return function_source(name, *args, hoist=H, rows=rows, **kw)
 
     parts = [
         consts,
-        fs("mass", "x, p, out", matrix_targets("out", model.M)),
-        fs("coriolis", "x, p, out", matrix_targets("out", model.C)),
-        fs("gravity", "x, p, out", [(f"out[{i}]", S(model.G[i])) for i in range(nq)]),
+        fs("mass", "x, p, out", matrix_targets("out", d.M)),
+        fs("coriolis", "x, p, out", matrix_targets("out", d.C)),
+        fs("gravity", "x, p, out", [(f"out[{i}]", S(d.G[i])) for i in range(nq)]),
         fs("damping", "x, p, out", matrix_targets("out", model.D)),
         fs("input_matrix", "x, p, out", matrix_targets("out", model.B)),
-        fs("force", "x, u, p, out", [(f"out[{i}]", S(F[i])) for i in range(nq)]),
+        fs("force", "x, u, p, out", [(f"out[{i}]", S(d.F[i])) for i in range(nq)]),
         fs("mass_force_t", "x, T, t, l, S, u, p, M, F",
-           matrix_targets("M", model.M) + [(f"F[{i}]", S(F[i])) for i in range(nq)], trig=T, lanes=True),
+           matrix_targets("M", d.M) + [(f"F[{i}]", S(d.F[i])) for i in range(nq)], trig=T, lanes=True),
         fs("zdot", "x, u, p, l, S, out", [(f"out[{i}]", S(model.zdot[i])) for i in range(nz)], lanes=True),
         fs("mass_jac", "x, p, out", dM),
-        fs("force_jac", "x, u, p, fx, fu", matrix_targets("fx", Fx) + matrix_targets("fu", Fu)),
-        fs("zdot_jac", "x, u, p, zx, zu", matrix_targets("zx", Zx) + matrix_targets("zu", Zu)),
-        fs("energy", "x, p", [("e", S(model.energy()))], returns="e"),
+        fs("force_jac", "x, u, p, fx, fu", matrix_targets("fx", d.Fx) + matrix_targets("fu", d.Fu)),
+        fs("zdot_jac", "x, u, p, zx, zu", matrix_targets("zx", d.Zx) + matrix_targets("zu", d.Zu)),
+        fs("energy", "x, p", [("e", S(d.energy))], returns="e"),
         fs("inertia_tensors", "p, out", inertia),
-        fs("points", "x, p, out", [(f"out[{k}, {c}]", S(P[c])) for k, (_, P) in enumerate(model.points)
-                                   for c in range(3)]),
+        fs("points", "x, p, out", [(f"out[{k}, {c}]", S(P[c])) for k, P in enumerate(d.points) for c in range(3)]),
     ]
     parts += [f"NANGLE = {len(T.args)}\n", fs("trig_args", "x, p, A, a, l, S", T.arg_targets(), lanes=True), H.source()]
     return "\n\n".join(parts)
@@ -539,8 +572,9 @@ def constrained_source(cm) -> str:
     H = ParameterHoist(len(cm.params))
     T = TrigTable()
 
-    def fs(*args, **kw):
-        return function_source(*args, hoist=H, **kw)
+    def fs(name, *args, **kw):
+        progress.stage(f"writing {name}")
+        return function_source(name, *args, hoist=H, **kw)
 
     parts = [
         consts,

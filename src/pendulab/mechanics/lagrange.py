@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
+from pendulab.mechanics import progress
 from pendulab.mechanics.kinematics import DHRow, dh_chain
 
 
@@ -82,6 +83,38 @@ def _tidy(expr: sp.Expr, simplify: bool) -> sp.Expr:
     return sp.expand_trig(sp.trigsimp(sp.expand(expr))) if simplify else expr
 
 
+def _told(what: str, total: int, f):
+    """``f``, telling :func:`pendulab.mechanics.progress.stage` which entry of ``what`` it simplifies."""
+    count = iter(range(1, total + 1))
+
+    def simplify(e):
+        progress.stage(f"simplifying {what} (entry {next(count, total)} of up to {total})")
+        return f(e)
+
+    return simplify
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """The expressions behind a model's generated functions (:func:`pendulab.mechanics.codegen.mechanical_source`),
+    in the model's own symbols: ``M``, ``C``, ``G``, ``F = B u + Q_z − C q̇ − D q̇ − G`` and ``zdot``'s exact
+    Jacobians ``Fx``, ``Fu``, ``Zx``, ``Zu``, ``dM[k] = ∂M/∂q_k``, the energy and the named points (3×1 each).
+    ``rows``: the straight-line code they read, if any (a :class:`~pendulab.mechanics.recursive.Tape`)."""
+
+    M: sp.Matrix
+    C: sp.Matrix
+    G: sp.Matrix
+    F: sp.Matrix
+    Fx: sp.Matrix
+    Fu: sp.Matrix
+    Zx: sp.Matrix
+    Zu: sp.Matrix
+    dM: list
+    energy: sp.Expr
+    points: list
+    rows: dict = field(default_factory=dict)
+
+
 @dataclass(frozen=True)
 class MechanicalModel:
     """Symbolic model ``M q̈ + C q̇ + D q̇ + G = B u + Q_z``, ``ż = f_z`` (see module doc)."""
@@ -131,13 +164,14 @@ class MechanicalModel:
         """
         n = len(q)
         if simplify == "inertia":
-            M = sp.hessian(T, qd).applyfunc(functools.cache(sp.trigsimp))  # M[i, j] is M[j, i]: simplified once
+            M = sp.hessian(T, qd).applyfunc(functools.cache(_told("M", n * n, sp.trigsimp)))  # M[i, j] is M[j, i]
             C = christoffel_coriolis(M, q, qd)
-            G = sp.Matrix([sp.trigsimp(sp.diff(V, qi)) for qi in q])
+            G = sp.Matrix([_told("G", n, sp.trigsimp)(sp.diff(V, qi)) for qi in q])
         else:
-            M = sp.hessian(T, qd).applyfunc(functools.cache(lambda e: _tidy(e, simplify)))
-            C = christoffel_coriolis(M, q, qd).applyfunc(lambda e: _tidy(e, simplify))
-            G = sp.Matrix([_tidy(sp.diff(V, qi), simplify) for qi in q])
+            tidy = functools.partial(_tidy, simplify=simplify)
+            M = sp.hessian(T, qd).applyfunc(functools.cache(_told("M", n * n, tidy)))  # simplified once per mirror pair
+            C = christoffel_coriolis(M, q, qd).applyfunc(_told("C", n * n, tidy))
+            G = sp.Matrix([_told("G", n, tidy)(sp.diff(V, qi)) for qi in q])
         u = tuple(sp.Symbol(f"u_{s}") for s in inputs)
         return cls(
             name=name,
@@ -206,6 +240,23 @@ class MechanicalModel:
     def with_changes(self, **changes) -> "MechanicalModel":
         """Copy with some fields replaced (models are immutable)."""
         return replace(self, **changes)
+
+    def with_added_inertia(self, E: sp.Matrix) -> "MechanicalModel":
+        """Copy whose mass matrix is ``M + E`` (``E`` constant) and kinetic energy ``T + ½ q̇ᵀ E q̇``."""
+        qd = sp.Matrix(self.qd)
+        return replace(self, M=self.M + E, T=self.T + (qd.T * E * qd)[0] / 2)
+
+    def dynamics(self) -> Dynamics:
+        """The expressions of the generated functions: this model's own, their Jacobians by SymPy."""
+        nq, nz, nu = self.nq, len(self.z), len(self.u)
+        F = self.generalized_force()
+        x = sp.Matrix(list(self.q) + list(self.qd) + list(self.z))
+        u = sp.Matrix(self.u) if nu else sp.zeros(0, 1)
+        return Dynamics(
+            M=self.M, C=self.C, G=self.G, F=F, Fx=F.jacobian(x), Fu=F.jacobian(u) if nu else sp.zeros(nq, 0),
+            Zx=self.zdot.jacobian(x) if nz else sp.zeros(0, x.rows),
+            Zu=self.zdot.jacobian(u) if nz and nu else sp.zeros(nz, nu),
+            dM=[self.M.diff(qk) for qk in self.q], energy=self.energy(), points=[P for _, P in self.points])
 
     def generalized_force(self) -> sp.Matrix:
         """``F = B u + Q_z − C q̇ − D q̇ − G`` so that ``M q̈ = F``."""

@@ -126,7 +126,7 @@ def _source_hash(system: System) -> str:
     """Hash of the source that defines a system's symbolic model (keys its code cache)."""
     h = hashlib.sha256(__version__.encode())
     for package, names in (
-        ("pendulab.mechanics", ("lagrange.py", "kinematics.py")),
+        ("pendulab.mechanics", ("lagrange.py", "kinematics.py", "recursive.py")),
         ("pendulab", ("actuators.py",)),
     ):
         for name in names:

@@ -230,7 +230,7 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str, ref: str =
                     for eq, c in equilibria.items()},
         angles=tuple(k for k, j in enumerate(joints) if j["type"] == "revolute"),
         sign_conventions=data.get("sign_conventions", ""),
-        options={"inductance": False} if motor is not None else {},
+        options={"derivation": "recursive", **({"inductance": False} if motor is not None else {})},
         skeleton=tuple(tuple(line) for line in skeleton),
         definition=text,
         file=where,
@@ -384,23 +384,121 @@ def _sympy(value, symbols: dict):
     return conv(ast.parse(value, mode="eval"))
 
 
-def build(data: dict, params: dict, variant: str = "file", inductance: bool = False):
-    """Symbolic model of a checked mechanism file (with its DC motor folded in, if it has one)."""
+def build(data: dict, params: dict, variant: str = "file", inductance: bool = False, derivation: str = "recursive"):
+    """Model of a checked mechanism file (with its DC motor folded in, if it has one): by default a
+    :class:`~pendulab.mechanics.recursive.TreeModel` (recursive algorithms, polynomial cost); with
+    ``derivation = "symbolic"`` the Lagrangian :class:`~pendulab.mechanics.lagrange.MechanicalModel`
+    (simplified formulas, whose cost grows about 7× per joint: the two agree to rounding)."""
     import sympy as sp  # deferred: derivation, cold cache only
 
     from pendulab.actuators import DCMotor  # deferred: derivation, cold cache only
-    from pendulab.mechanics.kinematics import DHRow, rot_x, rot_y, rot_z, translation  # deferred: derivation
-    from pendulab.mechanics.lagrange import MechanicalModel, RigidBody  # deferred: derivation, cold cache only
 
+    if derivation not in DERIVATIONS:
+        raise ConfigError(f"derivation = {derivation!r}: must be one of {', '.join(DERIVATIONS)}")
     assumptions = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True}, "any": {"real": True}}
     symbols = {n: sp.Symbol(n, **assumptions[s.get("rule", "positive")]) for n, s in params.items()}
     S = partial(_sympy, symbols=symbols)
     joints = data["joints"]
     q = tuple(sp.Symbol(j["name"]) for j in joints)
     qd = tuple(sp.Symbol("d" + j["name"]) for j in joints)
+    names = [j["name"] for j in joints]
+    D = sp.diag(*[S(j.get("friction", 0)) for j in joints])
+    inputs = data.get("inputs", {})
+    B = sp.zeros(len(joints), len(inputs))
+    for col, joint in enumerate(inputs.values()):
+        B[names.index(joint), col] = 1
+    gravity = tuple(S(v) for v in data.get("gravity", [0, 0, 0]))
+    build_model = _tree if derivation == "recursive" else _lagrangian
+    model = build_model(data, S, q, qd, tuple(symbols.values()), gravity, D, B)
+    if "motor" not in data:
+        return model
+    return DCMotor(joint=names.index(data["motor"]), input_name="V", inductance=inductance).attach(model)
+
+
+DERIVATIONS = ("recursive", "symbolic")
+
+
+def _joint_transforms(joint: dict, S):
+    """A joint's frame as ``before · motion(q) · after``: ``(before, axis, offset, after)``, the
+    transforms homogeneous 4×4 (parameters only) and the motion a rotation by ``q + offset`` about
+    the unit ``axis`` (revolute) or a translation along it (prismatic)."""
+    import sympy as sp  # deferred: derivation, cold cache only
+
+    from pendulab.mechanics.kinematics import rot_x, rot_y, rot_z, translation  # deferred: derivation
+
+    revolute = joint["type"] == "revolute"
+    if "dh" in joint:  # Rz(θ + q) Tz(d) Tx(a) Rx(α), or Rz(θ) Tz(d + q) Tx(a) Rx(α)
+        dh = {key: S(joint["dh"].get(key, 0)) for key in DH_KEYS}
+        z = sp.Matrix([0, 0, 1])
+        if revolute:
+            return sp.eye(4), z, dh["theta"], translation(z=dh["d"]) * translation(x=dh["a"]) * rot_x(dh["alpha"])
+        return rot_z(dh["theta"]), z, dh["d"], translation(x=dh["a"]) * rot_x(dh["alpha"])
+    origin = [S(v) for v in joint.get("origin", [0, 0, 0])]
+    rx, ry, rz = (S(v) for v in joint.get("rpy", [0, 0, 0]))
+    axis = sp.Matrix([sp.nsimplify(v) for v in joint["axis"]])
+    axis = axis / sp.sqrt((axis.T * axis)[0])
+    return translation(*origin) * rot_z(rz) * rot_y(ry) * rot_x(rx), axis, S(joint.get("offset", 0)), sp.eye(4)
+
+
+def _tree(data: dict, S, q, qd, params, gravity, D, B):
+    """The :class:`~pendulab.mechanics.recursive.TreeModel` of a mechanism file: each link's frame is
+    its joint's frame before the fixed transform that follows the motion (a DH row's ``Tz Tx Rx``),
+    which moves into its bodies, points and children."""
+    import sympy as sp  # deferred: derivation, cold cache only
+
+    from pendulab.mechanics.recursive import TreeBody, TreeJoint, TreeModel  # deferred: derivation
+
+    names = [j["name"] for j in data["joints"]]
+    joints, after = [], {"base": sp.eye(4)}
+    for joint in data["joints"]:
+        parent = joint.get("parent", names[len(joints) - 1] if joints else "base")
+        before, axis, offset, later = _joint_transforms(joint, S)
+        fixed = after[parent] * before
+        joints.append(TreeJoint(names.index(parent) if parent != "base" else -1, joint["type"], fixed[:3, :3],
+                                fixed[:3, 3], axis, offset))
+        after[joint["name"]] = later
+
+    def on_link(name, at):  # a position in joint `name`'s frame, in its link's frame
+        return (after[name] * sp.Matrix([*at, 1]))[:3, :]
+
+    bodies, inertias = [], []
+    for body in data["bodies"]:
+        inertia = _inertia_matrix(body["inertia"], S)
+        R = after[body["joint"]][:3, :3]
+        bodies.append(TreeBody(body["name"], names.index(body["joint"]), S(body["mass"]),
+                               on_link(body["joint"], [S(v) for v in body["com"]]), R * inertia * R.T))
+        inertias.append((body["name"], inertia))
+    points = [("base", -1, sp.zeros(3, 1))] + [(n, k, on_link(n, [0, 0, 0])) for k, n in enumerate(names)]
+    for point in data.get("points", []):
+        joint = point.get("joint", "base")
+        at = [S(v) for v in point.get("at", [0, 0, 0])]
+        points.append((point["name"], -1, sp.Matrix(at)) if joint == "base"
+                      else (point["name"], names.index(joint), on_link(joint, at)))
+    n = len(q)
+    return TreeModel(data.get("id", "mechanism"), q, qd, params, tuple(data.get("inputs", {})),
+                     tuple(sp.Symbol(f"u_{s}") for s in data.get("inputs", {})), tuple(joints), tuple(bodies),
+                     sp.Matrix(gravity), D, B, sp.zeros(n, n), Qz=sp.zeros(n, 1), inertias=tuple(inertias),
+                     points=tuple(points))
+
+
+def _inertia_matrix(I, S):
+    """A body's inertia tensor: a 3×3 matrix, or the principal moments on the diagonal."""
+    import sympy as sp  # deferred: derivation, cold cache only
+
+    return sp.Matrix([[S(v) for v in row] for row in I]) if isinstance(I[0], list) else sp.diag(*[S(v) for v in I])
+
+
+def _lagrangian(data: dict, S, q, qd, params, gravity, D, B):
+    """The :class:`~pendulab.mechanics.lagrange.MechanicalModel` of a mechanism file: the bodies' energies on
+    their joints' frames, differentiated and simplified by SymPy."""
+    import sympy as sp  # deferred: derivation, cold cache only
+
+    from pendulab.mechanics.kinematics import DHRow, rot_x, rot_y, rot_z, translation  # deferred: derivation
+    from pendulab.mechanics.lagrange import MechanicalModel, RigidBody  # deferred: derivation, cold cache only
+
     frames = {"base": sp.eye(4)}
     previous = "base"
-    for qk, joint in zip(q, joints):
+    for qk, joint in zip(q, data["joints"]):
         revolute = joint["type"] == "revolute"
         if "dh" in joint:
             dh = {key: S(joint["dh"].get(key, 0)) for key in DH_KEYS}
@@ -416,29 +514,17 @@ def build(data: dict, params: dict, variant: str = "file", inductance: bool = Fa
             frame = frame * (_axis_rotation(axis, motion) if revolute else translation(*(axis * motion)))
         frames[joint["name"]] = frame
         previous = joint["name"]
+    names = [j["name"] for j in data["joints"]]
     bodies = []
     for body in data["bodies"]:
-        I = body["inertia"]
-        inertia = sp.Matrix([[S(v) for v in row] for row in I]) if isinstance(I[0], list) else sp.diag(*[S(v) for v in I])
+        inertia = _inertia_matrix(body["inertia"], S)
         rigid = RigidBody(body["name"], S(body["mass"]), tuple(S(v) for v in body["com"]), inertia)
         bodies.append((rigid, frames[body["joint"]]))
-    names = [j["name"] for j in joints]
-    D = sp.diag(*[S(j.get("friction", 0)) for j in joints])
-    inputs = data.get("inputs", {})
-    B = sp.zeros(len(joints), len(inputs))
-    for col, joint in enumerate(inputs.values()):
-        B[names.index(joint), col] = 1
     points = [(n, frames[n][:3, 3]) for n in ["base", *names]]
     points += [(p["name"], (frames[p.get("joint", "base")] * sp.Matrix([*(S(v) for v in p.get("at", [0, 0, 0])), 1]))[:3, :])
                for p in data.get("points", [])]
-    model = MechanicalModel.from_bodies(
-        data.get("id", "mechanism"), q, qd, bodies, tuple(symbols.values()),
-        gravity=tuple(S(v) for v in data.get("gravity", [0, 0, 0])), D=D, B=B,
-        inputs=tuple(inputs), points=tuple(points),
-    )
-    if "motor" not in data:
-        return model
-    return DCMotor(joint=names.index(data["motor"]), input_name="V", inductance=inductance).attach(model)
+    return MechanicalModel.from_bodies(data.get("id", "mechanism"), q, qd, bodies, params, gravity=gravity, D=D, B=B,
+                                       inputs=tuple(data.get("inputs", {})), points=tuple(points))
 
 
 def _axis_rotation(axis, angle):
