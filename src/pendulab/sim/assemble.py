@@ -7,7 +7,8 @@ step written out from its tableau (:mod:`pendulab.sim.integrators`), and four dr
 - ``run``: one rollout, recording every sample (or, with one-row records, scoring it); it
   allocates the scratch and runs the samples in ``run_samples`` (``lanes`` likewise), compiled
   without reference counting where nothing it calls allocates (:attr:`Configuration.borrows`);
-- ``batch``: rollouts in parallel over the cores (Numba ``prange``), each scored on the fly;
+- ``batch``: a chunk of rollouts, each scored on the fly, without the GIL: :func:`pendulab.sim.batch.run_prepared`
+  runs the chunks on a thread per core (as fast as Numba's ``prange``, and a fraction of its compile time);
 - ``lanes`` / ``lanes_batch``: for open chains with a fixed-step integrator, no joint
   friction and no continuous block state, ``LANES`` rollouts advanced in lock-step, the
   sines of their angles by SIMD; per rollout the same arithmetic as ``run``, bit for bit;
@@ -34,6 +35,7 @@ import numpy as np
 
 from pendulab.mechanics.codegen import cache_root, cached_module
 from pendulab.sim import kernels
+from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.blocks.base import ROLES, Block, hook_arguments, kernel_source
 from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
 from pendulab.version import __version__
@@ -170,21 +172,26 @@ def _indent(lines, n: int) -> list[str]:
 
 
 def _driver(name: str, sig: list[str], doc: str, prelude: list[str], loop: list[str], cache: bool,
-            borrowed: bool) -> str:
+            borrowed: bool, python: bool = False) -> str:
     """``name(sig)``: allocates its scratch (``prelude``), then runs ``loop`` in ``name_samples``.
 
     The sample loop only reads and writes arrays that ``name`` owns, so with ``borrowed``
     (:attr:`Configuration.borrows`) it is compiled without reference counting
     (:mod:`pendulab.mechanics.jitflags`): its views of the parameter rows and of the blocks'
-    records cost no atomic instructions per sample.
+    records cost no atomic instructions per sample. ``python``: also ``name_python``, the same
+    allocations run by NumPy, for a caller in Python: it compiles ``name_samples`` alone (Numba's
+    array constructors and an allocating driver take as long to compile as the sample loop itself).
     """
     tree = ast.parse("\n".join(prelude))
     scratch = [t.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
                if isinstance(t, ast.Name)]
     args = sig + [n for n in dict.fromkeys(scratch) if n not in sig]
     flags = ", **BORROWED" if borrowed else ""
-    return "\n".join([f'@njit(cache={cache}, error_model="numpy")', f"def {name}({', '.join(sig)}):", "    " + doc,
-                      *_indent(prelude, 4), f"    return {name}_samples({', '.join(args)})", "", "",
+    outer = [f"def {name}({', '.join(sig)}):", "    " + doc, *_indent(prelude, 4),
+             f"    return {name}_samples({', '.join(args)})"]
+    twin = ([f"def {name}_python({', '.join(sig)}):", f'    """{name} called from Python: its allocations by NumPy."""',
+             *outer[2:], "", ""] if python else [])
+    return "\n".join([f'@njit(cache={cache}, error_model="numpy")', *outer, "", "", *twin,
                       f'@njit(cache={cache}, error_model="numpy"{flags})', f"def {name}_samples({', '.join(args)}):",
                       *_indent(loop, 4)]) + "\n"
 
@@ -316,27 +323,24 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
     doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
            'records every sample (decimated configurations: every m-th; one-row records: the latest only, '
            'scored into score). Returns -1 or the first sample whose state is not finite."""')
-    return _driver("run", sig, doc, body, samples, cache, cfg.borrows)
+    return _driver("run", sig, doc, body, samples, cache, cfg.borrows, python=True)
 
 
 def batch_source(cfg: Configuration, cache: bool) -> str:
     blocks = block_args(cfg)
     records = record_names(cfg)
     alloc = _one_row_records(cfg)
-    sig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
+    sig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT", "first", "last"]
     call = ["X0[r]", "P[r]", "K[r]", "PC[r]", "seeds[r]", "ts", "nsub", "tol", "1", "FR", "L", *blocks, *records,
             "metric", "OUT[r]"]
     return "\n".join([
-        f'@njit(cache={cache}, parallel=True, error_model="numpy")',
+        f'@njit(cache={cache}, nogil=True, error_model="numpy")',
         f"def batch({', '.join(sig)}):",
-        '    """Rollout r: X0[r], P[r], K[r], PC[r], seeds[r], scored into OUT[r] (score_final). Rollouts are',
-        '    independent: the result does not depend on the number of threads or on the chunking."""',
-        "    R = X0.shape[0]",
-        "    chunk = 16  # rollouts per task: the one-row records are allocated once per task",
-        "    for c in prange((R + chunk - 1) // chunk):",
-        *_indent(alloc, 8),
-        "        for r in range(c * chunk, min(R, (c + 1) * chunk)):",
-        f"            run({', '.join(call)})",
+        '    """Rollouts first..last − 1: X0[r], P[r], K[r], PC[r], seeds[r], scored into OUT[r] (score_final). Rollouts',
+        '    are independent: the result does not depend on the threads that run the chunks, nor on the chunking."""',
+        *_indent(alloc, 4),
+        "    for r in range(first, last):",
+        f"        run({', '.join(call)})",
     ]) + "\n"
 
 
@@ -383,12 +387,13 @@ def lanes_source(cfg: Configuration, cache: bool) -> str:
            "states, inputs and parameters stored lane by lane (element i of lane l at l + i LANES). A lane whose "
            'state stops being finite is frozen at zero state and input, so its neighbours never compute with NaN."""')
     lanes = _driver("lanes", sig, doc, body, samples, cache, cfg.borrows)
-    bsig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT"]
+    bsig = ["X0", "P", "K", "PC", "seeds", "ts", "nsub", "tol", "FR", "L", *blocks, "metric", "OUT", "first", "last"]
     batch = "\n".join([
-        f'@njit(cache={cache}, parallel=True, error_model="numpy")', f"def lanes_batch({', '.join(bsig)}):",
-        '    """batch in lock-step: LANES rollouts per task, the last task padded by repeating the last rollout."""',
-        "    R = X0.shape[0]", "    for c in prange((R + LANES - 1) // LANES):", "        rows = np.empty(LANES, np.int64)",
-        "        for l in range(LANES):", "            rows[l] = min(c * LANES + l, R - 1)",
+        f'@njit(cache={cache}, nogil=True, error_model="numpy")', f"def lanes_batch({', '.join(bsig)}):",
+        '    """batch in lock-step: LANES rollouts at a time from first, the last group padded by repeating rollout',
+        '    last − 1."""',
+        "    rows = np.empty(LANES, np.int64)", "    for c in range(first, last, LANES):",
+        "        for l in range(LANES):", "            rows[l] = min(c + l, last - 1)",
         f"        lanes(rows, X0, P, K, PC, seeds, ts, nsub, L, {', '.join(blocks)}{', ' if blocks else ''}metric, OUT)",
     ]) + "\n"
     return lanes + "\n\n" + batch
@@ -451,28 +456,70 @@ def host_source(cfg: Configuration, cache: bool) -> str:
                       *_indent(body, 4)]) + "\n"
 
 
-def module_source(cfg: Configuration, cache: bool = True) -> str:
-    """The loop module of ``cfg``."""
+def _block_imports(classes) -> list[str]:
+    """Imports of the blocks' parameter and state types (NamedTuples) and their modules' numeric constants."""
     imports = {}
-    for b in cfg.blocks:
-        for v in (b.params, b.state):
-            if isinstance(v, tuple):
-                imports.setdefault(type(v).__module__, set()).add(type(v).__name__)
-        consts = [n for n, val in vars(sys.modules[type(b).__module__]).items()
-                  if n.isupper() and isinstance(val, (int, float)) and not isinstance(val, bool)]
-        if consts:
-            imports.setdefault(type(b).__module__, set()).update(consts)
-    lines = [f'"""Generated by pendulab {__version__}: the loop of {[b.key for b in cfg.blocks]} on '
-             f'{cfg.code.__name__} ({cfg.tableau.name}). Do not edit."""',
-             "import math", "import numpy as np", "from numba import njit, prange",
-             "from pendulab.mechanics.jitflags import BORROWED, COUNTED",
-             f"from {cfg.code.__name__} import *",
-             f"from pendulab.sim.kernels import {', '.join(kernels.CONSTANTS)}"]
-    lines += [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(imports.items())]
+    for cls in classes:
+        module = sys.modules[cls.__module__]
+        for name, val in vars(module).items():
+            if (isinstance(val, type) and issubclass(val, tuple) and hasattr(val, "_fields")
+                    and val.__module__ == cls.__module__) or (
+                    name.isupper() and isinstance(val, (int, float)) and not isinstance(val, bool)):
+                imports.setdefault(cls.__module__, set()).add(name)
+    return [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(imports.items())]
+
+
+def _header(doc: str, code: ModuleType) -> list[str]:
+    return [f'"""{doc} Generated by pendulab {__version__}. Do not edit."""', "import math", "import numpy as np",
+            "from numba import njit", "from pendulab.mechanics.jitflags import BORROWED, COUNTED",
+            f"from {code.__name__} import *", f"from pendulab.sim.kernels import {', '.join(kernels.CONSTANTS)}"]
+
+
+def library_source(code: ModuleType, ny: int) -> str:
+    """The kernels of every registered block (and the loops' shared ones) for the plant module ``code``
+    and ``ny`` measurements, each compiled out of line on first use and cached on its own: a new
+    configuration of cached parts compiles only its drivers. The blocks that bind a user's functions into
+    the loop (:attr:`Block.binds`) keep their hooks in the loop, and so do the loop's small kernels
+    (:data:`LOOP_KERNELS`)."""
+    lines = _header(f"The block kernels of every loop on {code.__name__} with NY = {ny}.", code)
+    lines += _block_imports(REGISTRY) + [f"NY = {ny}", ""]
+    parts = ["\n".join(lines)]
+    seen = set()
+    blocks = tuple(h for cls in REGISTRY if not cls.binds for h in (*cls.helpers, *cls.hooks.values()))
+    for f in kernels.KERNELS + blocks:
+        if f.__name__ not in seen:
+            seen.add(f.__name__)
+            parts.append(kernel_source(f, out_of_line=True))
+    return "\n\n".join(parts)
+
+
+# the loop's own small kernels, inlined into each loop: the optimizer does not always inline them across
+# modules (a sensor pass calling linear_output per recorded sample ran 4 % slower), and they cost little to compile
+LOOP_KERNELS = tuple(f for f in kernels.KERNELS if f.pendulab_kernel["inline"])
+
+
+def library(code: ModuleType, ny: int) -> ModuleType:
+    """The kernel library of :func:`library_source`, from this process, the disk cache, or generated now."""
+    source = library_source(code, ny)
+    key = hashlib.sha256(source.encode()).hexdigest()[:24]
+    return cached_module(f"pendulab_kernels_{key}", cache_root() / "kernels" / key / "kernels.py", lambda: source,
+                         label=f"the block kernels of {_model_label(code)}")
+
+
+def _model_label(code: ModuleType) -> str:
+    return code.__name__.rsplit("_", 1)[0].removeprefix("pendulab_generated_")
+
+
+def module_source(cfg: Configuration, cache: bool = True) -> str:
+    """The loop module of ``cfg``: its drivers, calling the kernels of :func:`library` (and, in the
+    module itself, the hooks of blocks that bind a user's functions)."""
+    lib = library(cfg.code, cfg.ny)
+    lines = _header(f"The loop of {[b.key for b in cfg.blocks]} on {cfg.code.__name__} ({cfg.tableau.name}).", cfg.code)
+    lines += [f"from {lib.__name__} import *"] + _block_imports({type(b) for b in cfg.blocks if b.binds})
     lines += [f"NXP = {cfg.nxp}", f"NY = {cfg.ny}", ""]
     parts = ["\n".join(lines)]
     seen = set()
-    for f in kernels.KERNELS + tuple(h for b in cfg.blocks for h in (*b.helpers, *b.hooks.values())):
+    for f in LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values())):
         if f.__name__ not in seen:
             seen.add(f.__name__)
             parts.append(kernel_source(f, cache))
@@ -513,7 +560,7 @@ def load(cfg: Configuration) -> ModuleType:
     source = module_source(cfg)
     key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
     module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source,
-                           label=f"the {cfg.code.__name__.rsplit('_', 1)[0].removeprefix('pendulab_generated_')} loop "
+                           label=f"the {_model_label(cfg.code)} loop "
                                  f"with {', '.join(b.key for b in cfg.blocks) or 'no blocks (open loop)'}")
     _LOADED[signature] = module
     return module

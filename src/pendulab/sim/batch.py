@@ -1,7 +1,7 @@
 """Batch rollouts: ensembles of plant parameters × initial states × gains, in one compiled call.
 
 Every rollout runs the arithmetic of :func:`pendulab.sim.simulate`'s loop (same counter-based
-noise), in parallel over the cores (Numba ``prange``). Loops of open chains with a fixed-step
+noise), in chunks run side by side on a thread per core (the compiled chunk releases the GIL). Loops of open chains with a fixed-step
 integrator, no joint friction and no continuous block state (a model-copy observer) advance
 16 rollouts in lock-step, so that one SIMD call gives the sines of several (the generated
 ``lanes``); other loops run one rollout at a time. Rollouts are independent, so the results do not depend on the
@@ -11,11 +11,14 @@ number of threads or on how a batch is split into chunks; each is reproduced bit
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.sim.kernels import LANES
 from pendulab.sim.loop import prepare
 
 
@@ -99,11 +102,22 @@ def run_prepared(lp, plant, x0s, *, metric: BatchMetric, params=None, gains=None
         raise ConfigError(f"seeds has shape {S.shape}: need ({R},)")
     out = np.empty((R, len(COLUMNS)))
     code = lp.module
-    kernel = code.lanes_batch if lock_step and lp.config.lock_step else code.batch
+    lanes = lock_step and lp.config.lock_step
+    kernel = code.lanes_batch if lanes else code.batch
     names = plant.state_names
     score = (names.index(metric.channel), float(metric.band), float(metric.settle_from), float(metric.threshold),
              names.index(metric.bound_channel or metric.channel), float(metric.bound))
-    kernel(X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, lp.FR, lp.L, *lp.block_arguments(), score, out)
+    args = (X0, P, K, PC, S, lp.dt, lp.substeps, lp.tol, lp.FR, lp.L, *lp.block_arguments(), score, out)
+    threads = numba.get_num_threads()
+    size = -(-R // (8 * threads))  # eight chunks per thread balance the load; each call costs ~0.1 ms
+    size = -(-size // LANES) * LANES if lanes else size
+    chunks = [(a, min(R, a + size)) for a in range(0, R, size)]
+    if len(chunks) == 1:
+        kernel(*args, *chunks[0])
+    else:  # the kernel releases the GIL: the chunks run side by side
+        with ThreadPoolExecutor(min(threads, len(chunks))) as pool:
+            for done in [pool.submit(kernel, *args, *c) for c in chunks]:
+                done.result()
     return BatchResult(out, S, metric)
 
 

@@ -32,10 +32,15 @@ def kernel(fn=None, *, inline: bool = True, allocates: bool = False):
     return mark(fn) if fn is not None else mark
 
 
-def kernel_source(f, cache: bool = True) -> str:
-    """The ``@njit`` source of a :func:`kernel` function."""
+def kernel_source(f, cache: bool = True, out_of_line: bool = False) -> str:
+    """The ``@njit`` source of a :func:`kernel` function; ``out_of_line``: compiled on its own (cached,
+    without reference counting unless it allocates), for the kernel library every loop of a plant calls
+    (:func:`pendulab.sim.assemble.library`), where the optimizer inlines it again."""
     lines = textwrap.dedent(inspect.getsource(f)).splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith("def "))
+    if out_of_line:
+        flags = "**COUNTED" if f.pendulab_kernel["allocates"] else "**BORROWED"
+        return "\n".join([f'@njit(cache=True, error_model="numpy", {flags})', *lines[start:]]) + "\n"
     inline = ', inline="always"' if f.pendulab_kernel["inline"] else ""
     counted = ", **COUNTED" if f.pendulab_kernel["allocates"] else ""
     return "\n".join([f'@njit(cache={cache}{inline}, error_model="numpy"{counted})', *lines[start:]]) + "\n"
@@ -236,11 +241,13 @@ def loop_rhs(x, u, w, p, FR, out, wm, wv, fw):
         friction_rhs(x, u, w, p, FR, out, wm, wv, fw)
 
 
-@kernel
+@kernel(inline=False)
 def lanes_rhs(Xt, P, U, w, A, T, Ko, wm, wv):
     """The right-hand sides of ``LANES`` rollouts stored side by side (element i of lane l at
     ``l + i LANES``): every lane's angles, their sines ``WIDTH`` lanes per SIMD call, then every
-    lane's derivative from that table (the arithmetic of ``rhs_ws``, lane by lane)."""
+    lane's derivative from that table (the arithmetic of ``rhs_ws``, lane by lane). Out of line:
+    one call covers ``LANES`` right-hand sides, and the lock-step loop of each configuration does not
+    compile the model's inlined code again."""
     L = LANES
     for l in range(L):
         trig_args(Xt, P, A, l, l, L)

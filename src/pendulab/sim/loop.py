@@ -147,7 +147,7 @@ class Loop:
 
     def run(self, x0, p, K, pc, seed: int, records: dict, metric=NO_METRIC, score=None) -> int:
         """One rollout into ``records``; returns −1 or the first sample whose state is not finite."""
-        return self.module.run(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol, self.record_every,
+        return self.module.run_python(x0, p, K, pc, int(seed), self.dt, self.substeps, self.tol, self.record_every,
                                self.FR, self.L, *self.block_arguments(), *records.values(), metric,
                                np.empty(0) if score is None else score)
 

@@ -63,11 +63,11 @@ __all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "re
 
 
 def _compile_one(name: str, parameter_set: str, options: tuple) -> tuple[str, float]:
-    """Derive (cold cache) and compile one model: its right-hand side and its derivatives."""
+    """Derive (cold cache) and compile one model's right-hand side, which every simulation calls (its
+    derivatives run uncompiled in a linearization, and compile only where something calls them compiled)."""
     t0 = time.perf_counter()
     plant = get_system(name).model(get_system(name).parameter_sets[parameter_set], **dict(options)).plant(parameter_set)
     x = next(iter(plant.equilibria.values()))
-    plant.jacobians(x, np.zeros(plant.nu))
     plant.code.plant_rhs(x, np.zeros(plant.nu), np.zeros(plant.compiled.nq), plant.p, np.empty(plant.nx),
                          np.empty(plant.code.WM_SHAPE), np.empty(plant.code.NWV))
     return f"{name} ({parameter_set}{', ' if options else ''}{', '.join(f'{k}={v}' for k, v in options)})", \

@@ -212,7 +212,7 @@ def plant_rhs(x, u, w, p, out, wm, wv):
 @njit(cache=True, error_model="numpy", **COUNTED)
 def rhs(x, u, p, out):
     """Reduced state derivative without disturbance (allocating convenience)."""
-    rhs_ws(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))
+    plant_rhs(x, u, np.zeros(NQ), p, out, np.empty(WM_SHAPE), np.empty(NWV))  # compiled once, shared
 
 
 @njit(cache=True, error_model="numpy", **COUNTED)

@@ -162,6 +162,8 @@ class Block:
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
     records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)
+    binds: typing.ClassVar[bool] = False  # its hooks call functions an instance binds (``functions``): they are
+    # compiled in the loop module, not in the kernel library every loop of a plant shares
     functions: dict = {}  # global name -> function its hooks call (user code; bound into the loop module)
 
     def __init__(self, params, state=None, continuous=None, meta: dict | None = None):

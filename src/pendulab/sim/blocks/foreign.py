@@ -50,17 +50,21 @@ class ForeignState(typing.NamedTuple):
     xf: np.ndarray  # its estimate
 
 
-class NoParams(typing.NamedTuple):
-    pass
+class ForeignParams(typing.NamedTuple):
+    """The C functions, passed to the loop as values (ctypes function pointers): the compiled loop is the same
+    for every exported library of its shapes, and is cached on disk like any other."""
+
+    step: object  # step(c, y, u)
+    estimate: object  # estimate(c, xhat)
 
 
 @kernel
-def foreign_sample(Z, L, y, e, xh):
+def foreign_sample(P, Z, L, y, e, xh):
     """One step of the C code with ``y``; its estimate is the loop's ``x̂``."""
     for i in range(NY):
         Z.yf[i] = y[i]
-    foreign_step(Z.mem.ctypes.data, Z.yf.ctypes.data, Z.uf.ctypes.data)
-    foreign_estimate(Z.mem.ctypes.data, Z.xf.ctypes.data)
+    P.step(Z.mem.ctypes.data, Z.yf.ctypes.data, Z.uf.ctypes.data)
+    P.estimate(Z.mem.ctypes.data, Z.xf.ctypes.data)
     for i in range(NX):
         xh[i] = Z.xf[i]
         e[i] = Z.xf[i] - L.x_ref[i]
@@ -92,18 +96,17 @@ class Foreign(Block):
             ctx.notes["wrap"] = np.asarray(fc.wrap, float)
         real = np.float32 if fc.single else np.float64
         state = ForeignState(fc.state.copy(), np.zeros(fc.ny, real), np.zeros(fc.nu, real), np.zeros(fc.nx, real))
-        block = cls(NoParams(), state=state, meta={"observer": {"type": "exported C", "library": fc.path},
-                                                  "controller": {"type": "exported C", "library": fc.path}})
-        block.functions = {"foreign_step": fc.step, "foreign_estimate": fc.estimate}
-        return block
+        return cls(ForeignParams(fc.step, fc.estimate), state=state,
+                   meta={"observer": {"type": "exported C", "library": fc.path},
+                         "controller": {"type": "exported C", "library": fc.path}})
 
     def ref_start(self):
         return ForeignState(*(a.copy() for a in self.state))
 
     def ref_sample(self, z, s):
         z.yf[:] = s.y
-        self.functions["foreign_step"](z.mem.ctypes.data, z.yf.ctypes.data, z.uf.ctypes.data)
-        self.functions["foreign_estimate"](z.mem.ctypes.data, z.xf.ctypes.data)
+        self.params.step(z.mem.ctypes.data, z.yf.ctypes.data, z.uf.ctypes.data)
+        self.params.estimate(z.mem.ctypes.data, z.xf.ctypes.data)
         s.xh[:] = z.xf
         s.e[:] = z.xf - s.L.x_ref
 

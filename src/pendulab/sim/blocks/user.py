@@ -101,6 +101,7 @@ class UserControllerBlock(Block):
     key = "user_controller"
     role = "controller"
     keyword = "controller"
+    binds = True
     hooks = {"sample": user_controller_command}
 
     @classmethod
@@ -128,6 +129,7 @@ class UserObserverBlock(Block):
     key = "user_observer"
     role = "observer"
     keyword = "observer"
+    binds = True
     hooks = {"sample": user_observer_estimate, "update": user_observer_input}
 
     @classmethod
