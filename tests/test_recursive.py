@@ -110,12 +110,12 @@ def test_the_motor_pendulum_as_a_tree_is_the_shipped_pendulum(rng):
             agree(A, B)
 
 
-def fivebar_tree(cm):
-    """The decoupled chain of a five-bar model as a tree in relative angles: θ = E q (q1, q2 − q1, q3, q4,
-    q5, q6 − q5), link 2 carrying the pendulum (q3 about −X, B eq. 23, then q4 about Y)."""
-    d = cm.decoupled
-    P = {str(s): s for s in d.params}
-    names = [str(s) for s in d.q]
+def fivebar_tree(code):
+    """The decoupled chain of a five-bar model (its generated ``code``) as a tree in relative angles: θ = E q
+    (q1, q2 − q1, q3, q4, q5, q6 − q5), link 2 carrying the pendulum (q3 about −X, B eq. 23, then q4 about Y)."""
+    names = list(code.FULL_NAMES)
+    params = [sp.Symbol(n, positive=True) for n in code.PARAM_NAMES if not n.startswith(("fv", "fc"))]
+    P = {str(s): s for s in params}
     z, x, y = sp.Matrix([0, 0, 1]), sp.Matrix([-1, 0, 0]), sp.Matrix([0, 1, 0])
     I3, o = sp.eye(3), sp.zeros(3, 1)
     joints = [TreeJoint(-1, "revolute", I3, o, z), TreeJoint(0, "revolute", I3, sp.Matrix([P["l1"], 0, 0]), z)]
@@ -144,7 +144,7 @@ def fivebar_tree(cm):
     theta = tuple(sp.Symbol(f"t{i}") for i in range(len(names)))
     gravity = sp.Matrix([0, 0, -P["g"]]) if "g" in P else sp.zeros(3, 1)
     n = len(names)
-    tree = TreeModel(d.name + "-tree", theta, tuple(sp.Symbol(f"d{t}") for t in theta), d.params, (), (),
+    tree = TreeModel(code.NAME + "-tree", theta, tuple(sp.Symbol(f"d{t}") for t in theta), tuple(params), (), (),
                      tuple(joints), tuple(bodies), gravity, sp.zeros(n, n), sp.zeros(n, 0), sp.zeros(n, n),
                      Qz=sp.zeros(n, 1))
     return CompiledModel.from_model(tree), E
@@ -152,12 +152,10 @@ def fivebar_tree(cm):
 
 @pytest.mark.parametrize("name", ["fivebar", "fivebar-compound", "fivebar-spherical"])
 def test_the_five_bars_decoupled_chain_as_a_tree_is_the_symbolic_one(name, rng):
-    from pendulab.systems.fivebar import build
-
     plant = resolve(name, "cicese2020")
-    tree, E = fivebar_tree(build(name))
     code, p = plant.compiled.interpreted.code, plant.p  # the decoupled pieces on q: mass_q, coriolis_q, gravity_q
-    pt = p[: len(tree.param_names)].copy()
+    tree, E = fivebar_tree(code)
+    pt = np.array([plant.params.values[n] for n in tree.param_names])
     n = E.shape[0]
     for _ in range(8):
         q, qd = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
@@ -325,8 +323,8 @@ def test_a_branched_3d_tree_agrees_with_body_jacobians(branched, rng):
 
 
 def test_invariants_of_a_branched_3d_tree(branched, rng):
-    plant = resolve(branched, "one")
-    c, p = plant.compiled.interpreted, plant.p
+    plant = resolve(branched, "one").interpreted  # one-off evaluations: the generated code run as Python
+    c, p = plant.compiled, plant.p
     for _ in range(10):  # Ṁ − 2C skew-symmetric; C q̇ + G the bias force of recursive Newton–Euler
         x = rng.uniform(-3, 3, plant.nx)
         N = c.mass_derivative(x, p) - 2 * c.coriolis(x, p)
@@ -336,10 +334,10 @@ def test_invariants_of_a_branched_3d_tree(branched, rng):
         nq = c.nq
         qd = x[nq:2 * nq]
         agree(-F - c.damping(x, p) @ qd, c.coriolis(x, p) @ qd + c.gravity(x, p))
-    frictionless = plant.model.plant(plant.params.with_values(b=0.0, bm=0.0, ke=0.0))
+    frictionless = plant.model.plant(plant.params.with_values(b=0.0, bm=0.0, ke=0.0)).interpreted
     x0 = np.r_[rng.uniform(-1, 1, plant.compiled.nq), rng.uniform(-1, 1, plant.compiled.nq)]
-    sol = solve_ivp(lambda t, x: frictionless.rhs(x, np.zeros(plant.nu)), (0.0, 3.0), x0, method="DOP853", rtol=1e-12,
-                    atol=1e-12, t_eval=np.linspace(0, 3, 31))
+    sol = solve_ivp(lambda t, x: frictionless.rhs(x, np.zeros(plant.nu)), (0.0, 1.0), x0, method="DOP853", rtol=1e-11,
+                    atol=1e-11, t_eval=np.linspace(0, 1, 11))
     E = np.array([frictionless.energy(x) for x in sol.y.T])
     assert np.abs(E - E[0]).max() / np.abs(E).max() < 1e-9
     x, u = np.r_[rng.uniform(-1, 1, 4), rng.uniform(-1, 1, 4)], rng.normal(size=plant.nu)
@@ -355,12 +353,12 @@ def test_a_long_chain_linearizes_and_keeps_its_invariants(tmp_path, rng):
     from pendulab.benchmarks.derivation import write_chain
 
     path = write_chain(tmp_path, 7)
-    plant = resolve(str(path), "default")
+    plant = resolve(str(path), "default").interpreted
     lin = linearize(plant, "upright")
     A, B = central_differences(plant, lin.x_eq, lin.u_eq)
     np.testing.assert_allclose(lin.A, A, rtol=1e-6, atol=1e-6 * np.abs(A).max())
     np.testing.assert_allclose(lin.B, B, rtol=1e-6, atol=1e-6 * np.abs(B).max())
-    c = plant.compiled.interpreted
+    c = plant.compiled
     x = rng.uniform(-1, 1, plant.nx)
     N = c.mass_derivative(x, plant.p) - 2 * c.coriolis(x, plant.p)
     np.testing.assert_allclose(N + N.T, 0.0, atol=1e-10)

@@ -414,17 +414,18 @@ def bench(
     json_out: bool = JsonOpt,
 ):
     """Model load times and workloads W1-W4 against the hand-written kernel, student code, python-control, MuJoCo, Drake."""
-    from pendulab.benchmarks import loading, suite  # deferred: CLI start-up
+    from pendulab.benchmarks import derivation, loading, suite  # deferred: CLI start-up
 
     try:
         with _status("benchmarking") as say:
             load = loading.run(max(repeat, 5), progress=say)
+            derive = derivation.run((2, 4, 6) if quick else range(2, 9), progress=say)
             work = suite.run(repeat, w3_rollouts=1000 if quick else 10_000, baselines=not quick, progress=say,
                              w4_batch=100 if quick else 1000, w1_batch=1000 if quick else 10_000)
     except KeyboardInterrupt:
         err_console.print("bench interrupted: no measurement is reported (it writes nothing)")
         raise typer.Exit(130) from None
-    data = {**load, "workloads": work}
+    data = {**load, "derivation": derive, "workloads": work}
     if json_out:
         return _print_json(data)
     t = Table(title=f"pendulab bench ({data['machine']['cores']} cores, Python {data['machine']['python']}; "
@@ -435,6 +436,14 @@ def bench(
     t.add_row("warm model load", f"{data['warm_load_s']:.3f} s", "< 1 s")
     t.add_row("cold process: load + first rollout", f"{data['cold_load_and_first_rollout_s']:.2f} s", "<= 10 s")
     t.add_row("warm process: load + first rollout", f"{data['warm_load_and_first_rollout_s']:.3f} s", "")
+    t.add_row("new configuration of cached parts: process start to first rollout",
+              f"{data['new_configuration_s']:.2f} s", "<= 3 s")
+    for dof, cpu in derive["linearize_cold_cpu_s"].items():
+        goal = derive["targets_cpu_s"].get(dof)
+        t.add_row(f"pendulab linearize, {dof}-DOF chain on a cart, cold cache", f"{cpu:.1f} CPU-s",
+                  f"<= {goal:g} CPU-s" if goal else "")
+    for dof, cpu in derive["symbolic_linearize_cold_cpu_s"].items():
+        t.add_row(f"the same, {dof} DOF, derived on the symbolic route", f"{cpu:.1f} CPU-s", "")
     for name, c in data["commands"].items():
         t.add_row(f"pendulab {name}, cold cache (start to result)", f"{c['cold_s']:.2f} s", f"<= {c['cold_target_s']:g} s")
         t.add_row(f"pendulab {name}, warm cache (start to result)", f"{c['warm_s']:.2f} s", f"<= {c['warm_target_s']:g} s")

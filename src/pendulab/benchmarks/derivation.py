@@ -49,23 +49,40 @@ def write_chain(folder, dof: int) -> Path:
     return path
 
 
-def cpu_seconds(args: list[str], cache: str) -> float:
-    """User + system CPU seconds of ``pendulab ARGS`` in a new process using the code cache ``cache``."""
+def cpu_seconds(args: list[str], cache: str, module: bool = True) -> float:
+    """User + system CPU seconds of ``pendulab ARGS`` (``module=False``: ``python ARGS``) in a new process
+    using the code cache ``cache``."""
     before = os.times()
-    subprocess.run([sys.executable, "-m", "pendulab.cli", *args], env={**os.environ, "PENDULAB_CACHE_DIR": cache},
-                   capture_output=True, check=True)
+    subprocess.run([sys.executable, *(["-m", "pendulab.cli"] if module else []), *args],
+                   env={**os.environ, "PENDULAB_CACHE_DIR": cache}, capture_output=True, check=True)
     after = os.times()
     return (after.children_user - before.children_user) + (after.children_system - before.children_system)
 
 
-def run(sizes=range(2, 9), progress=None) -> dict:
-    """CPU seconds of a cold ``pendulab linearize`` of the chain of each size (degrees of freedom)."""
+SYMBOLIC = r"""
+import sys
+from pendulab.analysis.linearize import linearize
+from pendulab.systems import get_system
+linearize(get_system(sys.argv[1]).model(derivation="symbolic").plant("default"), "upright")
+"""
+
+
+def run(sizes=range(2, 9), symbolic_sizes=(2, 3, 4), progress=None) -> dict:
+    """CPU seconds of a cold ``pendulab linearize`` of the chain of each size (degrees of freedom), and of
+    the same linearization on the symbolic route (``derivation="symbolic"``, a new process) for the
+    ``symbolic_sizes`` (it grows about sevenfold per joint: 5 DOF took five minutes here)."""
     say = progress or (lambda s: None)
-    out = {}
+    out, symbolic = {}, {}
     with tempfile.TemporaryDirectory() as folder:
-        for dof in sizes:
-            say(f"derivation: {dof}-DOF chain, cold")
+        for dof in sorted(set(sizes) | set(symbolic_sizes)):
             path = write_chain(folder, dof)
-            with tempfile.TemporaryDirectory() as cache:
-                out[str(dof)] = cpu_seconds(["linearize", str(path), "--set", "default", "--at", "upright"], cache)
-    return {"linearize_cold_cpu_s": out, "targets_cpu_s": {str(k): v for k, v in TARGETS.items()}}
+            if dof in sizes:
+                say(f"derivation: {dof}-DOF chain, cold")
+                with tempfile.TemporaryDirectory() as cache:
+                    out[str(dof)] = cpu_seconds(["linearize", str(path), "--set", "default", "--at", "upright"], cache)
+            if dof in symbolic_sizes:
+                say(f"derivation: {dof}-DOF chain, cold, symbolic route")
+                with tempfile.TemporaryDirectory() as cache:
+                    symbolic[str(dof)] = cpu_seconds(["-c", SYMBOLIC, str(path)], cache, module=False)
+    return {"linearize_cold_cpu_s": out, "symbolic_linearize_cold_cpu_s": symbolic,
+            "targets_cpu_s": {str(k): v for k, v in TARGETS.items()}}

@@ -8,7 +8,9 @@
   ``repeat`` runs; bare loop (full-state LQR + saturation) and full loop
   (Luenberger observer + encoder quantization + saturation);
 - commands (:data:`COMMANDS`): ``pendulab ...`` in a new process, from its start to its result,
-  with an empty cache (cold) and with the cache it left (warm).
+  with an empty cache (cold) and with the cache it left (warm);
+- a new configuration of cached parts (:func:`new_configuration_s`): a process that runs a block list never
+  run before, whose model and block kernels are cached, from its start to its first rollout.
 """
 
 from __future__ import annotations
@@ -45,6 +47,38 @@ run()
 t2 = time.perf_counter()
 print(json.dumps({"model_load_s": t1 - t0, "load_and_first_rollout_s": t2 - t0}))
 """
+
+
+NEW_CONFIGURATION = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import numpy as np
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr
+from pendulab.sim import Encoder, simulate
+from pendulab.systems import get_system
+plant = get_system("furuta").model("thesis").plant("unam2020")
+lin = linearize(plant, "upright")
+ctrl = lqr(lin, 100 * np.diag([25.0, 25.0, 1.0, 1.0]), 1.0)
+x0 = lin.x_eq + np.array([0.0, -np.deg2rad(10.0), 0.0, 0.0])
+for blocks in json.loads(sys.argv[1]):
+    kw = {k: (Encoder(*v) if k == "encoder" else v) for k, v in blocks.items()}
+    simulate(plant, x0, duration=1.0, controller=ctrl, seed=0, **kw)
+print(json.dumps({"s": time.perf_counter() - t0}))
+"""
+# the parts a user has run before (their kernels and the model cached), then a configuration never run
+PARTS = [{"u_limits": [-24.0, 24.0], "encoder": [2000, 4]}, {"noise_std": [1e-3, 1e-3], "input_delay": 2}]
+NEW = {"u_limits": [-24.0, 24.0], "encoder": [2000, 4], "noise_std": [1e-3, 1e-3], "input_delay": 2}
+
+
+def new_configuration_s(cache: str) -> float:
+    """Wall seconds from a new process's start to the first rollout of a configuration never run before,
+    made of parts that are cached (the model and its block kernels; :data:`PARTS` run first)."""
+    env = {**os.environ, "PENDULAB_CACHE_DIR": cache}
+    run = [sys.executable, "-c", NEW_CONFIGURATION]
+    subprocess.run([*run, json.dumps(PARTS)], env=env, capture_output=True, check=True)
+    out = subprocess.run([*run, json.dumps([NEW])], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])["s"]
 
 
 COMMANDS = {  # what a user runs first: arguments, and the seconds it may take cold and warm (issue 18)
@@ -90,6 +124,8 @@ def run(repeat: int = 7, progress=None) -> dict:
         cold = _child(cache)
         say("warm load (cached code)")
         warm = [_child(cache) for _ in range(3)]
+        say("a new configuration of cached parts: process start to its first rollout")
+        new_configuration = new_configuration_s(cache)
     commands = {}
     for name, (args, cold_target, warm_target) in COMMANDS.items():
         say(f"pendulab {name}: cold, then warm")
@@ -120,9 +156,11 @@ def run(repeat: int = 7, progress=None) -> dict:
         "warm_load_s": float(np.median([w["model_load_s"] for w in warm])),
         "warm_load_and_first_rollout_s": float(np.median([w["load_and_first_rollout_s"] for w in warm])),
         "warm_process_s": float(np.median([w["process_s"] for w in warm])),
+        "new_configuration_s": new_configuration,
         "rollout_10s_1kHz": rollouts,
         "commands": commands,
-        "targets": {"warm_load_s": 1.0, "rollout_s": 0.020, "cold_load_and_first_rollout_s": 10.0},
+        "targets": {"warm_load_s": 1.0, "rollout_s": 0.020, "cold_load_and_first_rollout_s": 10.0,
+                    "new_configuration_s": 3.0},
     }
 
 
