@@ -354,6 +354,10 @@ def test_damaged_cache_files_are_rebuilt_with_a_notice(tmp_path, monkeypatch, ca
     assert list(json.loads(cli("cache", "info", "--json").stdout)["problems"]) == [str(path.parent)]
     assert "removed 1 cached modules" in cli("cache", "clear").stdout
     assert not (tmp_path / "models").exists()
+    library = tmp_path / "kernels" / "toy" / "kernels.py"  # a kernel library is a cached module of its own kind
+    assert codegen.cached_module("pendulab_test_toy_d", library, lambda: src).twice(2.0) == 4.0
+    assert json.loads(cli("cache", "info", "--json").stdout)["kernels"] == 1
+    assert "removed 1 cached modules" in cli("cache", "clear").stdout and not library.exists()
 
 
 # --- friction identification -----------------------------------------------------------------

@@ -790,11 +790,14 @@ cache_app = typer.Typer(help="The generated-code cache ($PENDULAB_CACHE_DIR, def
 app.add_typer(cache_app, name="cache")
 
 
+CACHED = ("models", "kernels", "loops")  # the cache's kinds of generated module: each in a folder of its own
+
+
 def _cache_modules():
     from pendulab.mechanics.codegen import cache_root  # deferred: CLI start-up
 
     root = cache_root()
-    return root, sorted(p for kind in ("models", "loops") for p in (root / kind).glob("*/*.py"))
+    return root, sorted(p for kind in CACHED for p in (root / kind).glob("*/*.py"))
 
 
 @cache_app.command("info")
@@ -805,11 +808,12 @@ def cache_info(json_out: bool = JsonOpt):
     root, modules = _cache_modules()
     size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) if root.is_dir() else 0
     problems = {str(m.parent): p for m in modules if (p := cache_problem(m))}
-    data = {"root": str(root), "bytes": size, "models": sum(m.parent.parent.name == "models" for m in modules),
-            "loops": sum(m.parent.parent.name == "loops" for m in modules), "problems": problems}
+    data = {"root": str(root), "bytes": size, **{kind: sum(m.parent.parent.name == kind for m in modules) for kind in CACHED},
+            "problems": problems}
     if json_out:
         return _print_json(data)
-    console.print(f"{root}: {data['models']} models, {data['loops']} loops, {size / 2**20:.1f} MiB")
+    console.print(f"{root}: {data['models']} models, {data['kernels']} kernel libraries, {data['loops']} loops, "
+                  f"{size / 2**20:.1f} MiB")
     for folder, why in problems.items():
         console.print(f"damaged (rebuilt on next use): {why}", markup=False)
     if not problems:
@@ -818,12 +822,13 @@ def cache_info(json_out: bool = JsonOpt):
 
 @cache_app.command("clear")
 def cache_clear():
-    """Remove every generated model and loop and every built export (rebuilt, and compiled again, on next use)."""
+    """Remove every generated model, kernel library and loop and every built export (rebuilt, and compiled again, on
+    next use)."""
     import shutil  # deferred: CLI start-up
 
     root, modules = _cache_modules()
     size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) if root.is_dir() else 0
-    for kind in ("models", "loops", "sil"):
+    for kind in (*CACHED, "sil"):
         shutil.rmtree(root / kind, ignore_errors=True)
     console.print(f"removed {len(modules)} cached modules ({size / 2**20:.1f} MiB) from {root}")
 

@@ -15,8 +15,10 @@ regenerates it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
+import inspect
 import logging
 import os
 import pickletools
@@ -126,6 +128,36 @@ def cached_module(module_name: str, path: Path, source: Callable[[], str], label
     sys.modules[module_name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def ensure_compiled(fn, args: tuple) -> None:
+    """Compile the dispatcher ``fn`` of a cached module for ``args`` if this process has not yet, holding a lock
+    beside the module's file: processes that need the same new code at once (the workers of a test run, of a
+    sweep) compile it once, the others load what the first wrote. A module built in memory compiles unlocked."""
+    if fn.signatures:
+        return
+    path = Path(inspect.getsourcefile(fn.py_func) or "")
+    if not path.is_file():
+        return
+    import numba  # deferred: only where something compiles
+
+    with _locked(path.with_name(path.name + ".lock")):
+        fn.compile(tuple(numba.typeof(a) for a in args))
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    try:
+        import fcntl  # deferred: POSIX only; elsewhere processes may compile the same code side by side
+    except ImportError:
+        yield
+        return
+    with open(path, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def interpreted(module: ModuleType) -> ModuleType:

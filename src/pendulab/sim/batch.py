@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.mechanics.codegen import ensure_compiled
 from pendulab.sim.kernels import LANES
 from pendulab.sim.loop import prepare
 
@@ -112,6 +113,7 @@ def run_prepared(lp, plant, x0s, *, metric: BatchMetric, params=None, gains=None
     size = -(-R // (8 * threads))  # eight chunks per thread balance the load; each call costs ~0.1 ms
     size = -(-size // LANES) * LANES if lanes else size
     chunks = [(a, min(R, a + size)) for a in range(0, R, size)]
+    ensure_compiled(kernel, (*args, *chunks[0]))
     if len(chunks) == 1:
         kernel(*args, *chunks[0])
     else:  # the kernel releases the GIL: the chunks run side by side
