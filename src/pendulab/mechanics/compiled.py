@@ -48,9 +48,11 @@ class CompiledModel:
         return cls.load(model.name, key, lambda: model)
 
     @classmethod
-    def load(cls, name: str, material: str, build) -> "CompiledModel":
-        """Load the cached code for ``material`` or derive ``build()`` and generate it."""
-        module = codegen.load_or_generate(name, material, cls.TEMPLATES, lambda: cls.SOURCE(build()))
+    def load(cls, name: str, material: str, build, shipped=None) -> "CompiledModel":
+        """Load the cached code for ``material`` or generate it: ``shipped()``'s model source if it gives one
+        (a derivation shipped with pendulab, :mod:`pendulab.systems.derived`), else derived from ``build()``."""
+        module = codegen.load_or_generate(
+            name, material, cls.TEMPLATES, lambda: (shipped and shipped()) or cls.SOURCE(build()))
         return cls(module)
 
     @cached_property

@@ -87,3 +87,20 @@ def compile_models(models=None, processes: int | None = None) -> dict[str, float
     with ProcessPoolExecutor(max_workers=processes or os.cpu_count()) as pool:
         futures = [pool.submit(_compile_one, n, ps, tuple(sorted(dict(o).items()))) for n, ps, o in models]
         return dict(f.result() for f in futures)
+
+
+def shipped_derivations() -> list:
+    """``(system, variant, options)`` of every derivation pendulab ships (:mod:`.derived`): each Python system's
+    parameter-set variants with their default options (a mechanism file derives in seconds: none of those)."""
+    return [(s, variant, dict(s.options)) for s in SYSTEMS.values() if not s.file
+            for variant in dict.fromkeys(s.parameter_sets.values())]
+
+
+def write_derivations() -> list:
+    """Derive every shipped derivation from scratch and rewrite its file; the stale ones are removed."""
+    from pendulab.systems import derived  # deferred: a maintainer's command
+
+    files = [derived.write(*entry) for entry in shipped_derivations()]
+    for old in set(derived.FOLDER.glob("*.txt")) - set(files):
+        old.unlink()
+    return files

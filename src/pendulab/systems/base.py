@@ -21,6 +21,7 @@ from pendulab.errors import ModelError, unknown_key_error
 from pendulab.mechanics.compiled import CompiledModel
 from pendulab.params import load_parameter_set
 from pendulab.plants import Plant
+from pendulab.systems import derived
 from pendulab.version import __version__
 
 
@@ -87,12 +88,16 @@ class System:
         opts = {**self.options, **options}
         cache_id = (variant, tuple(sorted(opts.items())))
         if cache_id not in self._models:
-            material = f"system:{self.id}:{variant}:{sorted(opts.items())}:{_source_hash(self)}"
+            material = self.material(variant, opts)
             compiled = self.compiled_class.load(
-                f"{self.id}-{variant}", material, lambda: self.build(variant, **opts)
-            )
+                f"{self.id}-{variant}", material, lambda: self.build(variant, **opts),
+                shipped=lambda: derived.source(material))
             self._models[cache_id] = Model(self, variant, opts, compiled)
         return self._models[cache_id]
+
+    def material(self, variant: str, options: dict) -> str:
+        """What defines the symbolic model of ``variant`` with ``options``: it keys the code cache."""
+        return f"system:{self.id}:{variant}:{sorted(options.items())}:{_source_hash(self)}"
 
     @property
     def reference(self) -> str:
@@ -126,7 +131,7 @@ def _source_hash(system: System) -> str:
     """Hash of the source that defines a system's symbolic model (keys its code cache)."""
     h = hashlib.sha256(__version__.encode())
     for package, names in (
-        ("pendulab.mechanics", ("lagrange.py", "kinematics.py", "recursive.py")),
+        ("pendulab.mechanics", ("lagrange.py", "kinematics.py", "recursive.py", "constraints.py")),
         ("pendulab", ("actuators.py",)),
     ):
         for name in names:
