@@ -1,5 +1,10 @@
 """The way onto a rig without hardware: `pendulab rig emulate` (the twin as a board behind a pty) and
-`pendulab rig run` (the host loop), end to end; the watchdog; the errors a host meets."""
+`pendulab rig run` (the host loop), end to end; the watchdog; the errors a host meets.
+
+Real time is tested on a simulated clock (the board behind a :class:`SimulatedPort`): the host meets every
+deadline, a link is lost after exactly sample k, a watchdog trips exactly its samples after the last command,
+whatever the machine's load. The same runs in real time, against `pendulab rig emulate` in its own process,
+are slow tests with bounds a loaded machine keeps."""
 
 import json
 import os
@@ -18,8 +23,8 @@ from pendulab import experiment
 from pendulab.errors import ConfigError
 from pendulab.io.records import read_columns
 from pendulab.rig import protocol
-from pendulab.rig.board import Board, Pty
-from pendulab.rig.host import HostLoop
+from pendulab.rig.board import Board, Pty, SimulatedClock, SimulatedPort
+from pendulab.rig.host import HostLoop, run as run_host, write_log
 from pendulab.sim import simulate
 
 SHIPPED = Path(experiment.__file__).parents[1] / "experiments" / "furuta-rig.toml"
@@ -85,6 +90,63 @@ def emulator(config, *args):
     return proc, line[1]
 
 
+def simulated(config, lose_after=None):
+    """The experiment's board behind a port on a simulated clock."""
+    clock = SimulatedClock()
+    return SimulatedPort(Board(experiment.build(config), seed=0), clock, lose_after), clock
+
+
+def test_host_balances_the_simulated_rig_and_its_log_replays(tmp_path):
+    """furuta-rig at its 1 kHz on a simulated clock: every sample answered in time, the log replays to the bit."""
+    port, clock = simulated(SHIPPED)
+    setup = experiment.build(SHIPPED)
+    rows, s = run_host(setup, port, 2.0, clock=clock)
+    assert s["ended"] == "completed" and s["success"] and s["samples"] == 2000
+    assert s["deadline_misses"] == 0 and s["dropped_measurements"] == 0 and s["watchdog_trips"] == 0
+    assert port.stopped  # the host ended with STOP
+    write_log(rows, setup, tmp_path / "rig_log.csv")
+    log = read_columns(tmp_path / "rig_log.csv")
+    assert log["k"].size == 2000 and np.all(np.diff(log["k"]) == 1)
+    host = HostLoop(setup, 2.0)  # the decisions again, offline, from the logged measurements
+    again = np.array([host.step([q1, q2])[0] for q1, q2 in zip(log["q1_meas"], log["q2_meas"])])
+    assert np.array_equal(again, log["V"])
+
+
+def test_a_link_lost_after_sample_k_ends_the_run_with_k_samples_logged():
+    port, clock = simulated(SHIPPED, lose_after=150)
+    rows, s = run_host(experiment.build(SHIPPED), port, 2.0, clock=clock)
+    assert s["ended"].startswith("link lost: no measurement") and "after sample 149" in s["ended"]
+    assert len(rows) == s["samples"] == 150 and not s["success"]
+    port, clock = simulated(SHIPPED, lose_after=0)  # nothing after the HELLO: a legitimate log of no samples
+    rows, s = run_host(experiment.build(SHIPPED), port, 2.0, clock=clock)
+    assert s["ended"].startswith("link lost") and rows == [] and s["samples"] == 0
+
+
+def test_the_board_trips_its_watchdog_exactly_when_the_host_goes_quiet():
+    """A host that answers five measurements, then nothing: FAULT, and the flag, the watchdog's 20 samples later."""
+    port, clock = simulated(SHIPPED)
+    decoder, got, answered = protocol.Decoder(), [], []
+    port.write(protocol.encode(protocol.Hello(1000, (8000, 8000))))
+    while not any(isinstance(m, protocol.Fault) for m in got) and clock.now < 1.0:
+        port.timeout = 0.002
+        for m in decoder.feed(port.read(4096)):
+            got.append(m)
+            if isinstance(m, protocol.Measurement) and len(answered) < 5:
+                port.write(protocol.encode(protocol.Command(1.0, m.seq)))
+                answered.append(m.seq)
+    fault = next(m for m in got if isinstance(m, protocol.Fault))
+    assert fault.code == 1 and fault.seq == answered[-1] + 1 + 20
+    flagged = [m.seq for m in got if isinstance(m, protocol.Measurement) and m.faults & 1]
+    assert flagged[0] == fault.seq and flagged == list(range(fault.seq, flagged[-1] + 1))
+
+
+def test_the_host_refuses_a_board_at_another_rate(rig200):
+    port, clock = simulated(rig200)
+    with pytest.raises(ConfigError, match="the board samples at 200 Hz, furuta-rig at 1000 Hz"):
+        run_host(experiment.build(SHIPPED), port, 1.0, clock=clock)
+
+
+@pytest.mark.slow
 def test_host_balances_the_emulated_rig_and_its_log_replays(rig200, tmp_path):
     proc, device = emulator(rig200)
     try:
@@ -115,6 +177,7 @@ def test_watchdog_zeroes_the_voltage_and_latches():
     assert m.faults & 1 and len(m.counts) == 2
 
 
+@pytest.mark.slow
 def test_host_exits_with_the_fault_when_it_stops_answering(rig200, tmp_path):
     """A host that goes quiet: the board trips its watchdog, says FAULT, and the next host hears it."""
     import serial
@@ -144,18 +207,10 @@ def test_host_exits_with_the_fault_when_it_stops_answering(rig200, tmp_path):
         proc.terminate()
 
 
-def test_host_says_what_is_wrong_with_the_port(rig200, tmp_path):
+def test_host_says_what_is_wrong_with_the_port(tmp_path):
     r = cli("rig", "run", "furuta-rig", "--port", "/dev/does-not-exist", "--duration", "1", "--out",
             str(tmp_path / "a"), check=False)
     assert r.returncode == 2 and "/dev/does-not-exist" in r.stderr and not (tmp_path / "a").exists()
-    proc, device = emulator(rig200)  # a 200 Hz board, a 1 kHz experiment
-    try:
-        r = cli("rig", "run", "furuta-rig", "--port", device, "--duration", "1", "--out", str(tmp_path / "b"),
-                check=False)
-    finally:
-        proc.terminate()
-        proc.wait(timeout=20)
-    assert r.returncode == 2 and "samples at 200 Hz, furuta-rig at 1000 Hz" in r.stderr
     other = Pty()  # a peer that speaks version 2
     frame = protocol.encode(protocol.Hello(1000, (8000, 8000)))
     packet = bytearray(protocol.cobs_decode(frame[1:-1])[:-2])
@@ -183,6 +238,19 @@ def test_host_says_what_is_wrong_with_the_port(rig200, tmp_path):
         assert r.returncode == 2 and match in r.stderr
 
 
+@pytest.mark.slow
+def test_the_emulator_at_another_rate_is_refused_with_one_line(rig200, tmp_path):
+    proc, device = emulator(rig200)  # a 200 Hz board, a 1 kHz experiment
+    try:
+        r = cli("rig", "run", "furuta-rig", "--port", device, "--duration", "1", "--out", str(tmp_path / "b"),
+                check=False)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    assert r.returncode == 2 and "samples at 200 Hz, furuta-rig at 1000 Hz" in r.stderr
+
+
+@pytest.mark.slow
 def test_host_reports_a_lost_link_and_keeps_the_log(rig200, tmp_path):
     proc, device = emulator(rig200)
 
@@ -200,4 +268,5 @@ def test_host_reports_a_lost_link_and_keeps_the_log(rig200, tmp_path):
     assert r.returncode == 1 and "link lost" in r.stderr
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     log = read_columns(tmp_path / "run" / "rig_log.csv")
-    assert s["ended"].startswith("link lost") and not s["success"] and log["k"].size == s["samples"] > 100
+    # on a loaded machine the board may be gone before the first sample: a log of no rows is a good one too
+    assert s["ended"].startswith("link lost") and not s["success"] and log["k"].size == s["samples"]

@@ -192,6 +192,108 @@ class Tcp:
                 s.close()
 
 
+class SimulatedClock:
+    """Time that passes only when someone waits: ``perf_counter()`` and ``sleep(s)`` as the ``time`` module's,
+    for a host loop tested without real time (:class:`SimulatedPort`)."""
+
+    def __init__(self):
+        self.now = 0.0
+        self.waiting: list = []  # ports whose board runs while the clock advances
+
+    def perf_counter(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.advance(self.now + max(seconds, 0.0))
+
+    def advance(self, until: float) -> None:
+        """Move to ``until``, letting each board sample whenever one of its instants passes."""
+        for port in self.waiting:
+            port.run_until(until)
+        self.now = max(self.now, until)
+
+
+class SimulatedPort:
+    """A :class:`Board` behind a serial port's interface, on a :class:`SimulatedClock`: deterministic real time.
+
+    The board announces HELLO until the host answers, then samples at exactly ``k dt`` of simulated time:
+    each sample applies the latest command that arrived before it (the one that answered the measurement
+    before: the rig's one sample of delay), sends its MEASUREMENT at once, and a FAULT when its watchdog
+    trips. The host's computing takes no simulated time, so it meets every deadline unless it stops
+    answering; ``lose_after = k``: the board goes silent after k measurements (a link lost exactly there).
+    ``read`` waits as pyserial's does: up to ``timeout`` of simulated time for a first byte."""
+
+    def __init__(self, board: Board, clock: SimulatedClock, lose_after: int | None = None):
+        from pendulab.rig.protocol import Decoder  # deferred: the protocol loads with the rig commands
+
+        self.board, self.clock, self.lose_after = board, clock, lose_after
+        self.timeout, self.started, self.stopped = 0.0, None, False
+        self.inbox, self.command, self.decoder = bytearray(), None, Decoder()
+        self.announced = -1.0
+        clock.waiting.append(self)
+
+    def _due(self) -> float:
+        """When the board next writes: a HELLO (every 0.1 s until answered), a sample, or never."""
+        if self.stopped:
+            return float("inf")
+        if self.started is None:
+            return self.announced + 0.1
+        if self.lose_after is not None and self.board.k >= self.lose_after:
+            return float("inf")
+        return self.started + self.board.k * self.board.dt
+
+    def run_until(self, until: float) -> None:
+        """Everything the board does up to simulated time ``until``."""
+        from pendulab.rig.protocol import Fault, encode  # deferred: as above
+
+        while (due := self._due()) <= until:
+            if self.started is None:
+                self.inbox += encode(self.board.hello())
+                self.announced = due
+                continue
+            k = self.board.k
+            m, _, tripped = self.board.sample(self.command, int(round((due - self.started) * 1e6)))
+            self.command = None
+            self.inbox += encode(m)
+            if tripped:
+                self.inbox += encode(Fault(WATCHDOG, k & 0xFFFF))
+            self.board.advance()
+
+    @property
+    def in_waiting(self) -> int:
+        self.run_until(self.clock.now)
+        return len(self.inbox)
+
+    def read(self, size: int = 1) -> bytes:
+        if not self.in_waiting and self.timeout:
+            self.clock.advance(min(self._due(), self.clock.now + self.timeout))
+        data = bytes(self.inbox[:size])
+        del self.inbox[:size]
+        return data
+
+    def write(self, data: bytes) -> int:
+        from pendulab.rig.protocol import Command, Hello, Stop  # deferred: as above
+
+        self.run_until(self.clock.now)
+        for m in self.decoder.feed(data):
+            if isinstance(m, Hello) and self.started is None:
+                self.started = self.clock.now  # sample 0 is now
+            elif isinstance(m, Command):
+                self.command = m.value
+            elif isinstance(m, Stop):
+                self.stopped = True
+        return len(data)
+
+    def reset_input_buffer(self) -> None:
+        self.inbox.clear()
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.clock.waiting.remove(self)
+
+
 def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
     """Run ``board`` in real time at its rate behind ``link`` (:class:`Pty` or :class:`Tcp`) until the host sends
     STOP or ``stopped()``: HELLO every 0.1 s until the host answers with its HELLO, then a MEASUREMENT per

@@ -114,31 +114,46 @@ def open_port(port: str, baud: int):
         raise ConfigError(f"--port {port!r}: cannot open it ({e})") from None
 
 
-def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None):
+def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None,
+        clock=None):
     """Connect (HELLO: version and rate checked), answer every measurement for ``duration`` s, send STOP.
     Returns ``(rows, summary)``; ``rows`` holds every sample even when the run ends early (then ``summary``
-    says why, and :class:`RigError` follows once the caller has written them)."""
+    says why, and :class:`RigError` follows once the caller has written them). ``port``: a device path or
+    URL (:func:`open_port`), or an open port; ``clock``: what gives the time and waits (default: the ``time``
+    module; :class:`pendulab.rig.board.SimulatedClock` with a :class:`~pendulab.rig.board.SimulatedPort`
+    runs the loop deterministically)."""
     import gc  # deferred: the host loop only
     import time  # deferred: the host loop only
 
     import serial  # deferred: the host loop only
 
     from pendulab.rig.protocol import (  # deferred: the host loop only
-        FAULTS, VERSION, Command, Decoder, Fault, Hello, Measurement, Stop, encode)
+        FAULTS,
+        VERSION,
+        Command,
+        Decoder,
+        Fault,
+        Hello,
+        Measurement,
+        Stop,
+        encode,
+    )
 
     host = HostLoop(setup, duration)
     host.step(host.loop.L.y_eq)  # compiles (or loads) the step and runs its code paths once, before any deadline
     host.reset()
     rate = int(round(1 / host.loop.dt))
-    ser = open_port(port, baud)
+    clock = clock or time
+    ser = open_port(port, baud) if isinstance(port, str) else port
+    port = port if isinstance(port, str) else type(port).__name__
     decoder, rows, ended = Decoder(), [], None
     try:
-        hello, deadline = None, time.perf_counter() + 5.0
-        while hello is None and time.perf_counter() < deadline and not stopped():
+        hello, deadline = None, clock.perf_counter() + 5.0
+        while hello is None and clock.perf_counter() < deadline and not stopped():
             for m in decoder.feed(ser.read(4096) or b""):
                 if isinstance(m, Hello):
                     hello = m
-            time.sleep(0.001)
+            clock.sleep(0.001)
         if hello is None:
             other = sum(n for r, n in decoder.rejected.items() if r.startswith("protocol version"))
             raise ConfigError(f"--port {port}: " + (f"the peer speaks another protocol version ({other} packets refused; "
@@ -158,7 +173,7 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
         ser.timeout = 0.002  # a read returns as soon as a byte arrives
         ser.reset_input_buffer()  # the board's announcements; it samples from our HELLO on
         ser.write(encode(Hello(rate, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
-        t0, last_seen, expected, offset, faults = time.perf_counter(), time.perf_counter(), 0, None, 0
+        t0, last_seen, expected, offset, faults = clock.perf_counter(), clock.perf_counter(), 0, None, 0
         y = None
         while len(rows) < total and ended is None:
             if stopped():
@@ -169,7 +184,7 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
             except (serial.SerialException, OSError) as e:
                 ended = f"link lost: {port} closed after sample {expected - 1} ({e})"
                 break
-            now = time.perf_counter()
+            now = clock.perf_counter()
             if not msgs and now - last_seen > (max(LOST_AFTER, 50 * dt) if y is not None else FIRST_WITHIN):
                 ended = f"link lost: no measurement from {port} for {now - last_seen:.2f} s after sample {expected - 1}"
                 break
@@ -179,7 +194,7 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
                     faults += 1
                 if not isinstance(m, Measurement):
                     continue
-                last_seen = received = time.perf_counter()
+                last_seen = received = clock.perf_counter()
                 gap = (m.seq - expected) & 0xFFFF
                 for _ in range(gap if y is not None and gap < 0x8000 else 0):  # lost measurements: hold the last
                     held = host.step(y)  # the host's timeline goes on; no command is sent for it
@@ -188,11 +203,11 @@ def run(setup, port: str, duration: float, baud: int = 115200, stopped=lambda: F
                 if offset is None:
                     offset = received - m.timestamp_us * 1e-6
                 y = np.asarray(m.counts, float) * q
-                c0 = time.perf_counter()
+                c0 = clock.perf_counter()
                 v = host.step(y)
-                compute = time.perf_counter() - c0
+                compute = clock.perf_counter() - c0
                 ser.write(encode(Command(float(v[0]), m.seq)))
-                sent = time.perf_counter()
+                sent = clock.perf_counter()
                 miss = sent > offset + m.timestamp_us * 1e-6 + dt
                 rows.append(_row(expected, m, received - t0, compute, y, host, v, sent - received, miss, False))
                 expected += 1
