@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-
 from conftest import random_states
+
+from pendulab import printed
 from pendulab.analysis.linearize import linearize
 from pendulab.analysis.lti import controllability, observability
 from pendulab.errors import EquilibriumError
-from pendulab import printed
 from pendulab.params import load_linear_model
 
 
@@ -139,7 +139,7 @@ def test_kalman_matrices_are_python_controls_bit_for_bit(system):
     np.testing.assert_array_equal(observability(lin.A, lin.C).matrix, control.obsv(lin.A, lin.C))
 
 
-@pytest.mark.parametrize("system", ["furuta", "fivebar-spherical", "cartpole"])
+@pytest.mark.parametrize("system", ["furuta", pytest.param("fivebar-spherical", marks=pytest.mark.slow), "cartpole"])
 def test_linearization_runs_the_model_uncompiled_with_the_compiled_bits(system, rng):
     """linearize evaluates the generated model as Python (no compilation for a one-off): at every equilibrium
     its Jacobians are the compiled code's bit for bit, elsewhere equal up to the vector sines' rounding."""

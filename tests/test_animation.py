@@ -32,7 +32,7 @@ def test_frames_follow_the_kinematics(furuta_run):
 
 
 def test_closed_chain_frames_keep_the_loop_closed(tmp_path):
-    experiment.run("fivebar-compound-lqr").result.save(tmp_path)
+    experiment.run("fivebar-spherical-lqr").result.save(tmp_path)
     fr = frames(tmp_path, fps=10)
     e1, e5, end = (fr.names.index(n) for n in ("elbow1", "elbow5", "end_effector"))
     assert np.allclose(np.linalg.norm(fr.points[:, end] - fr.points[:, e1], axis=1), 0.455, atol=1e-9)

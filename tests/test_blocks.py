@@ -11,7 +11,7 @@ import pendulab as pl
 from pendulab import experiment
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks import REGISTRY
-from pendulab.sim.blocks.base import LoopParams, PHASES, ROLES, SIGNALS, hook_arguments
+from pendulab.sim.blocks.base import PHASES, ROLES, SIGNALS, LoopParams, hook_arguments
 from pendulab.sim.loop import prepare
 
 
@@ -87,6 +87,7 @@ def test_delays_come_from_experiment_files_and_are_checked():
             experiment.run(cfg)
 
 
+@pytest.mark.slow
 def test_batch_lanes_run_delays_like_single_rollouts(furuta, design):
     lin, ctrl, _ = design
     X0 = lin.x_eq + np.array([[0, -0.1, 0, 0], [0, 0.05, 0, 0], [0, 0.12, 0, 0]])

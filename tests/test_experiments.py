@@ -2,19 +2,20 @@
 
 import numpy as np
 import pytest
+from conftest import shipped_experiment_params
 
 from pendulab import experiment
 from pendulab.errors import ConfigError
 
 
-@pytest.mark.parametrize("name", experiment.shipped_experiments())
+@pytest.mark.parametrize("name", shipped_experiment_params())
 def test_shipped_experiment_passes_its_checks(name):
     run = experiment.run(name)
     assert run.passed, [(c.name, c.value, c.limit) for c in run.checks]
     assert run.result.metrics()["finite"]
 
 
-@pytest.mark.parametrize("name", [n for n in experiment.shipped_experiments() if n.startswith("fivebar")])
+@pytest.mark.parametrize("name", shipped_experiment_params(lambda name: name.startswith("fivebar")))
 def test_closed_chain_residual_along_trajectories(name):
     from pendulab.systems import resolve
 

@@ -37,6 +37,7 @@ def random_reduced_states(plant, rng, n, spread=0.3, rate=2.0):
 
 
 def test_closure_satisfies_loop_and_both_branches(plant, rng):
+    plant = plant.interpreted  # one-off evaluations: the generated code run as Python
     v = plant.params.values
     for x in random_reduced_states(plant, rng, 20):
         assert np.abs(plant.compiled.constraint_residual(x, plant.p)).max() < 1e-12
@@ -112,7 +113,7 @@ def test_frictionless_energy_drift(plant):
 
 
 def test_reduced_mdot_minus_2c_is_skew(plant, rng):
-    c = plant.compiled
+    c = plant.compiled.interpreted
     for x in random_reduced_states(plant, rng, 10):
         N = c.mass_derivative(x, plant.p) - 2 * c.coriolis(x, plant.p)
         assert np.abs(N + N.T).max() < 1e-12 * max(1.0, np.abs(N).max())
@@ -157,6 +158,7 @@ def test_reduced_dynamics_equal_lagrange_multiplier_formulation(plant, rng):
 
 
 def test_linearization_exact_at_rest_matches_finite_differences(plant, rng):
+    plant = plant.interpreted
     for x in random_reduced_states(plant, rng, 5, rate=0.0) + [np.zeros(plant.nx)]:
         u = rng.normal(size=2) * 0.05
         A, B = plant.jacobians(x, u)

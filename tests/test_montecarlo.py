@@ -78,6 +78,7 @@ def test_files_and_worst_case_replay(cfg, tmp_path):
     assert replay.metrics()["states"]["q2"]["itae"] == pytest.approx(r.values[list(r.index).index(idx), 3], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_equals_local_run(cfg):
     client = mc.connect("local:2")
     try:
@@ -120,7 +121,7 @@ def _batch_both_ways(plant, X0, P, seeds, **loop):
             for lanes in (False, True)]
 
 
-@pytest.mark.parametrize("with_observer", [False, True])
+@pytest.mark.parametrize("with_observer", [pytest.param(False, marks=pytest.mark.slow), True])
 def test_lock_step_lanes_equal_the_general_batch_kernel(cfg, with_observer):
     """Bit for bit, for a batch that is not a multiple of the lanes, with diverging rollouts among them."""
     import numba

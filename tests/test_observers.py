@@ -23,6 +23,7 @@ def _gamma(t):
     return np.column_stack([0.15 * np.sin(2 * np.pi * t), 0 * t])
 
 
+@pytest.mark.slow  # the main suite compares fivebar-friction-id's loop (tests/test_reference.py)
 @pytest.mark.parametrize("continuous, model_at, order", [(False, "estimate", "multiply-then-filter"),
                                                         (False, "measured", "filter-then-multiply"),
                                                         (True, "plant", "multiply-then-filter")])
@@ -39,6 +40,7 @@ def test_kernel_equals_reference_with_observer_and_friction(fivebar, continuous,
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.slow  # the main suite replays an observer through `pendulab identify friction` (tests/test_cli.py)
 def test_offline_observer_is_the_loops_observer(fivebar):
     obs = sliding_mode_observer(fivebar, [100, 100], [2500, 2500], [300, 40], wc=50.0, substeps=4)
     r = simulate(fivebar, np.zeros(4), duration=1.0, substeps=4, observer=obs, xhat0=[0.02, 0, 0, 0],
@@ -48,6 +50,7 @@ def test_offline_observer_is_the_loops_observer(fivebar):
     np.testing.assert_allclose(rec.gamma_hat, r.gamma_hat, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("order", ["multiply-then-filter", "filter-then-multiply"])
 def test_uncertainty_orders_filter_the_named_factor(fivebar, order):
     """γ̂ at sample k + 1 is the low-pass of the period-k force (pendulab's order) or −M̂(x̂ at k + 1) times the
@@ -74,6 +77,7 @@ def test_uncertainty_orders_filter_the_named_factor(fivebar, order):
     assert np.abs(r2.gamma_hat - r.gamma_hat).max() > 1e-4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fivebar-observer", "fivebar-observer-fast"])
 def test_induced_uncertainty_experiments(name):
     """B §3.4: error below 1e-3 rad within 0.5 s for λ = −50, γ̂ NRMSE below 10 % after the transient."""
@@ -86,6 +90,7 @@ def test_induced_uncertainty_experiments(name):
         assert any("NRMSE" in c.name and c.value < 0.10 for c in run.checks)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, tol", [("fivebar-friction-id", 0.05), ("fivebar-friction-id-dahl", 0.10)])
 def test_friction_identification_recovers_the_truth(name, tol):
     """B §4.3 on a simulated five-bar whose friction is known, with encoder quantization."""
@@ -95,6 +100,7 @@ def test_friction_identification_recovers_the_truth(name, tol):
     assert len(rel) == 4 and max(rel) < tol
 
 
+@pytest.mark.slow
 def test_nonlinear_luenberger_converges_far_from_the_design_point():
     plant = resolve("furuta", "unam2020")
     lin = linearize(plant, "upright")
@@ -105,6 +111,7 @@ def test_nonlinear_luenberger_converges_far_from_the_design_point():
         assert np.abs(r.x[:, 1] - np.pi).max() > 0.5  # the motion is far from the linearization point
 
 
+@pytest.mark.slow
 def test_gamma_compensation_cancels_a_constant_torque():
     """B §5.4: the PFL controller fed the observer's γ̂ rejects an unknown constant load on q1."""
     cfg = experiment.load("fivebar-compound-pfl")

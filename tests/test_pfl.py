@@ -10,13 +10,18 @@ from pendulab.sim import simulate
 from pendulab.systems import get_system
 
 
-@pytest.fixture(scope="module", params=["fivebar-compound", "fivebar-spherical", "furuta"])
-def plant(request):
-    system = get_system(request.param)
+def shipped(name):
+    system = get_system(name)
     return system.model().plant(next(iter(system.parameter_sets)))
 
 
+@pytest.fixture(scope="module", params=["fivebar-compound", "fivebar-spherical", "furuta"])
+def plant(request):
+    return shipped(request.param)
+
+
 def test_inner_loop_makes_actuated_accelerations_exact(plant, rng):
+    plant = plant.interpreted  # one-off evaluations: the generated code run as Python
     lin = linearize(plant, "upright")
     ctrl = pfl(plant, lin, lqr(lin, np.eye(plant.nx), np.eye(plant.nu)))
     nq = len(plant.output_names)
@@ -27,7 +32,10 @@ def test_inner_loop_makes_actuated_accelerations_exact(plant, rng):
         np.testing.assert_allclose(plant.rhs(x, u)[nq + ctrl.actuated], v, rtol=1e-9, atol=1e-9)
 
 
-def test_pfl_and_lqr_agree_to_first_order(plant):
+@pytest.mark.parametrize("name", [pytest.param("fivebar-compound", marks=pytest.mark.slow),
+                                  pytest.param("fivebar-spherical", marks=pytest.mark.slow), "furuta"])
+def test_pfl_and_lqr_agree_to_first_order(name):  # the closed chains' runs compile loops of their own: slow
+    plant = shipped(name)
     lin = linearize(plant, "upright")
     K = lqr(lin, parse_matrix("blockdiag(8 I, 0.2 I)", lin.nx, "Q"), np.eye(lin.nu))
     P = pfl(plant, lin, K)
@@ -50,6 +58,7 @@ def test_perturbed_parameters_keep_lengths_and_are_seeded():
             assert 0.8 * v <= a.values[k] <= 1.2 * v
 
 
+@pytest.mark.slow
 def test_impulsive_disturbance_changes_momentum():
     plant = get_system("fivebar-compound").model().plant("cicese2020")
     W = np.zeros((101, 3))
@@ -61,6 +70,7 @@ def test_impulsive_disturbance_changes_momentum():
     assert r.meta["disturbance_peak"] == pytest.approx(2.0)
 
 
+@pytest.mark.slow
 def test_uncertainty_estimate_is_compensated():
     """A constant disturbance torque on the actuated joints is cancelled when γ̂ equals it."""
     plant = get_system("fivebar-compound").model().plant("cicese2020-lowfriction")

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import shipped_experiment_params
 
 from pendulab import experiment
 from pendulab.analysis.linearize import linearize
@@ -45,6 +46,7 @@ def test_adaptive_dopri5_lands_on_samples(furuta_design):
     np.testing.assert_allclose(r.x, tight.x, atol=1e-7)  # both converge to the same ZOH solution
 
 
+@pytest.mark.slow
 def test_pfl_with_disturbance_on_closed_chain():
     plant = resolve("fivebar-compound", "cicese2020-lowfriction")
     lin = linearize(plant, "upright")
@@ -55,7 +57,7 @@ def test_pfl_with_disturbance_on_closed_chain():
             u_limits=(-0.7, 0.7), disturbance=W)
 
 
-@pytest.mark.parametrize("name", [n for n in experiment.shipped_experiments()])
+@pytest.mark.parametrize("name", shipped_experiment_params())
 def test_every_shipped_block_combination_agrees_with_the_reference(name):
     """The compiled loop equals the NumPy reference to 1e-10 for the blocks of each shipped experiment
     (its first 0.15 s: the reference runs Python per step)."""

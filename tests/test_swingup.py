@@ -7,9 +7,9 @@ from pendulab import experiment
 from pendulab.analysis.roa import ellipsoid_samples, estimate_roa
 from pendulab.control.swingup import energy_swing_up, supervisor
 from pendulab.errors import ConfigError, DesignError
+from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
 from pendulab.sim import simulate
 from pendulab.sim.batch import BatchMetric, converges, simulate_batch
-from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
 from pendulab.sim.reference import simulate_reference
 
 
@@ -47,6 +47,7 @@ def test_swing_up_pumps_energy_to_the_upright_level(swingup, nominal):
     assert abs(E[k] - sup.swing.E0) < 0.1 * sup.swing.E0
 
 
+@pytest.mark.slow
 def test_at_least_90_percent_of_200_perturbed_plants_swing_up(swingup):
     """±20 % masses, inertias and friction (lengths kept), nominal controller and observer."""
     spec = MonteCarloSpec(n=200, seed=7, spread=0.2)
@@ -87,6 +88,7 @@ def test_kernel_equals_reference_with_supervisor(swingup):
     assert (ref.mode == 1).any()  # the run includes the hand-over
 
 
+@pytest.mark.slow
 def test_hysteresis_falls_back_to_swing_up(swingup):
     """A hard knock during balancing drops the state out of rho_out: swing-up resumes, then catches again."""
     loop = dict(swingup.loop)
