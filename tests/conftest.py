@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from pendulab import experiment
-from pendulab.systems import compile_models, get_system
+from pendulab.systems import get_system
 
 MODEL_COPY = ("sliding-mode", "nonlinear-luenberger")
 
@@ -11,25 +11,17 @@ def shipped_experiment_params(select=lambda name: True) -> list:
     """The shipped experiments ``select`` accepts, those that compile a long loop of their own marked slow: a
     model-copy observer or partial feedback linearization on a closed chain with a pendulum (the compound and
     spherical five-bars: 5-12 s each on a cold cache), every run of the compound five-bar (the plain and the
-    spherical one bracket it), and the Furuta swing-up. The main suite keeps a model-copy observer
-    (fivebar-observer, the friction runs), PFL on the Furuta pendulum and the spherical five-bar
-    (tests/test_pfl.py) and the swing-up's blocks against the reference loop (tests/test_swingup.py)."""
+    spherical one bracket it), the five-bar's friction identification (a model-copy observer over the
+    friction components) and the Furuta swing-up. The main suite keeps a model-copy observer (fivebar-observer)
+    and PFL on the Furuta pendulum and the spherical five-bar (tests/test_pfl.py)."""
     params = []
     for name in filter(select, experiment.shipped_experiments()):
         cfg = experiment.load(name)
         chain = cfg["model"]["name"] in ("fivebar-compound", "fivebar-spherical")
         long = cfg.get("observer", {}).get("type") in MODEL_COPY and (chain or "swing_up" in cfg) or (
-            chain and cfg.get("controller", {}).get("type") == "pfl") or cfg["model"]["name"] == "fivebar-compound"
+            chain and cfg.get("controller", {}).get("type") == "pfl") or cfg["model"]["name"] == "fivebar-compound" or "identify" in cfg
         params.append(pytest.param(name, marks=pytest.mark.slow) if long else name)
     return params
-
-
-def pytest_configure(config):
-    """Compile every shipped model once per session, on every core, before the tests (and the xdist
-    workers) start: on a cold cache the five-bar family's derivations then run side by side instead
-    of inside whichever test first uses a model. Warm, it only loads them."""
-    if not hasattr(config, "workerinput") and not config.option.collectonly:
-        compile_models()
 
 
 @pytest.fixture(scope="session")

@@ -39,6 +39,7 @@ def test_closed_chain_frames_keep_the_loop_closed(tmp_path):
     assert np.allclose(np.linalg.norm(fr.points[:, end] - fr.points[:, e5], axis=1), 0.499, atol=1e-9)
 
 
+@pytest.mark.slow  # encodes video
 def test_gif_and_mp4(furuta_run, tmp_path):
     fr = frames(furuta_run, fps=2)
     gif = write_movie(fr, tmp_path / "a.gif", fps=2)

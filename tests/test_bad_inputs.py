@@ -370,6 +370,7 @@ def friction_log(tmp_path_factory):
     return str(out / "trajectory.csv")
 
 
+@pytest.mark.slow  # the five-bar's friction-identification loop compiles for long
 def test_untrustworthy_friction_fit_says_so(friction_log):
     out = cli("identify", "friction", friction_log, "--model", "dahl", "--bounded", "--from", "2", "--to", "8",
               "--strict", "--json", check=False)
@@ -381,6 +382,7 @@ def test_untrustworthy_friction_fit_says_so(friction_log):
     assert "warning" not in good.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("window,words", [(("8", "2"), ("from < to",)), (("80", "90"), ("outside the record", "[0, 10]"))])
 def test_friction_window_errors(friction_log, window, words):
     one_line_error(cli("identify", "friction", friction_log, "--from", window[0], "--to", window[1], check=False), *words)

@@ -65,6 +65,7 @@ def test_performance_record_plots_every_release(tmp_path):
 
 
 @pytest.mark.mujoco
+@pytest.mark.slow
 def test_mujoco_fivebar_reproduces_the_open_loop_fall():
     """The MuJoCo five-bar (soft equality constraint) follows pendulab's exactly closed one: its ends
     stay within a micrometre of each other while the pendulum falls 0.8 rad in 10 s."""

@@ -128,6 +128,7 @@ def test_identify_motor_with_user_files_and_plot(tmp_path):
         assert out.returncode == 2 and match in out.stderr and "Traceback" not in out.stderr
 
 
+@pytest.mark.slow  # the five-bar friction-identification loop compiles for long
 def test_identify_friction_on_a_recorded_run(tmp_path):
     """The contract of `pendulab identify friction LOG.csv --model ... --json` on a saved trajectory.csv."""
     from pendulab import experiment

@@ -18,11 +18,11 @@ from pendulab.sim.loop import prepare
 
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="needs gcc to compile the exported C (CI has it)")
-FAST = ["furuta-lqr", "furuta-observer"]  # linear observers: cheap to run
+FAST = ["furuta-lqr"]  # cheap to run
 IN_LOOP = ["furuta-swingup", "fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]  # + SIL, slow job
 BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-compound-pfl-observer-calm",
               "fivebar-spherical-lqr-observer", "qube-servo2-lqr", "reaction-wheel-lqr"]  # slow job
-CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in IN_LOOP + BOARD_ONLY]
+CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in ["furuta-observer"] + IN_LOOP + BOARD_ONLY]
 
 
 def _made(name, root):

@@ -23,6 +23,7 @@ def log(tmp_path_factory):
     return step_log(true, tmp_path_factory.mktemp("log") / "log.csv"), true
 
 
+@pytest.mark.slow  # a statistical check
 def test_identify_finds_the_plants_values_within_their_intervals(log):
     path, _ = log
     plant = get_system("furuta").model("thesis").plant("unam2020")

@@ -102,6 +102,7 @@ def test_thesis_b_models_and_gains_come_from_the_printed_set(case):
     assert printed.tally(rows)["unexplained"] == 0 and printed.tally(rows)["explained"] > len(rows) / 2
 
 
+@pytest.mark.slow  # a reproduction: the five-bar friction experiments
 def test_the_friction_identification_reports_the_printed_values(tmp_path):
     rep = reproduce.run_case("fivebar-friction-id", tmp_path)
     assert [r.printed for r in rep.thesis] == ["0.0040", "0.0533", "0.0285", "0.0369"]

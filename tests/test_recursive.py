@@ -59,7 +59,8 @@ def test_tape_names_each_expression_once_and_differentiates_through_its_rows():
     assert t.derivative(e, v) != 0 and t.derivative(k * s, v) == 0
 
 
-@pytest.mark.parametrize("name", sorted(SHIPPED))
+@pytest.mark.parametrize("name", [n if n == "cartpole" else pytest.param(n, marks=pytest.mark.slow)  # SymPy's
+                                  for n in sorted(SHIPPED)])  # derivations from scratch: the slow job
 def test_shipped_mechanisms_derive_the_same_model_both_ways(name, rng):
     system = get_system(name)
     recursive = system.model()

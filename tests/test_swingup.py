@@ -23,6 +23,7 @@ def nominal(swingup):
     return experiment.run_setup(swingup)
 
 
+@pytest.mark.slow  # the swing-up loop compiles for long
 def test_nominal_swing_up_reaches_and_keeps_upright(nominal):
     run = nominal
     assert run.passed, [(c.name, c.value) for c in run.checks]
@@ -34,6 +35,7 @@ def test_nominal_swing_up_reaches_and_keeps_upright(nominal):
     assert r.mode[0] == 0 and r.mode[-1] == 1  # swing-up first, balancing at the end
 
 
+@pytest.mark.slow  # the swing-up loop compiles for long
 def test_swing_up_pumps_energy_to_the_upright_level(swingup, nominal):
     """Before the hand-over the pendulum energy (model energy less the arm's own kinetic energy)
     rises from the hanging level to within 10 % of E0."""
@@ -62,6 +64,7 @@ def test_at_least_90_percent_of_200_perturbed_plants_swing_up(swingup):
     assert res.column("peak_input").max() <= 24.0 + 1e-12
 
 
+@pytest.mark.slow  # a statistical check
 def test_region_of_attraction_is_conservative_on_fresh_samples(swingup):
     """No start sampled inside the estimate (new seed, interior) fails to converge."""
     sup = swingup.controller
@@ -76,6 +79,7 @@ def test_region_of_attraction_is_conservative_on_fresh_samples(swingup):
     assert (roa.success < 1).any()
 
 
+@pytest.mark.slow  # the swing-up loop compiles for long
 def test_kernel_equals_reference_with_supervisor(swingup):
     """To 1e-10 through the hand-over (at 3.0 s); the swing is chaotic enough that rounding
     differences grow beyond that later, so the comparison stops at 3.2 s."""

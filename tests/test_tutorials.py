@@ -15,8 +15,9 @@ def blocks(page: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "tutorials" / page).read_text(), re.S)
 
 
-@pytest.mark.parametrize("page", ["furuta.md", "fivebar.md", "blocks.md", "firmware.md", "cartpole.md", "acrobot.md",
-                                  "pendubot.md", "reaction-wheel.md", "qube-servo2.md"])
+@pytest.mark.parametrize("page", [pytest.param("furuta.md", marks=pytest.mark.slow), pytest.param("fivebar.md", marks=pytest.mark.slow),
+                                  pytest.param("blocks.md", marks=pytest.mark.slow), "firmware.md", "cartpole.md",
+                                  "acrobot.md", "pendubot.md", "reaction-wheel.md", "qube-servo2.md"])
 def test_tutorial_runs(page, tmp_path, monkeypatch):
     if page == "firmware.md" and shutil.which("gcc") is None:
         pytest.skip("the firmware tutorial compiles C: it needs gcc (CI has it)")

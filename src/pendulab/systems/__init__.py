@@ -4,13 +4,8 @@ linear models; :func:`resolve` gives a plant by name or by the path of a user's 
 
 from __future__ import annotations
 
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
-
-import numpy as np
 
 from pendulab.errors import ModelError, unknown_key_error
 from pendulab.params import linear_model_names, load_linear_model, variant_of
@@ -60,33 +55,6 @@ def resolve(name: str, parameter_set: str | None = None, variant: str | None = N
 
 
 __all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve", "load_mechanism"]
-
-
-def _compile_one(name: str, parameter_set: str, options: tuple) -> tuple[str, float]:
-    """Derive (cold cache) and compile one model's right-hand side, which every simulation calls (its
-    derivatives run uncompiled in a linearization, and compile only where something calls them compiled)."""
-    t0 = time.perf_counter()
-    plant = get_system(name).model(get_system(name).parameter_sets[parameter_set], **dict(options)).plant(parameter_set)
-    x = next(iter(plant.equilibria.values()))
-    plant.code.plant_rhs(x, np.zeros(plant.nu), np.zeros(plant.compiled.nq), plant.p, np.empty(plant.nx),
-                         np.empty(plant.code.WM_SHAPE), np.empty(plant.code.NWV))
-    return f"{name} ({parameter_set}{', ' if options else ''}{', '.join(f'{k}={v}' for k, v in options)})", \
-        time.perf_counter() - t0
-
-
-def compile_models(models=None, processes: int | None = None) -> dict[str, float]:
-    """Derive and compile shipped models into the code cache, in parallel processes (default: one per
-    core); ``models`` is a list of ``(system, parameter set, options)`` (default: one parameter set of
-    every shipped variant). Returns the seconds each took; on a warm cache each only loads."""
-    if models is None:
-        first = {}
-        for s in reversed(list(SYSTEMS.values())):  # the five-bar family first: the longest to derive
-            for ps, variant in s.parameter_sets.items():
-                first.setdefault((s.id, variant), ps)
-        models = [(sid, ps, ()) for (sid, _), ps in first.items()]
-    with ProcessPoolExecutor(max_workers=processes or os.cpu_count()) as pool:
-        futures = [pool.submit(_compile_one, n, ps, tuple(sorted(dict(o).items()))) for n, ps, o in models]
-        return dict(f.result() for f in futures)
 
 
 def shipped_derivations() -> list:
