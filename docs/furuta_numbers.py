@@ -1,6 +1,9 @@
 """The generated tables of docs/furuta.md: `python docs/furuta_numbers.py` prints them; tests/test_docs.py checks
 that the page holds them as printed."""
 
+import numeric_env  # noqa: F401  (first: pins the numeric kernels before NumPy loads)
+
+# isort: split
 import numpy as np
 
 from pendulab.control import lqr

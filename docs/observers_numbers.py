@@ -4,6 +4,13 @@ Run: ``.venv/bin/python docs/observers_numbers.py``; ``tests/test_docs.py`` chec
 docs/observers.md contains exactly this output.
 """
 
+import numeric_env  # noqa: F401  (first: pins the numeric kernels before NumPy loads)
+
+# isort: split
+import os
+import subprocess
+import sys
+
 import numpy as np
 
 from pendulab import experiment, reproduce
@@ -133,9 +140,26 @@ def ablation_table() -> str:
     return "\n".join(rows)
 
 
+def kernel_spread(name: str = "fivebar-spherical-lqr-observer", kernels=("Haswell", "Sandybridge", "Prescott")) -> str:
+    """One observer loop run with OpenBLAS's kernels for other CPUs (each in its own interpreter, since OpenBLAS
+    picks its kernel when it loads): what a last-bit difference in the gains and matrix products does to it."""
+    code = ("import sys, numpy as np; from pendulab import experiment; run = experiment.run(sys.argv[1]); r = run.result; "
+            "print(next(c.value for c in run.checks if c.name.startswith('final')), "
+            "np.abs(r.x[r.t >= r.t[-1] - 5.0, : r.x.shape[1] // 2]).max())")
+    cells = []
+    for kernel in kernels:
+        out = subprocess.run([sys.executable, "-c", code, name], env={**os.environ, "OPENBLAS_CORETYPE": kernel},
+                             capture_output=True, text=True, check=True).stdout.split()
+        cells.append(f"{kernel} {float(out[-2]):.3g} / {float(out[-1]):.3g} rad")
+    return (f"These loops amplify a last-bit difference. {name} with OpenBLAS's kernels for other CPUs, final "
+            "∣position deviation∣ / largest ∣position∣ over the last 5 s: " + "; ".join(cells)
+            + ". Every kernel passes the checks' limits; the digits above are those of the AVX2 (Haswell) kernels, "
+            "which docs/numeric_env.py pins on every x86-64 CPU.")
+
+
 def sections() -> list[str]:
-    return [margin_table(), filter_order_table(), loop_order_table(), checks_table(), identification_table(),
-            ablation_table()]
+    return [margin_table(), filter_order_table(), loop_order_table(), checks_table(), kernel_spread(),
+            identification_table(), ablation_table()]
 
 
 if __name__ == "__main__":

@@ -4,6 +4,9 @@ Run: ``.venv/bin/python docs/rig_numbers.py``; ``tests/test_docs.py`` checks tha
 contains exactly this output.
 """
 
+import numeric_env  # noqa: F401  (first: pins the numeric kernels before NumPy loads)
+
+# isort: split
 import numpy as np
 
 from pendulab import experiment

@@ -4,6 +4,9 @@ Run: ``.venv/bin/python docs/swingup_numbers.py``; ``tests/test_docs.py`` checks
 docs/swingup.md contains exactly this output.
 """
 
+import numeric_env  # noqa: F401  (first: pins the numeric kernels before NumPy loads)
+
+# isort: split
 import functools
 import itertools
 
@@ -40,8 +43,8 @@ def roa_table() -> str:
 
 
 def robustness_table(n: int = 200, seed: int = 7) -> str:
-    from pendulab.sim.batch import BatchMetric, simulate_batch
     from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
+    from pendulab.sim.batch import BatchMetric, simulate_batch
 
     built = setup()
     spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
