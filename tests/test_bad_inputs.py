@@ -270,10 +270,16 @@ def test_interrupted_monte_carlo_exits_130_with_whole_files(tmp_path, monkeypatc
     assert json.loads(out.stdout)["completed"] == 4
 
 
+def _sigint_default():
+    """In the child, before it starts Python: Ctrl-C as a user's shell delivers it. A child inherits an ignored
+    SIGINT (a test runner's worker may ignore it), and Python then never raises KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_sigint_stops_a_real_monte_carlo_with_130(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "montecarlo", "furuta-montecarlo", "--n", "200000",
-                             "--out", str(tmp_path / "m")], stderr=subprocess.PIPE, text=True)
+                             "--out", str(tmp_path / "m")], stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     for line in proc.stderr:  # plain progress lines: stderr is not a terminal
         if line.startswith("Monte Carlo:"):
             break
@@ -428,7 +434,7 @@ def test_bench_refuses_a_repeat_below_one(value):
 @pytest.mark.slow
 def test_sigint_stops_the_bench_with_130_and_one_line():
     proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "bench", "--quick"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     for line in proc.stderr:  # plain progress lines: stderr is not a terminal
         if "warm load" in line:
             break

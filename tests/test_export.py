@@ -22,7 +22,8 @@ FAST = ["furuta-lqr"]  # cheap to run
 IN_LOOP = ["furuta-swingup", "fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]  # + SIL, slow job
 BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-compound-pfl-observer-calm",
               "fivebar-spherical-lqr-observer", "qube-servo2-lqr", "reaction-wheel-lqr"]  # slow job
-CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in ["furuta-observer"] + IN_LOOP + BOARD_ONLY]
+SLOW = ["furuta-observer"] + IN_LOOP + BOARD_ONLY
+CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in SLOW]
 
 
 def _made(name, root):
@@ -98,7 +99,7 @@ def test_every_exportable_shipped_experiment_is_checked():
                                                  "commands in flight")), e
         else:
             exportable.append(name)
-    assert sorted(exportable) == sorted(FAST + IN_LOOP + BOARD_ONLY)
+    assert sorted(exportable) == sorted(FAST + SLOW)
 
 
 def test_export_writes_files_without_a_compiler(tmp_path, monkeypatch):
