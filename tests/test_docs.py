@@ -7,8 +7,8 @@ import pytest
 
 from pendulab.analysis.linearize import linearize
 from pendulab.control import lqr, pfl
-from pendulab.io.matrices import parse_matrix
 from pendulab.estimation import luenberger
+from pendulab.io.matrices import parse_matrix
 from pendulab.params import load_linear_model
 from pendulab.sim import simulate
 from pendulab.systems import resolve
@@ -25,10 +25,16 @@ def assert_in_doc(text):
     assert text in DOC, f"{text!r} not found in docs/furuta.md"
 
 
+DOCS = Path(__file__).parents[1] / "docs"
+
+
 def _numbers(page):
     import importlib.util
+    import sys
 
-    path = Path(__file__).parents[1] / "docs" / f"{page}_numbers.py"
+    if str(DOCS) not in sys.path:
+        sys.path.append(str(DOCS))  # for the scripts' `import numeric_env`
+    path = DOCS / f"{page}_numbers.py"
     spec = importlib.util.spec_from_file_location(f"{page}_numbers", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -69,6 +75,7 @@ def test_fivebar_tables_are_current():
     assert all(abs(shipped[n] - v) <= c for n, v, c in zip(mod.ESTIMATED, p, ci))
 
 
+@pytest.mark.slow
 def test_table1_closed_loop_diverges_far_from_a_singular_configuration():
     from pendulab.errors import SimulationError
 
@@ -89,6 +96,7 @@ def test_table1_closed_loop_diverges_far_from_a_singular_configuration():
         assert np.abs(r.x[-1, :4]).max() < 2e-3
 
 
+@pytest.mark.slow
 def test_the_printed_set_recovers_from_the_thesis_state():
     plant = resolve("fivebar-spherical", "cicese2020-printed")
     lin = linearize(plant, "upright")
@@ -99,10 +107,25 @@ def test_the_printed_set_recovers_from_the_thesis_state():
         assert np.abs(r.u).max() < 2.0
 
 
+def test_performance_page_shows_the_recorded_bench_run():
+    """docs/performance.md's current table is docs/performance.json's run, as docs/performance_numbers.py prints it."""
+    text = (DOCS / "performance.md").read_text()
+    for section in _numbers("performance").sections():
+        assert section in text
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("page", ["observers", "swingup", "rig", "furuta"])
+@pytest.mark.parametrize("page", ["observers", "swingup", "rig", "furuta", "mechanisms"])
 def test_generated_tables_are_current(page):
-    mod = _numbers(page)
-    text = (Path(__file__).parents[1] / "docs" / f"{page}.md").read_text()
-    for section in mod.sections():
+    """Each page's script, run in a fresh interpreter as a user runs it, so that docs/numeric_env.py pins the
+    numeric kernels before NumPy loads."""
+    import json
+    import subprocess
+    import sys
+
+    code = (f"import json, runpy, sys; sys.path.insert(0, {str(DOCS)!r}); "
+            f"print(json.dumps(runpy.run_path({str(DOCS / f'{page}_numbers.py')!r})['sections']()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    text = (DOCS / f"{page}.md").read_text()
+    for section in json.loads(out.splitlines()[-1]):
         assert section in text

@@ -1,7 +1,7 @@
 """Benchmarks behind ``pendulab bench`` and ``benchmarks/``: model load and 10 s rollouts.
 
-- cold load: a fresh process with an empty code cache derives the model (SymPy),
-  generates and JIT-compiles it, then runs one rollout;
+- cold load: a fresh process with an empty code cache generates the model (from its shipped
+  derivation) and JIT-compiles it, then runs one rollout;
 - warm load: a fresh process with that cache loads the model and runs one rollout
   (no SymPy, no compilation);
 - rollout: the 10 s LQR balance at 1 kHz, in-process after warm-up, median of
@@ -10,7 +10,8 @@
 - commands (:data:`COMMANDS`): ``pendulab ...`` in a new process, from its start to its result,
   with an empty cache (cold) and with the cache it left (warm);
 - a new configuration of cached parts (:func:`new_configuration_s`): a process that runs a block list never
-  run before, whose model and block kernels are cached, from its start to its first rollout.
+  run before, whose model and block kernels are cached, from its start to its first rollout;
+- what each compile costs (:func:`compile_seconds`): one process on an empty cache, stage by stage.
 """
 
 from __future__ import annotations
@@ -81,6 +82,46 @@ def new_configuration_s(cache: str) -> float:
     return json.loads(out.stdout.strip().splitlines()[-1])["s"]
 
 
+COMPILES = r"""
+import json, time
+import numpy as np
+from pendulab.analysis.linearize import linearize
+from pendulab.control import lqr
+from pendulab.sim import Encoder, simulate
+from pendulab.sim.batch import BatchMetric, simulate_batch
+from pendulab.systems import get_system
+stages, mark = {}, [time.process_time()]
+def stage(name):
+    now = time.process_time()
+    stages[name], mark[0] = now - mark[0], now
+plant = get_system("furuta").model("thesis").plant("unam2020")
+plant.rhs(np.zeros(plant.nx))
+stage("model")
+lin = linearize(plant, "upright")
+ctrl = lqr(lin, 100 * np.diag([25.0, 25.0, 1.0, 1.0]), 1.0)
+x0 = lin.x_eq + np.array([0.0, -np.deg2rad(10.0), 0.0, 0.0])
+stage("linearize_and_design")
+simulate(plant, x0, duration=0.01, controller=ctrl, u_limits=(-24.0, 24.0))
+stage("first_loop_on_the_plant")
+new = dict(controller=ctrl, u_limits=(-24.0, 24.0), encoder=Encoder(2000, 4), noise_std=[1e-3, 1e-3], input_delay=2)
+simulate(plant, x0, duration=0.01, **new)
+stage("new_loop_configuration")
+simulate_batch(plant, np.tile(x0, (4, 1)), metric=BatchMetric("q2"), duration=0.01, **new)
+stage("its_batch_driver")
+print(json.dumps(stages))
+"""
+
+
+def compile_seconds(cache: str) -> dict:
+    """CPU seconds of each compile stage of one new process on the empty code cache ``cache``: the Furuta model
+    (generated from its shipped derivation, its right-hand side compiled), its linearization (the Jacobians) and
+    LQR, the first loop on it (the plant function of the loops, the block kernels it uses and its sample loop),
+    a new configuration (the kernels it adds and its loop), and that configuration's batch driver."""
+    env = {**os.environ, "PENDULAB_CACHE_DIR": cache}
+    out = subprocess.run([sys.executable, "-c", COMPILES], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 COMMANDS = {  # what a user runs first: arguments, and the seconds it may take cold and warm (issue 18)
     "lqr furuta": (["lqr", "furuta", "--Q", "100*diag(25,25,1,1)", "--R", "1"], 5.0, 1.0),
     "lqr fivebar-spherical": (["lqr", "fivebar-spherical", "--Q", "blockdiag(8 I, 0.2 I)", "--R", "1"], 15.0, 1.0),
@@ -120,7 +161,10 @@ def run(repeat: int = 7, progress=None) -> dict:
     """Measure cold/warm load and rollout times; returns a JSON-ready dict (seconds)."""
     say = progress or (lambda s: None)
     with tempfile.TemporaryDirectory() as cache:
-        say("cold load (fresh cache: derive, generate, compile)")
+        say("what each compile costs, on an empty cache")
+        compiles = compile_seconds(cache)
+    with tempfile.TemporaryDirectory() as cache:
+        say("cold load (fresh cache: generate, compile)")
         cold = _child(cache)
         say("warm load (cached code)")
         warm = [_child(cache) for _ in range(3)]
@@ -157,6 +201,7 @@ def run(repeat: int = 7, progress=None) -> dict:
         "warm_load_and_first_rollout_s": float(np.median([w["load_and_first_rollout_s"] for w in warm])),
         "warm_process_s": float(np.median([w["process_s"] for w in warm])),
         "new_configuration_s": new_configuration,
+        "compile_cpu_s": compiles,
         "rollout_10s_1kHz": rollouts,
         "commands": commands,
         "targets": {"warm_load_s": 1.0, "rollout_s": 0.020, "cold_load_and_first_rollout_s": 10.0,

@@ -166,6 +166,7 @@ def run(repeat: int = 5, w3_rollouts: int = 10_000, baselines: bool = True, prog
     metric = BatchMetric("q2", settle_from=5.0)
     w3 = lambda: simulate_batch(plant, X0, metric=metric, params=P, duration=10.0, controller=ctrl, u_limits=sat)  # noqa: E731
     first = w3()
+    out["W3_rollouts"] = w3_rollouts
     out["W3_deterministic"] = bool(np.array_equal(first.values, w3().values))
     out["W3_success_rate"] = float(first.success.mean())
     TH = np.array([limit.thetas(plant.params.perturbed(0.2, s, units=("kg", "kg m^2")).values)
