@@ -94,7 +94,7 @@ def test_batch_lanes_run_delays_like_single_rollouts(furuta, design):
     kw = dict(duration=2.0, controller=ctrl, u_limits=(-24, 24), input_delay=3, measurement_delay=2)
     assert prepare(furuta, **kw).config.lock_step
     metric = pl.BatchMetric("q2", settle_from=1.0)
-    lanes = pl.simulate_batch(furuta, X0, metric=metric, **kw)
+    lanes = pl.simulate_batch(furuta, X0, metric=metric, lock_step=True, **kw)
     single = pl.simulate_batch(furuta, X0, metric=metric, lock_step=False, **kw)
     np.testing.assert_array_equal(lanes.values, single.values)
     r = pl.simulate(furuta, X0[1], seed=1, **kw)

@@ -34,6 +34,20 @@ def test_batch_rollout_equals_single_rollout(cfg):
     assert res.column("failed_at")[4] == -1 and res.success[4]
 
 
+def test_lanes_run_the_batches_that_repay_their_compile(cfg):
+    """A batch of fewer than LOCK_STEP_FROM rollouts runs one rollout at a time (the same bits, no lanes to compile),
+    unless asked; a Monte Carlo run decides once, by its size, for all its chunks."""
+    from pendulab.sim.batch import LOCK_STEP_FROM, runs_in_lanes
+    from pendulab.sim.loop import prepare
+
+    setup = experiment.build(cfg)
+    lp = prepare(setup.sim_plant, **setup.loop)
+    assert lp.config.lock_step and LOCK_STEP_FROM == 64
+    assert not runs_in_lanes(lp, 63) and runs_in_lanes(lp, 64) and runs_in_lanes(lp, 3, True)
+    assert not runs_in_lanes(lp, 10_000, False)
+    assert not runs_in_lanes(prepare(setup.sim_plant, **{**setup.loop, "integrator": "dopri5"}), 10_000)
+
+
 def test_results_do_not_depend_on_chunking(cfg):
     a = mc.run(cfg, mc.spec_from_config(cfg, n=40, chunk=40))
     b = mc.run(cfg, mc.spec_from_config(cfg, n=40, chunk=7))

@@ -23,7 +23,7 @@ from pendulab.experiment import runner
 from pendulab.io.outputs import atomic_write, recorded_interrupt
 from pendulab.params import parameter_rows
 from pendulab.sim import simulate
-from pendulab.sim.batch import COLUMNS, BatchMetric, run_prepared
+from pendulab.sim.batch import COLUMNS, LOCK_STEP_FROM, BatchMetric, run_prepared
 from pendulab.sim.loop import prepare
 from pendulab.sim.result import to_json
 
@@ -124,7 +124,7 @@ def run_chunk(config: dict, spec: MonteCarloSpec, indices, gains=None, params=No
     X0 = np.tile(setup.x0, (len(indices), 1))
     G = None if gains is None else np.broadcast_to(gains, (len(indices), *np.shape(gains)))
     return run_prepared(loop, setup.sim_plant, X0, metric=spec.metric(setup), params=params, seeds=seeds,
-                        gains=G).values
+                        gains=G, lock_step=spec.n >= LOCK_STEP_FROM).values  # one kernel for every chunk of a run
 
 
 @dataclass

@@ -71,21 +71,30 @@ def _stack(value, default: np.ndarray, R: int, field: str) -> np.ndarray:
     return arr
 
 
+LOCK_STEP_FROM = 4 * LANES  # rollouts: below, the lanes' longer compile (docs/performance.md) outweighs their speed
+
+
+def runs_in_lanes(lp, rollouts: int, lock_step: bool | None = None) -> bool:
+    """Whether a batch of ``rollouts`` of the prepared loop ``lp`` runs in lock-step lanes (see :func:`simulate_batch`)."""
+    return lp.config.lock_step and (rollouts >= LOCK_STEP_FROM if lock_step is None else bool(lock_step))
+
+
 def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, controller_params=None,
-                   seeds=None, lock_step: bool = True, **loop) -> BatchResult:
+                   seeds=None, lock_step: bool | None = None, **loop) -> BatchResult:
     """Run ``len(x0s)`` rollouts of the loop described by ``loop`` (the keywords of ``simulate``).
 
     ``params`` (R × n_p) replaces the plant's parameter vector per rollout, ``gains``
     (R × n_u × n_x) the controller's gain, ``controller_params`` the model parameters of a
     partial-feedback-linearization controller, ``seeds`` the noise seeds (default 0..R−1).
-    ``lock_step=False`` runs one rollout at a time even where lanes could (same results).
+    Where the loop allows them, lock-step lanes run batches of :data:`LOCK_STEP_FROM` rollouts or more;
+    ``lock_step=True`` uses them for any batch, ``False`` runs one rollout at a time (the same results).
     """
     return run_prepared(prepare(plant, **loop), plant, x0s, metric=metric, params=params, gains=gains,
                         controller_params=controller_params, seeds=seeds, lock_step=lock_step)
 
 
 def run_prepared(lp, plant, x0s, *, metric: BatchMetric, params=None, gains=None, controller_params=None,
-                 seeds=None, lock_step: bool = True) -> BatchResult:
+                 seeds=None, lock_step: bool | None = None) -> BatchResult:
     """:func:`simulate_batch` of a loop already prepared (``pendulab.sim.loop.prepare``): an ensemble run in
     chunks builds and designs its loop once, then runs only parameter arrays."""
     X0 = np.ascontiguousarray(np.atleast_2d(np.asarray(x0s, float)))
@@ -103,7 +112,7 @@ def run_prepared(lp, plant, x0s, *, metric: BatchMetric, params=None, gains=None
         raise ConfigError(f"seeds has shape {S.shape}: need ({R},)")
     out = np.empty((R, len(COLUMNS)))
     code = lp.module
-    lanes = lock_step and lp.config.lock_step
+    lanes = runs_in_lanes(lp, R, lock_step)
     kernel = code.lanes_batch if lanes else code.batch
     names = plant.state_names
     score = (names.index(metric.channel), float(metric.band), float(metric.settle_from), float(metric.threshold),
