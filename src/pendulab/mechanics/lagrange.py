@@ -115,8 +115,20 @@ class Dynamics:
     rows: dict = field(default_factory=dict)
 
 
+class Coordinates:
+    """What a model of generalized coordinates ``q`` (a frozen dataclass) answers whatever its route: their count,
+    and copies with fields replaced (models are immutable)."""
+
+    @property
+    def nq(self) -> int:
+        return len(self.q)
+
+    def with_changes(self, **changes):
+        return replace(self, **changes)
+
+
 @dataclass(frozen=True)
-class MechanicalModel:
+class MechanicalModel(Coordinates):
     """Symbolic model ``M q̈ + C q̇ + D q̇ + G = B u + Q_z``, ``ż = f_z`` (see module doc)."""
 
     name: str
@@ -232,14 +244,6 @@ class MechanicalModel:
         return cls.from_bodies(name, q, qd, list(zip(bodies, frames)), params, gravity=gravity, **kwargs)
 
     # --- composition -----------------------------------------------------------------
-
-    @property
-    def nq(self) -> int:
-        return len(self.q)
-
-    def with_changes(self, **changes) -> "MechanicalModel":
-        """Copy with some fields replaced (models are immutable)."""
-        return replace(self, **changes)
 
     def with_added_inertia(self, E: sp.Matrix) -> "MechanicalModel":
         """Copy whose mass matrix is ``M + E`` (``E`` constant) and kinetic energy ``T + ½ q̇ᵀ E q̇``."""

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 import sympy as sp
 
 from pendulab.mechanics import progress
-from pendulab.mechanics.lagrange import Dynamics
+from pendulab.mechanics.lagrange import Coordinates, Dynamics
 
 
 class Tape:
@@ -169,7 +169,7 @@ class TreeBody:
 
 
 @dataclass(frozen=True)
-class TreeModel:
+class TreeModel(Coordinates):
     """``M q̈ + C q̇ + D q̇ + G = B u + Q_z``, ``ż = f_z`` of a kinematic tree (see the module doc).
 
     ``added_inertia`` is a constant n×n matrix added to the tree's ``M`` (a motor's rotor,
@@ -195,14 +195,6 @@ class TreeModel:
     Qz: sp.Matrix | None = None
     inertias: tuple = ()
     points: tuple = ()
-
-    @property
-    def nq(self) -> int:
-        return len(self.q)
-
-    def with_changes(self, **changes) -> "TreeModel":
-        """Copy with some fields replaced (models are immutable)."""
-        return replace(self, **changes)
 
     def with_added_inertia(self, E: sp.Matrix) -> "TreeModel":
         """Copy whose mass matrix is ``M + E`` (``E`` constant)."""
