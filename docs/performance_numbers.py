@@ -37,8 +37,9 @@ def current_table(data: dict | None = None) -> str:
 
     rows = [f"Recorded by `pendulab bench --json` on {m['cores']} cores of an {m['cpu']} (Python {m['python']}, "
             f"Numba {m['numba']}, NumPy {m['numpy']}); medians; ratios are timed in the same run. The hand-written "
-            f"limit kernel took {_t(sec['W2_limit_kernel'])} for W2 in this run, against about 1.0 ms on a quiet "
-            "machine: the times are those of a busy machine, and the ratios, whose two sides are timed in turn, are the better guide.", "",
+            f"limit kernel took {_t(sec['W2_limit_kernel'])} for W2 in this run, against 0.93-1.06 ms on "
+            "the quiet 2-core Intel Xeon of the history below: compare ratios, whose two sides are timed in turn, "
+            "rather than times across machines.", "",
             "| workload | measured | target | peers on the same workload |", "|---|---|---|---|",
             f"| W1: 10 s open-loop drop, RK4 at 1 ms | {_t(sec['W1_engine'])} | | {peers('W1')} |",
             "| W2 bare: 10 s LQR balance at 1 kHz, ±24 V; / the hand-written limit kernel | "
@@ -92,8 +93,9 @@ def compiles_table(data: dict | None = None) -> str:
             "| a new loop configuration: the kernels it adds, its sample loop | once per configuration | its own "
             "module, which calls the above | + encoder, noise, input delay: "
             f"{c['new_loop_configuration']:.2f} |",
-            "| a batch (lock-step lanes or general) driver | once per configuration, when it first runs a batch "
-            f"| the same module | that configuration's: {c['its_batch_driver']:.2f} |",
+            "| a batch driver (lock-step lanes, from 64 rollouts on; or one rollout at a time) | once per configuration, "
+            "when it first runs a batch "
+            f"| the same module | that configuration's lanes: {c['its_batch_driver']:.2f} |",
             "| a configuration with a user's controller or observer function | its sample loop, with the user's "
             "function bound in, in memory once per process (the kernels come from the cache) | the user's code | "
             "as a new configuration, in every process |",

@@ -35,6 +35,7 @@ def test_identify_finds_the_plants_values_within_their_intervals(log):
     assert res.correlation.shape == (4, 4) and np.allclose(np.diag(res.correlation), 1)
 
 
+@pytest.mark.slow  # identifications that fail slowly
 def test_identify_refuses_what_the_log_cannot_tell_apart(log):
     path, _ = log
     plant = get_system("furuta").model("thesis").plant("unam2020")

@@ -37,6 +37,7 @@ def reports(tmp_path_factory):
     return {r.case: r for r in reproduce.run_all(tmp_path_factory.mktemp("printed"), CASES)}
 
 
+@pytest.mark.slow  # reproductions
 @pytest.mark.parametrize("case", CASES)
 def test_every_printed_number_of_a_case_is_reported_and_none_is_unexplained(reports, case):
     rep = reports[case]
@@ -52,6 +53,7 @@ def test_every_printed_number_of_a_case_is_reported_and_none_is_unexplained(repo
             assert c.verdict == "explained", c
 
 
+@pytest.mark.slow  # reproductions
 def test_the_report_and_its_index_count_the_verdicts(reports, tmp_path):
     rep = reports["furuta-lqr"]
     n = printed.tally(rep.thesis)

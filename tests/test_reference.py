@@ -38,6 +38,7 @@ def test_full_furuta_loop_rk4(furuta_design):
             encoder=Encoder(), noise_std=[1e-3, 2e-3], substeps=2)
 
 
+@pytest.mark.slow  # the adaptive loop compiles for long
 def test_adaptive_dopri5_lands_on_samples(furuta_design):
     plant, lin, K, _ = furuta_design
     r = compare(plant, lin.x_eq + [0, -0.17, 0, 0], duration=0.3, controller=K, u_limits=(-24, 24),

@@ -17,6 +17,7 @@ def reports(tmp_path_factory):
     return out, reproduce.run_all(out, FAST)
 
 
+@pytest.mark.slow  # reproductions
 def test_reports_are_written_and_self_contained(reports):
     out, reps = reports
     for rep in reps:
@@ -32,6 +33,7 @@ def test_reports_are_written_and_self_contained(reports):
     assert all(f"{c}/index.html" in index for c in FAST) and f"{len(FAST)} of {len(FAST)} cases pass" in index
 
 
+@pytest.mark.slow  # reproductions
 def test_thesis_numbers_sit_next_to_pendulabs(reports):
     _, reps = reports
     obs = next(r for r in reps if r.case == "furuta-observer")
@@ -45,6 +47,7 @@ def test_thesis_numbers_sit_next_to_pendulabs(reports):
     assert all(r.verdict == "explained" and r.relative < 1e-3 for r in motor.thesis)
 
 
+@pytest.mark.slow  # reproductions
 def test_rerunning_a_case_gives_the_same_numbers(reports, tmp_path):
     _, reps = reports
     again = reproduce.run_case("fivebar-observer-fast", tmp_path)

@@ -31,6 +31,7 @@ def test_tutorial_runs(page, tmp_path, monkeypatch):
         assert list(tmp_path.glob("out/*/animation.html"))
 
 
+@pytest.mark.slow  # builds the whole site
 def test_site_builds_with_api_reference(tmp_path):
     mkdocs = shutil.which("mkdocs", path=str(Path(sys.executable).parent))
     if mkdocs is None:

@@ -106,7 +106,7 @@ stage("first_loop_on_the_plant")
 new = dict(controller=ctrl, u_limits=(-24.0, 24.0), encoder=Encoder(2000, 4), noise_std=[1e-3, 1e-3], input_delay=2)
 simulate(plant, x0, duration=0.01, **new)
 stage("new_loop_configuration")
-simulate_batch(plant, np.tile(x0, (4, 1)), metric=BatchMetric("q2"), duration=0.01, **new)
+simulate_batch(plant, np.tile(x0, (4, 1)), metric=BatchMetric("q2"), duration=0.01, lock_step=True, **new)
 stage("its_batch_driver")
 print(json.dumps(stages))
 """
@@ -116,7 +116,7 @@ def compile_seconds(cache: str) -> dict:
     """CPU seconds of each compile stage of one new process on the empty code cache ``cache``: the Furuta model
     (generated from its shipped derivation, its right-hand side compiled), its linearization (the Jacobians) and
     LQR, the first loop on it (the plant function of the loops, the block kernels it uses and its sample loop),
-    a new configuration (the kernels it adds and its loop), and that configuration's batch driver."""
+    a new configuration (the kernels it adds and its loop), and that configuration's lock-step batch driver."""
     env = {**os.environ, "PENDULAB_CACHE_DIR": cache}
     out = subprocess.run([sys.executable, "-c", COMPILES], env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
