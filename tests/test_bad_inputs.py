@@ -43,6 +43,10 @@ def one_line_error(out, *words):
 @pytest.mark.parametrize("old,new,words", [
     ("encoder_ppr = 2000", "encoder_ppr = -2000", ("-2000", ">= 1")),
     ("encoder_ppr = 2000", "encoder_ppr = 0", ("ppr", ">= 1")),
+    ("decoding = 4", "decoding = 3", ("decoding = 3", "1, 2 or 4")),
+    ("[actuator]", "[actuator]\ndelay_samples = -1", ("actuator.delay_samples = -1", "samples >= 0")),
+    ("[sensors]", "[sensors]\ndelay_samples = -1", ("sensors.delay_samples = -1", "samples >= 0")),
+    ("[model]", "[model]\nperturbation = -0.5", ("model.perturbation = -0.5", "[0, 1)")),
     ("duration = 5.0", "duration = nan", ("simulation.duration", "nan", "finite")),
     ("duration = 5.0", "duration = inf", ("simulation.duration", "inf", "finite")),
     ("duration = 5.0", "duration = 1e9", ("simulation.duration", "GiB", "shorten the run")),
@@ -60,6 +64,13 @@ def test_experiment_file_errors_name_field_value_rule(tmp_path, monkeypatch, old
     out = cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False)
     one_line_error(out, *words)
     assert not (tmp_path / "o").exists() and not list(tmp_path.glob(".o.staging-*"))
+
+
+def test_swing_up_margin_is_named_as_the_file_spells_it(tmp_path):
+    path = variant(tmp_path, "margin", "[swing_up]", "[swing_up]\nroa_margin = 1.5", base="furuta-swingup")
+    one_line_error(cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False),
+                   "swing_up.roa_margin = 1.5", "(0, 1]")
+    assert not (tmp_path / "o").exists()
 
 
 def test_decimated_records_keep_every_nth_sample_of_the_same_run():

@@ -190,6 +190,8 @@ inertia = [0, 0, 0]
     ('inputs = { F = "x" }', "", r"nothing is actuated"),
     ('inputs = { F = "x" }', 'motor = "x"', r"motor = 'x': the DC motor's joint must be one of the revolute joints"),
     ('com = [0, 0, 0]', 'com = [0, 0]', r"com = \[0, 0\]: must be 3 numbers"),
+    ('inertia = [0, 0, 0]\n', 'inertia = [0, 0, 0]\n[[bodies]]\nname = "cart"\njoint = "x"\nmass = "m"\ncom = [0, 0, 0]\n'
+     'inertia = [0, 0, 0]\n', r"bodies\[1\].name = 'cart': must be unique \(bodies\[0\] has it\)"),
 ])
 def test_malformed_mechanism_files_are_clear_errors(tmp_path, old, new, match):
     assert old in GOOD

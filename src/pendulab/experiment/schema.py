@@ -8,7 +8,7 @@ entries (``Block.schema``), merged in here.
 
 from __future__ import annotations
 
-from pendulab.io.config import NUMBER, Key, Mapping, markdown
+from pendulab.io.config import FRACTION, NUMBER, SPREAD, Key, Mapping, markdown
 from pendulab.params import GENERIC, declaration
 from pendulab.sim.blocks import REGISTRY
 from pendulab.systems import get_system
@@ -24,7 +24,7 @@ MODEL = {
     "variant": Key(str, "model variant (default: the parameter set's own)"),
     "inductance": Key(bool, "keep the DC motor's current as a state (armature inductance L)", "", False),
     "perturbation": Key(NUMBER, "simulate a plant whose masses, inertias and friction are drawn in ±perturbation "
-                        "(relative; lengths kept) while every design uses the nominal set", ""),
+                        "(relative; lengths kept) while every design uses the nominal set", "", rule=SPREAD),
     "perturbation_seed": Key(int, "seed of the perturbation's draw", "", 0),
     "parameters": Key(Mapping(NUMBER), "values that replace the set's, name = number in SI units (only names the "
                       "model's equations use)"),
@@ -112,7 +112,7 @@ SWING_UP = {
     "hysteresis": Key(NUMBER, "the supervisor hands back when x'Sx exceeds hysteresis·rho", "", 2.0),
     "roa_samples": Key(int, "rollouts of the region-of-attraction estimate", "", 64),
     "roa_seed": Key(int, "seed of the region-of-attraction estimate", "", 0),
-    "roa_margin": Key(NUMBER, "fraction of the estimated region used for the hand-over", "", 0.8),
+    "roa_margin": Key(NUMBER, "fraction of the estimated region used for the hand-over", "", 0.8, rule=FRACTION),
 }
 
 UNCERTAINTY = {

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,15 +22,29 @@ NUMBER = float  # a number: an int or a float (never a bool)
 
 
 @dataclass(frozen=True)
+class Rule:
+    """What a number of the right type must also be: ``ok(value)``, said as ``text`` ("must be TEXT")."""
+
+    ok: Callable[[float], bool]
+    text: str
+
+
+SAMPLES = Rule(lambda v: v >= 0, "a whole number of samples >= 0")
+FRACTION = Rule(lambda v: 0 < v <= 1, "in (0, 1]")
+SPREAD = Rule(lambda v: 0 <= v < 1, "in [0, 1) (a fraction of each value)")
+
+
+@dataclass(frozen=True)
 class Key:
     """One entry of a file: its type (``float`` for any number, ``int``, ``str``, ``bool``, ``list``, ``dict``,
-    a tuple of them, a nested declaration, or a list of one), meaning, SI unit and the value used without it
-    (``None``: required, or computed as the meaning says)."""
+    a tuple of them, a nested declaration, or a list of one), meaning, SI unit, the value used without it
+    (``None``: required, or computed as the meaning says) and, for a number, the :class:`Rule` it obeys."""
 
     type: object
     description: str
     unit: str = ""
     default: object = None
+    rule: Rule | None = None
 
 
 @dataclass(frozen=True)
@@ -91,7 +106,22 @@ def validate(data: dict, declaration, where: str = "config") -> dict:
         errors = sorted(e.errors(), key=lambda err: err["type"] != "extra_forbidden")
         raise _error(errors[0], data, m, where) from None
     _check_all_finite(data, where)
+    _check_rules(data, getattr(m, "__declaration__", {}), where, [])
     return data
+
+
+def _check_rules(data, decl: dict, where: str, path: list[str]) -> None:
+    """Every number whose :class:`Key` has a rule obeys it (a type-checked ``data``, its declaration ``decl``)."""
+    for key, value in data.items() if isinstance(data, dict) else ():
+        k = decl.get(key)
+        if not isinstance(k, Key):
+            continue
+        if k.rule is not None and isinstance(value, (int, float)) and not k.rule.ok(value):
+            raise ConfigError(f"{_label(where, [*path, key])} = {value!r}: must be {k.rule.text}")
+        inner = _inner(k.type)
+        for item in value if isinstance(value, list) else [value]:
+            if isinstance(item, dict) and inner:
+                _check_rules(item, inner, where, [*path, key])
 
 
 def _error(err: dict, data, m, where: str) -> ConfigError:

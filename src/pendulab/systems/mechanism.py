@@ -175,9 +175,13 @@ def mechanism_system(data: dict, where: str, folder: Path, text: str, ref: str =
     bodies = data.get("bodies", [])
     if not bodies:
         raise ConfigError(f"{where}: bodies = []: a mechanism needs at least one body ([[bodies]] tables)")
+    body_names: list[str] = []
     for k, body in enumerate(bodies):
         field = f"{where}: bodies[{k}]"
-        _name(body, field)
+        name = _name(body, field)
+        if name in body_names:
+            raise ConfigError(f"{field}.name = {name!r}: must be unique (bodies[{body_names.index(name)}] has it)")
+        body_names.append(name)
         if body.get("joint") not in names:
             raise ConfigError(f"{field}.joint = {body.get('joint')!r}: must be one of the joints ({', '.join(names)})")
         for key in ("mass", "com", "inertia"):

@@ -12,7 +12,7 @@ from collections import deque
 
 import numpy as np
 
-from pendulab.io.config import Key
+from pendulab.io.config import SAMPLES, Key
 from pendulab.sim.blocks.base import Block, kernel, record
 from pendulab.sim.blocks.measurement_delay import DelayParams, check_delay, delay_line
 
@@ -28,7 +28,7 @@ class InputDelay(Block):
     role = "actuator"
     keyword = "input_delay"
     schema = {"actuator": {"delay_samples": Key(int, "whole samples between the controller's command and the plant's input "
-                                              "(a pure transport delay)", "samples", 0)}}
+                                              "(a pure transport delay)", "samples", 0, rule=SAMPLES)}}
     hooks = {"command": delay_input}
     helpers = (delay_line,)
 

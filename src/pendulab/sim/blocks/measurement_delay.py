@@ -13,7 +13,7 @@ from collections import deque
 
 import numpy as np
 
-from pendulab.io.config import Key
+from pendulab.io.config import SAMPLES, Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
 
@@ -51,7 +51,7 @@ class MeasurementDelay(Block):
     role = "sensor"
     keyword = "measurement_delay"
     schema = {"sensors": {"delay_samples": Key(int, "whole samples between a measurement and its arrival at the "
-                                             "observer or controller", "samples", 0)}}
+                                             "observer or controller", "samples", 0, rule=SAMPLES)}}
     hooks = {"sample": delay_measurement}
     helpers = (delay_line,)
 

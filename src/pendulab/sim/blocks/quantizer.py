@@ -30,8 +30,9 @@ class Encoder:
     decoding: int = 4
 
     def __post_init__(self):
-        for name in ("ppr", "decoding"):
-            check_number(getattr(self, name), f"encoder {name}", "a whole number >= 1", lambda v: v >= 1, whole=True)
+        check_number(self.ppr, "encoder ppr", "a whole number >= 1", lambda v: v >= 1, whole=True)
+        check_number(self.decoding, "encoder decoding", "1, 2 or 4 (quadrature counts x1, x2 or x4)",
+                     lambda v: v in (1, 2, 4), whole=True)
 
     @property
     def resolution(self) -> float:
