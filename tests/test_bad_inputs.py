@@ -66,6 +66,19 @@ def test_experiment_file_errors_name_field_value_rule(tmp_path, monkeypatch, old
     assert not (tmp_path / "o").exists() and not list(tmp_path.glob(".o.staging-*"))
 
 
+def test_a_log_that_is_not_text_or_is_a_folder_is_one_line(tmp_path):
+    (tmp_path / "bin.csv").write_bytes(bytes(range(128, 256)) * 8)
+    one_line_error(cli("validate", str(tmp_path / "bin.csv"), "--model", "furuta", check=False), "bin.csv",
+                   "not text", "must be a CSV file")
+    one_line_error(cli("validate", str(tmp_path), "--model", "furuta", check=False), "is a folder", "CSV file")
+
+
+def test_a_check_window_past_the_run_is_refused_before_it_runs(tmp_path):
+    path = variant(tmp_path, "window", "duration = 5.0", "duration = 2.0", base="fivebar-observer")
+    one_line_error(cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False),
+                   "expect.estimation_error_after = 3.0", "< simulation.duration = 2 s")
+
+
 def test_swing_up_margin_is_named_as_the_file_spells_it(tmp_path):
     path = variant(tmp_path, "margin", "[swing_up]", "[swing_up]\nroa_margin = 1.5", base="furuta-swingup")
     one_line_error(cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False),

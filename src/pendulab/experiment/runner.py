@@ -183,6 +183,11 @@ def build(config, name: str | None = None) -> Setup:
         raise ConfigError(f"simulation.record_every = {record_every!r}: must be a whole number >= 1")
     sample_count(duration, dt, 4 * plant.nx + 2 * plant.nu, plant.nu + plant.nx, record_every,
                  field="simulation.duration")  # before any array of the run's length exists
+    for key in ("estimation_error_after", "gamma_from"):  # a check's window must hold samples
+        start = cfg.get("expect", {}).get(key)
+        if start is not None and not start < duration:
+            raise ConfigError(f"expect.{key} = {start!r}: must be < simulation.duration = {duration:g} s (its check's "
+                              "window would hold no sample)")
     unit = sim.get("angle_unit", "rad")
     x0 = _angles_to_rad(plant, sim.get("initial_state", [0.0] * plant.nx), unit, "simulation.initial_state")
 

@@ -81,4 +81,8 @@ def read_columns(path, required=()) -> dict[str, np.ndarray]:
         lines = path.read_text().splitlines()
     except FileNotFoundError as e:
         raise ConfigError(f"{path}: file does not exist") from e
+    except IsADirectoryError as e:
+        raise ConfigError(f"{path}: is a folder: must be a CSV file") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: byte {e.start} is not text (UTF-8): must be a CSV file") from e
     return parse_columns(lines, str(path), required)
