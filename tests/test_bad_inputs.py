@@ -79,6 +79,16 @@ def test_a_check_window_past_the_run_is_refused_before_it_runs(tmp_path):
                    "expect.estimation_error_after = 3.0", "< simulation.duration = 2 s")
 
 
+@pytest.mark.parametrize("bounds,rule", [("[6.0, -3.0]", "low < high"), ("[1.0]", "low < high"), ("[0.0, nan]", "finite")])
+def test_tune_bounds_are_checked_before_the_search(tmp_path, bounds, rule):
+    text = (SHIPPED / "furuta-montecarlo.toml").read_text() + f"\n[tune]\nq_bounds = {bounds}\n"
+    (tmp_path / "t.toml").write_text(text)
+    out = cli("tune", str(tmp_path / "t.toml"), "--n", "2", "--iterations", "2", "--out", str(tmp_path / "o"),
+              check=False)
+    one_line_error(out, "q_bounds", rule)
+    assert not (tmp_path / "o").exists()
+
+
 def test_swing_up_margin_is_named_as_the_file_spells_it(tmp_path):
     path = variant(tmp_path, "margin", "[swing_up]", "[swing_up]\nroa_margin = 1.5", base="furuta-swingup")
     one_line_error(cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False),

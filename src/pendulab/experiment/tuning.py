@@ -68,8 +68,8 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     nx, nu = lin.nx, lin.nu
     q0 = np.log10(np.clip(np.diag(setup.controller.Q), 1e-12, None))
     r0 = np.log10(np.diag(setup.controller.R))
-    qb = t.get("q_bounds", [-3.0, 6.0])
-    rb = t.get("r_bounds", [-3.0, 3.0])
+    qb = _log_bounds(t, "q_bounds", [-3.0, 6.0])
+    rb = _log_bounds(t, "r_bounds", [-3.0, 3.0])
     bounds = [tuple(qb)] * nx + [tuple(rb)] * nu
     chunks = [np.arange(a, min(a + spec.chunk, n)) for a in range(0, n, spec.chunk)]
     history, best = [], {}
@@ -109,3 +109,14 @@ def tune(config, *, n: int | None = None, iterations: int | None = None, quantil
     th = best["theta"]
     return TuneResult(np.diag(10.0 ** th[:nx]), np.diag(10.0 ** th[nx:]), best["K"], best["cost"], initial,
                       best["rate"], len(history), n, quantile, spec.seed, history)
+
+
+def _log_bounds(table: dict, key: str, default: list) -> list:
+    """``[low, high]`` of ``[tune] key`` (log10 of the weights): two finite numbers, low < high."""
+    value = table.get(key, default)
+    if (not isinstance(value, list) or len(value) != 2 or any(isinstance(v, bool) or not isinstance(v, (int, float))
+                                                               or not np.isfinite(v) for v in value)
+            or not value[0] < value[1]):
+        raise ConfigError(f"tune.{key} = {value!r}: must be [low, high], two finite numbers (log10 of the weights) "
+                          "with low < high")
+    return [float(v) for v in value]
