@@ -89,6 +89,13 @@ def test_tune_bounds_are_checked_before_the_search(tmp_path, bounds, rule):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_monte_carlo_too_large_for_memory_is_refused_at_once(tmp_path, monkeypatch):
+    monkeypatch.setattr("pendulab.experiment.montecarlo.memory_bytes", lambda: 8 * 2**30)  # every machine alike
+    out = cli("montecarlo", "furuta-montecarlo", "--n", str(10**12), "--out", str(tmp_path / "m"), check=False)
+    one_line_error(out, "montecarlo n = 1000000000000", "GiB", "this machine has 8 GiB", "run fewer")
+    assert not (tmp_path / "m").exists()
+
+
 def test_swing_up_margin_is_named_as_the_file_spells_it(tmp_path):
     path = variant(tmp_path, "margin", "[swing_up]", "[swing_up]\nroa_margin = 1.5", base="furuta-swingup")
     one_line_error(cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False),

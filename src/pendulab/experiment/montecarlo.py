@@ -24,7 +24,7 @@ from pendulab.io.outputs import atomic_write, recorded_interrupt
 from pendulab.params import parameter_rows
 from pendulab.sim import simulate
 from pendulab.sim.batch import COLUMNS, LOCK_STEP_FROM, BatchMetric, run_prepared
-from pendulab.sim.loop import prepare
+from pendulab.sim.loop import memory_bytes, prepare
 from pendulab.sim.result import to_json
 
 INERTIAL = ("kg", "kg m^2")
@@ -71,6 +71,10 @@ def spec_from_config(cfg: dict, **overrides) -> MonteCarloSpec:
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
             raise ConfigError(f"montecarlo {name} = {v!r} (--{name} or [montecarlo] {name}): must be a whole number "
                               f">= {least}")
+    need, have = 8.0 * vals["n"] * (len(COLUMNS) + 3), memory_bytes()  # a row per sample, its index and seeds
+    if need > have / 2:
+        raise ConfigError(f"montecarlo n = {vals['n']!r} (--n or [montecarlo] n): its samples would need "
+                          f"{need / 2**30:.3g} GiB, this machine has {have / 2**30:.3g} GiB; run fewer")
     if not 0 <= vals["spread"] < 1:
         raise ConfigError(f"montecarlo spread = {vals['spread']!r} (--spread or [montecarlo] spread): must be in [0, 1)")
     for name in ("threshold", "band"):
