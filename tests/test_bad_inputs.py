@@ -440,6 +440,8 @@ def test_friction_window_errors(friction_log, window, words):
     (["lqr", "furuta-thesis-2.52", "--Q", "diag(1,1,1,1)", "--dt", "nan"], ["dt = nan", "finite number > 0"]),
     (["params", "furuta", "--set", "", "--toml"], ["parameter set of furuta", "unknown key ''"]),
     (["experiments", "--show", ""], ["--show", "unknown key ''"]),
+    (["lqr", "furuta", "--Q", "100*diag(25,25,1,1)", "--R", "1", "--dt", "0.001", "--delay-samples", "100000"],
+     ["delay_samples = 100000", "100004 states, at most 2000"]),
 ])
 def test_changed_commands_refuse_bad_values(args, words):
     one_line_error(cli(*args, check=False), *words)

@@ -168,6 +168,9 @@ def delayed_model(Ad, Bd, d: int) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
+DELAY_AWARE_STATES = 2000  # the largest augmented state a delay-aware design solves for (its cost: O(n³) time, O(n²) memory)
+
+
 def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
     """Discrete LQR at period ``dt`` minimizing the continuous cost of ``Q``, ``R`` (Van Loan) on the
     ZOH-sampled model, with ``delay_samples`` samples of input delay; eigenvalues are ``z``-plane."""
@@ -176,6 +179,10 @@ def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
     d = delay_samples
     if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
         raise DesignError(f"delay_samples = {d!r}: must be a whole number of samples >= 0")
+    if lin.nx + lin.nu * d > DELAY_AWARE_STATES:
+        raise DesignError(f"delay_samples = {d!r}: the delay-aware design would solve a Riccati equation of "
+                          f"{lin.nx} + {lin.nu}·{d} = {lin.nx + lin.nu * d} states, at most {DELAY_AWARE_STATES} (its "
+                          "time grows as the cube); a longer delay is better designed for at a slower rate (--dt)")
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     Ad, Bd, Qd, Rd, Nd = sampled_cost(lin.A, lin.B, Q, R, dt)
     _check_controllable(Ad, Bd, "discrete LQR")
