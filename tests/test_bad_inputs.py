@@ -318,19 +318,20 @@ def _sigint_default():
 
 
 @pytest.mark.slow
-def test_sigint_stops_a_real_monte_carlo_with_130(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])  # a polite kill stops it as Ctrl-C does
+def test_sigint_stops_a_real_monte_carlo_with_130(tmp_path, sig):
     proc = subprocess.Popen([sys.executable, "-m", "pendulab.cli", "montecarlo", "furuta-montecarlo", "--n", "200000",
                              "--out", str(tmp_path / "m")], stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     for line in proc.stderr:  # plain progress lines: stderr is not a terminal
         if line.startswith("Monte Carlo:"):
             break
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     rest = proc.stderr.read()
     assert proc.wait(timeout=300) == 130, rest
     s = json.loads((tmp_path / "m" / "summary.json").read_text())
     assert s["interrupted"] and 0 < s["completed"] < 200000
     assert len(list((tmp_path / "m" / "worst").iterdir())) == s["worst"].__len__()
-    assert "interrupted:" in rest
+    assert "interrupted:" in rest and not list(tmp_path.glob(".m.staging-*"))
 
 
 def test_tune_records_its_ensemble(tmp_path):

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import signal
 import sys
+import threading
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
@@ -1071,11 +1073,21 @@ def main() -> None:
         log.addHandler(_Notices())
         log.setLevel(logging.INFO)
     warnings.showwarning = _show_warning
+    previous = signal.signal(signal.SIGTERM, _terminated) if threading.current_thread() is threading.main_thread() \
+        else None
     try:
         app()
     except PendulabError as e:
         err_console.print(f"error: {e}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(2)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminated(sig, frame):
+    """SIGTERM stops a command as Ctrl-C does: what is finished is kept, no staging folder is left (exit 130)."""
+    raise KeyboardInterrupt
 
 
 if __name__ == "__main__":

@@ -57,25 +57,29 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
+INTERRUPTS = (signal.SIGINT, signal.SIGTERM)  # both stop a command the same way: Ctrl-C, and a polite kill
+
+
 @contextmanager
 def deferred_interrupt():
-    """Hold SIGINT inside the block and raise :class:`KeyboardInterrupt` once it is done (main thread only)."""
+    """Hold SIGINT and SIGTERM inside the block and raise :class:`KeyboardInterrupt` once it is done (main thread only)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     received = []
-    previous = signal.signal(signal.SIGINT, lambda sig, frame: received.append(sig))
+    previous = {sig: signal.signal(sig, lambda s, f: received.append(s)) for sig in INTERRUPTS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if received:
         raise KeyboardInterrupt
 
 
 @contextmanager
 def recorded_interrupt():
-    """Inside the block Ctrl-C raises :class:`KeyboardInterrupt` as usual and is also recorded: the
+    """Inside the block Ctrl-C (or SIGTERM) raises :class:`KeyboardInterrupt` as usual and is also recorded: the
     yielded ``interrupted()`` stays true, so a loop stops even when a library swallowed the exception
     (Numba compiling through ctypes callbacks drops it). Main thread only; elsewhere it records nothing."""
     received = []
@@ -87,11 +91,12 @@ def recorded_interrupt():
         received.append(sig)
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in INTERRUPTS}
     try:
         yield lambda: bool(received)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 @contextmanager
@@ -102,7 +107,7 @@ def stop_requested():
     if threading.current_thread() is not threading.main_thread():
         yield lambda: False
         return
-    previous = {sig: signal.signal(sig, lambda s, f: received.append(s)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, lambda s, f: received.append(s)) for sig in INTERRUPTS}
     try:
         yield lambda: bool(received)
     finally:
