@@ -96,6 +96,13 @@ def test_a_monte_carlo_too_large_for_memory_is_refused_at_once(tmp_path, monkeyp
     assert not (tmp_path / "m").exists()
 
 
+def test_a_vary_unit_no_parameter_has_is_refused(tmp_path):
+    path = variant(tmp_path, "vary", 'vary = ["kg", "kg m^2"]', 'vary = ["kg", "kgg"]', base="furuta-montecarlo")
+    one_line_error(cli("montecarlo", path, "--n", "4", "--out", str(tmp_path / "m"), check=False),
+                   "montecarlo vary = ['kg', 'kgg']", "unit 'kgg'", "'kg m^2'")
+    assert not (tmp_path / "m").exists()
+
+
 def test_swing_up_margin_is_named_as_the_file_spells_it(tmp_path):
     path = variant(tmp_path, "margin", "[swing_up]", "[swing_up]\nroa_margin = 1.5", base="furuta-swingup")
     one_line_error(cli("simulate", path, "--out", str(tmp_path / "o"), "--no-plots", check=False),

@@ -92,6 +92,12 @@ def drawn_parameters(params, spec: MonteCarloSpec, index: int, seed: int | None 
 def drawn_plants(setup, spec: MonteCarloSpec, indices) -> tuple[np.ndarray, np.ndarray, dict]:
     """Parameter vectors, seeds and the varied values (name -> one per rollout) of the rollouts ``indices``."""
     base = setup.sim_plant
+    present = set(base.params.units.values())
+    unknown = [u for u in spec.vary if u not in present]
+    if unknown and (tuple(spec.vary) != INERTIAL or len(unknown) == len(spec.vary)):
+        raise ConfigError(f"montecarlo vary = {list(spec.vary)!r}: no parameter of {base.params.name!r} has the unit"
+                          f"{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; its units are "
+                          f"{', '.join(map(repr, sorted(present)))}")
     seeds = np.array([draw_seed(spec.seed, r) for r in indices], dtype=np.int64)
     draws = [drawn_parameters(base.params, spec, r, int(s)) for r, s in zip(indices, seeds)]
     P = parameter_rows(base.model, draws)
