@@ -47,6 +47,7 @@ def one_line_error(out, *words):
     ("[actuator]", "[actuator]\ndelay_samples = -1", ("actuator.delay_samples = -1", "samples >= 0")),
     ("[sensors]", "[sensors]\ndelay_samples = -1", ("sensors.delay_samples = -1", "samples >= 0")),
     ("[model]", "[model]\nperturbation = -0.5", ("model.perturbation = -0.5", "[0, 1)")),
+    ("[actuator]", "[actuator]\ndeadband = 30.0", ("actuator.deadband = 30", "narrower than the input limit (24)")),
     ("duration = 5.0", "duration = nan", ("simulation.duration", "nan", "finite")),
     ("duration = 5.0", "duration = inf", ("simulation.duration", "inf", "finite")),
     ("duration = 5.0", "duration = 1e9", ("simulation.duration", "GiB", "shorten the run")),

@@ -9,6 +9,9 @@ from __future__ import annotations
 import math
 import typing
 
+import numpy as np
+
+from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
@@ -37,6 +40,11 @@ class Deadband(Block):
         if width is None or width == 0:
             return None
         width = check_number(width, "actuator.deadband", "a finite number >= 0", lambda v: 0 <= v < math.inf)
+        if "u_limits" in ctx.notes:  # saturated first: a band as wide as the limits leaves nothing to apply
+            reach = np.maximum(np.abs(ctx.notes["u_limits"][0]), np.abs(ctx.notes["u_limits"][1]))
+            if np.any(width >= reach):
+                raise ConfigError(f"actuator.deadband = {width:g}: must be narrower than the input limit "
+                                  f"({float(np.min(reach)):g}): every saturated command would fall in the dead band")
         return cls(record(DeadbandParams, width=width), meta={"deadband": float(width)})
 
     @classmethod

@@ -53,6 +53,7 @@ class Saturation(Block):
         lo, hi = _limits(limits[0], ctx.nu, "u_min"), _limits(limits[1], ctx.nu, "u_max")
         if np.any(lo >= hi):
             raise ConfigError(f"actuator limits u_min = {lo.tolist()}, u_max = {hi.tolist()}: need u_min < u_max")
+        ctx.notes["u_limits"] = (lo, hi)  # for the actuator blocks after it (the dead band)
         return cls(record(SaturationParams, u_min=lo, u_max=hi), meta={"u_min": lo.tolist(), "u_max": hi.tolist()})
 
     @classmethod
