@@ -48,6 +48,8 @@ def one_line_error(out, *words):
     ("[sensors]", "[sensors]\ndelay_samples = -1", ("sensors.delay_samples = -1", "samples >= 0")),
     ("[model]", "[model]\nperturbation = -0.5", ("model.perturbation = -0.5", "[0, 1)")),
     ("[actuator]", "[actuator]\ndeadband = 30.0", ("actuator.deadband = 30", "narrower than the input limit (24)")),
+    ("[actuator]", "[actuator]\ndelay_samples = 1000000000", ("actuator.delay_samples) = 1000000000",
+                                                              "shorter than the run, 5001 samples")),
     ("duration = 5.0", "duration = nan", ("simulation.duration", "nan", "finite")),
     ("duration = 5.0", "duration = inf", ("simulation.duration", "inf", "finite")),
     ("duration = 5.0", "duration = 1e9", ("simulation.duration", "GiB", "shorten the run")),

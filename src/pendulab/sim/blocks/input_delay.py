@@ -34,7 +34,7 @@ class InputDelay(Block):
 
     @classmethod
     def build(cls, n, ctx):
-        n = check_delay(0 if n is None else n, "input_delay")
+        n = check_delay(0 if n is None else n, "input_delay (actuator.delay_samples)", ctx.t.size)
         if n == 0:
             return None
         return cls(record(DelayParams, n=n), state=np.tile(ctx.u_ref, n), meta={"input_delay_samples": n})

@@ -13,6 +13,7 @@ from collections import deque
 
 import numpy as np
 
+from pendulab.errors import ConfigError
 from pendulab.io.config import SAMPLES, Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
@@ -41,9 +42,13 @@ def delay_measurement(P, Z, k, y):
     delay_line(Z, (k % P.n) * NY, y)
 
 
-def check_delay(value, field: str) -> int:
-    """A delay in samples: a whole number >= 0."""
-    return check_number(value, field, "a whole number of samples >= 0", lambda v: v >= 0, whole=True)
+def check_delay(value, field: str, samples: int) -> int:
+    """A delay in samples: a whole number >= 0, shorter than the run's ``samples`` (a longer one delays everything
+    past its end, and its delay line alone would hold it)."""
+    n = check_number(value, field, "a whole number of samples >= 0", lambda v: v >= 0, whole=True)
+    if n >= samples:
+        raise ConfigError(f"{field} = {n!r}: must be shorter than the run, {samples} samples")
+    return n
 
 
 class MeasurementDelay(Block):
@@ -57,7 +62,7 @@ class MeasurementDelay(Block):
 
     @classmethod
     def build(cls, n, ctx):
-        n = check_delay(0 if n is None else n, "measurement_delay")
+        n = check_delay(0 if n is None else n, "measurement_delay (sensors.delay_samples)", ctx.t.size)
         if n == 0:
             return None
         return cls(record(DelayParams, n=n), state=np.zeros(n * ctx.ny), meta={"measurement_delay_samples": n})
