@@ -229,3 +229,12 @@ def f(P, u, x):
                           ("    g(u, k)\n", "g calls itself")):
         with pytest.raises(ExportError, match=message):
             _translate([f"def g(u, k):\n{body}"], "g", [Arr("u", (2,), (1,)), Scalar("k", "int")])
+
+
+def test_the_readme_says_which_math_functions_the_c_uses():
+    """A controller that calls no <math.h> function says so, and one that does names them."""
+    for name, math in (("furuta-lqr", None), ("furuta-swingup", "cos")):
+        setup = experiment.build(name)
+        readme = export_c(prepare(setup.plant, **setup.loop), experiment=name).readme
+        assert "for nothing" not in readme
+        assert ("no `<math.h>`" in readme) if math is None else ("`<math.h>` only for" in readme and math in readme)

@@ -391,7 +391,7 @@ def _readme(info: dict, prefix: str) -> str:
 
 From experiment `{info['experiment']}` (model `{info['model']}`, parameter set `{info['parameter_set']}`):
 {', '.join(info['exported'])}, at {rate:g} Hz. Plain C99: no allocation, no global state, no recursion;
-`<math.h>` only for {', '.join(info['math']) or 'nothing'}.
+{f"`<math.h>` only for {', '.join(info['math'])}" if info['math'] else "no `<math.h>`"}.
 
 | file | |
 |---|---|
