@@ -496,3 +496,20 @@ def test_sigint_stops_the_bench_with_130_and_one_line():
     out, rest = proc.communicate(timeout=300)
     assert proc.returncode == 130, rest
     assert "bench interrupted" in rest and "Traceback" not in rest and out == ""
+
+
+def test_two_runs_cannot_both_claim_one_new_out(tmp_path):
+    """The first run claims the folder; a second one, while it runs, is refused; a killed run's claim is taken over."""
+    target = tmp_path / "run"
+    with OutputFolder(target, "simulate") as first:
+        with pytest.raises(ConfigError, match=rf"another pendulab run \(process {os.getpid()}\) is writing there"):
+            OutputFolder(target, "simulate")
+        (first.path / "a.txt").write_text("1")
+        first.commit()
+    assert (target / "a.txt").read_text() == "1" and not list(tmp_path.glob(".run.*"))
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / ".run.claim").write_text(dead.stdout.strip())  # a run killed before it could let go
+    with OutputFolder(target, "simulate", overwrite=True) as again:
+        (again.path / "b.txt").write_text("2")
+        again.commit()
+    assert sorted(p.name for p in target.iterdir()) == ["b.txt", "run.json"] and not list(tmp_path.glob(".run.*"))

@@ -9,6 +9,8 @@
   the configuration's hash and every file written. A folder holding ``run.json`` is complete; one
   without it was not written by pendulab and is never overwritten.
 * :func:`deferred_interrupt` holds Ctrl-C while results are written and re-raises it afterwards.
+* A run claims its target with ``.NAME.claim`` beside it (created exclusively, removed when the run ends):
+  two runs racing for one folder cannot both write it.
 """
 
 from __future__ import annotations
@@ -121,6 +123,17 @@ def config_hash(config) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this machine."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def read_manifest(folder: Path) -> dict | None:
     """The ``run.json`` of ``folder``, or None when it has none (or an unreadable one)."""
     try:
@@ -158,11 +171,41 @@ class OutputFolder:
         self.path = t.parent / f".{t.name}.staging-{os.getpid()}"
         try:
             t.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise os_error(t, e) from e
+        self.claim = self._claim(option)
+        try:
             shutil.rmtree(self.path, ignore_errors=True)
             self.path.mkdir()
         except OSError as e:
+            self.claim.unlink(missing_ok=True)
             raise os_error(t, e) from e
         self.started = time.time()
+
+    def _claim(self, option: str) -> Path:
+        """Claim the target for this run: ``.NAME.claim`` beside it, created exclusively, holds this process's id
+        until the run commits or aborts. A live run's claim refuses a second run; a dead run's is taken over."""
+        claim = self.target.parent / f".{self.target.name}.claim"
+        for _ in range(2):
+            try:
+                fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    pid = int(claim.read_text() or 0)
+                except (OSError, ValueError):
+                    pid = 0
+                if pid and _alive(pid):
+                    raise ConfigError(f"{option} = {str(self.target)!r}: another pendulab run (process {pid}) is "
+                                      f"writing there; wait for it to finish, or give another {option}") from None
+                claim.unlink(missing_ok=True)  # its run was killed: the claim is stale
+                continue
+            except OSError as e:
+                raise os_error(self.target, e) from e
+            with os.fdopen(fd, "w") as f:
+                f.write(str(os.getpid()))
+            return claim
+        raise ConfigError(f"{option} = {str(self.target)!r}: another pendulab run claimed it at the same moment; "
+                          f"give another {option}")
 
     def final(self, path) -> Path:
         """Where a file written under :attr:`path` ends up after :meth:`commit`."""
@@ -197,6 +240,7 @@ class OutputFolder:
                     self.path.rmdir()
             except OSError as e:
                 raise os_error(self.target, e) from e
+            self.claim.unlink(missing_ok=True)
         return [self.target / f for f in files]
 
     def _remove_previous(self) -> None:
@@ -210,8 +254,9 @@ class OutputFolder:
                 d.rmdir()
 
     def abort(self) -> None:
-        """Remove the staging folder: the target keeps the previous run, untouched."""
+        """Remove the staging folder and the claim: the target keeps the previous run, untouched."""
         shutil.rmtree(self.path, ignore_errors=True)
+        self.claim.unlink(missing_ok=True)
 
     def __enter__(self) -> OutputFolder:
         return self
@@ -219,5 +264,6 @@ class OutputFolder:
     def __exit__(self, kind, value, tb) -> None:
         if kind is not None:
             self.abort()
+        self.claim.unlink(missing_ok=True)
         if isinstance(value, OutputError) and str(self.path) in str(value):  # name the folder the user gave
             raise OutputError(str(value).replace(str(self.path), str(self.target))) from value
