@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.rig.protocol import FAULTS, Hello, Measurement
+from pendulab.rig.protocol import FAULTS, Command, Decoder, Fault, Hello, Measurement, Stop, encode
 from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.loop import prepare
 
@@ -224,8 +224,6 @@ class SimulatedPort:
     ``read`` waits as pyserial's does: up to ``timeout`` of simulated time for a first byte."""
 
     def __init__(self, board: Board, clock: SimulatedClock, lose_after: int | None = None):
-        from pendulab.rig.protocol import Decoder  # deferred: the protocol loads with the rig commands
-
         self.board, self.clock, self.lose_after = board, clock, lose_after
         self.timeout, self.started, self.stopped = 0.0, None, False
         self.inbox, self.command, self.decoder = bytearray(), None, Decoder()
@@ -244,8 +242,6 @@ class SimulatedPort:
 
     def run_until(self, until: float) -> None:
         """Everything the board does up to simulated time ``until``."""
-        from pendulab.rig.protocol import Fault, encode  # deferred: as above
-
         while (due := self._due()) <= until:
             if self.started is None:
                 self.inbox += encode(self.board.hello())
@@ -272,8 +268,6 @@ class SimulatedPort:
         return data
 
     def write(self, data: bytes) -> int:
-        from pendulab.rig.protocol import Command, Hello, Stop  # deferred: as above
-
         self.run_until(self.clock.now)
         for m in self.decoder.feed(data):
             if isinstance(m, Hello) and self.started is None:
@@ -300,8 +294,6 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
     sample, the commands that answer them, a FAULT when the watchdog trips. Returns counts of what happened."""
     import gc  # deferred: the emulator only
     import time  # deferred: the emulator only
-
-    from pendulab.rig.protocol import Command, Decoder, Fault, Stop, encode  # deferred: the emulator only
 
     decoder, hello = Decoder(), encode(board.hello())
     say(f"announcing at {int(round(1 / board.dt))} Hz; waiting for a host")  # (the first message loads the printer)
