@@ -1,6 +1,7 @@
 """C export of the loop's digital controller (issue 19): the generated C99 compiles cleanly, computes
 the run's inputs from the run's measurements, and runs in the loop in place of the simulated controller."""
 
+import json
 import shutil
 import subprocess
 import typing
@@ -72,6 +73,9 @@ def _in_the_loop_gives_the_same_run(name, run, dbl, flt, tmp_path):
     cli("simulate", name, "--out", str(tmp_path / "sil"), "--no-plots", "--controller-from", str(dbl))
     a, b = loadmat(run / "result.mat"), loadmat(tmp_path / "sil" / "result.mat")
     assert np.max(np.abs(a["x"] - b["x"])) <= 1e-9 * max(1.0, np.max(np.abs(a["x"])))
+    saturated = [json.loads((folder / "summary.json").read_text())["metrics"]["saturation_fraction"]
+                 for folder in (run, tmp_path / "sil")]
+    assert saturated[0] == saturated[1]  # the code saturates inside; the report still sees its limits
     r = cli("simulate", name, "--out", str(tmp_path / "silf"), "--no-plots", "--controller-from", str(flt), check=False)
     assert r.returncode == 0 and "FAIL" not in r.stdout, r.stdout + r.stderr
 
@@ -148,11 +152,15 @@ def test_bad_options_and_folders(tmp_path):
 
 @needs_gcc
 def test_an_export_for_another_loop_is_refused(tmp_path):
-    dbl = tmp_path / "c"
-    cli("export", "c", "furuta-lqr", "--out", str(dbl))
-    r = cli("simulate", "fivebar-compound-lqr", "--out", str(tmp_path / "s"), "--controller-from", str(dbl),
-            check=False)
-    assert r.returncode == 2 and "the loop has" in r.stderr, r.stderr
+    """Another model is refused by name, even with the same shapes (the reaction wheel's 2 measurements,
+    1 input and 4 states are the Furuta's); the same model with another sample period by its shapes."""
+    for source, target, message in (("furuta-lqr", "fivebar-compound-lqr", "exported for model furuta"),
+                                    ("reaction-wheel-lqr", "furuta-lqr", "exported for model reaction-wheel"),
+                                    ("qube-servo2-lqr", "furuta-lqr", "sample period 0.002 s")):
+        dbl = tmp_path / source
+        cli("export", "c", source, "--out", str(dbl))
+        r = cli("simulate", target, "--out", str(tmp_path / "s"), "--controller-from", str(dbl), check=False)
+        assert r.returncode == 2 and message in r.stderr and not (tmp_path / "s").exists(), r.stderr
 
 
 # --- the translator on its own ---------------------------------------------------------------

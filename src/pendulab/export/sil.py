@@ -56,9 +56,11 @@ def read_export(folder) -> tuple[str, str, dict]:
     values = {k: float(v) for k, v in re.findall(rf"#define {prefix}_(NY|NU|NX) (\d+)", header)}
     dt = re.search(rf"#define {prefix}_DT \(?([-+0-9.eE]+)\)?", header)
     experiment = re.search(r"from experiment '([^']*)'", header)
+    model = re.search(r"\(model (.*), parameter set ", header)
     return header, texts[1], {"prefix": prefix.lower(), "ny": int(values["NY"]), "nu": int(values["NU"]),
                               "nx": int(values["NX"]), "dt": float(dt.group(1)) if dt else None,
                               "experiment": experiment.group(1) if experiment else None,
+                              "model": model.group(1) if model else None,
                               "float": bool(re.search(rf"#define {prefix}_REAL_FLOAT 1", header))}
 
 
@@ -178,11 +180,19 @@ def software_in_the_loop(setup, folder, real: str | None = None):
     from pendulab.sim.loop import prepare  # deferred: only here
 
     original = prepare(setup.sim_plant, **setup.loop)
+    _, _, meta = read_export(folder)
+    if meta["model"] not in (None, original.meta["model"]):
+        raise ExportError(f"--controller-from {folder}: exported for model {meta['model']}, but experiment "
+                          f"{setup.name!r} simulates {original.meta['model']}: export it from this experiment")
     lib = CLibrary(folder, real)
     if lib.meta["experiment"] not in (None, setup.name):
         log.warning("%s was exported from experiment %r, running it in %r", folder, lib.meta["experiment"], setup.name)
     L = original.L
-    fc = lib.controller(C=L.Cm, x_eq=L.x_ref, u_eq=L.u_ref, wrap=L.wrap if original.meta["wrap"] is not None else None)
+    limits = None
+    if "u_limits" in setup.loop:  # the exported code saturates as the experiment's loop does
+        limits = (original.meta["u_min"], original.meta["u_max"])
+    fc = lib.controller(C=L.Cm, x_eq=L.x_ref, u_eq=L.u_ref, wrap=L.wrap if original.meta["wrap"] is not None else None,
+                        u_limits=limits)
     loop = {k: v for k, v in setup.loop.items() if k not in ("controller", "observer", "feedback", "compensate",
                                                               "xhat0", "u_limits")}
     loop.update(observer=fc, feedback="estimate", name=f"{setup.name} (exported C)")

@@ -41,6 +41,7 @@ class ForeignController:
     x_eq: np.ndarray | None = None  # the operating point the exported loop regulates to
     u_eq: np.ndarray | None = None
     wrap: np.ndarray | None = None  # period per state of the deviations (a swing-up's winding angles)
+    u_limits: tuple | None = None  # (u_min, u_max) the exported code saturates to, per input
 
 
 class ForeignState(typing.NamedTuple):
@@ -96,9 +97,11 @@ class Foreign(Block):
             ctx.notes["wrap"] = np.asarray(fc.wrap, float)
         real = np.float32 if fc.single else np.float64
         state = ForeignState(fc.state.copy(), np.zeros(fc.ny, real), np.zeros(fc.nu, real), np.zeros(fc.nx, real))
-        return cls(ForeignParams(fc.step, fc.estimate), state=state,
-                   meta={"observer": {"type": "exported C", "library": fc.path},
-                         "controller": {"type": "exported C", "library": fc.path}})
+        meta = {"observer": {"type": "exported C", "library": fc.path},
+                "controller": {"type": "exported C", "library": fc.path}}
+        if fc.u_limits is not None:  # the code saturates inside: its limits, for the saturation report
+            meta.update(u_min=[float(v) for v in fc.u_limits[0]], u_max=[float(v) for v in fc.u_limits[1]])
+        return cls(ForeignParams(fc.step, fc.estimate), state=state, meta=meta)
 
     def ref_start(self):
         return ForeignState(*(a.copy() for a in self.state))
