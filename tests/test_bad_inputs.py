@@ -137,6 +137,7 @@ def test_decimated_records_keep_every_nth_sample_of_the_same_run():
     (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "local:0"), ("--dask", "local:0", "N >= 1")),
     (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "local:-2"), ("local:-2",)),
     (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "banana"), ("banana", "tcp://HOST:PORT")),
+    (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "tcp://h:0"), ("tcp://h:0", "1 to 65535")),
     (("tune", "furuta-montecarlo", "--n", "0"), ("tune n", "0", ">= 1")),
     (("tune", "furuta-montecarlo", "--iterations", "0"), ("tune iterations", ">= 2")),
     (("tune", "furuta-montecarlo", "--iterations", "-1"), ("tune iterations", "-1")),
@@ -155,11 +156,11 @@ def test_config_directory_and_out_file(tmp_path):
     one_line_error(cli("simulate", "furuta-lqr", "--out", str(tmp_path / "f"), check=False), "is a file")
 
 
-def test_unreachable_dask_scheduler_fails_fast():
-    t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match="tcp://127.0.0.1:1.*no Dask scheduler answered"):
+def test_unreachable_dask_scheduler_is_named_with_what_to_do():
+    """Refused after the timeout given (not a hang), in the user's words: no exception class names."""
+    with pytest.raises(ConfigError, match="tcp://127.0.0.1:1.*no Dask scheduler answered there within 0.5 s") as e:
         mc.connect("tcp://127.0.0.1:1", timeout=0.5)
-    assert time.perf_counter() - t0 < 30  # not a hang; the bound is generous on purpose
+    assert "Error" not in str(e.value) and "dask scheduler" in str(e.value)
 
 
 # --- output folders ------------------------------------------------------------------

@@ -299,11 +299,11 @@ def connect(address: str, timeout: float = 5.0):
         return Client(LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None))
     scheme, _, rest = address.partition("://")
     host, _, port = rest.rpartition(":")
-    if scheme not in ("tcp", "tls") or not host or not port.isdigit():
+    if scheme not in ("tcp", "tls") or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
         raise ConfigError(f"--dask = {address!r}: expected local:N (N local workers) or a scheduler address "
-                          "tcp://HOST:PORT")
+                          "tcp://HOST:PORT with a port from 1 to 65535")
     try:
         return Client(address, timeout=timeout)
     except (OSError, TimeoutError) as e:
-        raise ConfigError(f"--dask = {address!r}: no Dask scheduler answered there within {timeout:g} s "
-                          f"({type(e).__name__})") from e
+        raise ConfigError(f"--dask = {address!r}: no Dask scheduler answered there within {timeout:g} s; start one "
+                          "with `dask scheduler` and give the address it prints, or run local:N workers") from e
