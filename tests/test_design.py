@@ -1,5 +1,8 @@
 """LQR (continuous, discrete), pole placement, Luenberger observers, and bad design requests."""
 
+import warnings
+from importlib import resources
+
 import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are, solve_discrete_are
@@ -63,10 +66,43 @@ def test_bad_weights_are_rejected(furuta, Q, R, match):
 def test_uncontrollable_pair_is_rejected():
     lin = LinearModel(A=np.diag([1.0, 2.0]), B=np.array([[1.0], [0.0]]), C=np.eye(2), D=np.zeros((2, 1)),
                       x_eq=np.zeros(2), u_eq=np.zeros(1), state_names=("a", "b"), input_names=("u",))
-    with pytest.raises(DesignError, match="not controllable: controllability rank 1 < 2"):
+    with pytest.raises(DesignError, match=r"not controllable: controllability rank 1 < 2 states; the input does "
+                                          r"not reach the mode at 2 \(b\); LQR"):
         lqr(lin, np.eye(2), 1.0)
     with pytest.raises(DesignError, match="not observable"):
         luenberger(lin.__class__(**{**lin.__dict__, "C": np.array([[1.0, 0.0]])}), [-1.0, -2.0])
+
+
+def test_the_parameter_behind_an_uncontrollable_pair_is_named():
+    """A 1e-9 kg pendulum on a 1 kg cart: the pendulum's mode is out of the input's reach, and its mass is
+    named; the same file with Barto's pole designs."""
+    cartpole = resolve("cartpole")
+    light = cartpole.model.plant(cartpole.params.with_values(mp=1e-9))
+    with pytest.raises(DesignError, match=r"the mode at .* \(.*dtheta\); mp = 1e-09 kg, 9 decades from the other kg "
+                                          r"parameters, is what leaves it so \(the input's reach grows as mp\^\d"):
+        lqr(linearize(light, "upright"), np.eye(4), 1.0)
+    assert lqr(linearize(cartpole, "upright"), np.eye(4), 1.0).K.shape == (1, 4)
+    # the pendubot with its first link horizontal: out of reach whatever the parameters, and none is named
+    with pytest.raises(DesignError, match=r"rank 2 < 4 states; the input does not reach the mode at -2.714 "
+                                          r"\(q1, q2, dq1, dq2\); LQR needs"):
+        lqr(linearize(resolve("pendubot"), np.array([np.pi / 2, np.pi / 2, 0, 0])), np.eye(4), 1.0)
+
+
+def test_a_joint_that_moves_no_mass_is_named(tmp_path):
+    """A mechanism whose pendulum body hangs on the cart's joint: the mass matrix is singular, and the
+    joint is named before any division by zero."""
+    from pendulab.errors import EquilibriumError
+
+    shipped = resources.files("pendulab.mechanisms") / "cartpole"
+    path = tmp_path / "mechanism.toml"
+    path.write_text((shipped / "mechanism.toml").read_text().replace('name = "pendulum"\njoint = "theta"',
+                                                                   'name = "pendulum"\njoint = "x"'))
+    (tmp_path / "barto1983.toml").write_text((shipped / "barto1983.toml").read_text())
+    plant = resolve(str(path))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(EquilibriumError, match=r"mass matrix of .* is singular .*: theta moves no mass or inertia"):
+            linearize(plant, "upright")
 
 
 def test_affine_model_simulates_its_drift(furuta):

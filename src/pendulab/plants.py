@@ -84,6 +84,20 @@ class Plant:
         if self.model.system.check_state is not None:
             self.model.system.check_state(self, x)
 
+    def check_mass(self, x) -> None:
+        """Raise unless the mass matrix ``M(q)`` at ``x`` is positive definite: a coordinate that moves
+        no mass or inertia (a joint with no body beyond it, a chain of zero masses) has no dynamics."""
+        with np.errstate(all="ignore"):
+            M = self.compiled.mass(x, self.p)
+        nq = M.shape[0]
+        ev, vec = np.linalg.eigh(M) if np.all(np.isfinite(M)) else (np.full(nq, np.nan), np.eye(nq))
+        if ev[0] > 1e-12 * max(ev[-1], np.finfo(float).tiny):
+            return
+        weak = [self.state_names[i] for i in np.flatnonzero(np.abs(vec[:, 0]) > 0.3)]
+        raise EquilibriumError(f"the mass matrix of {self.name} at x = {np.round(x, 6).tolist()} is singular "
+                               f"(eigenvalues {[float(f'{e:.3g}') for e in ev]}): {', '.join(weak)} moves no mass "
+                               "or inertia; give the bodies beyond that joint a positive mass or inertia")
+
     def jacobians(self, x, u=None) -> tuple[np.ndarray, np.ndarray]:
         return self.compiled.jacobians(x, u, self.p)
 
@@ -111,6 +125,7 @@ class Plant:
                     f"--at has {x.size} values but {self.name} has {self.nx} states {list(self.state_names)}"
                 )
         self.check_state(x)
+        self.check_mass(x)
         u = np.zeros(self.nu)
         f0 = self.rhs(x, u)
         if self.nu and np.linalg.norm(f0) > 0:
@@ -156,6 +171,7 @@ class LinearModel:
     system: str = ""
     f0: np.ndarray | None = None  # drift of an affine linearization (None at an equilibrium)
     params: object = field(default=None, repr=False)
+    plant: object = field(default=None, repr=False)  # the nonlinear plant linearized (None: given as matrices)
     angles: tuple[int, ...] = ()  # the coordinates that are angles (their rates are angular rates)
     state_units: tuple[str, ...] = ()  # SI unit per state (default: rad, rad/s for the angles, "" otherwise)
     input_units: tuple[str, ...] = ()  # SI unit per input ("" when unknown)

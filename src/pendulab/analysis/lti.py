@@ -51,6 +51,19 @@ def kalman_matrix(A, B) -> np.ndarray:
     return Mat
 
 
+def weakest_mode(A, B) -> tuple[complex, np.ndarray, float]:
+    """The eigenvalue of ``A`` the input reaches least (the PBH test), its left eigenvector's magnitude
+    per state (largest 1), and how strongly it is reached: the smallest singular value of
+    ``[A − λI, B]`` over ``‖[A, B]‖`` (0 for a mode the input cannot reach)."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    ev, W = np.linalg.eig(A.T)
+    scale = np.linalg.norm(np.hstack([A, B]), 2) or 1.0
+    pbh = [np.linalg.svd(np.hstack([A - lam * np.eye(A.shape[0]), B]), compute_uv=False)[-1] / scale for lam in ev]
+    i = int(np.argmin(pbh))
+    w = np.abs(W[:, i])
+    return complex(ev[i]), w / (w.max() or 1.0), float(pbh[i])
+
+
 def controllability(A, B) -> RankTest:
     """``[B AB … A^(n−1) B]`` (thesis F eq. 2.49) and its rank test."""
     A, B = np.asarray(A, float), np.asarray(B, float)

@@ -20,7 +20,8 @@ from functools import cached_property
 
 import numpy as np
 
-from pendulab.analysis.lti import controllability
+from pendulab.analysis.linearize import parameter_behind
+from pendulab.analysis.lti import controllability, weakest_mode
 from pendulab.errors import DesignError
 
 
@@ -83,12 +84,22 @@ def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     return Q, R
 
 
-def _check_controllable(A, B, what: str) -> None:
+def _check_controllable(A, B, what: str, lin=None) -> None:
+    """Raise unless ``(A, B)`` is controllable, naming the mode the input does not reach and, for a
+    linearized plant, the parameter behind it."""
     test = controllability(A, B)
-    if not test.full:
-        raise DesignError(
-            f"(A, B) is not controllable: controllability rank {test.rank} < {A.shape[0]} states; {what} needs a controllable pair"
-        )
+    if test.full:
+        return
+    lam, w, _ = weakest_mode(A, B)
+    names = getattr(lin, "state_names", None) or [f"x{i}" for i in range(A.shape[0])]
+    mode = f"{lam.real:.4g}" if abs(lam.imag) < 1e-12 else f"{lam.real:.4g} ± {abs(lam.imag):.4g}j"
+    cause = ""
+    if getattr(lin, "plant", None) is not None and getattr(lin.plant, "params", None) is not None:
+        cause = parameter_behind(lin.plant, lin.x_eq, lin.u_eq)
+    raise DesignError(
+        f"(A, B) is not controllable: controllability rank {test.rank} < {A.shape[0]} states; the input does not "
+        f"reach the mode at {mode} ({', '.join(n for n, v in zip(names, w) if v > 0.3)})"
+        f"{'; ' + cause if cause else ''}; {what} needs a controllable pair")
 
 
 def _riccati(solve, what: str, A, B, Q, R):
@@ -106,7 +117,7 @@ def _riccati(solve, what: str, A, B, Q, R):
 def lqr(lin, Q, R) -> StateFeedback:
     """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel)."""
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
-    _check_controllable(lin.A, lin.B, "LQR")
+    _check_controllable(lin.A, lin.B, "LQR", lin)
     K, S, E = _riccati(_care_gain, "LQR", lin.A, lin.B, Q, R)
     return StateFeedback(K, lin.x_eq, lin.u_eq, E, "lqr", None, Q, R, S)
 
@@ -185,7 +196,7 @@ def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
                           "time grows as the cube); a longer delay is better designed for at a slower rate (--dt)")
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     Ad, Bd, Qd, Rd, Nd = sampled_cost(lin.A, lin.B, Q, R, dt)
-    _check_controllable(Ad, Bd, "discrete LQR")
+    _check_controllable(Ad, Bd, "discrete LQR", lin)
     if d == 0:
         K, S, E = _riccati(lambda A, B, Q, R: _dare_gain(A, B, Q, R, Nd), "discrete LQR", Ad, Bd, Qd, Rd)
         return StateFeedback(K, lin.x_eq, lin.u_eq, E, "dlqr", dt, Q, R, S)
@@ -248,6 +259,6 @@ def place_gain(A, B, poles, field: str) -> np.ndarray:
 def place(lin, poles) -> StateFeedback:
     """Pole placement: eigenvalues of ``A − B K`` at ``poles`` (rad/s)."""
     poles = check_poles(poles, lin.nx, lin.B.shape[1], "poles")
-    _check_controllable(lin.A, lin.B, "pole placement")
+    _check_controllable(lin.A, lin.B, "pole placement", lin)
     K = place_gain(lin.A, lin.B, poles, "poles")
     return StateFeedback(K, lin.x_eq, lin.u_eq, np.linalg.eigvals(lin.A - lin.B @ K), "place")
