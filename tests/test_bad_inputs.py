@@ -500,7 +500,8 @@ def test_sigint_stops_the_bench_with_130_and_one_line():
 
 
 def test_two_runs_cannot_both_claim_one_new_out(tmp_path):
-    """The first run claims the folder; a second one, while it runs, is refused; a killed run's claim is taken over."""
+    """The first run claims the folder; a second one, while it runs, is refused; a killed run's claim is taken
+    over and its staging folder removed."""
     target = tmp_path / "run"
     with OutputFolder(target, "simulate") as first:
         with pytest.raises(ConfigError, match=rf"another pendulab run \(process {os.getpid()}\) is writing there"):
@@ -510,7 +511,11 @@ def test_two_runs_cannot_both_claim_one_new_out(tmp_path):
     assert (target / "a.txt").read_text() == "1" and not list(tmp_path.glob(".run.*"))
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     (tmp_path / ".run.claim").write_text(dead.stdout.strip())  # a run killed before it could let go
+    (tmp_path / f".run.staging-{dead.stdout.strip()}").mkdir()  # and its half-written files (SIGKILL)
+    (tmp_path / f".run.staging-{dead.stdout.strip()}" / "half.csv").write_text("t,x\n0,")
+    (tmp_path / ".run.staging-1").mkdir()  # a live process's (pid 1): not this run's to remove
     with OutputFolder(target, "simulate", overwrite=True) as again:
         (again.path / "b.txt").write_text("2")
         again.commit()
-    assert sorted(p.name for p in target.iterdir()) == ["b.txt", "run.json"] and not list(tmp_path.glob(".run.*"))
+    assert sorted(p.name for p in target.iterdir()) == ["b.txt", "run.json"]
+    assert [p.name for p in tmp_path.glob(".run.*")] == [".run.staging-1"]

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import errno
+import glob
 import hashlib
 import json
 import os
@@ -174,6 +175,7 @@ class OutputFolder:
         except OSError as e:
             raise os_error(t, e) from e
         self.claim = self._claim(option)
+        self._remove_dead_staging()
         try:
             shutil.rmtree(self.path, ignore_errors=True)
             self.path.mkdir()
@@ -206,6 +208,14 @@ class OutputFolder:
             return claim
         raise ConfigError(f"{option} = {str(self.target)!r}: another pendulab run claimed it at the same moment; "
                           f"give another {option}")
+
+    def _remove_dead_staging(self) -> None:
+        """Remove the staging folders that killed runs (SIGKILL, power loss: nothing to catch) left beside the
+        target: ``.NAME.staging-PID`` of a process that no longer runs. Called with the claim held."""
+        for old in self.target.parent.glob(f".{glob.escape(self.target.name)}.staging-*"):
+            pid = old.name.rpartition("-")[2]
+            if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+                shutil.rmtree(old, ignore_errors=True)
 
     def final(self, path) -> Path:
         """Where a file written under :attr:`path` ends up after :meth:`commit`."""
