@@ -59,6 +59,9 @@ def current_table(data: dict | None = None) -> str:
             f"| warm model load | {_t(d['warm_load_s'])} | ≤ {d['targets']['warm_load_s']:g} s | |",
             f"| a new loop configuration of cached parts: process start to first rollout | "
             f"{_t(d['new_configuration_s'])} | ≤ {d['targets']['new_configuration_s']:g} s | |"]
+    if "animate_mp4_5s_run_s" in d:
+        rows.append(f"| `pendulab animate --html --mp4` of a 5 s run, start to files | {_t(d['animate_mp4_5s_run_s'])} | "
+                    f"≤ {d['targets']['animate_mp4_5s_run_s']:g} s | |")
     for name, c in d["commands"].items():
         rows.append(f"| `pendulab {name}`, cold / warm cache | {_t(c['cold_s'])} / {_t(c['warm_s'])} | "
                     f"≤ {c['cold_target_s']:g} s / ≤ {c['warm_target_s']:g} s | |")

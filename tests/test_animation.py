@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pendulab import experiment
+from pendulab.errors import ConfigError
 from pendulab.viz.animation import frames, write_html, write_movie
 
 ARTIFACTS = Path(__file__).parents[1] / "out" / "test-artifacts"
@@ -39,13 +40,45 @@ def test_closed_chain_frames_keep_the_loop_closed(tmp_path):
     assert np.allclose(np.linalg.norm(fr.points[:, end] - fr.points[:, e5], axis=1), 0.499, atol=1e-9)
 
 
-@pytest.mark.slow  # encodes video
-def test_gif_and_mp4(furuta_run, tmp_path):
+def test_gif_and_mp4_hold_every_frame_and_report_progress(furuta_run, tmp_path):
+    """One movie frame per animation frame, the pendulum moving between them; progress counts every frame."""
+    import imageio_ffmpeg
+    from PIL import Image
+
     fr = frames(furuta_run, fps=2)
-    gif = write_movie(fr, tmp_path / "a.gif", fps=2)
+    seen = []
+    gif = write_movie(fr, tmp_path / "a.gif", fps=2, progress=lambda done, total: seen.append((done, total)))
     mp4 = write_movie(fr, tmp_path / "a.mp4", fps=2)
-    assert gif.read_bytes()[:3] == b"GIF" and mp4.stat().st_size > 1000
+    assert seen == [(k + 1, len(fr.t)) for k in range(len(fr.t))]
+    assert gif.read_bytes()[:3] == b"GIF" and Image.open(gif).n_frames == len(fr.t)
     assert mp4.read_bytes()[4:8] == b"ftyp"
+    reader = imageio_ffmpeg.read_frames(str(mp4))
+    side = next(reader)["size"]
+    images = [np.frombuffer(b, np.uint8).reshape(side[1], side[0], 3) for b in reader]
+    assert len(images) == len(fr.t)
+    moved = np.abs(images[0].astype(int) - images[-1].astype(int)).max(axis=2) > 64
+    assert 100 < moved.sum() < 0.2 * moved.size  # the links moved, the axes did not
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "a.mp4"]
+
+
+def test_an_interrupted_movie_leaves_no_file(furuta_run, tmp_path):
+    fr = frames(furuta_run, fps=2)
+
+    def interrupt(done, total):
+        if done == 3:
+            raise KeyboardInterrupt
+
+    for name in ("a.mp4", "a.gif"):
+        with pytest.raises(KeyboardInterrupt):
+            write_movie(fr, tmp_path / name, fps=2, progress=interrupt)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("fps, rule", [(float("nan"), "finite number > 0"), (0.0, "finite number > 0"),
+                                       (float("inf"), "finite number > 0"), (5000.0, "at most the run's 1000")])
+def test_a_frame_rate_the_run_cannot_give_is_refused(furuta_run, fps, rule):
+    with pytest.raises(ConfigError, match=rf"fps \(--fps\) = {fps!r}: .*{rule}"):
+        frames(furuta_run, fps=fps)
 
 
 def _chromium() -> str | None:

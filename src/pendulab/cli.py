@@ -440,6 +440,8 @@ def bench(
     t.add_row("warm process: load + first rollout", f"{data['warm_load_and_first_rollout_s']:.3f} s", "")
     t.add_row("new configuration of cached parts: process start to first rollout",
               f"{data['new_configuration_s']:.2f} s", "<= 3 s")
+    t.add_row("pendulab animate --html --mp4, 5 s run (start to files)", f"{data['animate_mp4_5s_run_s']:.2f} s",
+              "<= 20 s")
     for dof, cpu in derive["linearize_cold_cpu_s"].items():
         goal = derive["targets_cpu_s"].get(dof)
         t.add_row(f"pendulab linearize, {dof}-DOF chain on a cart, cold cache", f"{cpu:.1f} CPU-s",
@@ -631,15 +633,13 @@ def animate(
     with _status("animate") as say:
         say("frames from the model's kinematics")
         fr = frames(result_dir, fps=fps)
-        written = []
-        for path in (p for p in (html,) if p):
-            say(f"writing {path}")
-            written.append(write_html(fr, path))
-        for path in (p for p in (mp4, gif) if p):
-            say(f"rendering {path}")
-            written.append(write_movie(fr, path, fps=fps))
-    for path in written:
-        console.print(f"wrote {path}")
+        if html:
+            say(f"writing {html}")
+            console.print(f"wrote {write_html(fr, html)}")
+    for path in (p for p in (mp4, gif) if p):
+        with _progress(f"rendering {path}", len(fr.t)) as update:
+            written = write_movie(fr, path, fps=fps, progress=update)
+        console.print(f"wrote {written}")
 
 
 @app.command()

@@ -11,6 +11,7 @@
   with an empty cache (cold) and with the cache it left (warm);
 - a new configuration of cached parts (:func:`new_configuration_s`): a process that runs a block list never
   run before, whose model and block kernels are cached, from its start to its first rollout;
+- a movie (:func:`movie_seconds`): ``pendulab animate --html --mp4`` of a 5 s run, process start to files;
 - what each compile costs (:func:`compile_seconds`): one process on an empty cache, stage by stage.
 """
 
@@ -23,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from importlib import resources
 from pathlib import Path
 
 import numba
@@ -136,6 +138,18 @@ def command_seconds(args: list[str], cache: str) -> float:
     return time.perf_counter() - t0
 
 
+def movie_seconds(cache: str) -> float:
+    """Wall seconds of ``pendulab animate RUN --html --mp4`` in a new process, for a 5 s run of the Furuta drop
+    (30 frames per second), from its start to the files written (issue 34: at most 20 s)."""
+    with tempfile.TemporaryDirectory() as folder:
+        text = (resources.files("pendulab.experiments") / "furuta-drop.toml").read_text()
+        exp = Path(folder) / "drop-5s.toml"
+        exp.write_text(text.replace("duration = 10.0", "duration = 5.0", 1))
+        command_seconds(["simulate", str(exp), "--out", f"{folder}/run", "--no-plots"], cache)
+        return command_seconds(["animate", f"{folder}/run", "--html", f"{folder}/a.html", "--mp4",
+                                f"{folder}/a.mp4"], cache)
+
+
 def w2_setup(plant, full_loop: bool):
     """A callable that runs the 10 s LQR balance at 1 kHz from 10° off upright."""
     lin = linearize(plant, "upright")
@@ -170,6 +184,8 @@ def run(repeat: int = 7, progress=None) -> dict:
         warm = [_child(cache) for _ in range(3)]
         say("a new configuration of cached parts: process start to its first rollout")
         new_configuration = new_configuration_s(cache)
+        say("pendulab animate --mp4 of a 5 s run")
+        movie = movie_seconds(cache)
     commands = {}
     for name, (args, cold_target, warm_target) in COMMANDS.items():
         say(f"pendulab {name}: cold, then warm")
@@ -201,11 +217,12 @@ def run(repeat: int = 7, progress=None) -> dict:
         "warm_load_and_first_rollout_s": float(np.median([w["load_and_first_rollout_s"] for w in warm])),
         "warm_process_s": float(np.median([w["process_s"] for w in warm])),
         "new_configuration_s": new_configuration,
+        "animate_mp4_5s_run_s": movie,
         "compile_cpu_s": compiles,
         "rollout_10s_1kHz": rollouts,
         "commands": commands,
         "targets": {"warm_load_s": 1.0, "rollout_s": 0.020, "cold_load_and_first_rollout_s": 10.0,
-                    "new_configuration_s": 3.0},
+                    "new_configuration_s": 3.0, "animate_mp4_5s_run_s": 20.0},
     }
 
 

@@ -61,9 +61,12 @@ def frames(folder, fps: float = 30.0) -> Frames:
 
 def frames_of(plant, t, x, title: str, fps: float = 30.0) -> Frames:
     """Frames of the states ``x`` (rows at times ``t``) of ``plant``, at ``fps`` frames per second."""
-    if not fps > 0:
-        raise ConfigError(f"fps = {fps!r}: must be > 0")
-    step = max(1, int(round(1.0 / (fps * (t[1] - t[0]))))) if t.size > 1 else 1
+    rate = 1.0 / (t[1] - t[0]) if t.size > 1 else np.inf  # the run's samples per second
+    if not 0 < fps < np.inf:
+        raise ConfigError(f"fps (--fps) = {fps!r}: must be a finite number > 0")
+    if fps > rate * (1 + 1e-9):
+        raise ConfigError(f"fps (--fps) = {fps!r}: at most the run's {rate:.6g} samples per second")
+    step = max(1, int(round(rate / fps))) if t.size > 1 else 1
     idx = np.arange(0, t.size, step)
     points = plant.compiled.interpreted.points  # a few hundred frames: as Python, sooner than compiling them
     P = np.array([points(x[k], plant.p) for k in idx])
@@ -88,18 +91,40 @@ def write_html(fr: Frames, path) -> Path:
     return path
 
 
-def write_movie(fr: Frames, path, fps: float = 30.0) -> Path:
-    """MP4 (ffmpeg from imageio-ffmpeg) or GIF (Pillow) by the file suffix, via Matplotlib 3D."""
-    import matplotlib  # deferred: Matplotlib loads only when a figure is drawn
+def write_movie(fr: Frames, path, fps: float = 30.0, progress=None) -> Path:
+    """MP4 (H.264, ffmpeg from imageio-ffmpeg) or GIF (Pillow) by the file suffix, via Matplotlib 3D.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # deferred: Matplotlib loads only when a figure is drawn
-    from matplotlib import animation  # deferred: Matplotlib loads only when a figure is drawn
-
+    The axes are drawn once; each frame restores them and draws only the links and the time
+    (blitting), and its pixels go straight to the encoder. ``progress(done, total)`` is called
+    after each frame. The file appears only when complete (written beside it, then renamed).
+    """
     path = Path(path)
     if path.suffix not in (".mp4", ".gif"):
         raise ConfigError(f"{path}: the movie must be .mp4 or .gif")
-    fig = plt.figure(figsize=(5, 5))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.stem}.partial{path.suffix}")
+    try:
+        images = _rendered(fr, progress)
+        if path.suffix == ".gif":
+            _write_gif(images, partial, fps)
+        else:
+            _write_mp4(images, partial, fps)
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return path
+
+
+_MOVIE_PIXELS = 500  # square frame side; even, as H.264's yuv420p needs
+
+
+def _rendered(fr: Frames, progress=None):
+    """RGB frames (``_MOVIE_PIXELS`` square, uint8) of ``fr``, drawn with blitting on an Agg canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # deferred: Matplotlib loads only for movies
+    from matplotlib.figure import Figure  # deferred: Matplotlib loads only for movies
+
+    fig = Figure(figsize=(5, 5), dpi=_MOVIE_PIXELS / 5)
+    canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
     lo, hi = fr.points.reshape(-1, 3).min(0), fr.points.reshape(-1, 3).max(0)
     c, r = (lo + hi) / 2, max((hi - lo).max() / 2, 1e-3) * 1.1
@@ -108,28 +133,42 @@ def write_movie(fr: Frames, path, fps: float = 30.0) -> Path:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    artists = [ax.plot([], [], [], "o-", lw=3, ms=4)[0] for _ in fr.polylines]
-    label = ax.set_title("")
-
-    def draw(k):
-        for art, line in zip(artists, fr.polylines):
+    links = [ax.plot([], [], [], "o-", lw=3, ms=4, animated=True)[0] for _ in fr.polylines]
+    clock = fig.text(0.5, 0.94, "", ha="center", fontsize=12, animated=True)
+    canvas.draw()  # axes, panes, ticks and the projection the links are drawn with: once
+    background = canvas.copy_from_bbox(fig.bbox)
+    for k in range(len(fr.t)):
+        canvas.restore_region(background)
+        for link, line in zip(links, fr.polylines):
             pts = fr.points[k, line]
-            art.set_data(pts[:, 0], pts[:, 1])
-            art.set_3d_properties(pts[:, 2])
-        label.set_text(f"t = {fr.t[k]:.2f} s")
-        return artists
+            link.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+            ax.draw_artist(link)
+        clock.set_text(f"t = {fr.t[k]:.2f} s")
+        fig.draw_artist(clock)
+        yield np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+        if progress is not None:
+            progress(k + 1, len(fr.t))
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(fr.t), interval=1000 / fps, blit=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix == ".gif":
-        anim.save(path, writer=animation.PillowWriter(fps=fps))
-    else:
-        import imageio_ffmpeg  # deferred: ffmpeg loads only for movies
 
-        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
-        anim.save(path, writer=animation.FFMpegWriter(fps=fps))
-    plt.close(fig)
-    return path
+def _write_mp4(images, path: Path, fps: float) -> None:
+    import imageio_ffmpeg  # deferred: ffmpeg loads only for movies
+
+    side = (_MOVIE_PIXELS, _MOVIE_PIXELS)
+    encoder = imageio_ffmpeg.write_frames(str(path), side, fps=fps, pix_fmt_in="rgb24", quality=7,
+                                          macro_block_size=1, ffmpeg_log_level="error")
+    encoder.send(None)  # starts ffmpeg
+    try:
+        for image in images:
+            encoder.send(image)
+    finally:
+        encoder.close()
+
+
+def _write_gif(images, path: Path, fps: float) -> None:
+    from PIL import Image  # deferred: Pillow loads only for movies
+
+    first, *rest = (Image.fromarray(image).quantize(colors=64) for image in images)
+    first.save(path, format="GIF", save_all=True, append_images=rest, duration=int(round(1000 / fps)), loop=0)
 
 
 _PLAYER = r"""<!DOCTYPE html>
