@@ -66,7 +66,7 @@ def frames_of(plant, t, x, title: str, fps: float = 30.0) -> Frames:
         raise ConfigError(f"fps (--fps) = {fps!r}: must be a finite number > 0")
     if fps > rate * (1 + 1e-9):
         raise ConfigError(f"fps (--fps) = {fps!r}: at most the run's {rate:.6g} samples per second")
-    step = max(1, int(round(rate / fps))) if t.size > 1 else 1
+    step = max(1, round(rate / fps)) if t.size > 1 else 1
     idx = np.arange(0, t.size, step)
     points = plant.compiled.interpreted.points  # a few hundred frames: as Python, sooner than compiling them
     P = np.array([points(x[k], plant.p) for k in idx])
@@ -168,7 +168,7 @@ def _write_gif(images, path: Path, fps: float) -> None:
     from PIL import Image  # deferred: Pillow loads only for movies
 
     first, *rest = (Image.fromarray(image).quantize(colors=64) for image in images)
-    first.save(path, format="GIF", save_all=True, append_images=rest, duration=int(round(1000 / fps)), loop=0)
+    first.save(path, format="GIF", save_all=True, append_images=rest, duration=round(1000 / fps), loop=0)
 
 
 _PLAYER = r"""<!DOCTYPE html>
