@@ -82,7 +82,7 @@ def test_demo_runs_end_to_end(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["linearize", "furuta", "--at", "0,0.3,0,0"], "not an equilibrium of furuta"),
     (["lqr", "furuta", "--Q", "diag(1,-1,1,1)"], "positive semidefinite"),
-    (["lqr", "furuta", "--Q", "diag(1,1,1,1)", "--R", "0"], "R has eigenvalues [0.0]: must be positive definite"),
+    (["lqr", "furuta", "--Q", "diag(1,1,1,1)", "--R", "0"], "--R = [[0.0]]: must be positive definite (its eigenvalues: [0.0])"),
     (["linearize", "furutaa"], "did you mean 'furuta'"),
     (["params", "furuta", "--set", "nope"], "unknown key 'nope'"),
 ])

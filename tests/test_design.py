@@ -53,9 +53,9 @@ def test_pole_placement_and_observer(furuta):
 
 
 @pytest.mark.parametrize("Q, R, match", [
-    (np.diag([1.0, -1.0, 1.0, 1.0]), 1.0, "Q has eigenvalues .* positive semidefinite"),
+    (np.diag([1.0, -1.0, 1.0, 1.0]), 1.0, r"Q = .*: must be positive semidefinite \(its eigenvalues"),
     (np.triu(np.ones((4, 4))), 1.0, "Q = .* must be symmetric"),
-    (np.eye(4), 0.0, "R has eigenvalues .* positive definite"),
+    (np.eye(4), 0.0, r"R = .*: must be positive definite \(its eigenvalues"),
     (np.eye(3), 1.0, r"Q has shape \(3, 3\): must be 4×4"),
 ])
 def test_bad_weights_are_rejected(furuta, Q, R, match):

@@ -139,14 +139,14 @@ def test_a_user_file_is_accepted_where_a_set_is(tmp_path, furuta):
 
 @pytest.mark.parametrize("changes, error, match", [
     ({"m22": '{ value = 0.3, unit = "kg" }'}, ConfigError, r"mine.toml: parameters: unknown key 'm22'; did you mean 'm2'"),
-    ({"m2": '{ value = 0.3 }'}, ParameterError, r"m2 in .*mine.toml: no unit; furuta declares m2 in 'kg'"),
-    ({"m2": '{ value = 0.3, unit = "g" }'}, ParameterError, r"m2 in .*: unit = 'g'; furuta declares m2 in 'kg'"),
+    ({"m2": '{ value = 0.3 }'}, ParameterError, r"mine.toml: parameters.m2.unit is required: must be 'kg', the unit furuta declares for m2"),
+    ({"m2": '{ value = 0.3, unit = "g" }'}, ParameterError, r"mine.toml: parameters.m2.unit = 'g': must be 'kg'"),
     ({"m2": '{ value = "heavy", unit = "kg" }'}, ConfigError, r"mine.toml: parameters.m2.value = 'heavy': must be int or float"),
     ({"m2": '{ value = nan, unit = "kg" }'}, ConfigError, r"mine.toml: parameters.m2.value = nan: must be a finite number"),
-    ({"m2": '{ unit = "kg" }'}, ParameterError, r"m2 in .*mine.toml: give its value"),
+    ({"m2": '{ unit = "kg" }'}, ParameterError, r"mine.toml: parameters.m2.value is required"),
     ({"m2": '{ value = 0.3, unit = "kg", sorce = "x" }'}, ConfigError, r"unknown key 'sorce'; did you mean 'source'"),
-    ({"m2": None}, ParameterError, r"lacks \['m2'\] required by furuta"),
-    ({"variant": '"thesys"'}, ConfigError, r"variant in .*: unknown key 'thesys'; did you mean 'thesis'"),
+    ({"m2": None}, ParameterError, r"mine.toml: parameters.m2 is required: furuta \(thesis\) uses m2"),
+    ({"variant": '"thesys"'}, ConfigError, r"mine.toml: variant: unknown key 'thesys'; did you mean 'thesis'"),
 ])
 def test_bad_parameter_files_name_the_entry(tmp_path, furuta, changes, error, match):
     path = _file(tmp_path, furuta, **changes)

@@ -25,7 +25,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from pendulab.errors import ConfigError, PendulabError
+from pendulab.errors import ConfigError, PendulabError, named
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="pendulab: from equations to verified controllers for underactuated pendulums.")
@@ -104,7 +104,8 @@ def _linear(model: str, set_name: Optional[str], at: str, deg: bool, affine: boo
     from pendulab.systems import resolve  # deferred: CLI start-up
 
     plant = resolve(model, set_name)
-    return plant, linearize(plant, _parse_at(at, deg, plant), affine=affine)
+    with named("--at", at):
+        return plant, linearize(plant, _parse_at(at, deg, plant), affine=affine)
 
 
 @app.command()
@@ -230,13 +231,14 @@ def lqr(
     discrete on the ZOH model with --dt, delay-aware with --delay-samples; --json gives its A, B, C, D for
     control.ss(A, B, C, D[, dt]))."""
     from pendulab.control import dlqr, lqr as design  # deferred: CLI start-up
-    from pendulab.control.statefeedback import delayed_model, discretize  # deferred: CLI start-up
+    from pendulab.control.statefeedback import check_weights, delayed_model, discretize  # deferred: CLI start-up
     from pendulab.io.matrices import parse_matrix  # deferred: CLI start-up
 
     if delay and dt is None:
         raise ConfigError(f"--delay-samples {delay}: a delay in samples needs the sample period --dt")
     _, lin = _linear(model, set_name, at, deg, False)
-    Qm, Rm = parse_matrix(Q, lin.nx, "--Q"), parse_matrix(R, lin.nu, "--R")
+    Qm, Rm = check_weights(parse_matrix(Q, lin.nx, "--Q"), parse_matrix(R, lin.nu, "--R"), lin.nx, lin.nu,
+                           names=("--Q", "--R"))
     fb = design(lin, Qm, Rm) if dt is None else dlqr(lin, Qm, Rm, dt, delay)
     names = list(lin.state_names) + [f"{u}[k-{i}]" for i in range(1, delay + 1) for u in lin.input_names]
     if dt is None:

@@ -6,6 +6,7 @@ The CLI turns any :class:`PendulabError` into one readable line and exit code 2.
 from __future__ import annotations
 
 import difflib
+from contextlib import contextmanager
 
 
 class PendulabError(Exception):
@@ -47,3 +48,16 @@ def unknown_key_error(
     hint = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.5)
     suggestion = f"; did you mean {hint[0]!r}?" if hint else ""
     return cls(f"{where}: unknown key {key!r}{suggestion} (allowed: {', '.join(sorted(allowed))})")
+
+
+@contextmanager
+def named(field: str, value):
+    """Errors raised while one entry of a file or command line is used name it as the user wrote it:
+    ``FIELD = VALUE: what the library said``, unless the message already begins with the field or the value
+    (a file's errors begin with its path)."""
+    try:
+        yield
+    except PendulabError as e:
+        if str(e).startswith((field, str(value))) or isinstance(e, SimulationError):
+            raise
+        raise type(e)(f"{field} = {value!r}: {e}") from e

@@ -122,7 +122,7 @@ class Plant:
             x = np.asarray(at, dtype=float).reshape(-1)
             if x.shape != (self.nx,):
                 raise EquilibriumError(
-                    f"--at has {x.size} values but {self.name} has {self.nx} states {list(self.state_names)}"
+                    f"{x.size} values, but {self.name} has {self.nx} states {list(self.state_names)}"
                 )
         self.check_state(x)
         self.check_mass(x)

@@ -65,10 +65,11 @@ def eig_pairs(ev) -> list[list[float]]:
     return [[float(e.real), float(e.imag)] for e in ev]
 
 
-def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """Q must be n×n symmetric positive semidefinite; R m×m symmetric positive definite."""
+def check_weights(Q, R, n: int, m: int, names: tuple[str, str] = ("Q", "R")) -> tuple[np.ndarray, np.ndarray]:
+    """Q must be n×n symmetric positive semidefinite; R m×m symmetric positive definite. An error names
+    them as ``names`` spell them (a file's ``controller.Q``, the command line's ``--Q``)."""
     Q, R = np.atleast_2d(np.asarray(Q, float)), np.atleast_2d(np.asarray(R, float))
-    for name, W, size, strict in (("Q", Q, n, False), ("R", R, m, True)):
+    for name, W, size, strict in ((names[0], Q, n, False), (names[1], R, m, True)):
         if W.shape != (size, size):
             raise DesignError(f"{name} has shape {W.shape}: must be {size}×{size} for this model")
         if not np.all(np.isfinite(W)):
@@ -78,9 +79,9 @@ def check_weights(Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
         ev = np.linalg.eigvalsh(W)
         tol = 1e-12 * max(1.0, np.abs(ev).max())
         if strict and not ev.min() > tol:
-            raise DesignError(f"{name} has eigenvalues {ev.tolist()}: must be positive definite")
+            raise DesignError(f"{name} = {W.tolist()}: must be positive definite (its eigenvalues: {ev.tolist()})")
         if not strict and ev.min() < -tol:
-            raise DesignError(f"{name} has eigenvalues {ev.tolist()}: must be positive semidefinite")
+            raise DesignError(f"{name} = {W.tolist()}: must be positive semidefinite (its eigenvalues: {ev.tolist()})")
     return Q, R
 
 

@@ -46,8 +46,9 @@ import numpy as np
 from pendulab.analysis.linearize import linearize
 from pendulab.analysis.roa import estimate_roa
 from pendulab.control import dlqr, lqr, pfl, place
+from pendulab.control.statefeedback import check_weights
 from pendulab.control.swingup import Supervisor, energy_swing_up, supervisor
-from pendulab.errors import ConfigError, unknown_key_error
+from pendulab.errors import ConfigError, named, unknown_key_error
 from pendulab.estimation import luenberger
 from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer, without_friction
 from pendulab.estimation.sliding_mode import gains_from_pole
@@ -198,13 +199,15 @@ def build(config, name: str | None = None) -> Setup:
     design_model = controller = observer = None
     if needs_design:
         d = cfg.get("design", {})
-        base = plant if "model" not in d else _plant({"name": d["model"]})
+        base = plant if "model" not in d else _plant({"name": d["model"]}, "design.model")
         at = d.get("at", "upright")
-        design_model = linearize(base, at if isinstance(at, str) else as_numbers(at, "design.at"))
+        with named("design.at", at):
+            design_model = linearize(base, at if isinstance(at, str) else as_numbers(at, "design.at"))
     kind = ctrl_cfg.get("type", "none")
     if kind in ("lqr", "dlqr", "pfl"):
         Q = parse_matrix(ctrl_cfg.get("Q", 1.0), plant.nx, "controller.Q")
         R = parse_matrix(ctrl_cfg.get("R", 1.0), plant.nu, "controller.R")
+        check_weights(Q, R, plant.nx, plant.nu, names=("controller.Q", "controller.R"))
         delay = _design_delay(cfg, kind)
         controller = dlqr(design_model, Q, R, dt, delay) if kind == "dlqr" else lqr(design_model, Q, R)
         if kind == "pfl":
@@ -475,9 +478,12 @@ def _required(table: dict, key: str, where: str, what: str):
     return table[key]
 
 
-def _plant(m: dict):
+def _plant(m: dict, field: str = "model.name"):
+    """The plant a ``[model]`` table names; an error names the entry it comes from."""
     options = {"inductance": True} if m.get("inductance") else {}
-    return resolve(m["name"], m.get("parameter_set"), m.get("variant"), **options)
+    return resolve(m["name"], m.get("parameter_set"), m.get("variant"), labels={
+        "name": field, "parameter_set": "model.parameter_set", "variant": "model.variant",
+        "inductance": "model.inductance"}, **options)
 
 
 def _checks(expect: dict, result, setup: Setup, ident: dict | None) -> list[Check]:

@@ -8,7 +8,8 @@ entries (``Block.schema``), merged in here.
 
 from __future__ import annotations
 
-from pendulab.io.config import FRACTION, NUMBER, SPREAD, Key, Mapping, markdown
+from pendulab.estimation.model_observer import MODEL_AT, UNCERTAINTY_ORDERS
+from pendulab.io.config import FRACTION, NONNEGATIVE, NUMBER, POSITIVE, SEED, SPREAD, Key, Mapping, Rule, markdown, one_of
 from pendulab.params import GENERIC, declaration
 from pendulab.sim.blocks import REGISTRY
 from pendulab.systems import get_system
@@ -25,7 +26,7 @@ MODEL = {
     "inductance": Key(bool, "keep the DC motor's current as a state (armature inductance L)", "", False),
     "perturbation": Key(NUMBER, "simulate a plant whose masses, inertias and friction are drawn in ±perturbation "
                         "(relative; lengths kept) while every design uses the nominal set", "", rule=SPREAD),
-    "perturbation_seed": Key(int, "seed of the perturbation's draw", "", 0),
+    "perturbation_seed": Key(int, "seed of the perturbation's draw", "", 0, rule=SEED),
     "parameters": Key(Mapping(NUMBER), "values that replace the set's, name = number in SI units (only names the "
                       "model's equations use)"),
 }
@@ -38,7 +39,7 @@ SIMULATION = {
     "angle_unit": Key(str, "unit of the angles in initial_state and observer.initial_estimate: 'rad' or 'deg'", "",
                       "rad"),
     "record_every": Key(int, "keep every n-th sample in the result (the run itself is unchanged)", "", 1),
-    "seed": Key(int, "seed of the sensor noise (default: a fresh seed, recorded in the result)"),
+    "seed": Key(int, "seed of the sensor noise (default: a fresh seed, recorded in the result)", rule=SEED),
 }
 
 DESIGN = {
@@ -76,12 +77,12 @@ OBSERVER = {
     "mu": Key(PER_CHANNEL, "sliding-mode: the uncertainty bound μ per joint for the Theorem 1 check of C3 (thesis B; "
               "a warning when C3 is below it; default: no check)"),
     "model_at": Key(str, "where the model copy evaluates M, C, G: 'estimate', 'measured' or 'plant'", "",
-                    "estimate"),
+                    "estimate", rule=one_of(*MODEL_AT)),
     "continuous": Key(bool, "integrate the model copy with the plant's stages (an analog observer)", "", False),
     "window": Key(int, "sliding-mode: samples averaged by the uncertainty estimate", "", 1),
     "uncertainty_order": Key(str, "sliding-mode: low-pass the force −M̂ C3 sign(e1) ('multiply-then-filter') or "
                              "C3 sign(e1), then × −M̂ ('filter-then-multiply', thesis B eq. 50)", "",
-                             "multiply-then-filter"),
+                             "multiply-then-filter", rule=one_of(*UNCERTAINTY_ORDERS)),
     "model_friction": Key(bool, "the observer's model copy includes the plant's friction", "", True),
     "compensate": Key(bool, "PFL: cancel the observer's uncertainty estimate", "", False),
 }
@@ -102,16 +103,18 @@ EXPECT = {
 }
 
 SWING_UP = {
-    "kE": Key(NUMBER, "energy-pumping gain", ""),
-    "limit": Key(NUMBER, "the swing-up's own input limit", "input units"),
-    "kp": Key(NUMBER, "arm-centring proportional gain", "", 0.0),
-    "kd": Key(NUMBER, "arm-centring derivative gain", "", 0.0),
+    "kE": Key(NUMBER, "energy-pumping gain", "", rule=POSITIVE),
+    "limit": Key(NUMBER, "the swing-up's own input limit", "input units", rule=POSITIVE),
+    "kp": Key(NUMBER, "arm-centring proportional gain", "", 0.0, rule=NONNEGATIVE),
+    "kd": Key(NUMBER, "arm-centring derivative gain", "", 0.0, rule=NONNEGATIVE),
     "pfl": Key(bool, "pump energy through partial feedback linearization", "", False),
     "rho": Key(NUMBER, "hand-over level of the LQR's Lyapunov function x'Sx (default: estimated region of "
-               "attraction)"),
-    "hysteresis": Key(NUMBER, "the supervisor hands back when x'Sx exceeds hysteresis·rho", "", 2.0),
-    "roa_samples": Key(int, "rollouts of the region-of-attraction estimate", "", 64),
-    "roa_seed": Key(int, "seed of the region-of-attraction estimate", "", 0),
+               "attraction)", rule=POSITIVE),
+    "hysteresis": Key(NUMBER, "the supervisor hands back when x'Sx exceeds hysteresis·rho", "", 2.0,
+                      rule=Rule(lambda v: v >= 1, ">= 1 (rho_out = hysteresis · rho_in)")),
+    "roa_samples": Key(int, "rollouts of the region-of-attraction estimate", "", 64,
+                       rule=Rule(lambda v: v >= 1, "a whole number >= 1")),
+    "roa_seed": Key(int, "seed of the region-of-attraction estimate", "", 0, rule=SEED),
     "roa_margin": Key(NUMBER, "fraction of the estimated region used for the hand-over", "", 0.8, rule=FRACTION),
 }
 
@@ -148,7 +151,7 @@ DISTURBANCE = {
 
 MONTECARLO = {
     "n": Key(int, "rollouts", "", 100),
-    "seed": Key(int, "seed of the draws", "", 0),
+    "seed": Key(int, "seed of the draws", "", 0, rule=SEED),
     "spread": Key(NUMBER, "relative spread of the drawn parameters, U(1 − spread, 1 + spread)", "", 0.2),
     "vary": Key(list, "the units of the parameters that are drawn (default: 'kg' and 'kg m^2': masses and "
                 "inertias)"),
@@ -162,7 +165,7 @@ MONTECARLO = {
 
 TUNE = {
     "n": Key(int, "ensemble size of every evaluation", "", 32),
-    "seed": Key(int, "seed of the ensemble (default: [montecarlo] seed)"),
+    "seed": Key(int, "seed of the ensemble (default: [montecarlo] seed)", rule=SEED),
     "spread": Key(NUMBER, "relative spread of the ensemble (default: [montecarlo] spread)"),
     "iterations": Key(int, "cost evaluations of the Nelder–Mead search", "", 60),
     "quantile": Key(NUMBER, "cost: this quantile of the ITAE instead of its mean, in (0, 1]"),

@@ -29,9 +29,17 @@ class Rule:
     text: str
 
 
+POSITIVE = Rule(lambda v: v > 0, "> 0")
+NONNEGATIVE = Rule(lambda v: v >= 0, ">= 0")
 SAMPLES = Rule(lambda v: v >= 0, "a whole number of samples >= 0")
 FRACTION = Rule(lambda v: 0 < v <= 1, "in (0, 1]")
+SEED = Rule(lambda v: v >= 0, "a whole number >= 0 (a random seed)")
 SPREAD = Rule(lambda v: 0 <= v < 1, "in [0, 1) (a fraction of each value)")
+
+
+def one_of(*choices: str) -> Rule:
+    """The rule of a string entry that takes one of ``choices``."""
+    return Rule(lambda v: v in choices, f"one of {', '.join(map(repr, choices))}")
 
 
 @dataclass(frozen=True)
@@ -116,7 +124,7 @@ def _check_rules(data, decl: dict, where: str, path: list[str]) -> None:
         k = decl.get(key)
         if not isinstance(k, Key):
             continue
-        if k.rule is not None and isinstance(value, (int, float)) and not k.rule.ok(value):
+        if k.rule is not None and isinstance(value, (int, float, str)) and not k.rule.ok(value):
             raise ConfigError(f"{_label(where, [*path, key])} = {value!r}: must be {k.rule.text}")
         inner = _inner(k.type)
         for item in value if isinstance(value, list) else [value]:

@@ -99,7 +99,8 @@ def _validated_rows(model, sets) -> np.ndarray:
     for s in sets:
         missing = [n for n in names if n not in s.values]
         if missing:
-            raise ParameterError(f"parameter set {s.name!r} lacks {missing} required by {model.name} ({model.variant})")
+            raise ParameterError(f"{s.name}: parameters.{missing[0]} is required: {model.name} ({model.variant}) uses "
+                                 f"{', '.join(missing)}, which the set does not give")
     P = np.array([[s.values[n] for n in names] for s in sets], dtype=float).reshape(len(sets), len(names))
     check_physical(model, sets, P)
     return P
@@ -226,7 +227,7 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     if is_file(name) or (name in system.parameter_files and system.ref):  # a user's file (shipped ones: the tests)
         validate(data, _declarations.setdefault((system.reference, system.definition), declaration(system)), where)
     if "variant" in data and data["variant"] not in system.variants:
-        raise unknown_key_error(ConfigError, f"variant in {where}", data["variant"], list(system.variants))
+        raise unknown_key_error(ConfigError, f"{where}: variant", data["variant"], list(system.variants))
     if not isinstance(data.get("parameters"), dict):
         raise ConfigError(f"{where}: needs a [parameters] table (name = {{ value = ..., unit = ..., source = ... }})")
     base = load_parameter_set(system, data["base"]) if "base" in data else None
@@ -237,20 +238,22 @@ def load_parameter_set(system, name: str) -> ParameterSet:
     for key, entry in data["parameters"].items():
         spec = system.spec(key)
         if entry.get("unit") != spec.unit:
-            got = "no unit" if "unit" not in entry else f"unit = {entry['unit']!r}"
-            raise ParameterError(f"{key} in {where}: {got}; {system.id} declares {key} in {spec.unit!r}")
+            got = "is required" if "unit" not in entry else f"= {entry['unit']!r}"
+            raise ParameterError(f"{where}: parameters.{key}.unit {got}: must be {spec.unit!r}, the unit {system.id} "
+                                 f"declares for {key}")
         if "from" in entry:
             if entry["from"] != "motor-characterization":
-                raise ConfigError(f"{key}.from = {entry['from']!r} in {where}: only 'motor-characterization' is known")
+                raise ConfigError(f"{where}: parameters.{key}.from = {entry['from']!r}: must be "
+                                  "'motor-characterization' (the only source known)")
             method = entry.get("method", "origin")
             if method not in METHODS:
-                raise unknown_key_error(ConfigError, f"{key}.method in {where}", method, list(METHODS))
+                raise unknown_key_error(ConfigError, f"{where}: parameters.{key}.method", method, list(METHODS))
             if derived is None:
                 derived = characterize()
             values[key] = derived.parameters(method)[key]
         else:
             if "value" not in entry:
-                raise ParameterError(f"{key} in {where}: give its value (or from = 'motor-characterization')")
+                raise ParameterError(f"{where}: parameters.{key}.value is required (or from = 'motor-characterization')")
             values[key] = float(entry["value"])
         units[key], sources[key] = spec.unit, entry.get("source", "")
     return ParameterSet(str(name), system.id, values, units, sources, data.get("description", ""),

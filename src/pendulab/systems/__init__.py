@@ -7,7 +7,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from pendulab.errors import ModelError, unknown_key_error
+from pendulab.errors import ModelError, named, unknown_key_error
 from pendulab.params import linear_model_names, load_linear_model, variant_of
 from pendulab.plants import Plant
 from pendulab.systems.base import Model, ParamSpec, System
@@ -41,17 +41,34 @@ def get_system(name: str) -> System:
                             list(SYSTEMS) + linear_model_names())
 
 
-def resolve(name: str, parameter_set: str | None = None, variant: str | None = None, **options):
+CLI_LABELS = {"name": "model", "parameter_set": "--set", "variant": "variant"}  # as the command line names them
+
+
+def resolve(name: str, parameter_set: str | None = None, variant: str | None = None, labels: dict = CLI_LABELS,
+            **options):
     """A plant by name: a system bound to a parameter set (a shipped set's name or the path of a parameter
-    file; model options passed on), or a shipped linear model."""
+    file; model options passed on), or a shipped linear model. An error names the entry it comes from as
+    ``labels`` spell them (``name``, ``parameter_set``, ``variant``, each option; default: the command line's)."""
     if name in linear_model_names():
         if parameter_set is not None:
-            raise ModelError(f"--set = {parameter_set!r}: {name} is a printed linear model and has no parameter sets")
+            raise ModelError(f"{labels['parameter_set']} = {parameter_set!r}: {name} is a printed linear model and "
+                             "has no parameter sets")
         return load_linear_model(name)
-    system = get_system(name)
-    if parameter_set is not None and variant is None:
-        variant = variant_of(system, parameter_set)
-    return system.model(variant, **options).plant(parameter_set)
+    with named(labels["name"], name):
+        system = get_system(name)
+    for key, value in options.items():
+        if key not in system.options:
+            raise ModelError(f"{labels.get(key, key)} = {value!r}: {system.id} has no such option "
+                             f"(its options: {', '.join(system.options) or 'none'})")
+    if parameter_set is None:
+        with named(labels["variant"], variant):
+            return system.model(variant, **options).plant(None)
+    with named(labels["parameter_set"], parameter_set):
+        variant = variant or variant_of(system, parameter_set)
+    with named(labels["variant"], variant):
+        model = system.model(variant, **options)
+    with named(labels["parameter_set"], parameter_set):
+        return model.plant(parameter_set)
 
 
 __all__ = ["SYSTEMS", "System", "Model", "Plant", "ParamSpec", "get_system", "resolve", "load_mechanism"]

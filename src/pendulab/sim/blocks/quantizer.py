@@ -15,8 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.io.config import Key
+from pendulab.io.config import Key, Rule
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
+
+
+PPR = Rule(lambda v: v >= 1, "a whole number >= 1")
+DECODING = Rule(lambda v: v in (1, 2, 4), "1, 2 or 4 (quadrature counts x1, x2 or x4)")
 
 
 @dataclass(frozen=True)
@@ -30,9 +34,8 @@ class Encoder:
     decoding: int = 4
 
     def __post_init__(self):
-        check_number(self.ppr, "encoder ppr", "a whole number >= 1", lambda v: v >= 1, whole=True)
-        check_number(self.decoding, "encoder decoding", "1, 2 or 4 (quadrature counts x1, x2 or x4)",
-                     lambda v: v in (1, 2, 4), whole=True)
+        check_number(self.ppr, "encoder ppr", PPR.text, PPR.ok, whole=True)
+        check_number(self.decoding, "encoder decoding", DECODING.text, DECODING.ok, whole=True)
 
     @property
     def resolution(self) -> float:
@@ -57,8 +60,8 @@ class Quantizer(Block):
     keyword = "encoder"
     schema = {"sensors": {
         "encoder_ppr": Key(int, "encoder pulses per revolution: angle channels are rounded to the nearest count "
-                                "(no quantization without it)", "1/rev"),
-        "decoding": Key(int, "edges counted per pulse (quadrature x4, x2 or x1)", "", 4),
+                                "(no quantization without it)", "1/rev", rule=PPR),
+        "decoding": Key(int, "edges counted per pulse (quadrature x4, x2 or x1)", "", 4, rule=DECODING),
     }}
     hooks = {"sample": quantize}
 
