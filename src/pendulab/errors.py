@@ -58,6 +58,6 @@ def named(field: str, value):
     try:
         yield
     except PendulabError as e:
-        if str(e).startswith((field, str(value))) or isinstance(e, SimulationError):
+        if str(e).startswith(field) or (str(value) and str(e).startswith(str(value))) or isinstance(e, SimulationError):
             raise
         raise type(e)(f"{field} = {value!r}: {e}") from e

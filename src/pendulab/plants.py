@@ -94,9 +94,13 @@ class Plant:
         if ev[0] > 1e-12 * max(ev[-1], np.finfo(float).tiny):
             return
         weak = [self.state_names[i] for i in np.flatnonzero(np.abs(vec[:, 0]) > 0.3)]
+        heavy = [self.state_names[i] for i in np.flatnonzero(np.abs(vec[:, -1]) > 0.3) if self.state_names[i] not in weak]
+        beside = f" next to {', '.join(heavy)}" if heavy else ""
         raise EquilibriumError(f"the mass matrix of {self.name} at x = {np.round(x, 6).tolist()} is singular "
                                f"(eigenvalues {[float(f'{e:.3g}') for e in ev]}): {', '.join(weak)} moves no mass "
-                               "or inertia; give the bodies beyond that joint a positive mass or inertia")
+                               f"or inertia{beside}; give the bodies beyond that joint a positive mass or inertia"
+                               + (f", or look for a mass or inertia out of scale behind {', '.join(heavy)}"
+                                  if heavy else ""))
 
     def jacobians(self, x, u=None) -> tuple[np.ndarray, np.ndarray]:
         return self.compiled.jacobians(x, u, self.p)

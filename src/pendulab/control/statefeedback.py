@@ -108,11 +108,16 @@ def _riccati(solve, what: str, A, B, Q, R):
     try:
         return solve(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError, ArithmeticError) as e:
-        scale = np.abs(np.concatenate([np.diag(Q), np.diag(R)]))
+        def decades(*arrays):
+            v = np.abs(np.concatenate([np.ravel(a) for a in arrays]))
+            v = v[np.isfinite(v) & (v > 0)]
+            return np.log10(v.max() / v.min()) if v.size else 0.0
+
+        weights, plant = decades(np.diag(Q), np.diag(R)), decades(A, B)
+        blame = (f"weights spanning {weights:.0f} decades are numerically extreme" if weights >= plant else
+                 f"the model's A and B span {plant:.0f} decades: a parameter far out of scale?")
         raise DesignError(f"{what}: the Riccati equation has no finite solution for Q = diag({np.diag(Q).tolist()}), "
-                          f"R = diag({np.diag(R).tolist()}) ({e}); weights spanning "
-                          f"{np.log10(scale.max() / max(scale[scale > 0].min(), 1e-300)):.0f} decades are "
-                          "numerically extreme") from e
+                          f"R = diag({np.diag(R).tolist()}) ({e}); {blame}") from e
 
 
 def lqr(lin, Q, R) -> StateFeedback:

@@ -37,6 +37,7 @@ declare them.
 from __future__ import annotations
 
 import tomllib
+from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -209,7 +210,8 @@ def build(config, name: str | None = None) -> Setup:
         R = parse_matrix(ctrl_cfg.get("R", 1.0), plant.nu, "controller.R")
         check_weights(Q, R, plant.nx, plant.nu, names=("controller.Q", "controller.R"))
         delay = _design_delay(cfg, kind)
-        controller = dlqr(design_model, Q, R, dt, delay) if kind == "dlqr" else lqr(design_model, Q, R)
+        with named("actuator.delay_samples", delay) if delay else nullcontext():
+            controller = dlqr(design_model, Q, R, dt, delay) if kind == "dlqr" else lqr(design_model, Q, R)
         if kind == "pfl":
             controller = pfl(plant, design_model, controller)
     elif kind == "place":

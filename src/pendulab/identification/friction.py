@@ -280,4 +280,4 @@ def read_log(path, positions, inputs):
         raise ConfigError(f"{path}: missing column(s) {missing}; the header is {list(cols)}")
     return check_record(cols["t"], np.column_stack([cols[n] for n in names]),
                         np.column_stack([cols[n] for n in inputs]),
-                        names=(f"positions {names}", f"inputs {list(inputs)}"))
+                        names=(f"positions {names}", f"inputs {list(inputs)}"), where=str(path))

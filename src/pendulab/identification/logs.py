@@ -63,7 +63,7 @@ def read_record(path, plant, inputs=None, outputs=None, current: str | None = No
         cols = read_columns(path, ("t", *outputs, *inputs))
         t, y, u = check_record(cols["t"], np.column_stack([cols[n] for n in outputs]),
                                np.column_stack([cols[n] for n in inputs]),
-                               names=(f"outputs {list(outputs)}", f"inputs {list(inputs)}"))
+                               names=(f"outputs {list(outputs)}", f"inputs {list(inputs)}"), where=str(path))
         names = tuple(outputs)
     else:
         t, y, u = read_log(path, plant.output_names, inputs)
@@ -74,7 +74,7 @@ def read_record(path, plant, inputs=None, outputs=None, current: str | None = No
     i = None
     if current:
         cols = read_columns(path, ("t", current))
-        i = check_record(cols["t"], cols[current][:, None], names=(f"current {current!r}",))[1][:, 0]
+        i = check_record(cols["t"], cols[current][:, None], names=(f"current {current!r}",), where=str(path))[1][:, 0]
     return Record(t, y, u, names, i)
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulab.errors import ConfigError, ModelError, ParameterError, unknown_key_error
+from pendulab.errors import ConfigError, ModelError, ParameterError, named, unknown_key_error
 from pendulab.identification.motor import METHODS, characterize
 from pendulab.io.config import Key, Mapping, read_toml, validate
 from pendulab.plants import LinearModel
@@ -230,7 +230,10 @@ def load_parameter_set(system, name: str) -> ParameterSet:
         raise unknown_key_error(ConfigError, f"{where}: variant", data["variant"], list(system.variants))
     if not isinstance(data.get("parameters"), dict):
         raise ConfigError(f"{where}: needs a [parameters] table (name = {{ value = ..., unit = ..., source = ... }})")
-    base = load_parameter_set(system, data["base"]) if "base" in data else None
+    base = None
+    if "base" in data:
+        with named(f"{where}: base", data["base"]):
+            base = load_parameter_set(system, data["base"])
     values = dict(base.values) if base else {}
     units = dict(base.units) if base else {}
     sources = dict(base.sources) if base else {}
