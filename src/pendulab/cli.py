@@ -639,8 +639,12 @@ def animate(
             say(f"writing {html}")
             console.print(f"wrote {write_html(fr, html)}")
     for path in (p for p in (mp4, gif) if p):
-        with _progress(f"rendering {path}", len(fr.t)) as update:
-            written = write_movie(fr, path, fps=fps, progress=update)
+        try:
+            with _progress(f"rendering {path}", len(fr.t)) as update:
+                written = write_movie(fr, path, fps=fps, progress=update)
+        except KeyboardInterrupt:
+            err_console.print(f"animate interrupted: {path} not written (a file listed as written above is complete)")
+            raise typer.Exit(130) from None
         console.print(f"wrote {written}")
 
 
