@@ -145,7 +145,8 @@ def divergence_line() -> str:
             "loop leaves the region where the linearization holds, and diverges.")
 
 
-def sections() -> str:
+def design_tables() -> str:
+    """A, B, the LQR gain, the closed-loop eigenvalues and the PFL gains of both pendulums (thesis B eqs. 94-100)."""
     out = []
     for name in ("fivebar-spherical", "fivebar-compound"):
         lin, K, P = fivebar_design(name, "cicese2020")
@@ -162,9 +163,13 @@ def sections() -> str:
             "PFL outer-loop gains Λ = [Λ1 Λ2] (actuated rows of A) and Λ3 (actuated rows of B; eqs. 99-100):",
             table(P.Lam, lin.state_names), table(P.Lam3, lin.input_names),
         ]
-    return "\n\n".join(out) + "\n"
+    return "\n\n".join(out)
+
+
+def sections() -> list[str]:
+    """The page's generated parts, in its order."""
+    return [design_tables(), printed_model_table(), divergence_line(), experiments_table().rstrip()]  # page order
 
 
 if __name__ == "__main__":
-    print(sections())
-    print(experiments_table())
+    print(*sections(), sep="\n\n")

@@ -94,8 +94,23 @@ def identification_table() -> str:
     return "\n".join(rows)
 
 
+def delay_sweep_table() -> str:
+    """`pendulab montecarlo furuta-delay --n 100 --vary actuator.delay_samples=0:5 --vary
+    controller.delay_aware=false,true`: the success rate of each design against the delay."""
+    from pendulab.experiment import montecarlo, sweep
+
+    cfg = experiment.load("furuta-delay")
+    varies = (sweep.parse_vary("actuator.delay_samples=0:5"), sweep.parse_vary("controller.delay_aware=false,true"))
+    rows = sweep.run(cfg, montecarlo.spec_from_config(cfg, n=100), varies).rows()
+    rate = {(r["actuator.delay_samples"], r["controller.delay_aware"]): r["success_rate"] for r in rows}
+    lines = ["| delay (samples) | plain: success | delay-aware: success |", "|---|---|---|"]
+    for d in varies[0].values:
+        lines.append(f"| {d} | {100 * rate[d, False]:.0f} % | {100 * rate[d, True]:.0f} % |")
+    return "\n".join(lines)
+
+
 def sections() -> list[str]:
-    return [design_table(), bridge_table(), motor_constants(), identification_table()]
+    return [bridge_table(), motor_constants(), design_table(), delay_sweep_table(), identification_table()]  # page order
 
 
 if __name__ == "__main__":

@@ -41,6 +41,16 @@ def _numbers(page):
     return mod
 
 
+def _generated():
+    """docs/generated.py: the marked regions of a page."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("generated", DOCS / "generated.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def test_motor_numbers():
     assert_in_doc(_numbers("furuta").motor_table())
     assert_in_doc("thesis's own (F §3.2.1: R = 9.6172 Ω, km = 0.09501 N·m/A)")
@@ -64,12 +74,8 @@ def test_printed_gain_balances_nonlinear_plant(furuta):
 
 
 @pytest.mark.slow
-def test_fivebar_tables_are_current():
+def test_fivebar_printed_set_lies_within_the_estimate():
     mod = _numbers("fivebar")
-    text = (Path(__file__).parents[1] / "docs" / "fivebar.md").read_text()
-    assert mod.sections() in text
-    assert mod.experiments_table() in text
-    assert mod.printed_model_table() in text and mod.divergence_line() in text
     p, ci = mod.estimate()  # the shipped set lies within the estimate's rounding interval
     shipped = resolve("fivebar-spherical", "cicese2020-printed").params.values
     assert all(abs(shipped[n] - v) <= c for n, v, c in zip(mod.ESTIMATED, p, ci))
@@ -110,12 +116,11 @@ def test_the_printed_set_recovers_from_the_thesis_state():
 def test_performance_page_shows_the_recorded_bench_run():
     """docs/performance.md's current table is docs/performance.json's run, as docs/performance_numbers.py prints it."""
     text = (DOCS / "performance.md").read_text()
-    for section in _numbers("performance").sections():
-        assert section in text
+    assert _generated().regions(text, "performance") == _numbers("performance").sections()
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("page", ["observers", "swingup", "rig", "furuta", "mechanisms"])
+@pytest.mark.parametrize("page", ["observers", "swingup", "rig", "furuta", "mechanisms", "fivebar"])
 def test_generated_tables_are_current(page):
     """Each page's script, run in a fresh interpreter as a user runs it, so that docs/numeric_env.py pins the
     numeric kernels before NumPy loads."""
@@ -127,5 +132,24 @@ def test_generated_tables_are_current(page):
             f"print(json.dumps(runpy.run_path({str(DOCS / f'{page}_numbers.py')!r})['sections']()))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     text = (DOCS / f"{page}.md").read_text()
-    for section in json.loads(out.splitlines()[-1]):
-        assert section in text
+    assert _generated().regions(text, page) == json.loads(out.splitlines()[-1]), \
+        f"docs/{page}.md is stale: .venv/bin/python docs/generated.py {page}"
+
+
+def test_prose_values_derived_from_the_parameter_sets():
+    """The parameter values the pages quote in words, as the shipped sets give them."""
+    furuta = resolve("furuta", "unam2020").params.values
+    swingup = (DOCS / "swingup.md").read_text()
+    assert f"the pendulum ({furuta['m2']:g} kg at {furuta['lc2']:.3f} m)" in swingup
+    assert (f"24 V · km/R = 24 · {furuta['km']:.5g}/{furuta['R']:.5g} = {24 * furuta['km'] / furuta['R']:.3f} N·m"
+            in swingup.replace("\n  ", " "))
+    fivebar = resolve("fivebar", "cicese2020").params.values
+    assert f"(l1 = {100 * fivebar['l1']:.0f} cm, l5 = {100 * fivebar['l5']:.1f} cm)" in swingup.replace("\n", " ")
+
+
+def test_fivebar_page_gives_the_open_loop_poles_of_table_1():
+    """The overdamped pendulum of Table 1: the pendulum's stable open-loop pole (the second fastest) and the
+    unstable one."""
+    ev = np.sort(np.linalg.eigvals(linearize(resolve("fivebar-spherical", "cicese2020"), "upright").A).real)
+    text = (DOCS / "fivebar.md").read_text().replace("\n", " ")
+    assert f"near −{-ev[1]:.0f} and +{ev[-1]:.2f} rad/s" in text
