@@ -120,3 +120,16 @@ def test_bad_swing_up_input(swingup):
         balance = swingup.controller.balance
         estimate_roa(balance.S, balance.x_eq, converges(swingup.plant, balance, u_limits=(-0.01, 0.01)),
                      levels=[1e3, 1e4], samples=8, cyclic=swingup.controller.cyclic)
+
+
+def test_region_of_attraction_sees_the_saturation_however_the_file_gives_it():
+    """[actuator] limit = 24 and u_min, u_max = -24, 24 are one saturation: the hand-over level is estimated
+    with it either way (it was estimated without saturation when the file gave u_min and u_max)."""
+    def rho(actuator):
+        cfg = experiment.load("furuta-swingup")
+        cfg["actuator"] = actuator
+        return experiment.build(cfg).controller.rho_in
+
+    symmetric = rho({"limit": 24.0})
+    assert rho({"u_min": -24.0, "u_max": 24.0}) == symmetric
+    assert rho({}) != symmetric  # the saturation does move the estimate: the check above can fail

@@ -62,6 +62,7 @@ from pendulab.mechanics.friction import JointFriction
 from pendulab.sim import simulate
 from pendulab.sim.batch import converges
 from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.blocks.saturation import Saturation
 from pendulab.sim.loop import BLOCK_KEYWORDS, sample_count
 from pendulab.sim.result import settling_time
 from pendulab.systems import resolve
@@ -390,7 +391,7 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
     if "rho" in su:
         rho = float(su["rho"])
     else:
-        limits = (-float(act["limit"]), float(act["limit"])) if "limit" in act else None
+        limits = Saturation.from_config({"actuator": act})  # the loop's own saturation, however the file gives it
         if getattr(balance, "S", None) is None:
             raise ConfigError("swing_up without rho needs an LQR balancing controller: its Riccati solution P "
                               "measures the region of attraction")
