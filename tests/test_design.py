@@ -70,7 +70,7 @@ def test_uncontrollable_pair_is_rejected():
                                           r"not reach the mode at 2 \(b\); LQR"):
         lqr(lin, np.eye(2), 1.0)
     with pytest.raises(DesignError, match="not observable"):
-        luenberger(lin.__class__(**{**lin.__dict__, "C": np.array([[1.0, 0.0]])}), [-1.0, -2.0])
+        luenberger(lin.__class__(**{**lin.__dict__, "C": np.array([[1.0, 0.0]]), "D": np.zeros((1, 1))}), [-1.0, -2.0])
 
 
 def test_the_parameter_behind_an_uncontrollable_pair_is_named():
@@ -168,3 +168,40 @@ def test_linear_model_is_a_named_python_control_system(furuta):
     assert abs(free.outputs[1, -1]) < 1e-4
     with pytest.raises(DesignError, match="discrete design"):
         lin.closed_loop(dlqr(lin, np.eye(4), 1.0, 1e-3))
+
+
+def test_designs_take_a_python_control_statespace():
+    """pl.lqr, dlqr, place and luenberger accept a continuous control.StateSpace, with python-control's result."""
+    import control
+
+    import pendulab as pl
+
+    lin = linearize(resolve("furuta", "unam2020"), "upright")
+    sys = lin.ss()
+    Q = np.diag([100.0, 100.0, 1.0, 1.0])
+    K, _, _ = control.lqr(sys, Q, 1.0)
+    assert np.array_equal(pl.lqr(sys, Q, 1.0).K, K) and np.array_equal(pl.lqr(lin, Q, 1.0).K, K)
+    assert np.array_equal(pl.dlqr(sys, Q, 1.0, 0.005).K, pl.dlqr(lin, Q, 1.0, 0.005).K)
+    assert np.allclose(np.sort(pl.place(sys, [-1, -2, -3, -4]).closed_loop_eigenvalues.real), [-4, -3, -2, -1])
+    assert np.array_equal(pl.luenberger(sys, [-40, -45, -50, -55]).L, pl.luenberger(lin, [-40, -45, -50, -55]).L)
+    with pytest.raises(DesignError, match=r"dt = 0.01: a discrete StateSpace"):
+        pl.lqr(control.c2d(sys, 0.01), Q, 1.0)
+    with pytest.raises(DesignError, match=r"Plant: a design needs .*linearize it first"):
+        pl.lqr(resolve("furuta", "unam2020"), Q, 1.0)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"B": np.ones((3, 2))}, r"B has shape \(3, 2\): must have 4 rows, as A is 4×4"),
+    ({"A": np.ones((4, 3))}, r"A has shape \(4, 3\): must be square"),
+    ({"C": np.ones((2, 3))}, r"C has shape \(2, 3\): must be 2×4"),
+    ({"x_eq": np.zeros(3)}, r"x_eq has shape \(3,\): must be 4"),
+    ({"A": np.full((4, 4), np.nan)}, r"A = .*: every entry must be a finite number"),
+    ({"input_names": ("u",)}, r"input_names = \['u'\]: needs 2 names"),
+])
+def test_a_linear_model_of_inconsistent_shapes_is_refused(change, match):
+    from pendulab.plants import LinearModel
+
+    args = {"A": np.eye(4), "B": np.ones((4, 2)), "C": np.eye(2, 4), "D": np.zeros((2, 2)), "x_eq": np.zeros(4),
+            "u_eq": np.zeros(2), "state_names": tuple("abcd"), "input_names": ("u", "v")}
+    with pytest.raises(DesignError, match=match):
+        LinearModel(**{**args, **change})

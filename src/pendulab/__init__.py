@@ -6,7 +6,8 @@ is defined, see the API reference):
 - plants: :func:`resolve`, :func:`get_system`, :class:`Plant`, :class:`LinearModel`;
 - analysis: :func:`linearize`, :func:`controllability`, :func:`observability`, :func:`estimate_roa`;
 - design: :func:`lqr`, :func:`dlqr`, :func:`place`, :func:`pfl`, :func:`energy_swing_up`,
-  :func:`supervisor`, :func:`luenberger`, :func:`sliding_mode`, :func:`nonlinear_luenberger`;
+  :func:`supervisor`, :func:`luenberger`, :func:`sliding_mode`, :func:`nonlinear_luenberger` (the linear
+  designs take a :class:`LinearModel` or a continuous ``control.StateSpace``);
 - simulation: :func:`simulate`, :func:`simulate_batch`, :func:`simulate_reference`,
   :func:`observe`, :class:`Encoder`, :class:`Link`, :class:`BatchMetric`, :class:`UserController`,
   :class:`UserObserver`;

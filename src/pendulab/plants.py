@@ -181,6 +181,7 @@ class LinearModel:
     input_units: tuple[str, ...] = ()  # SI unit per input ("" when unknown)
 
     def __post_init__(self):
+        self._check_shapes()
         if not self.state_units:
             n = self.nx // 2 if self.nx % 2 == 0 else 0
             q = ["rad" if i in self.angles else "" for i in range(n)]
@@ -188,6 +189,51 @@ class LinearModel:
             object.__setattr__(self, "state_units", tuple(units))
         if not self.input_units:
             object.__setattr__(self, "input_units", ("",) * self.nu)
+
+    def _check_shapes(self) -> None:
+        """A n×n, B n×m, C p×n, D p×m, x_eq n, u_eq m, one name per state and input; finite entries."""
+        for name in ("A", "B", "C", "D", "x_eq", "u_eq"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        A, B, C, D = self.A, self.B, self.C, self.D
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise DesignError(f"{self.name}: A has shape {A.shape}: must be square (n×n)")
+        n = A.shape[0]
+        if not np.all(np.isfinite(A)):
+            raise DesignError(f"{self.name}: A = {A.tolist()}: every entry must be a finite number")
+        m = B.shape[1] if B.ndim == 2 else -1
+        p = C.shape[0] if C.ndim == 2 else -1
+        for what, M, shape in (("B", B, (n, m)), ("C", C, (p, n)), ("D", D, (p, m)), ("x_eq", self.x_eq, (n,)),
+                               ("u_eq", self.u_eq, (m,))):
+            if M.shape != shape or min(shape) < 0:
+                rule = (f"must have {n} rows, as A is {n}×{n}" if what == "B" else
+                        f"must be {'×'.join(map(str, shape))} for A {n}×{n}, B {n}×{m}" if min(shape) >= 0 else
+                        "must be a matrix")
+                raise DesignError(f"{self.name}: {what} has shape {M.shape}: {rule}")
+            if not np.all(np.isfinite(M)):
+                raise DesignError(f"{self.name}: {what} = {M.tolist()}: every entry must be a finite number")
+        for what, names, size in (("state_names", self.state_names, n), ("input_names", self.input_names, m)):
+            if len(names) != size:
+                raise DesignError(f"{self.name}: {what} = {list(names)}: needs {size} names")
+
+    @classmethod
+    def of(cls, model) -> "LinearModel":
+        """``model`` as a LinearModel: itself, or a continuous ``control.StateSpace`` (its deviation model
+        about zero, with its state and input labels)."""
+        if isinstance(model, cls):
+            return model
+        if all(hasattr(model, k) for k in ("A", "B", "C", "D", "dt")) and not isinstance(model, Plant):
+            if model.dt not in (0, None):
+                raise DesignError(f"{getattr(model, 'name', 'the system')}: dt = {model.dt}: a discrete StateSpace; "
+                                  "give the continuous model (pendulab designs for a sample period with dt=)")
+            A, B = np.asarray(model.A, float), np.asarray(model.B, float)
+            labels = lambda attr, n, x: tuple(getattr(model, attr, None) or (f"{x}{i}" for i in range(n)))  # noqa: E731
+            return cls(A, B, np.asarray(model.C, float), np.asarray(model.D, float), np.zeros(A.shape[0]),
+                       np.zeros(B.shape[1]), labels("state_labels", A.shape[0], "x"),
+                       labels("input_labels", B.shape[1], "u"), name=getattr(model, "name", "") or "statespace",
+                       source="a control.StateSpace")
+        hint = "; linearize it first: pl.linearize(plant, 'upright')" if isinstance(model, Plant) else ""
+        raise DesignError(f"{type(model).__name__}: a design needs a pendulab LinearModel (pl.linearize) or a "
+                          f"continuous control.StateSpace{hint}")
 
     @property
     def reference(self) -> str:

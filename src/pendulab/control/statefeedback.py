@@ -23,6 +23,7 @@ import numpy as np
 from pendulab.analysis.linearize import parameter_behind
 from pendulab.analysis.lti import controllability, weakest_mode
 from pendulab.errors import DesignError
+from pendulab.plants import LinearModel
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,8 @@ def _riccati(solve, what: str, A, B, Q, R):
 
 
 def lqr(lin, Q, R) -> StateFeedback:
-    """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel)."""
+    """Continuous LQR: minimizes ∫ δxᵀQδx + δuᵀRδu dt on ``lin`` (a LinearModel or a control.StateSpace)."""
+    lin = LinearModel.of(lin)
     Q, R = check_weights(Q, R, lin.nx, lin.nu)
     _check_controllable(lin.A, lin.B, "LQR", lin)
     K, S, E = _riccati(_care_gain, "LQR", lin.A, lin.B, Q, R)
@@ -191,6 +193,7 @@ DELAY_AWARE_STATES = 2000  # the largest augmented state a delay-aware design so
 def dlqr(lin, Q, R, dt: float, delay_samples: int = 0) -> StateFeedback:
     """Discrete LQR at period ``dt`` minimizing the continuous cost of ``Q``, ``R`` (Van Loan) on the
     ZOH-sampled model, with ``delay_samples`` samples of input delay; eigenvalues are ``z``-plane."""
+    lin = LinearModel.of(lin)
     if not (dt > 0 and np.isfinite(dt)):
         raise DesignError(f"dt = {dt!r}: sample period must be a finite number > 0 s")
     d = delay_samples
@@ -264,6 +267,7 @@ def place_gain(A, B, poles, field: str) -> np.ndarray:
 
 def place(lin, poles) -> StateFeedback:
     """Pole placement: eigenvalues of ``A − B K`` at ``poles`` (rad/s)."""
+    lin = LinearModel.of(lin)
     poles = check_poles(poles, lin.nx, lin.B.shape[1], "poles")
     _check_controllable(lin.A, lin.B, "pole placement", lin)
     K = place_gain(lin.A, lin.B, poles, "poles")

@@ -17,6 +17,7 @@ import numpy as np
 from pendulab.analysis.lti import observability
 from pendulab.control.statefeedback import check_poles, discretize, eig_pairs, place_gain
 from pendulab.errors import DesignError
+from pendulab.plants import LinearModel
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,9 @@ class LuenbergerObserver:
 
 
 def luenberger(lin, poles, *, dt: float | None = None, C=None) -> LuenbergerObserver:
-    """Observer gain by placement on the dual; ``dt`` given ⇒ discrete design with z = e^{s·dt}."""
+    """Observer gain by placement on the dual; ``dt`` given ⇒ discrete design with z = e^{s·dt}; ``lin`` a
+    LinearModel or a control.StateSpace."""
+    lin = LinearModel.of(lin)
     C = lin.C if C is None else np.atleast_2d(np.asarray(C, float))
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise DesignError(f"dt = {dt!r}: the sample period must be a finite number > 0 s")
