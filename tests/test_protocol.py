@@ -29,7 +29,7 @@ messages = st.one_of(
     st.builds(Hello, st.integers(1, 100_000), st.lists(u32, min_size=1, max_size=8).map(tuple),
               st.sampled_from(["voltage", "duty"]), f32, u16),
     st.builds(Measurement, u32, st.lists(st.integers(-2**31, 2**31 - 1), max_size=16).map(tuple),
-              st.integers(0, 255), u16),
+              st.integers(0, 255), u16, u16),
     st.builds(Command, f32, u16, u16),
     st.builds(Fault, st.integers(0, 255), u16),
     st.builds(Stop, u16),
@@ -96,14 +96,14 @@ def test_rejections_are_counted_by_reason():
     other[-2:] = struct.pack("<H", crc16(bytes(other[:-2])))
     assert decoder.feed(b"\x00" + cobs_encode(bytes(other)) + b"\x00") == []
     assert decoder.rejected == {"protocol version , this host speaks": 1}
-    with pytest.raises(ValueError, match="protocol version 2, this host speaks 1"):
+    with pytest.raises(ValueError, match=f"protocol version {VERSION + 1}, this host speaks {VERSION}"):
         decode_packet(bytes(other))
 
 
 @pytest.mark.parametrize("message, match", [
     (Command(1.0, 2**16), r"does not fit its wire type"),
     (Hello(1000, (1,), "current"), r"input_kind = 'current': must be one of voltage, duty"),
-    (Measurement(0, tuple(range(70))), r"body of 285 bytes, at most 255"),
+    (Measurement(0, tuple(range(70))), r"body of 287 bytes, at most 255"),
     ("hello", r"not a protocol message"),
 ])
 def test_unencodable_messages_are_clear_errors(message, match):

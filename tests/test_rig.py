@@ -135,9 +135,12 @@ def test_the_board_trips_its_watchdog_exactly_when_the_host_goes_quiet():
                 port.write(protocol.encode(protocol.Command(1.0, m.seq)))
                 answered.append(m.seq)
     fault = next(m for m in got if isinstance(m, protocol.Fault))
-    assert fault.code == 1 and fault.seq == answered[-1] + 1 + 20
+    assert fault.code == 1 and fault.seq == 0  # the board's first FAULT
     flagged = [m.seq for m in got if isinstance(m, protocol.Measurement) and m.faults & 1]
-    assert flagged[0] == fault.seq and flagged == list(range(fault.seq, flagged[-1] + 1))
+    assert flagged[0] == answered[-1] + 1 + 20 and flagged == list(range(flagged[0], flagged[-1] + 1))
+    measured = [m for m in got if isinstance(m, protocol.Measurement)]
+    assert [m.accepted for m in measured[1:6]] == answered[:5]  # each took the answer to the one before
+    assert all(m.accepted == protocol.NONE for m in measured[6:])
 
 
 def test_the_host_refuses_a_board_at_another_rate(rig200):
@@ -197,9 +200,9 @@ def test_host_exits_with_the_fault_when_it_stops_answering(rig200, tmp_path):
                     port.write(protocol.encode(protocol.Command(1.0, m.seq)))
                     answered, seen = answered + 1, max(m.seq for m in msgs if isinstance(m, protocol.Measurement))
         fault = next(m for m in got if isinstance(m, protocol.Fault))
-        assert fault.code == 1 and 9 <= fault.seq - seen <= 10 + 3  # 10 samples after the last command went out
         flagged = [m for m in got if isinstance(m, protocol.Measurement) and m.faults & 1]
-        assert flagged and min(m.seq for m in flagged) == fault.seq
+        assert fault.code == 1 and fault.seq == 0  # the board's first FAULT
+        assert flagged and 9 <= min(m.seq for m in flagged) - seen <= 10 + 3  # 10 samples after the last command
         port.write(protocol.encode(protocol.Stop()))
         port.close()
         assert proc.wait(timeout=20) == 0
@@ -211,10 +214,10 @@ def test_host_says_what_is_wrong_with_the_port(tmp_path):
     r = cli("rig", "run", "furuta-rig", "--port", "/dev/does-not-exist", "--duration", "1", "--out",
             str(tmp_path / "a"), check=False)
     assert r.returncode == 2 and "/dev/does-not-exist" in r.stderr and not (tmp_path / "a").exists()
-    other = Pty()  # a peer that speaks version 2
+    other = Pty()  # a peer that speaks the next version
     frame = protocol.encode(protocol.Hello(1000, (8000, 8000)))
     packet = bytearray(protocol.cobs_decode(frame[1:-1])[:-2])
-    packet[0] = 2
+    packet[0] = protocol.VERSION + 1
     bad = b"\x00" + protocol.cobs_encode(bytes(packet) + protocol.CRC.pack(protocol.crc16(bytes(packet)))) + b"\x00"
     announcing = threading.Event()
 
@@ -270,3 +273,17 @@ def test_host_reports_a_lost_link_and_keeps_the_log(rig200, tmp_path):
     log = read_columns(tmp_path / "run" / "rig_log.csv")
     # on a loaded machine the board may be gone before the first sample: a log of no rows is a good one too
     assert s["ended"].startswith("link lost") and not s["success"] and log["k"].size == s["samples"]
+
+
+@pytest.mark.slow
+def test_a_run_that_fails_its_check_exits_1_as_simulate_does(rig200, tmp_path):
+    strict = tmp_path / "strict.toml"
+    strict.write_text(rig200.read_text().replace("final_deviation_below = 0.0175", "final_deviation_below = 1e-12"))
+    proc, device = emulator(strict)
+    try:
+        out = cli("rig", "run", str(strict), "--port", device, "--duration", "1", "--out", str(tmp_path / "run"),
+                  check=False)
+    finally:
+        proc.wait(timeout=20)
+    assert out.returncode == 1 and "the run failed its check: final deviation" in out.stderr
+    assert (tmp_path / "run" / "rig_log.csv").exists() and (tmp_path / "run" / "summary.json").exists()

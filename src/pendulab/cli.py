@@ -761,7 +761,8 @@ def rig_run(
     json_out: bool = JsonOpt,
 ):
     """Run the experiment's observer and controller against a board: HELLO, one command per measurement, STOP;
-    every sample logged. Ctrl-C, a lost link or a board fault send STOP and write the log (exit 130, 1, 1)."""
+    every sample logged. Ctrl-C, a lost link or a board fault send STOP and write the log (exit 130, 1, 1); a
+    run that fails its check exits 1 too."""
     from pendulab import experiment  # deferred: CLI start-up
     from pendulab.io.outputs import atomic_write, stop_requested  # deferred: CLI start-up
     from pendulab.rig.host import run as run_host, write_log  # deferred: CLI start-up
@@ -791,6 +792,11 @@ def rig_run(
     if summary["ended"] != "completed":
         err_console.print(f"rig: {summary['ended']}; the log up to there is in {out}", markup=False, highlight=False)
         raise typer.Exit(INTERRUPTED if summary["ended"] == "interrupted" else 1)
+    if not summary["success"]:  # as `simulate` does on a failed check
+        err_console.print(f"rig: the run failed its check: final deviation {summary['final_deviation']:.4g} rad > "
+                          f"{summary['final_deviation_limit']:.4g} rad; the log is in {out}", markup=False,
+                          highlight=False)
+        raise typer.Exit(1)
 
 
 cache_app = typer.Typer(help="The generated-code cache ($PENDULAB_CACHE_DIR, default ~/.cache/pendulab).",

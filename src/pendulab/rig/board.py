@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.rig.protocol import FAULTS, Command, Decoder, Fault, Hello, Measurement, Stop, encode
+from pendulab.rig.protocol import FAULTS, NONE, Command, Decoder, Fault, Hello, Measurement, Sequence, Stop, encode
 from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.loop import prepare
 
@@ -69,21 +69,23 @@ class Board:
         self.fault = False
         self.k = 0
 
-    def hello(self) -> Hello:
+    def hello(self, seq: int = 0) -> Hello:
         supply = next((b.params.supply for b in self.drive if b.key == "pwm"), 24.0)
-        return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply))
+        return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply), seq)
 
-    def sample(self, command: float | None, timestamp_us: int) -> tuple[Measurement, np.ndarray, bool]:
-        """Read the encoders at sample k and apply ``command`` (None: none arrived) over period k, which
-        :meth:`advance` then integrates (a board sends its measurement before anything else). Returns the
-        measurement, the voltage applied over the period and whether the watchdog tripped now."""
+    def sample(self, command: float | None, timestamp_us: int, echo: int = NONE) -> tuple[Measurement, np.ndarray, bool]:
+        """Read the encoders at sample k and apply ``command`` (None: none arrived; ``echo``: the measurement it
+        answered) over period k, which :meth:`advance` then integrates (a board sends its measurement before
+        anything else). Returns the measurement, the voltage applied over the period and whether the watchdog
+        tripped now."""
         s, k = self.s, self.k
         s.k, s.x = k, self.x
         arrived = command is not None
         s.u = np.array([command], float) if arrived else self.held.copy()
-        was = self.fault
+        was, taken = self.fault, arrived
         if self.link is not None:
-            self.link.ref_link(self.z["link"], s, arrived)
+            lost = self.link.ref_link(self.z["link"], s, arrived)  # every sample: the twin's link may lose it
+            taken = arrived and not lost
             self.fault = bool(self.z["link"].Z[2] > 0)
         if arrived:
             self.held = np.array([command], float)
@@ -100,7 +102,8 @@ class Board:
         flags = (1 << (WATCHDOG - 1)) if self.fault else 0
         self.applied = u
         self.k += 1
-        return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF), u, self.fault and not was
+        accepted = echo & 0xFFFF if taken else NONE
+        return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF, accepted), u, self.fault and not was
 
     def advance(self) -> None:
         """The plant over the period of the latest sample, under the input applied then (the experiment's
@@ -221,14 +224,23 @@ class SimulatedPort:
     before: the rig's one sample of delay), sends its MEASUREMENT at once, and a FAULT when its watchdog
     trips. The host's computing takes no simulated time, so it meets every deadline unless it stops
     answering; ``lose_after = k``: the board goes silent after k measurements (a link lost exactly there).
+    ``tamper(message)``: what the board sends instead of each message (a message, a list of them, raw
+    bytes, or None: nothing), a misbehaving board for the host's tests.
     ``read`` waits as pyserial's does: up to ``timeout`` of simulated time for a first byte."""
 
-    def __init__(self, board: Board, clock: SimulatedClock, lose_after: int | None = None):
-        self.board, self.clock, self.lose_after = board, clock, lose_after
+    def __init__(self, board: Board, clock: SimulatedClock, lose_after: int | None = None, tamper=None):
+        self.board, self.clock, self.lose_after, self.tamper = board, clock, lose_after, tamper
         self.timeout, self.started, self.stopped = 0.0, None, False
         self.inbox, self.command, self.decoder = bytearray(), None, Decoder()
         self.announced = -1.0
+        self.hellos, self.faults = Sequence(), Sequence()
+        self.received: list = []  # every message the host sent, in order
         clock.waiting.append(self)
+
+    def _send(self, message) -> None:
+        out = message if self.tamper is None else self.tamper(message)
+        for m in out if isinstance(out, list) else [out]:
+            self.inbox += m if isinstance(m, (bytes, bytearray)) else b"" if m is None else encode(m)
 
     def _due(self) -> float:
         """When the board next writes: a HELLO (every 0.1 s until answered), a sample, or never."""
@@ -244,15 +256,15 @@ class SimulatedPort:
         """Everything the board does up to simulated time ``until``."""
         while (due := self._due()) <= until:
             if self.started is None:
-                self.inbox += encode(self.board.hello())
+                self._send(self.board.hello(self.hellos.next()))
                 self.announced = due
                 continue
-            k = self.board.k
-            m, _, tripped = self.board.sample(self.command, int(round((due - self.started) * 1e6)))
+            value, echo = (None, NONE) if self.command is None else (self.command.value, self.command.echo)
+            m, _, tripped = self.board.sample(value, int(round((due - self.started) * 1e6)), echo)
             self.command = None
-            self.inbox += encode(m)
+            self._send(m)
             if tripped:
-                self.inbox += encode(Fault(WATCHDOG, k & 0xFFFF))
+                self._send(Fault(WATCHDOG, self.faults.next()))
             self.board.advance()
 
     @property
@@ -270,10 +282,11 @@ class SimulatedPort:
     def write(self, data: bytes) -> int:
         self.run_until(self.clock.now)
         for m in self.decoder.feed(data):
+            self.received.append(m)
             if isinstance(m, Hello) and self.started is None:
                 self.started = self.clock.now  # sample 0 is now
             elif isinstance(m, Command):
-                self.command = m.value
+                self.command = m
             elif isinstance(m, Stop):
                 self.stopped = True
         return len(data)
@@ -295,11 +308,11 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
     import gc  # deferred: the emulator only
     import time  # deferred: the emulator only
 
-    decoder, hello = Decoder(), encode(board.hello())
+    decoder, hellos, faults = Decoder(), Sequence(), Sequence()
     say(f"announcing at {int(round(1 / board.dt))} Hz; waiting for a host")  # (the first message loads the printer)
     started = None
     while started is None and not stopped():  # announce until the host says HELLO
-        link.write(hello)
+        link.write(encode(board.hello(hellos.next())))
         deadline = time.perf_counter() + 0.1
         while started is None and time.perf_counter() < deadline and not stopped():
             for m in decoder.feed(link.read(deadline - time.perf_counter())):
@@ -309,7 +322,7 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
                     return {"samples": 0, "commands": 0, "stopped_by": "host"}
     say("host connected")
     started = first = time.perf_counter()  # the first sample is now: nothing slow (printing) comes between
-    dt, command, answered, trips, late, stale = board.dt, None, 0, 0, 0, 0
+    dt, command, answered, trips, late, stale, lost = board.dt, None, 0, 0, 0, 0, 0
     host_stop, stop_by = False, "signal"
     gc.collect()
     gc.disable()  # no collector pause inside the real-time loop
@@ -319,17 +332,19 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
             t_k = started + k * dt
             for msg in decoder.feed(link.read(0.0)):  # whatever arrived while the last sample was computed
                 if isinstance(msg, Command):
-                    command, answered, stale = msg.value, answered + 1, stale + (msg.echo != ((k - 1) & 0xFFFF))
+                    command, answered, stale = msg, answered + 1, stale + (msg.echo != ((k - 1) & 0xFFFF))
                 host_stop = host_stop or isinstance(msg, Stop)
             if (behind := time.perf_counter() - t_k) > dt:  # a late sample moves the schedule, as a missed interrupt
                 late += 1
                 started += behind
                 t_k += behind
-            m, _, tripped = board.sample(command, int((time.perf_counter() - first) * 1e6))  # the board's own clock
+            lost += command is None and k > 0  # the answer to the last measurement did not come in time
+            value, echo = (None, NONE) if command is None else (command.value, command.echo)
+            m, _, tripped = board.sample(value, int((time.perf_counter() - first) * 1e6), echo)  # the board's clock
             link.write(encode(m))
             if tripped:
                 trips += 1
-                link.write(encode(Fault(WATCHDOG, k & 0xFFFF)))
+                link.write(encode(Fault(WATCHDOG, faults.next())))
                 say(f"watchdog: no command for {board.link.params.watchdog} samples at sample {k}; 0 V, fault latched")
             board.advance()
             command = None
@@ -337,12 +352,13 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
             while not host_stop and (now := time.perf_counter()) < end:  # the latest command before the next sample
                 for msg in decoder.feed(link.read(end - now)):
                     if isinstance(msg, Command):
-                        command, answered, stale = msg.value, answered + 1, stale + (msg.echo != (k & 0xFFFF))
+                        command, answered, stale = msg, answered + 1, stale + (msg.echo != (k & 0xFFFF))
                     host_stop = host_stop or isinstance(msg, Stop)
     finally:
         gc.enable()
     if host_stop:
         stop_by = "host"
-    return {"samples": board.k, "commands": answered, "stale_commands": stale, "watchdog_trips": trips,
+    return {"samples": board.k, "commands": answered, "stale_commands": stale, "lost_commands": lost,
+            "watchdog_trips": trips,
             "late_samples": late,
             "stopped_by": stop_by, "rejected": dict(decoder.rejected)}

@@ -33,6 +33,12 @@ class HostLoop:
     def __init__(self, setup, duration: float | None = None):
         """``setup``: a built experiment (:func:`pendulab.experiment.build`); ``duration``: how long it will run
         (s; default: the experiment's), for the feed-forward table the controller reads."""
+        tables = [t for key, t in (("u_ff", "[excitation]"), ("disturbance", "[disturbance] or [uncertainty]"))
+                  if setup.loop.get(key) is not None]
+        if tables and duration and duration > setup.loop["duration"] * (1 + 1e-9):
+            raise ConfigError(f"--duration {duration:g}: longer than {setup.name}'s [simulation] duration = "
+                              f"{setup.loop['duration']:g} s, over which its {tables[0]} is given; give --duration <= "
+                              f"{setup.loop['duration']:g} or a longer [simulation] duration")
         loop = prepare(setup.plant, **{**setup.loop, **({"duration": duration} if duration else {})})
         blocks = tuple(b for b in loop.blocks if b.role in DECIDING)
         if not any(b.role == "observer" for b in blocks):
@@ -114,14 +120,54 @@ def open_port(port: str, baud: int):
         raise ConfigError(f"--port {port!r}: cannot open it ({e})") from None
 
 
+def check_hello(hello, setup, rate: int, channels: int, where: str) -> None:
+    """Refuse a board whose HELLO does not fit the experiment, with one line naming the field: its rate,
+    channel count, counts per revolution (against ``[sensors] encoder_ppr`` × ``decoding``) and supply
+    (against ``[actuator] supply_voltage``, and the input limit it must be able to give)."""
+    name = setup.name
+    if hello.rate_hz != rate:
+        raise ConfigError(f"{where}: the board samples at {hello.rate_hz} Hz, {name} at {rate} Hz "
+                          "([simulation] sample_rate must match)")
+    if len(hello.counts_per_rev) != channels:
+        raise ConfigError(f"{where}: the board sends {len(hello.counts_per_rev)} encoder channels, {name} measures "
+                          f"{channels}")
+    if any(c < 1 for c in hello.counts_per_rev):
+        raise ConfigError(f"{where}: HELLO counts_per_rev = {list(hello.counts_per_rev)}: must be >= 1 on every channel")
+    encoder = setup.loop.get("encoder")
+    if encoder is not None and any(c != encoder.ppr * encoder.decoding for c in hello.counts_per_rev):
+        raise ConfigError(f"{where}: the board counts {list(hello.counts_per_rev)} per revolution, {name} "
+                          f"{encoder.ppr * encoder.decoding} ([sensors] encoder_ppr × decoding must match)")
+    supply = hello.supply_voltage
+    if not (np.isfinite(supply) and supply > 0):
+        raise ConfigError(f"{where}: HELLO supply_voltage = {supply!r}: must be a finite number > 0 V")
+    pwm = setup.loop.get("pwm")
+    if pwm is not None and not np.isclose(supply, pwm[0], rtol=1e-3):
+        raise ConfigError(f"{where}: the board's supply is {supply:g} V, {name} assumes {pwm[0]:g} V "
+                          "([actuator] supply_voltage must match)")
+    limits = setup.loop.get("u_limits")
+    if limits is not None and np.max(np.abs(np.asarray(limits, float))) > supply * (1 + 1e-6):
+        top = np.max(np.abs(np.asarray(limits, float)))
+        raise ConfigError(f"{where}: {name} commands up to {top:g} V, beyond the board's {supply:g} V supply "
+                          "(lower [actuator] limit, or use a board with that supply)")
+
+
+def _counted(table: dict, key: str) -> None:
+    table[key] = table.get(key, 0) + 1
+
+
 def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None,
         clock=None):
-    """Connect (HELLO: version and rate checked), answer every measurement for ``duration`` s, send STOP.
+    """Connect (HELLO checked: :func:`check_hello`), answer every measurement for ``duration`` s, send STOP.
     Returns ``(rows, summary)``; ``rows`` holds every sample even when the run ends early (then ``summary``
     says why, and :class:`RigError` follows once the caller has written them). ``port``: a device path or
     URL (:func:`open_port`), or an open port; ``clock``: what gives the time and waits (default: the ``time``
     module; :class:`pendulab.rig.board.SimulatedClock` with a :class:`~pendulab.rig.board.SimulatedPort`
-    runs the loop deterministically)."""
+    runs the loop deterministically).
+
+    No frame is trusted: a MEASUREMENT with another channel count than HELLO's, or a sequence number that
+    goes back, is counted (``rejected_frames``) and dropped; a jump of the sequence is lost measurements;
+    a fault flag or FAULT message stops the run naming the fault; a command the board did not take in
+    time (its ``accepted`` echo) is a lost command. A board that takes a PWM duty gets V / supply."""
     import gc  # deferred: the host loop only
     import time  # deferred: the host loop only
 
@@ -135,6 +181,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
         Fault,
         Hello,
         Measurement,
+        Sequence,
         Stop,
         encode,
     )
@@ -143,10 +190,13 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
     host.step(host.loop.L.y_eq)  # compiles (or loads) the step and runs its code paths once, before any deadline
     host.reset()
     rate = int(round(1 / host.loop.dt))
+    channels = host.loop.L.Cm.shape[0]
     clock = clock or time
     ser = open_port(port, baud) if isinstance(port, str) else port
     port = port if isinstance(port, str) else type(port).__name__
     decoder, rows, ended = Decoder(), [], None
+    sequences = {kind: Sequence() for kind in (Hello, Command, Stop)}  # the host numbers its own messages
+    refused, faults, lost_commands = {}, {}, 0  # frames that decode but do not fit the run; faults by name
     try:
         hello, deadline = None, clock.perf_counter() + 5.0
         while hello is None and clock.perf_counter() < deadline and not stopped():
@@ -159,21 +209,18 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
             raise ConfigError(f"--port {port}: " + (f"the peer speaks another protocol version ({other} packets refused; "
                               f"pendulab speaks version {VERSION})" if other else "no HELLO within 5 s (is the board "
                               "or `pendulab rig emulate` running there?)"))
-        if hello.rate_hz != rate:
-            raise ConfigError(f"--port {port}: the board samples at {hello.rate_hz} Hz, {setup.name} at {rate} Hz "
-                              "([simulation] sample_rate must match)")
+        check_hello(hello, setup, rate, channels, f"--port {port}")
+        scale = 1.0 / hello.supply_voltage if hello.input_kind == "duty" else 1.0  # what a command's value is
         q = 2 * np.pi / np.asarray(hello.counts_per_rev, float)
-        if q.size != host.loop.L.Cm.shape[0]:
-            raise ConfigError(f"--port {port}: the board sends {q.size} encoder channels, {setup.name} measures "
-                              f"{host.loop.L.Cm.shape[0]}")
-        say(f"connected: {rate} Hz, {list(hello.counts_per_rev)} counts/rev")
+        say(f"connected: {rate} Hz, {list(hello.counts_per_rev)} counts/rev, commands in {hello.input_kind}")
         dt, total = 1.0 / rate, int(round(duration * rate))
         gc.collect()
         gc.disable()  # no collector pause inside the real-time loop (enabled again below)
         ser.timeout = 0.002  # a read returns as soon as a byte arrives
         ser.reset_input_buffer()  # the board's announcements; it samples from our HELLO on
-        ser.write(encode(Hello(rate, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
-        t0, last_seen, expected, offset, faults = clock.perf_counter(), clock.perf_counter(), 0, None, 0
+        ser.write(encode(Hello(rate, hello.counts_per_rev, hello.input_kind, hello.supply_voltage,
+                               sequences[Hello].next())))
+        t0, last_seen, expected, offset = clock.perf_counter(), clock.perf_counter(), 0, None
         y = None
         while len(rows) < total and ended is None:
             if stopped():
@@ -190,26 +237,49 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                 break
             for m in msgs:
                 if isinstance(m, Fault):
-                    ended = f"the board latched a fault ({m.code}: {FAULTS.get(m.code, 'unknown')}) at sample {expected}"
-                    faults += 1
-                if not isinstance(m, Measurement):
+                    _counted(faults, FAULTS.get(m.code, f"fault {m.code}"))
+                    ended = ended or f"the board latched a fault ({m.code}: {FAULTS.get(m.code, 'unknown')}) at sample {expected}"
                     continue
-                last_seen = received = clock.perf_counter()
+                if isinstance(m, Stop):
+                    ended = ended or f"the board stopped the run at sample {expected}"
+                    continue
+                if not isinstance(m, Measurement):
+                    _counted(refused, f"{type(m).__name__.upper()} during the run")
+                    continue
+                if len(m.counts) != channels:
+                    _counted(refused, f"MEASUREMENT with {len(m.counts)} channels, HELLO announced {channels}")
+                    continue
                 gap = (m.seq - expected) & 0xFFFF
-                for _ in range(gap if y is not None and gap < 0x8000 else 0):  # lost measurements: hold the last
+                if y is not None and gap >= 0x8000:
+                    _counted(refused, "MEASUREMENT whose sequence goes back")
+                    continue
+                if m.faults:
+                    for name in m.fault_names():
+                        _counted(faults, name)
+                    ended = ended or f"the board reports {', '.join(m.fault_names())} at sample {expected}"
+                    break
+                if y is not None and gap > max(LOST_AFTER, 50 * dt) * rate:
+                    ended = f"link lost: the board's sequence jumped from {expected - 1} to {m.seq}"
+                    break
+                last_seen = received = clock.perf_counter()
+                for _ in range(gap if y is not None else 0):  # lost measurements: hold the last
                     held = host.step(y)  # the host's timeline goes on; no command is sent for it
-                    rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True))
+                    rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True, False))
                     expected += 1
+                taken = m.accepted == ((m.seq - 1) & 0xFFFF)  # the board took the answer to the last measurement
+                lost_commands += bool(rows) and not taken
                 if offset is None:
                     offset = received - m.timestamp_us * 1e-6
                 y = np.asarray(m.counts, float) * q
                 c0 = clock.perf_counter()
                 v = host.step(y)
                 compute = clock.perf_counter() - c0
-                ser.write(encode(Command(float(v[0]), m.seq)))
+                ser.write(encode(Command(float(np.clip(v[0] * scale, -1, 1) if scale != 1.0 else v[0]), m.seq,
+                                         sequences[Command].next())))
                 sent = clock.perf_counter()
                 miss = sent > offset + m.timestamp_us * 1e-6 + dt
-                rows.append(_row(expected, m, received - t0, compute, y, host, v, sent - received, miss, False))
+                rows.append(_row(expected, m, received - t0, compute, y, host, v, sent - received, miss, False,
+                                 bool(rows) and not taken))
                 expected += 1
                 if len(rows) >= total:
                     break
@@ -218,20 +288,19 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
     finally:
         gc.enable()
         try:
-            ser.write(encode(Stop()))
+            ser.write(encode(Stop(sequences[Stop].next())))
             ser.flush()
         except Exception:  # noqa: BLE001 - the link may be gone; the log is what matters now
             pass
         ser.close()
-    return rows, _summary(setup, host, rows, decoder, ended)
+    return rows, _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults, lost_commands)
 
 
-def _row(k, m, received, compute, y, host, v, latency, miss, lost) -> dict:
+def _row(k, m, received, compute, y, host, v, latency, miss, lost, command_lost) -> dict:
     return {"k": k, "board_t": np.nan if m is None else m.timestamp_us * 1e-6, "received": received,
             "counts": None if m is None else m.counts, "faults": 0 if m is None else m.faults, "y": y.copy(),
             "xhat": host.estimate, "command": np.array(v, float), "applied": host.applied.copy(), "compute": compute,
-            "latency": latency,
-            "deadline_miss": miss, "lost": lost}
+            "latency": latency, "deadline_miss": miss, "lost": lost, "command_lost": command_lost}
 
 
 def _stats(v) -> dict:
@@ -239,7 +308,7 @@ def _stats(v) -> dict:
     return {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)), "max": float(v.max())} if v.size else {}
 
 
-def _summary(setup, host, rows, decoder, ended) -> dict:
+def _summary(setup, host, rows, rejected: dict, ended, faults: dict, lost_commands: int) -> dict:
     L = host.loop.L
     final = np.nan
     if rows:
@@ -253,12 +322,13 @@ def _summary(setup, host, rows, decoder, ended) -> dict:
         "experiment": setup.name, "samples": len(rows), "rate_hz": int(round(1 / host.loop.dt)),
         "deadline_misses": int(sum(r["deadline_miss"] for r in rows)),
         "dropped_measurements": int(sum(r["lost"] for r in rows)),
-        "watchdog_trips": int(any(r["faults"] for r in rows) or (ended or "").startswith("the board latched")),
+        "lost_commands": int(lost_commands),
+        "faults": dict(faults), "watchdog_trips": int(faults.get("watchdog", 0)),
         "final_deviation": final, "final_deviation_limit": float(limit),
         "success": bool(ended is None and rows and final <= limit), "ended": ended or "completed",
         "compute_us": _stats(r["compute"] for r in rows), "reply_us": _stats(r["latency"] for r in rows),
         "jitter_us": _stats(np.abs(np.diff(received) - host.loop.dt)) if received.size > 1 else {},
-        "rejected_frames": dict(decoder.rejected),
+        "rejected_frames": dict(rejected),
     }
 
 
@@ -267,7 +337,8 @@ def write_log(rows, setup, path) -> None:
     ``k``, ``t`` (k / rate), ``received`` (host clock), the counts and angles measured, the estimate, the command
     sent (``V``) and the input the host knows the plant receives over the period (``V_applied``: the command
     ``max(delay_samples, 1)`` samples earlier, what ``pendulab validate --input V_applied`` replays), compute
-    and reply times, deadline miss, lost measurement, fault flags."""
+    and reply times, deadline miss, lost measurement, lost command (the board did not take the answer to the
+    measurement before in time), fault flags."""
     from pendulab.io.outputs import atomic_write  # deferred: with the log
 
     plant = setup.plant
@@ -275,7 +346,7 @@ def write_log(rows, setup, path) -> None:
     header = ["k", "t [s]", "received [s]", *[f"counts_{n}" for n in outs], *[f"{n}_meas [rad]" for n in outs],
               *[f"{n}_hat" for n in plant.state_names], *[f"{n} [V]" for n in plant.input_names],
               *[f"{n}_applied [V]" for n in plant.input_names],
-              "compute [s]", "reply [s]", "deadline_miss", "lost", "faults"]
+              "compute [s]", "reply [s]", "deadline_miss", "lost", "command_lost", "faults"]
     dt = setup.loop["dt"]
 
     def line(r):
@@ -284,7 +355,7 @@ def write_log(rows, setup, path) -> None:
         cells = [r["k"], f"{t:.9g}", f"{r['received']:.9g}", *counts, *(f"{v:.17g}" for v in r["y"]),
                  *(f"{v:.17g}" for v in r["xhat"]), *(f"{v:.17g}" for v in r["command"]),
                  *(f"{v:.17g}" for v in r["applied"]), f"{r['compute']:.6g}",
-                 f"{r['latency']:.6g}", int(r["deadline_miss"]), int(r["lost"]), r["faults"]]
+                 f"{r['latency']:.6g}", int(r["deadline_miss"]), int(r["lost"]), int(r["command_lost"]), r["faults"]]
         return ",".join(str(c) for c in cells)
 
     text = "\n".join([",".join(header), *(line(r) for r in rows)]) + "\n"

@@ -6,9 +6,11 @@ final XOR) of every byte before it. On the wire each packet is COBS-encoded (no 
 written between two ``0x00`` delimiters, so a receiver finds the next frame after any garbage.
 
 Messages: :class:`Hello` (the board's capabilities), :class:`Measurement` (encoder counts, time stamp,
-fault flags), :class:`Command` (the input, echoing the measurement it answers), :class:`Fault` and
-:class:`Stop`. :func:`encode` writes one; a :class:`Decoder` takes bytes as they arrive and returns the
-messages they complete, counting every frame it rejects and why.
+fault flags, the command the board took), :class:`Command` (the input, echoing the measurement it answers),
+:class:`Fault` and :class:`Stop`. :func:`encode` writes one; a :class:`Decoder` takes bytes as they arrive
+and returns the messages they complete, counting every frame it rejects and why. Each side numbers its own
+messages (:class:`Sequence`). A frame that decodes can still be wrong for the run: the host checks every
+message against the board's HELLO (``pendulab.rig.host``).
 """
 
 from __future__ import annotations
@@ -18,13 +20,15 @@ from dataclasses import dataclass, field
 
 from pendulab.errors import ConfigError
 
-VERSION = 1
+VERSION = 2  # 2: MEASUREMENT carries the echo of the command the board took (``accepted``)
 DELIMITER = b"\x00"
 HEADER = struct.Struct("<BBHB")  # version, type, sequence, body length
 CRC = struct.Struct("<H")
+MEASUREMENT_HEAD = struct.Struct("<IBH")  # timestamp_us, faults, accepted; then one i32 count per channel
 MAX_BODY = 255
 INPUT_KINDS = {0: "voltage", 1: "duty"}  # what a Command's value is: volts, or a PWM duty in [-1, 1]
 FAULTS = {1: "watchdog", 2: "over-current", 3: "encoder", 4: "supply", 5: "host"}  # Fault.code and flag bits
+NONE = 0xFFFF  # Measurement.accepted when no command arrived in time for the sample
 
 
 def crc16(data: bytes) -> int:
@@ -85,13 +89,20 @@ class Hello:
 @dataclass(frozen=True)
 class Measurement:
     """One sample: its time stamp (µs on the board's clock, wrapping at 2³²), the fault flags (bit k−1 set:
-    fault code k of :data:`FAULTS` active) and the encoder counts, one per channel."""
+    fault code k of :data:`FAULTS` active), the encoder counts, one per channel, and ``accepted``: the echo
+    of the command the board took at this sample (the answer to the measurement before, if it came in
+    time; :data:`NONE` if none came)."""
 
     timestamp_us: int
     counts: tuple[int, ...]
     faults: int = 0
     seq: int = 0
+    accepted: int = NONE
     type = 2
+
+    def fault_names(self) -> list[str]:
+        """The faults whose flag is set, by name (``fault 7`` for a bit :data:`FAULTS` does not name)."""
+        return [FAULTS.get(bit + 1, f"fault {bit + 1}") for bit in range(8) if self.faults >> bit & 1]
 
 
 @dataclass(frozen=True)
@@ -129,7 +140,7 @@ def _body(m) -> bytes:
         return struct.pack(f"<IBfB{len(m.counts_per_rev)}I", m.rate_hz, kind, m.supply_voltage, len(m.counts_per_rev),
                            *m.counts_per_rev)
     if isinstance(m, Measurement):
-        return struct.pack(f"<IB{len(m.counts)}i", m.timestamp_us, m.faults, *m.counts)
+        return struct.pack(f"<IBH{len(m.counts)}i", m.timestamp_us, m.faults, m.accepted, *m.counts)
     if isinstance(m, Command):
         return struct.pack("<Hf", m.echo, m.value)
     if isinstance(m, Fault):
@@ -172,10 +183,11 @@ def decode_packet(packet: bytes):
                 raise ValueError(f"input kind {input_kind}")
             return Hello(rate, counts, INPUT_KINDS[input_kind], supply, seq)
         if kind == 2:
-            if (len(body) - 5) % 4:
-                raise ValueError(f"measurement body of {len(body)} bytes")
-            ts, faults = struct.unpack_from("<IB", body)
-            return Measurement(ts, struct.unpack(f"<{(len(body) - 5) // 4}i", body[5:]), faults, seq)
+            if (len(body) - MEASUREMENT_HEAD.size) % 4:
+                raise ValueError(f"measurement body of {len(body)} bytes, not 7 + 4 per channel")
+            ts, faults, accepted = MEASUREMENT_HEAD.unpack_from(body)
+            counts = struct.unpack(f"<{(len(body) - MEASUREMENT_HEAD.size) // 4}i", body[MEASUREMENT_HEAD.size:])
+            return Measurement(ts, counts, faults, seq, accepted)
         if kind == 3:
             echo, value = struct.unpack("<Hf", body)
             return Command(value, echo, seq)
@@ -187,6 +199,17 @@ def decode_packet(packet: bytes):
     except struct.error as e:
         raise ValueError(f"type {kind} with a body of {len(body)} bytes ({e})") from None
     raise ValueError(f"unknown message type {kind}")
+
+
+@dataclass
+class Sequence:
+    """A sender's message counter: :meth:`next` gives 0, 1, 2, … wrapping at 65 536."""
+
+    value: int = -1
+
+    def next(self) -> int:
+        self.value = (self.value + 1) & 0xFFFF
+        return self.value
 
 
 @dataclass

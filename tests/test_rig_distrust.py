@@ -1,0 +1,151 @@
+"""The host trusts no frame (issue 31): a board that lies at HELLO is refused with one line; during a run a frame
+that does not fit is counted and dropped, a fault flag stops the run naming the fault, and the counts of what
+went wrong are in the summary by name. The board is the twin behind a simulated clock, made to misbehave by
+``SimulatedPort(tamper=...)``."""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from pendulab import experiment
+from pendulab.errors import ConfigError
+from pendulab.rig import protocol
+from pendulab.rig.board import Board, SimulatedClock, SimulatedPort
+from pendulab.rig.host import run as run_host
+
+SHIPPED = Path(experiment.__file__).parents[1] / "experiments" / "furuta-rig.toml"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return experiment.build(SHIPPED)
+
+
+def rig(setup, tamper=None, duration=0.5):
+    """``(rows, summary, port)`` of a host run of ``duration`` s against the twin whose messages ``tamper`` edits."""
+    clock = SimulatedClock()
+    port = SimulatedPort(Board(setup, seed=0), clock, tamper=tamper)
+    rows, summary = run_host(setup, port, duration, clock=clock)
+    return rows, summary, port
+
+
+def hello(**change):
+    return lambda m: dataclasses.replace(m, **change) if isinstance(m, protocol.Hello) else m
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"supply_voltage": 12.0}, r"the board's supply is 12 V, furuta-rig assumes 24 V \(\[actuator\] supply_voltage"),
+    ({"counts_per_rev": (4096, 4096)}, r"the board counts \[4096, 4096\] per revolution, furuta-rig 8000"),
+    ({"counts_per_rev": (8000, 8000, 8000)}, r"the board sends 3 encoder channels, furuta-rig measures 2"),
+    ({"rate_hz": 500}, r"the board samples at 500 Hz, furuta-rig at 1000 Hz"),
+    ({"supply_voltage": float("nan")}, r"HELLO supply_voltage = nan: must be a finite number > 0 V"),
+])
+def test_a_hello_that_does_not_fit_the_experiment_is_refused_in_one_line(setup, change, match):
+    with pytest.raises(ConfigError, match=r"^--port SimulatedPort: " + match):
+        rig(setup, hello(**change))
+
+
+def test_a_board_that_takes_a_duty_gets_volts_over_its_supply(setup):
+    rows, s, port = rig(setup, hello(input_kind="duty"))
+    sent = np.array([m.value for m in port.received if isinstance(m, protocol.Command)])
+    volts = np.array([r["command"][0] for r in rows])
+    assert s["ended"] == "completed" and np.max(np.abs(sent)) <= 1.0
+    assert np.allclose(sent, np.clip(volts / 24.0, -1, 1), rtol=1e-6) and np.max(np.abs(volts)) > 1.0
+
+
+@pytest.mark.parametrize("channels", [0, 1, 3])
+def test_a_measurement_with_another_channel_count_is_counted_and_dropped(setup, channels):
+    def every_tenth(m):
+        if isinstance(m, protocol.Measurement) and m.seq % 10 == 5:
+            return dataclasses.replace(m, counts=(m.counts + (0, 0))[:channels])
+        return m
+
+    rows, s, _ = rig(setup, every_tenth)
+    assert s["ended"] == "completed" and s["samples"] == 500
+    assert s["rejected_frames"] == {f"MEASUREMENT with {channels} channels, HELLO announced 2": 50}
+    assert s["dropped_measurements"] == 50 and all(r["lost"] for r in rows if r["k"] % 10 == 5)
+
+
+def test_a_fault_flag_stops_the_run_with_the_fault_named(setup):
+    def over_current_at_100(m):
+        if isinstance(m, protocol.Measurement) and m.seq >= 100:
+            return dataclasses.replace(m, faults=1 << 1)  # bit 1: fault code 2, over-current; no FAULT message
+        return m
+
+    rows, s, port = rig(setup, over_current_at_100)
+    assert s["ended"] == "the board reports over-current at sample 100" and not s["success"]
+    assert s["faults"] == {"over-current": 1} and s["watchdog_trips"] == 0 and len(rows) == 100
+    assert port.stopped  # the host sent STOP
+
+
+def test_a_sequence_that_goes_back_is_dropped_and_one_that_jumps_is_lost_samples(setup):
+    sent = []
+
+    def replay_and_skip(m):
+        if not isinstance(m, protocol.Measurement):
+            return m
+        sent.append(m)
+        if m.seq == 200:  # the board sends sample 150 again after 200
+            return [m, sent[150]]
+        return None if 300 <= m.seq < 305 else m  # and loses 300-304
+
+    rows, s, _ = rig(setup, replay_and_skip)
+    assert s["ended"] == "completed" and s["rejected_frames"] == {"MEASUREMENT whose sequence goes back": 1}
+    assert s["dropped_measurements"] == 5 and [r["k"] for r in rows] == list(range(500))
+
+
+def test_both_sides_number_their_messages_and_lost_commands_are_counted(setup):
+    """The host's HELLO, COMMANDs and STOP count 0, 1, 2, …; the board's link loses 1 % of the commands
+    ([link] drop_rate), and the host counts each one from the board's ``accepted`` echo."""
+    rows, s, port = rig(setup, duration=2.0)
+    commands = [m for m in port.received if isinstance(m, protocol.Command)]
+    assert [m.seq for m in commands] == list(range(len(commands))) == [m.echo for m in commands]
+    assert [m.seq for m in port.received if isinstance(m, protocol.Hello)] == [0]
+    assert [m.seq for m in port.received if isinstance(m, protocol.Stop)] == [0]
+    link = [r["command_lost"] for r in rows]
+    assert s["lost_commands"] == sum(link) and 0.002 < s["lost_commands"] / len(rows) < 0.03
+    assert s["watchdog_trips"] == 0 and s["faults"] == {}
+
+
+junk = st.one_of(st.binary(max_size=40), st.builds(
+    lambda kind, seq, body: protocol.HEADER.pack(protocol.VERSION, kind, seq, len(body)) + body,
+    st.integers(0, 7), st.integers(0, 2**16 - 1), st.binary(max_size=30)))
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(st.lists(st.tuples(st.integers(0, 499), junk), max_size=6), st.integers(0, 3))
+def test_nothing_a_board_sends_makes_the_host_raise(setup, insertions, wrong_hello):
+    """Random bytes and valid-CRC packets of any type and body, at random samples: the run ends with a
+    summary (or a one-line ConfigError at HELLO), never with another exception."""
+    at = dict(insertions)
+
+    def tamper(m):
+        if isinstance(m, protocol.Measurement) and m.seq in at:
+            packet = at[m.seq]
+            frame = b"\x00" + protocol.cobs_encode(packet + protocol.CRC.pack(protocol.crc16(packet))) + b"\x00"
+            return [m, frame, packet]
+        if isinstance(m, protocol.Hello) and wrong_hello:
+            return dataclasses.replace(m, input_kind="duty") if wrong_hello == 1 else m
+        return m
+
+    try:
+        rows, s, _ = rig(setup, tamper)
+    except ConfigError as e:
+        assert "\n" not in str(e)
+        return
+    assert s["samples"] == len(rows) and isinstance(s["rejected_frames"], dict)
+
+
+def test_a_run_longer_than_the_experiments_input_table_is_refused_in_one_line():
+    from pendulab.rig.host import HostLoop
+
+    cfg = experiment.load(SHIPPED)
+    cfg["simulation"]["duration"] = 3.0
+    cfg["excitation"] = {"amplitude": 1.0, "f0": 0.5, "f1": 5.0, "t0": 0.0, "t1": 3.0}
+    with pytest.raises(ConfigError, match=r"^--duration 10: longer than furuta-rig's \[simulation\] duration = 3 s, "
+                                          r"over which its \[excitation\] is given"):
+        HostLoop(experiment.build(cfg), 10.0)
+    HostLoop(experiment.build(cfg), 3.0)  # as long as the table: fine
