@@ -149,3 +149,23 @@ def test_a_run_longer_than_the_experiments_input_table_is_refused_in_one_line():
                                           r"over which its \[excitation\] is given"):
         HostLoop(experiment.build(cfg), 10.0)
     HostLoop(experiment.build(cfg), 3.0)  # as long as the table: fine
+
+
+def test_a_port_that_is_not_a_terminal_or_is_taken_is_refused_in_one_line(tmp_path):
+    from pendulab.rig.board import Pty
+    from pendulab.rig.host import open_port
+
+    (tmp_path / "file").write_text("")
+    for path, match in (("/dev/null", "not a serial port"), (str(tmp_path / "file"), "not a serial port"),
+                        (str(tmp_path / "nothing"), "no such device")):
+        with pytest.raises(ConfigError, match=rf"^--port '{path}': {match}"):
+            open_port(path, 115200)
+    board = Pty()
+    try:
+        first = open_port(board.device, 115200)
+        with pytest.raises(ConfigError, match=r"another program has it open .*one host per board"):
+            open_port(board.device, 115200)
+        first.close()
+        open_port(board.device, 115200).close()  # free again once the first host let go
+    finally:
+        board.close()

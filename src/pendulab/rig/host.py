@@ -114,10 +114,35 @@ def open_port(port: str, baud: int):
     import serial  # deferred: the host loop only
 
     url = "socket://" + port[len("tcp://"):] if port.startswith("tcp://") else port
-    try:
-        return serial.serial_for_url(url, baudrate=baud, timeout=0)
+    device = "://" not in url
+    if device:
+        _check_terminal(port)
+    try:  # a device is locked for this host alone (a second host on the same port is refused)
+        return serial.serial_for_url(url, baudrate=baud, timeout=0, **({"exclusive": True} if device else {}))
     except (serial.SerialException, ValueError, OSError) as e:
+        if device and "exclusively lock" in str(e):
+            raise ConfigError(f"--port {port!r}: another program has it open (a second `pendulab rig run`?); "
+                              "one host per board") from None
         raise ConfigError(f"--port {port!r}: cannot open it ({e})") from None
+
+
+def _check_terminal(port: str) -> None:
+    """Refuse a path that is not a terminal device (a file, /dev/null) before pyserial fails on it obscurely."""
+    import os  # deferred: the host loop only
+
+    if not os.path.exists(port):
+        raise ConfigError(f"--port {port!r}: no such device (a serial port such as /dev/ttyUSB0, the emulator's "
+                          "/dev/pts/N, or socket://HOST:PORT)")
+    try:
+        fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError as e:
+        raise ConfigError(f"--port {port!r}: cannot open it ({e.strerror})") from None
+    try:
+        if not os.isatty(fd):
+            raise ConfigError(f"--port {port!r}: not a serial port (a terminal device such as /dev/ttyUSB0 or the "
+                              "emulator's /dev/pts/N)")
+    finally:
+        os.close(fd)
 
 
 def check_hello(hello, setup, rate: int, channels: int, where: str) -> None:
