@@ -109,8 +109,28 @@ def delay_sweep_table() -> str:
     return "\n".join(lines)
 
 
+def realtime_table() -> str:
+    """The real-time runs recorded by docs/rig_realtime.py (docs/rig_realtime.json): what this machine gave."""
+    import json
+    from pathlib import Path
+
+    data = json.loads(Path(__file__).with_name("rig_realtime.json").read_text())
+    m = data["machine"]
+    rows = [f"Recorded by `docs/rig_realtime.py` on {m['cores']} cores of an {m['cpu']} (Python {m['python']}), "
+            "10 s each:", "",
+            "| rate | load | achieved rate | on time | deadline misses | late samples (host) | lost commands | "
+            "worst gap | success |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in data["runs"]:
+        rows.append(f"| {r['rate_hz']} Hz | {'two busy processes' if r['loaded'] else 'idle'} | "
+                    f"{r['achieved_rate_hz']:.1f} Hz | {100 * r['on_time']:.1f} % | {r['deadline_misses']} of "
+                    f"{r['samples']} | {r['late_samples']} | {r['lost_commands']} | {1e3 * r['worst_gap_s']:.1f} ms | "
+                    f"{'yes' if r['success'] else 'no'} |")
+    return "\n".join(rows)
+
+
 def sections() -> list[str]:
-    return [bridge_table(), motor_constants(), design_table(), delay_sweep_table(), identification_table()]  # page order
+    return [bridge_table(), motor_constants(), design_table(), delay_sweep_table(), identification_table(),
+            realtime_table()]  # page order
 
 
 if __name__ == "__main__":

@@ -32,9 +32,10 @@ SHIPPED = Path(experiment.__file__).parents[1] / "experiments" / "furuta-rig.tom
 
 @pytest.fixture(scope="module")
 def rig200(tmp_path_factory):
-    """furuta-rig at 200 Hz (a 10-sample watchdog, 50 ms): real time that a loaded test machine keeps."""
+    """furuta-rig at 200 Hz (a 40-sample watchdog, 0.2 s): real time that a loaded test machine keeps (the
+    emulator keeps the plant's time when it falls behind, so its catch-up can starve the watchdog briefly)."""
     text = SHIPPED.read_text().replace("sample_rate = 1000.0", "sample_rate = 200.0").replace(
-        "watchdog_samples = 20", "watchdog_samples = 10").replace('name = "furuta-rig"', 'name = "furuta-rig-200"')
+        "watchdog_samples = 20", "watchdog_samples = 40").replace('name = "furuta-rig"', 'name = "furuta-rig-200"')
     path = tmp_path_factory.mktemp("rig") / "furuta-rig-200.toml"
     path.write_text(text)
     return path
@@ -154,16 +155,20 @@ def test_host_balances_the_emulated_rig_and_its_log_replays(rig200, tmp_path):
     proc, device = emulator(rig200)
     try:
         out = cli("rig", "run", str(rig200), "--port", device, "--duration", "3", "--out", str(tmp_path / "run"),
-                  "--json")
+                  "--json", check=False)
     finally:
         proc.wait(timeout=20)
     s = json.loads(out.stdout)
-    for key in ("samples", "deadline_misses", "dropped_measurements", "watchdog_trips", "final_deviation", "success"):
+    for key in ("samples", "deadline_misses", "dropped_measurements", "lost_commands", "watchdog_trips",
+                "final_deviation", "success", "on_time", "achieved_rate_hz", "late_samples", "worst_gap_s"):
         assert key in s
-    assert s["success"] and s["samples"] == 600 and s["watchdog_trips"] == 0 and s["ended"] == "completed"
+    if s["on_time"] >= s["on_time_limit"] and s["ended"] == "completed":  # real time held: it balances
+        assert s["success"] and s["samples"] == 600 and s["watchdog_trips"] == 0 and out.returncode == 0, json.dumps(s)
+    else:  # a loaded machine lost real time: the summary says so, and the run fails (no slow motion)
+        assert not s["success"] and out.returncode == 1
     assert "commands" in proc.stderr.read()  # the emulator ends on the host's STOP with its counts
     log = read_columns(tmp_path / "run" / "rig_log.csv")
-    assert log["k"].size == 600 and np.all(np.diff(log["k"]) == 1)
+    assert log["k"].size == s["samples"] and np.all(np.diff(log["k"]) == 1)
     host = HostLoop(experiment.build(rig200))  # the decisions again, offline, from the logged measurements
     again = np.array([host.step([q1, q2])[0] for q1, q2 in zip(log["q1_meas"], log["q2_meas"])])
     assert np.allclose(again, log["V"], rtol=0, atol=1e-12)
@@ -202,7 +207,7 @@ def test_host_exits_with_the_fault_when_it_stops_answering(rig200, tmp_path):
         fault = next(m for m in got if isinstance(m, protocol.Fault))
         flagged = [m for m in got if isinstance(m, protocol.Measurement) and m.faults & 1]
         assert fault.code == 1 and fault.seq == 0  # the board's first FAULT
-        assert flagged and 9 <= min(m.seq for m in flagged) - seen <= 10 + 3  # 10 samples after the last command
+        assert flagged and 39 <= min(m.seq for m in flagged) - seen <= 40 + 3  # 40 samples after the last command
         port.write(protocol.encode(protocol.Stop()))
         port.close()
         assert proc.wait(timeout=20) == 0

@@ -169,3 +169,42 @@ def test_a_port_that_is_not_a_terminal_or_is_taken_is_refused_in_one_line(tmp_pa
         open_port(board.device, 115200).close()  # free again once the first host let go
     finally:
         board.close()
+
+
+def test_samples_lost_beyond_the_real_time_budget_fail_the_run(setup):
+    """On time is the fraction of samples answered before their deadline: 5 % lost fails the default 99 %."""
+    rows, s, _ = rig(setup, lambda m: None if isinstance(m, protocol.Measurement) and m.seq % 20 == 7 else m)
+    assert s["ended"] == "completed" and s["on_time"] == pytest.approx(0.95) and s["on_time_limit"] == 0.99
+    assert not s["success"]
+    rows, s, _ = rig(setup, duration=2.0)  # long enough to settle within the final-deviation check
+    assert s["success"] and s["on_time"] == 1.0 and s["achieved_rate_hz"] == pytest.approx(1000.0)
+    assert s["late_samples"] == 0 and s["worst_gap_s"] == pytest.approx(0.001)
+
+
+@pytest.mark.slow  # real time
+def test_an_emulator_that_falls_behind_catches_up_as_a_plant_does(setup):
+    """An emulator stalled for 30 ms every 100 reads (a loaded machine) at 1 kHz: it falls behind, but sample k
+    stays at k dt of wall time (it catches up, counting its late samples) instead of stretching its schedule."""
+    import time
+
+    from pendulab.rig.board import serve
+
+    class SlowLink:
+        def __init__(self):
+            self.sent, self.reads = False, 0
+
+        def read(self, timeout):
+            self.reads += 1
+            time.sleep(0.03 if self.reads % 100 == 0 else max(timeout, 0.0))
+            if not self.sent:
+                self.sent = True
+                return protocol.encode(protocol.Hello(1000, (8000, 8000)))
+            return b""
+
+        def write(self, data):
+            pass
+
+    start = time.perf_counter()
+    counts = serve(Board(setup, seed=0), SlowLink(), stopped=lambda: time.perf_counter() - start > 1.0)
+    assert counts["late_samples"] > 50 and counts["achieved_rate_hz"] > 900  # it kept the plant's time
+    assert counts["lost_commands"] == counts["samples"] - 1  # no host answered

@@ -787,15 +787,21 @@ def rig_run(
         console.print(f"{summary['samples']} samples at {summary['rate_hz']} Hz: final deviation "
                       f"{summary['final_deviation']:.4g} rad, success {summary['success']}; compute median "
                       f"{c.get('median', float('nan')):.0f} µs, p99 {c.get('p99', float('nan')):.0f} µs; deadline misses "
-                      f"{summary['deadline_misses']}, dropped measurements {summary['dropped_measurements']}; "
+                      f"{summary['deadline_misses']}, dropped measurements {summary['dropped_measurements']}, lost "
+                      f"commands {summary['lost_commands']}; on time {100 * summary['on_time']:.1f} % at "
+                      f"{summary['achieved_rate_hz']:.0f} Hz; "
                       f"wrote {len(files)} files to {out}", markup=False, highlight=False)
     if summary["ended"] != "completed":
         err_console.print(f"rig: {summary['ended']}; the log up to there is in {out}", markup=False, highlight=False)
         raise typer.Exit(INTERRUPTED if summary["ended"] == "interrupted" else 1)
     if not summary["success"]:  # as `simulate` does on a failed check
-        err_console.print(f"rig: the run failed its check: final deviation {summary['final_deviation']:.4g} rad > "
-                          f"{summary['final_deviation_limit']:.4g} rad; the log is in {out}", markup=False,
-                          highlight=False)
+        failed = [f"final deviation {summary['final_deviation']:.4g} rad > {summary['final_deviation_limit']:.4g} rad"
+                  if not summary["final_deviation"] <= summary["final_deviation_limit"] else "",
+                  f"on time {100 * summary['on_time']:.1f} % < {100 * summary['on_time_limit']:.1f} % of the samples "
+                  f"(achieved {summary['achieved_rate_hz']:.0f} Hz of {summary['rate_hz']} Hz)"
+                  if summary["on_time"] < summary["on_time_limit"] else ""]
+        err_console.print(f"rig: the run failed its check: {'; '.join(f for f in failed if f)}; the log is in {out}",
+                          markup=False, highlight=False)
         raise typer.Exit(1)
 
 

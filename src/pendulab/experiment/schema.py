@@ -100,6 +100,8 @@ EXPECT = {
     "settled_by": Key(NUMBER, "check: time settle_channel enters and stays within ±settle_band_deg", "s"),
     "bound_channel": Key(str, "signal of the bound_below check (default: the first measured coordinate)"),
     "bound_below": Key(NUMBER, "check: largest |bound_channel| over the run", "SI"),
+    "on_time_above": Key(NUMBER, "check of `pendulab rig run` (real time): the fraction of samples answered before "
+                         "their deadline, neither late nor lost (default 0.99)", "", rule=FRACTION),
 }
 
 SWING_UP = {

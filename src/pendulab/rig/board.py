@@ -304,7 +304,10 @@ class SimulatedPort:
 def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
     """Run ``board`` in real time at its rate behind ``link`` (:class:`Pty` or :class:`Tcp`) until the host sends
     STOP or ``stopped()``: HELLO every 0.1 s until the host answers with its HELLO, then a MEASUREMENT per
-    sample, the commands that answer them, a FAULT when the watchdog trips. Returns counts of what happened."""
+    sample, the commands that answer them, a FAULT when the watchdog trips. Sample k is at ``k dt`` of wall
+    time after the host's HELLO, whatever happens: an emulator that falls behind catches up (its late
+    samples counted, the plant never waits for the host), and a command that comes after its sample is
+    applied at the next one, or not at all. Returns counts of what happened, with the rate achieved."""
     import gc  # deferred: the emulator only
     import time  # deferred: the emulator only
 
@@ -321,11 +324,11 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
                 elif isinstance(m, Stop):
                     return {"samples": 0, "commands": 0, "stopped_by": "host"}
     say("host connected")
-    started = first = time.perf_counter()  # the first sample is now: nothing slow (printing) comes between
     dt, command, answered, trips, late, stale, lost = board.dt, None, 0, 0, 0, 0, 0
     host_stop, stop_by = False, "signal"
     gc.collect()
     gc.disable()  # no collector pause inside the real-time loop
+    started = first = time.perf_counter()  # the first sample is now: nothing slow (printing, collecting) before it
     try:
         while not stopped() and not host_stop:
             k = board.k
@@ -334,13 +337,10 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
                 if isinstance(msg, Command):
                     command, answered, stale = msg, answered + 1, stale + (msg.echo != ((k - 1) & 0xFFFF))
                 host_stop = host_stop or isinstance(msg, Stop)
-            if (behind := time.perf_counter() - t_k) > dt:  # a late sample moves the schedule, as a missed interrupt
-                late += 1
-                started += behind
-                t_k += behind
+            late += time.perf_counter() - t_k > dt  # the emulator fell behind: it catches up, the plant did not wait
             lost += command is None and k > 0  # the answer to the last measurement did not come in time
             value, echo = (None, NONE) if command is None else (command.value, command.echo)
-            m, _, tripped = board.sample(value, int((time.perf_counter() - first) * 1e6), echo)  # the board's clock
+            m, _, tripped = board.sample(value, int(round((t_k - first) * 1e6)), echo)  # stamped at its instant
             link.write(encode(m))
             if tripped:
                 trips += 1
@@ -358,7 +358,8 @@ def serve(board: Board, link, stopped, say=lambda text: None) -> dict:
         gc.enable()
     if host_stop:
         stop_by = "host"
-    return {"samples": board.k, "commands": answered, "stale_commands": stale, "lost_commands": lost,
-            "watchdog_trips": trips,
+    elapsed = time.perf_counter() - first
+    return {"samples": board.k, "achieved_rate_hz": board.k / elapsed if elapsed > 0 else 0.0,
+            "commands": answered, "stale_commands": stale, "lost_commands": lost, "watchdog_trips": trips,
             "late_samples": late,
             "stopped_by": stop_by, "rejected": dict(decoder.rejected)}

@@ -101,6 +101,7 @@ class HostLoop:
 
 
 LOST_AFTER = 0.25  # s without a measurement before the host calls the link lost
+ON_TIME = 0.99  # fraction of samples answered before their deadline a run needs (default of [expect] on_time_above)
 FIRST_WITHIN = 5.0  # s the first measurement may take after the HELLOs (a board starting up)
 
 
@@ -289,7 +290,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                 last_seen = received = clock.perf_counter()
                 for _ in range(gap if y is not None else 0):  # lost measurements: hold the last
                     held = host.step(y)  # the host's timeline goes on; no command is sent for it
-                    rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True, False))
+                    rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True, False, False))
                     expected += 1
                 taken = m.accepted == ((m.seq - 1) & 0xFFFF)  # the board took the answer to the last measurement
                 lost_commands += bool(rows) and not taken
@@ -302,9 +303,10 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                 ser.write(encode(Command(float(np.clip(v[0] * scale, -1, 1) if scale != 1.0 else v[0]), m.seq,
                                          sequences[Command].next())))
                 sent = clock.perf_counter()
-                miss = sent > offset + m.timestamp_us * 1e-6 + dt
+                instant = offset + m.timestamp_us * 1e-6  # the sample's instant on the host's clock
+                miss, late = sent > instant + dt, received > instant + dt
                 rows.append(_row(expected, m, received - t0, compute, y, host, v, sent - received, miss, False,
-                                 bool(rows) and not taken))
+                                 bool(rows) and not taken, late))
                 expected += 1
                 if len(rows) >= total:
                     break
@@ -321,11 +323,11 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
     return rows, _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults, lost_commands)
 
 
-def _row(k, m, received, compute, y, host, v, latency, miss, lost, command_lost) -> dict:
+def _row(k, m, received, compute, y, host, v, latency, miss, lost, command_lost, late) -> dict:
     return {"k": k, "board_t": np.nan if m is None else m.timestamp_us * 1e-6, "received": received,
             "counts": None if m is None else m.counts, "faults": 0 if m is None else m.faults, "y": y.copy(),
             "xhat": host.estimate, "command": np.array(v, float), "applied": host.applied.copy(), "compute": compute,
-            "latency": latency, "deadline_miss": miss, "lost": lost, "command_lost": command_lost}
+            "latency": latency, "deadline_miss": miss, "lost": lost, "command_lost": command_lost, "late": late}
 
 
 def _stats(v) -> dict:
@@ -341,16 +343,25 @@ def _summary(setup, host, rows, rejected: dict, ended, faults: dict, lost_comman
         wrap = np.array([L.wrap[int(np.argmax(row))] for row in L.Cm])
         dev = np.where(wrap > 0, dev - wrap * np.round(dev / np.where(wrap > 0, wrap, 1)), dev)
         final = float(np.abs(dev).max())
-    limit = setup.config.get("expect", {}).get("final_deviation_below", np.deg2rad(2.0))
+    expect = setup.config.get("expect", {})
+    limit = expect.get("final_deviation_below", np.deg2rad(2.0))
+    dt = host.loop.dt
     received = np.array([r["received"] for r in rows if not r["lost"]])
+    misses = int(sum(r["deadline_miss"] for r in rows))
+    on_time = 1.0 - (misses + sum(r["lost"] for r in rows)) / len(rows) if rows else 0.0
+    budget = float(expect.get("on_time_above", ON_TIME))
+    gaps = np.diff(received) if received.size > 1 else np.zeros(0)
     return {
-        "experiment": setup.name, "samples": len(rows), "rate_hz": int(round(1 / host.loop.dt)),
-        "deadline_misses": int(sum(r["deadline_miss"] for r in rows)),
+        "experiment": setup.name, "samples": len(rows), "rate_hz": int(round(1 / dt)),
+        "achieved_rate_hz": float((received.size - 1) / (received[-1] - received[0])) if gaps.sum() > 0 else 0.0,
+        "late_samples": int(sum(r["late"] for r in rows)), "worst_gap_s": float(gaps.max()) if gaps.size else 0.0,
+        "on_time": float(on_time), "on_time_limit": budget,
+        "deadline_misses": misses,
         "dropped_measurements": int(sum(r["lost"] for r in rows)),
         "lost_commands": int(lost_commands),
         "faults": dict(faults), "watchdog_trips": int(faults.get("watchdog", 0)),
         "final_deviation": final, "final_deviation_limit": float(limit),
-        "success": bool(ended is None and rows and final <= limit), "ended": ended or "completed",
+        "success": bool(ended is None and rows and final <= limit and on_time >= budget), "ended": ended or "completed",
         "compute_us": _stats(r["compute"] for r in rows), "reply_us": _stats(r["latency"] for r in rows),
         "jitter_us": _stats(np.abs(np.diff(received) - host.loop.dt)) if received.size > 1 else {},
         "rejected_frames": dict(rejected),
