@@ -24,7 +24,7 @@ from pendulab.errors import ConfigError, DesignError, EquilibriumError, ModelErr
 from pendulab.io.config import UNBOUNDED, NUMBER, Key, read_toml
 from pendulab.io.matrices import parse_matrix
 from pendulab.io.outputs import MANIFEST
-from pendulab.io.records import read_columns
+from pendulab.io.records import check_record, read_columns
 from pendulab.systems import load_mechanism, resolve
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
@@ -358,9 +358,14 @@ def test_csv_logs_read_or_name_the_row_and_column(tmp_path_factory, text):
         assert msg.startswith(f"{path}: "), msg
         assert re.match(r"(row \d+(, column '[^']*')?|column '[^']*'|header|no |\w)", msg.removeprefix(f"{path}: "))
         return
-    t = columns["t"]
+    others = [name for name in columns if name != "t"]
+    try:  # what every reader then asks of a record
+        t, *_ = check_record(columns["t"], *(columns[n] for n in others), names=tuple(others), where=str(path))
+    except ConfigError as e:
+        assert one_line(e).startswith(f"{path}: "), str(e)
+        return
     assert t.ndim == 1 and t.size >= 2 and np.all(np.diff(t) > 0)
-    assert all(np.asarray(c).shape == t.shape for c in columns.values())
+    assert all(np.all(np.isfinite(columns[n])) for n in others)
 
 
 @FAST

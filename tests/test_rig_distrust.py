@@ -208,3 +208,21 @@ def test_an_emulator_that_falls_behind_catches_up_as_a_plant_does(setup):
     counts = serve(Board(setup, seed=0), SlowLink(), stopped=lambda: time.perf_counter() - start > 1.0)
     assert counts["late_samples"] > 50 and counts["achieved_rate_hz"] > 900  # it kept the plant's time
     assert counts["lost_commands"] == counts["samples"] - 1  # no host answered
+
+
+def test_a_rig_log_with_lost_samples_is_read_as_it_is(setup, tmp_path):
+    """validate and identify read rig_log.csv with no column options: the applied input, and the lost
+    measurements left out (counted) instead of refusing the log."""
+    from pendulab.identification.logs import read_record, validate
+    from pendulab.rig.host import write_log
+
+    rows, s, _ = rig(setup, lambda m: None if isinstance(m, protocol.Measurement) and m.seq % 25 == 3 else m,
+                     duration=1.0)
+    write_log(rows, setup, tmp_path / "rig_log.csv")
+    record = read_record(tmp_path / "rig_log.csv", setup.plant)
+    assert s["dropped_measurements"] == 40 == int(record.missing.sum())
+    assert np.array_equal(record.u[:, 0], [r["applied"][0] for r in rows])  # V_applied, not the command V
+    v = validate(setup.plant, record, horizon=0.05)
+    assert v.skipped == 40 and np.all(np.isfinite(v.fit)) and v.as_dict()["skipped_samples"] == 40
+    text = (tmp_path / "rig_log.csv").read_text().splitlines()
+    assert ",," in text[4]  # a lost sample's counts are empty cells: read as missing, not refused

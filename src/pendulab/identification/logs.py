@@ -32,13 +32,20 @@ CONFIDENCE = 1.959963984540054  # two-sided 95 % of the normal distribution
 @dataclass(frozen=True)
 class Record:
     """A recorded run: uniform instants ``t`` (s), measured positions ``y`` (one column per measured output),
-    inputs ``u`` and, when logged, the motor current ``i`` (A)."""
+    inputs ``u``, when logged the motor current ``i`` (A), and ``missing``: the samples whose measurement was
+    lost (their ``y`` is the last one held; fits and initial states leave them out)."""
 
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
     outputs: tuple[str, ...]
     current: np.ndarray | None = None
+    missing: np.ndarray | None = None
+
+    @property
+    def kept(self) -> np.ndarray:
+        """The samples that were measured."""
+        return np.ones(self.t.size, bool) if self.missing is None else ~self.missing
 
     def __post_init__(self):
         dt = np.diff(self.t)
@@ -53,21 +60,33 @@ class Record:
 
 
 def read_record(path, plant, inputs=None, outputs=None, current: str | None = None) -> Record:
-    """A :class:`Record` from a CSV log: ``t``, the input columns (default: the model's input names), the measured
-    positions (default: ``<name>_meas``, else ``<name>``, of the model's measured outputs) and an optional current."""
-    from pendulab.identification.friction import read_log  # deferred: the friction fits load SciPy
+    """A :class:`Record` from a CSV log: ``t``, the input columns (default: the model's input names, or
+    ``<input>_applied`` where the log has them, as ``rig_log.csv`` does), the measured positions (default:
+    ``<name>_meas``, else ``<name>``, of the model's measured outputs) and an optional current. A sample whose
+    measurement was lost (``lost`` = 1 in a rig log, or an empty cell) is kept as missing, its last measurement
+    held; one whose input or time is missing is an error."""
     from pendulab.io.records import check_record, read_columns  # deferred: with the record
 
-    inputs = tuple(inputs or plant.input_names)
-    if outputs:
-        cols = read_columns(path, ("t", *outputs, *inputs))
-        t, y, u = check_record(cols["t"], np.column_stack([cols[n] for n in outputs]),
-                               np.column_stack([cols[n] for n in inputs]),
-                               names=(f"outputs {list(outputs)}", f"inputs {list(inputs)}"), where=str(path))
-        names = tuple(outputs)
-    else:
-        t, y, u = read_log(path, plant.output_names, inputs)
-        names = tuple(plant.output_names)
+    cols = read_columns(path, ("t",))
+    if inputs is None:
+        applied = [f"{n}_applied" for n in plant.input_names]
+        inputs = tuple(applied if all(a in cols for a in applied) else plant.input_names)
+    inputs = tuple(inputs)
+    names = tuple(outputs) if outputs else tuple(f"{p}_meas" if f"{p}_meas" in cols else p for p in plant.output_names)
+    absent = [n for n in (*names, *inputs) if n not in cols]
+    if absent:
+        raise ConfigError(f"{path}: missing column(s) {absent}; the header is {list(cols)}")
+    y = np.column_stack([cols[n] for n in names])
+    missing = ~np.all(np.isfinite(y), axis=1) | (cols["lost"] != 0 if "lost" in cols else False)
+    if missing.all():
+        raise ConfigError(f"{path}: every sample of {list(names)} is missing")
+    first = int(np.argmax(~missing))
+    for k in range(y.shape[0]):  # a missing sample holds the last measurement (before the first: the first)
+        if missing[k]:
+            y[k] = y[k - 1] if k > first else y[first]
+    t, y, u = check_record(cols["t"], y, np.column_stack([cols[n] for n in inputs]),
+                           names=(f"outputs {list(names)}", f"inputs {list(inputs)}"), where=str(path))
+    names = tuple(n.removesuffix("_meas") for n in names) if not outputs else names
     if len(names) != len(plant.output_names):
         raise ConfigError(f"--outputs {list(names)}: {plant.name} measures {len(plant.output_names)} channels "
                           f"{list(plant.output_names)}")
@@ -75,7 +94,7 @@ def read_record(path, plant, inputs=None, outputs=None, current: str | None = No
     if current:
         cols = read_columns(path, ("t", current))
         i = check_record(cols["t"], cols[current][:, None], names=(f"current {current!r}",), where=str(path))[1][:, 0]
-    return Record(t, y, u, names, i)
+    return Record(t, y, u, names, i, missing if missing.any() else None)
 
 
 def step_log(plant, path, duration: float = 8.0, dt: float = 1e-3, amplitude: float = 3.0, hold: int = 100,
@@ -99,12 +118,13 @@ def step_log(plant, path, duration: float = 8.0, dt: float = 1e-3, amplitude: fl
 
 
 def initial_state(plant, record: Record, start: int = 0) -> np.ndarray:
-    """Positions at sample ``start``; rates from a quadratic fit of the 11 samples from there."""
-    n = min(11, record.t.size - start)
-    if n < 3:
-        raise ConfigError("the record needs at least 3 samples from its start to estimate the initial rates")
-    tt = record.t[start:start + n] - record.t[start]
-    rates = np.polyfit(tt, record.y[start:start + n], 2)[1]
+    """Positions at sample ``start``; rates from a quadratic fit of the 11 samples from there (the measured ones)."""
+    window = np.arange(start, min(start + 11, record.t.size))
+    window = window[record.kept[window]]
+    if window.size < 3:
+        raise ConfigError("the record needs at least 3 measured samples from its start to estimate the initial rates")
+    tt = record.t[window] - record.t[start]
+    rates = np.polyfit(tt, record.y[window], 2)[1]
     x0 = np.zeros(plant.nx)
     nq = plant.C.shape[0]
     measured = [int(np.argmax(row)) for row in plant.C]
@@ -130,8 +150,10 @@ def replay(plant, record: Record, horizon: float | None = None, x0=None) -> tupl
     return yh, xs
 
 
-def fit_percent(y: np.ndarray, yhat: np.ndarray) -> np.ndarray:
-    """MATLAB ``compare``'s fit per channel: ``100 (1 − ‖y − ŷ‖ / ‖y − mean(y)‖)`` %."""
+def fit_percent(y: np.ndarray, yhat: np.ndarray, kept=None) -> np.ndarray:
+    """MATLAB ``compare``'s fit per channel: ``100 (1 − ‖y − ŷ‖ / ‖y − mean(y)‖)`` %, over the ``kept`` samples."""
+    if kept is not None:
+        y, yhat = y[kept], yhat[kept]
     spread = np.linalg.norm(y - y.mean(axis=0), axis=0)
     return 100.0 * (1.0 - np.linalg.norm(y - yhat, axis=0) / np.where(spread > 0, spread, np.inf))
 
@@ -157,12 +179,13 @@ class Validation:
     yhat: np.ndarray
     model: str
     horizon: float | None = None
+    skipped: int = 0  # samples left out: their measurement was lost
 
     def passed(self, min_fit: float) -> bool:
         return bool(np.all(self.fit >= min_fit))
 
     def as_dict(self, min_fit: float | None = None) -> dict:
-        d = {"model": self.model, "samples": int(self.t.size), "horizon_s": self.horizon,
+        d = {"model": self.model, "samples": int(self.t.size), "skipped_samples": self.skipped, "horizon_s": self.horizon,
              "channels": {c: {"fit_percent": float(f), "max_deviation": float(m), "at_s": float(a)}
                           for c, f, m, a in zip(self.channels, self.fit, self.max_deviation, self.at)}}
         if min_fit is not None:
@@ -181,10 +204,10 @@ def validate(plant, record: Record, horizon: float | None = None, x0=None) -> Va
     if record.current is not None:
         y, yh, names = np.column_stack([y, record.current]), np.column_stack([yh, _current(plant, record, x)]), \
             names + ["i"]
-    dev = np.abs(y - yh)
+    dev = np.where(record.kept[:, None], np.abs(y - yh), 0.0)
     k = np.argmax(dev, axis=0)
-    return Validation(tuple(names), fit_percent(y, yh), dev.max(axis=0), record.t[k], record.t, y, yh,
-                      plant.describe(), horizon)
+    return Validation(tuple(names), fit_percent(y, yh, record.kept), dev.max(axis=0), record.t[k], record.t, y, yh,
+                      plant.describe(), horizon, int((~record.kept).sum()))
 
 
 @dataclass
@@ -224,7 +247,8 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
     nominal = np.array([ps.values[n] for n in names])
     scale = np.where(nominal > 0, nominal, 1e-6)
     y = record.y if record.current is None else np.column_stack([record.y, record.current])
-    spread = np.maximum(np.std(y, axis=0), 1e-12)
+    kept = record.kept[:, None]
+    spread = np.maximum(np.std(y[record.kept], axis=0), 1e-12)
     x0 = initial_state(plant, record)
     nq = plant.C.shape[0]
     measured = [int(np.argmax(row)) for row in plant.C]
@@ -238,7 +262,7 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
         start = x0.copy()
         start[free] = theta[p:] if theta.size > p else x0[free]
         try:
-            return validate(model_at(theta), record, h, None if h else start).yhat - y
+            return np.where(kept, validate(model_at(theta), record, h, None if h else start).yhat - y, 0.0)
         except (SimulationError, ConfigError):
             return np.full(y.shape, 1e3 * spread)
 
@@ -250,9 +274,9 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
     sol = least_squares(residual, np.r_[first.x, x0[free]], bounds=(lower, np.inf), diff_step=1e-4,
                         args=(None, spread))
     # each channel weighted by its own residual noise, so the intervals use the noise the record has
-    noise = np.maximum(np.sqrt(np.mean(errors(sol.x, None) ** 2, axis=0)), 1e-9 * spread)
+    noise = np.maximum(np.sqrt(np.mean(errors(sol.x, None)[record.kept] ** 2, axis=0)), 1e-9 * spread)
     sol = least_squares(residual, sol.x, bounds=(lower, np.inf), diff_step=1e-4, args=(None, noise))
-    s2 = 2 * sol.cost / max(y.size - sol.x.size, 1)
+    s2 = 2 * sol.cost / max(int(record.kept.sum()) * y.shape[1] - sol.x.size, 1)
     try:
         cov = s2 * np.linalg.inv(sol.jac.T @ sol.jac)[:p, :p]
     except np.linalg.LinAlgError:

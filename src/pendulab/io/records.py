@@ -57,7 +57,8 @@ def parse_columns(lines, where: str, required=()) -> dict[str, np.ndarray]:
     """Named float columns from CSV ``lines`` (a header row, its cells ``name`` or ``name [unit]``;
     ``#`` comment lines skipped), by name.
 
-    Errors name ``where``, the row and the column: a missing column, a cell that is not a number.
+    Errors name ``where``, the row and the column: a missing column, a cell that is not a number. An empty
+    cell is a missing value, NaN (a rig log's lost sample); the record's checks decide whether it may be.
     """
     rows = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
     if len(rows) < 3:
@@ -71,7 +72,7 @@ def parse_columns(lines, where: str, required=()) -> dict[str, np.ndarray]:
         cells = [v.strip() for v in line.split(",")]
         for c, name in enumerate(header):
             try:
-                data[r - 1, c] = float(cells[c])
+                data[r - 1, c] = np.nan if c < len(cells) and cells[c] == "" else float(cells[c])
             except (ValueError, IndexError) as e:
                 raise ConfigError(f"{where}: row {r}, column {name!r}: not a number") from e
     return {h: data[:, i] for i, h in enumerate(header)}
