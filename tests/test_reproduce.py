@@ -107,3 +107,18 @@ def test_observer_in_the_loop_reports_set_the_printed_design_beside_both_orders(
     replay = reproduce.order_replay(run)
     np.testing.assert_array_equal(replay["multiply-then-filter"], run.result.gamma_hat)
     assert 0 < np.abs(replay["filter-then-multiply"] - run.result.gamma_hat).max() < 0.05 * np.abs(run.result.gamma_hat).max()
+
+
+@pytest.mark.slow  # a reproduction
+def test_the_observer_reports_set_theorem_1_beside_the_printed_c3(tmp_path):
+    """Thesis B says its C3 = diag(300, 40) follows from eq. 42; for the run's own peaks of M̂⁻¹γ the bound
+    is about (1856, 715), and the report says so, and what it means."""
+    from pendulab import reproduce as rp
+    from pendulab.estimation.sliding_mode import theorem1_bound
+
+    (rep,) = rp.run_all(tmp_path, ["fivebar-observer"])
+    mu = [rep.numbers[f"peak |M̂⁻¹γ| on {n} (rad/s²)"] for n in ("q1", "q5")]
+    bound = [rep.numbers[f"Theorem 1 bound on C3 for that peak, θ = 0.5, on {n} (rad/s²)"] for n in ("q1", "q5")]
+    assert bound == [theorem1_bound(25.0, 10.0, m) for m in mu]  # C2 = 25 I, C1 = 10 I
+    assert round(bound[0]) == 1856 and round(bound[1]) == 715
+    assert "Theorem 1 asks for C3 above (1856, 715)" in rep.notes and "sufficient, not necessary" in rep.notes

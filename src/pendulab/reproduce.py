@@ -27,6 +27,7 @@ from pendulab.control import lqr, pfl
 from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation.luenberger import luenberger
 from pendulab.estimation.model_observer import UNCERTAINTY_ORDERS
+from pendulab.estimation.sliding_mode import theorem1_bound
 from pendulab.identification.motor import characterize
 from pendulab.io.matrices import parse_matrix
 from pendulab.params import load_linear_model
@@ -172,10 +173,20 @@ def _fivebar_observer_rows(rep: Report, run, out: Path) -> None:
     rep.figures.append(plot_uncertainty(r.t, {"γ": gamma, "γ̂": r.gamma_hat}, r.output_names, out / "uncertainty.png"))
     obs = run.observer
     acc = np.array([np.linalg.solve(obs.plant.compiled.mass(x, obs.p), g) for x, g in zip(r.x, gamma)])
+    mu = np.abs(acc).max(axis=0)  # the disturbance bound the run shows, per channel
+    bounds = [theorem1_bound(obs.info["C2"][i], obs.info["C1"][i], float(mu[i])) for i in range(mu.size)]
     for i, n in enumerate(r.output_names):
         rep.numbers[f"C3 on {n} (rad/s²)"] = float(obs.c3[i])
-        rep.numbers[f"peak |M̂⁻¹γ| on {n} (rad/s²)"] = float(np.abs(acc[:, i]).max())
-    rep.notes = "The thesis's C3 sits just above the peak uncertainty it must dominate (docs/observers.md)."
+        rep.numbers[f"peak |M̂⁻¹γ| on {n} (rad/s²)"] = float(mu[i])
+        rep.numbers[f"Theorem 1 bound on C3 for that peak, θ = 0.5, on {n} (rad/s²)"] = bounds[i]
+    rep.notes = (f"The thesis's C3 = diag({', '.join(f'{c:g}' for c in obs.c3)}) sits just above the peak uncertainty "
+                 "it must dominate (docs/observers.md), which thesis B says follows from eq. 42. It does not: for "
+                 f"μ = ({', '.join(f'{m:.1f}' for m in mu)}) rad/s², the run's peaks, Theorem 1 asks for C3 above "
+                 f"({', '.join(f'{b:.0f}' for b in bounds)}), with C1, C2 and θ = 0.5 as here. The theorem is "
+                 "sufficient, not necessary: below its bound convergence is not guaranteed"
+                 + (", yet the estimate converges here (the run's checks pass): C3 dominates the uncertainty "
+                    "itself, which the bound's Lyapunov argument overestimates." if run.passed else
+                    ", and the run's checks fail."))
 
 
 def _friction_rows(rep: Report, run, out: Path) -> None:
