@@ -70,7 +70,41 @@ def test_identify_cli_contract(log):
     path, _ = log
     d = json.loads(cli("identify", "furuta", str(path), "--current", "i", "--json").stdout)
     assert set(d["parameters"]) == set(TRUE) and {"value", "ci95", "nominal"} <= set(d["parameters"]["ke"])
-    assert "km/ke" in d["notes"][0]
+    assert "km/ke" in d["notes"][0] and d["warnings"] == []  # a log that determines them: nothing to doubt
     out = cli("identify", "furuta", str(path), "--fit", "Jm,bm,d1,d2,ke", check=False)
     last = out.stderr.strip().splitlines()[-1]  # after the status lines: one line naming the parameter
     assert out.returncode == 2 and last.startswith("error: --fit") and "does not determine" in last
+
+
+def test_a_fit_that_predicts_worse_or_a_log_with_losses_is_a_warning():
+    """What identify warns about (and --strict makes exit 1): a fit worse than the set it started from, on the
+    channel it says; the samples the log lost."""
+    from pendulab.identification.logs import Validation, _doubts
+
+    t = np.arange(100) * 1e-3
+    record = Record(t, np.zeros((100, 2)), np.zeros((100, 1)), ("q1", "q2"), missing=np.arange(100) % 20 == 0)
+
+    def fits(q1, q2):
+        return Validation(("q1", "q2"), np.array([q1, q2]), np.zeros(2), np.zeros(2), t, record.y, record.y, "m")
+
+    worse, lost = _doubts(record, fits(45.0, 30.0), fits(50.0, -30690.0))
+    assert worse.startswith("the fitted values predict the log worse than the set they started from (q2 30.0 % → "
+                            "-30690.0 %)") and "q1" not in worse
+    assert lost.startswith("the log lost 5 of 100 measurements (5.0 %)")
+    assert _doubts(Record(t, record.y, record.u, ("q1", "q2")), fits(45.0, 30.0), fits(50.0, 31.0)) == []
+
+
+def test_strict_identification_exits_1_on_a_warning(log, tmp_path):
+    path, _ = log
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    q2 = header.index(next(h for h in header if h.startswith("q2_meas")))
+    for k in range(50, len(lines), 100):  # every 100th measurement of q2 lost: an empty cell
+        cells = lines[k].split(",")
+        cells[q2] = ""
+        lines[k] = ",".join(cells)
+    lossy = tmp_path / "lossy.csv"
+    lossy.write_text("\n".join(lines) + "\n")
+    out = cli("identify", "furuta", str(lossy), "--strict", "--json", check=False)
+    assert out.returncode == 1 and "warning: the log lost 80 of 8001 measurements" in out.stderr
+    assert json.loads(out.stdout)["warnings"][0].startswith("the log lost 80")

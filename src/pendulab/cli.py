@@ -982,10 +982,12 @@ def identify_furuta(
     outputs: Optional[str] = LogOutputsOpt,
     current: Optional[str] = CurrentOpt,
     horizon: float = typer.Option(0.25, "--horizon", help="Restart interval of the first, coarse fit, s."),
+    strict: bool = typer.Option(False, "--strict", help="Exit 1 when the identification is doubtful (a warning)."),
     json_out: bool = JsonOpt,
 ):
     """Fit the parameters thesis F had to assume (Jm, bm, d1, d2, ke) to a log: bounded least squares on the
-    model's replay, 95 % intervals, correlation; refuses parameters the log does not determine."""
+    model's replay, 95 % intervals, correlation; refuses parameters the log does not determine, and warns when
+    the fit predicts the log worse than the set it started from or the log lost samples (exit 1 with --strict)."""
     from pendulab.identification.logs import identify  # deferred: CLI start-up
 
     if not (np.isfinite(horizon) and horizon > 0):
@@ -996,8 +998,13 @@ def identify_furuta(
         say(f"bounded least squares of {', '.join(names)} on the replay of {log.name}")
         res = identify(plant, record, names, horizon)
     data = res.as_dict()
+    for warning in res.warnings:
+        err_console.print(f"warning: {warning}", markup=False, highlight=False)
     if json_out:
-        return _print_json(data)
+        _print_json(data)
+        if strict and res.warnings:
+            raise typer.Exit(1)
+        return
     t = Table(title=f"Furuta parameters from {log.name}")
     for c in ("parameter", "value", "± 95 %", "set's value"):
         t.add_column(c)
@@ -1009,6 +1016,8 @@ def identify_furuta(
                                                                                      after)))
     for note in res.notes:
         console.print(f"note: {note}", markup=False, highlight=False)
+    if strict and res.warnings:
+        raise typer.Exit(1)
 
 
 @identify_app.command("friction")

@@ -222,12 +222,13 @@ class Identified:
     fit_before: Validation
     fit_after: Validation
     notes: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)  # why the values may not be what the log says (--strict: exit 1)
 
     def as_dict(self) -> dict:
         return {"parameters": {n: {"value": float(v), "ci95": float(c), "nominal": float(p)}
                                for n, v, c, p in zip(self.names, self.values, self.ci95, self.nominal)},
                 "correlation": self.correlation.tolist(), "fit_before": self.fit_before.as_dict(),
-                "fit_after": self.fit_after.as_dict(), "notes": self.notes}
+                "fit_after": self.fit_after.as_dict(), "notes": self.notes, "warnings": self.warnings}
 
 
 def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizon: float = 0.25) -> Identified:
@@ -298,5 +299,22 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
     fitted = model_at(sol.x)
     start = x0.copy()
     start[free] = sol.x[p:]
-    return Identified(tuple(names), values, ci, corr, nominal,
-                      validate(plant, record), validate(fitted, record, None, start), fitted.params.notes())
+    before, after = validate(plant, record), validate(fitted, record, None, start)
+    return Identified(tuple(names), values, ci, corr, nominal, before, after, fitted.params.notes(),
+                      _doubts(record, before, after))
+
+
+def _doubts(record: Record, before: Validation, after: Validation) -> list[str]:
+    """What makes an identification doubtful: a fit that predicts the log worse than the set it started from
+    (the log does not excite what was fitted, or the replay cannot follow it), and samples the log lost (the
+    intervals assume a complete record)."""
+    doubts = []
+    worse = [f"{c} {b:.1f} % → {a:.1f} %" for c, b, a in zip(after.channels, before.fit, after.fit) if a < b]
+    if worse:
+        doubts.append(f"the fitted values predict the log worse than the set they started from ({', '.join(worse)}): "
+                      "the log does not determine them; excite the motion (an open-loop chirp or steps) and fit again")
+    lost = int((~record.kept).sum())
+    if lost:
+        doubts.append(f"the log lost {lost} of {record.t.size} measurements ({100 * lost / record.t.size:.1f} %): "
+                      "they are left out, and the 95 % intervals take the rest as a complete record")
+    return doubts
