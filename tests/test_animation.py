@@ -117,3 +117,17 @@ def test_html_player_renders_and_the_slider_moves_the_pendulum(furuta_run, tmp_p
         page.wait_for_function("() => parseInt(document.getElementById('slider').value) > 0", timeout=10_000)  # it plays
         browser.close()
     assert not errors, errors
+
+
+def test_animate_keeps_a_file_that_exists_unless_told(furuta_run, tmp_path):
+    from test_cli import cli
+
+    movie = tmp_path / "a.gif"
+    movie.write_bytes(b"mine")
+    out = cli("animate", str(furuta_run), "--gif", str(movie), "--fps", "2", check=False)
+    assert out.returncode == 2 and f"--gif = '{movie}': exists; give --overwrite" in out.stderr
+    assert movie.read_bytes() == b"mine"
+    out = cli("animate", str(furuta_run), "--gif", str(tmp_path), check=False)
+    assert out.returncode == 2 and "is a folder" in out.stderr
+    cli("animate", str(furuta_run), "--gif", str(movie), "--fps", "2", "--overwrite")
+    assert movie.read_bytes()[:3] == b"GIF"

@@ -626,12 +626,17 @@ def animate(
     mp4: Optional[Path] = typer.Option(None, "--mp4", help="MP4 movie (ffmpeg from imageio-ffmpeg)."),
     gif: Optional[Path] = typer.Option(None, "--gif", help="GIF movie."),
     fps: float = typer.Option(30.0, "--fps", help="Frames per second."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace files that exist."),
 ):
     """3D animation of a saved run, drawn from the model's own kinematics."""
     from pendulab.viz.animation import frames, write_html, write_movie  # deferred: CLI start-up
 
     if not (html or mp4 or gif):
         raise ConfigError("animate: give at least one of --html, --mp4, --gif")
+    for option, path in (("--html", html), ("--mp4", mp4), ("--gif", gif)):
+        if path is not None and path.exists() and not (overwrite and path.is_file()):
+            what = "is a folder: give a file name" if path.is_dir() else "exists; give --overwrite to replace it"
+            raise ConfigError(f"{option} = {str(path)!r}: {what}")
     with _status("animate") as say:
         say("frames from the model's kinematics")
         fr = frames(result_dir, fps=fps)

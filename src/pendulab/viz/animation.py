@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.io.outputs import atomic_write
 from pendulab.io.records import split_header
 from pendulab.systems import resolve
 
@@ -84,10 +85,11 @@ def player_html(fr: Frames) -> str:
 
 
 def write_html(fr: Frames, path) -> Path:
-    """Self-contained player: canvas, slider, play/pause; plays offline."""
+    """Self-contained player: canvas, slider, play/pause; plays offline. Written whole (beside, then renamed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(player_html(fr))
+    text = player_html(fr).encode()
+    atomic_write(path, lambda f: f.write(text))
     return path
 
 
