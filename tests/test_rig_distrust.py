@@ -226,3 +226,22 @@ def test_a_rig_log_with_lost_samples_is_read_as_it_is(setup, tmp_path):
     assert v.skipped == 40 and np.all(np.isfinite(v.fit)) and v.as_dict()["skipped_samples"] == 40
     text = (tmp_path / "rig_log.csv").read_text().splitlines()
     assert ",," in text[4]  # a lost sample's counts are empty cells: read as missing, not refused
+
+
+def test_validate_tells_the_true_model_from_a_wrong_one_on_a_balancing_log(setup, tmp_path):
+    """A balancing log cannot be replayed freely (the upright is unstable): with the defaults, validate predicts
+    over 0.2 s from the model's own observer's estimate; the true set passes 70 %, a wrong one (lc2 +10 %,
+    d2 ×4) fails."""
+    from pendulab.identification.logs import AUTO_HORIZON, read_record, validate
+    from pendulab.rig.host import write_log
+
+    rows, s, _ = rig(setup, duration=5.0)
+    write_log(rows, setup, tmp_path / "rig_log.csv")
+    true = setup.plant
+    values = true.params.values
+    wrong = true.model.plant(true.params.with_values(lc2=1.1 * values["lc2"], d2=4 * values["d2"]))
+    record = read_record(tmp_path / "rig_log.csv", true)
+    right, other = (validate(p, record, estimate=True, auto=True) for p in (true, wrong))
+    assert right.horizon == other.horizon == AUTO_HORIZON and right.starts == "observer" and "balancing" in right.why
+    assert right.passed(70.0) and not other.passed(70.0)
+    assert not validate(true, record, horizon=AUTO_HORIZON).passed(70.0)  # rates fitted from quantized angles

@@ -934,8 +934,10 @@ def validate(
     inputs: Optional[str] = LogInputOpt,
     outputs: Optional[str] = LogOutputsOpt,
     current: Optional[str] = CurrentOpt,
-    horizon: Optional[float] = typer.Option(None, "--horizon", help="Restart the replay from the log every S seconds "
-                                            "(a prediction over S; default: one free replay)."),
+    horizon: Optional[float] = typer.Option(None, "--horizon", help="Restart the replay every S seconds from the "
+                                            "model's own observer's estimate (a prediction over S; default: one free "
+                                            "replay, or predictions over 0.2 s when a free replay cannot follow the "
+                                            "log)."),
     min_fit: float = typer.Option(70.0, "--min-fit", help="Fail (exit 1) when a channel's fit is below this, %."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for validation.json and validate.png."),
     overwrite: bool = OverwriteOpt,
@@ -951,7 +953,7 @@ def validate(
     folder = _output(ctx, out, overwrite) if out else contextlib.nullcontext()
     with folder as f:
         plant, record = _record(log, model, set_name, inputs, outputs, current)
-        v = replay_fit(plant, record, horizon)
+        v = replay_fit(plant, record, horizon, estimate=True, auto=True)
         data = v.as_dict(min_fit)
         if f is not None:
             from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
@@ -964,12 +966,14 @@ def validate(
     if json_out:
         _print_json(data)
     else:
-        t = Table(title=f"{log.name} against {v.model}" + (f", horizon {horizon:g} s" if horizon else ""))
+        t = Table(title=f"{log.name} against {v.model}" + (f", horizon {v.horizon:g} s" if v.horizon else ""))
         for c in ("channel", "fit %", "max |deviation|", "at s"):
             t.add_column(c)
         for name, d in data["channels"].items():
             t.add_row(name, f"{d['fit_percent']:.1f}", f"{d['max_deviation']:.4g}", f"{d['at_s']:.3f}")
         console.print(t)
+    if v.why:
+        err_console.print(f"validate: {v.why}", markup=False, highlight=False)
     if not data["passed"]:
         worst = min(data["channels"].items(), key=lambda kv: kv[1]["fit_percent"])
         err_console.print(f"validation failed: {worst[0]} fit {worst[1]['fit_percent']:.1f} % < {min_fit:g} %",

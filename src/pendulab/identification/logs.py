@@ -133,9 +133,43 @@ def initial_state(plant, record: Record, start: int = 0) -> np.ndarray:
     return x0
 
 
-def replay(plant, record: Record, horizon: float | None = None, x0=None) -> tuple[np.ndarray, np.ndarray]:
+AUTO_HORIZON = 0.2  # s: validate's restart interval when a free replay of the log cannot follow it
+
+
+def observer_states(plant, record: Record) -> np.ndarray | None:
+    """The model's own estimate of the state at every sample: a nonlinear Luenberger observer (the model's copy,
+    poles about twice its fastest linear mode, at the named equilibrium nearest the log) run over the record. None
+    when the model has no named equilibrium or the observer does not follow the log."""
+    from pendulab.analysis.linearize import linearize  # deferred: with the replay
+    from pendulab.estimation.model_observer import nonlinear_luenberger  # deferred: with the replay
+    from pendulab.errors import PendulabError
+    from pendulab.sim.replay import observe  # deferred: with the replay
+
+    if not getattr(plant, "equilibria", None):
+        return None
+    measured = [int(np.argmax(row)) for row in plant.C]
+    y = record.y[record.kept]
+
+    def distance(x_eq):
+        d = y - x_eq[measured]
+        return float(np.abs(np.angle(np.exp(1j * d))).mean())  # angles wrap
+
+    at = min(plant.equilibria, key=lambda name: distance(plant.equilibria[name]))
+    try:
+        lin = linearize(plant, at)
+        fastest = float(np.abs(np.linalg.eigvals(lin.A)).max())
+        base = float(np.clip(2.0 * fastest, 10.0, 0.2 / record.dt))  # fast enough, slow enough for encoder noise
+        poles = [-base * (1 + 0.125 * k) for k in range(plant.nx)]
+        xhat = observe(nonlinear_luenberger(plant, lin, poles), record.t, record.y, record.u).xhat
+    except (PendulabError, np.linalg.LinAlgError):
+        return None
+    return xhat if np.all(np.isfinite(xhat)) else None
+
+
+def replay(plant, record: Record, horizon: float | None = None, x0=None, starts=None) -> tuple[np.ndarray, np.ndarray]:
     """``(ŷ, x)``: the model's outputs and states at the record's instants, the record's input held per period;
-    restarted from the record every ``horizon`` s (None: one free replay, from ``x0`` if given)."""
+    restarted from the record every ``horizon`` s (None: one free replay, from ``x0`` if given), at the state
+    ``starts`` gives for each sample (an estimate; default: positions and rates fitted from the samples)."""
     from pendulab.sim import simulate  # deferred: the simulation loads Numba
 
     N = record.t.size
@@ -143,7 +177,12 @@ def replay(plant, record: Record, horizon: float | None = None, x0=None) -> tupl
     yh, xs = np.empty_like(record.y), np.empty((N, plant.nx))
     for a in range(0, N - 1, step):
         b = min(a + step, N - 1)
-        start = x0 if a == 0 and x0 is not None else initial_state(plant, record, a)
+        if a == 0 and x0 is not None:
+            start = x0
+        elif starts is not None:
+            start = starts[a]
+        else:
+            start = initial_state(plant, record, a)
         res = simulate(plant, start, duration=(b - a) * record.dt, dt=record.dt,
                        u_ff=record.u[a:b + 1], name="replay")
         yh[a:b + 1], xs[a:b + 1] = res.y, res.x
@@ -180,12 +219,15 @@ class Validation:
     model: str
     horizon: float | None = None
     skipped: int = 0  # samples left out: their measurement was lost
+    starts: str = "fitted"  # where the restarts begin: "fitted" (positions, rates from a fit) or "observer"
+    why: str = ""  # why the horizon is what it is, when validate chose it
 
     def passed(self, min_fit: float) -> bool:
         return bool(np.all(self.fit >= min_fit))
 
     def as_dict(self, min_fit: float | None = None) -> dict:
         d = {"model": self.model, "samples": int(self.t.size), "skipped_samples": self.skipped, "horizon_s": self.horizon,
+             "restart_states": self.starts, **({"horizon_reason": self.why} if self.why else {}),
              "channels": {c: {"fit_percent": float(f), "max_deviation": float(m), "at_s": float(a)}
                           for c, f, m, a in zip(self.channels, self.fit, self.max_deviation, self.at)}}
         if min_fit is not None:
@@ -193,10 +235,26 @@ class Validation:
         return d
 
 
-def validate(plant, record: Record, horizon: float | None = None, x0=None) -> Validation:
-    """The model replaying the record (see the module doc)."""
+def validate(plant, record: Record, horizon: float | None = None, x0=None, estimate: bool = False,
+             auto: bool = False) -> Validation:
+    """The model replaying the record (see the module doc). ``estimate``: restarts begin at the model's own
+    observer's estimate (:func:`observer_states`) instead of positions and fitted rates. ``auto`` (with no
+    ``horizon``): a free replay that leaves the admissible states or cannot follow the log (a fit below
+    −100 %: the motion is unstable open loop, a balancing run) becomes predictions over :data:`AUTO_HORIZON`."""
+    if auto and horizon is None:
+        try:
+            free = validate(plant, record, None, x0)
+            if free.fit.min() >= -100.0:
+                return free
+        except SimulationError:
+            pass
+        v = validate(plant, record, AUTO_HORIZON, None, estimate=True)
+        v.why = (f"a free replay cannot follow this log (unstable open loop: a balancing run?); predictions over "
+                 f"{AUTO_HORIZON:g} s")
+        return v
+    starts = observer_states(plant, record) if estimate and horizon is not None else None
     try:
-        yh, x = replay(plant, record, horizon, x0)
+        yh, x = replay(plant, record, horizon, x0, starts)
     except SimulationError as e:
         raise SimulationError(f"validate: the replay of {plant.describe()} left the admissible states ({e}); "
                               "try --horizon") from e
@@ -204,10 +262,12 @@ def validate(plant, record: Record, horizon: float | None = None, x0=None) -> Va
     if record.current is not None:
         y, yh, names = np.column_stack([y, record.current]), np.column_stack([yh, _current(plant, record, x)]), \
             names + ["i"]
-    dev = np.where(record.kept[:, None], np.abs(y - yh), 0.0)
+    kept = record.kept & np.all(np.isfinite(yh), axis=1)  # measured, and predicted
+    dev = np.where(kept[:, None], np.abs(y - yh), 0.0)
     k = np.argmax(dev, axis=0)
-    return Validation(tuple(names), fit_percent(y, yh, record.kept), dev.max(axis=0), record.t[k], record.t, y, yh,
-                      plant.describe(), horizon, int((~record.kept).sum()))
+    return Validation(tuple(names), fit_percent(y, yh, kept), dev.max(axis=0), record.t[k], record.t, y, yh,
+                      plant.describe(), horizon, int((~record.kept).sum()), "observer" if starts is not None else
+                      "fitted")
 
 
 @dataclass
