@@ -58,6 +58,10 @@ def test_validate_passes_the_right_model_and_fails_another_with_its_fit(log, tmp
     d = json.loads((tmp_path / "v" / "validation.json").read_text())
     assert d["passed"] is False and set(d["channels"]) == {"q1", "q2", "i"}
     assert d["channels"]["q2"]["fit_percent"] < 70 and (tmp_path / "v" / "validate.png").exists()
+    by = d["fit_by_horizon_s"]  # the fit per channel, per horizon, and of the free replay
+    assert list(by) == ["0.05", "0.1", "0.2", "0.5", "free"] and set(by["0.1"]) == {"q1", "q2", "i"}
+    assert by["free"]["q2"] == pytest.approx(d["channels"]["q2"]["fit_percent"])  # the free replay is the default
+    assert by["0.05"]["q2"] > by["free"]["q2"]  # the unset set predicts 50 ms better than 8 s
     bad = path.parent / "uneven.csv"
     lines = path.read_text().splitlines()
     lines[10] = lines[10].replace(lines[10].split(",")[0], str(float(lines[10].split(",")[0]) + 2e-4), 1)

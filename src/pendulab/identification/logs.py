@@ -270,6 +270,23 @@ def validate(plant, record: Record, horizon: float | None = None, x0=None, estim
                       "fitted")
 
 
+HORIZONS = (0.05, 0.1, 0.2, 0.5)  # s: the horizons validate reports its fits over, besides its own
+
+
+def fits_by_horizon(plant, record: Record, horizons=HORIZONS) -> dict:
+    """The fit per channel of predictions over each horizon (from the model's own estimate), and of the free
+    replay (``"free"``; NaN where a replay leaves the admissible states): how far ahead the model predicts."""
+    out = {}
+    for h in (*horizons, None):
+        try:
+            v = validate(plant, record, h, estimate=True)
+            out["free" if h is None else f"{h:g}"] = dict(zip(v.channels, map(float, v.fit)))
+        except SimulationError:
+            names = (*record.outputs, *(("i",) if record.current is not None else ()))
+            out["free" if h is None else f"{h:g}"] = dict.fromkeys(names, float("nan"))
+    return out
+
+
 @dataclass
 class Identified:
     """Fitted values with 95 % intervals, their correlation, and the fit before and after."""
