@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulab.errors import ConfigError, SimulationError
+from pendulab.errors import ConfigError, PendulabError, SimulationError
 
 CONFIDENCE = 1.959963984540054  # two-sided 95 % of the normal distribution
 
@@ -142,7 +142,6 @@ def observer_states(plant, record: Record) -> np.ndarray | None:
     when the model has no named equilibrium or the observer does not follow the log."""
     from pendulab.analysis.linearize import linearize  # deferred: with the replay
     from pendulab.estimation.model_observer import nonlinear_luenberger  # deferred: with the replay
-    from pendulab.errors import PendulabError
     from pendulab.sim.replay import observe  # deferred: with the replay
 
     if not getattr(plant, "equilibria", None):
