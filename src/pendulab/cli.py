@@ -944,7 +944,11 @@ def validate(
     json_out: bool = JsonOpt,
 ):
     """Replay a log's input through the model from its initial state; fit per channel as MATLAB's compare."""
-    from pendulab.identification.logs import fits_by_horizon, validate as replay_fit  # deferred: CLI start-up
+    from pendulab.identification.logs import (  # deferred: CLI start-up
+        fits_by_horizon,
+        observer_states,
+        validate as replay_fit,
+    )
 
     if not (np.isfinite(min_fit) and min_fit <= 100):
         raise ConfigError(f"--min-fit {min_fit}: must be a finite percentage <= 100")
@@ -953,8 +957,9 @@ def validate(
     folder = _output(ctx, out, overwrite) if out else contextlib.nullcontext()
     with folder as f:
         plant, record = _record(log, model, set_name, inputs, outputs, current)
-        v = replay_fit(plant, record, horizon, estimate=True, auto=True)
-        data = {**v.as_dict(min_fit), "fit_by_horizon_s": fits_by_horizon(plant, record)}
+        starts = observer_states(plant, record)  # the model's own estimate: once, for every horizon
+        v = replay_fit(plant, record, horizon, estimate=True, auto=True, starts=starts)
+        data = {**v.as_dict(min_fit), "fit_by_horizon_s": fits_by_horizon(plant, record, starts=starts)}
         if f is not None:
             from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
             from pendulab.sim.result import to_json  # deferred: CLI start-up

@@ -235,9 +235,10 @@ class Validation:
 
 
 def validate(plant, record: Record, horizon: float | None = None, x0=None, estimate: bool = False,
-             auto: bool = False) -> Validation:
+             auto: bool = False, starts=None) -> Validation:
     """The model replaying the record (see the module doc). ``estimate``: restarts begin at the model's own
-    observer's estimate (:func:`observer_states`) instead of positions and fitted rates. ``auto`` (with no
+    observer's estimate (:func:`observer_states`, or ``starts`` if it was computed already) instead of
+    positions and fitted rates. ``auto`` (with no
     ``horizon``): a free replay that leaves the admissible states or cannot follow the log (a fit below
     −100 %: the motion is unstable open loop, a balancing run) becomes predictions over :data:`AUTO_HORIZON`."""
     if auto and horizon is None:
@@ -247,11 +248,14 @@ def validate(plant, record: Record, horizon: float | None = None, x0=None, estim
                 return free
         except SimulationError:
             pass
-        v = validate(plant, record, AUTO_HORIZON, None, estimate=True)
+        v = validate(plant, record, AUTO_HORIZON, None, estimate=True, starts=starts)
         v.why = (f"a free replay cannot follow this log (unstable open loop: a balancing run?); predictions over "
                  f"{AUTO_HORIZON:g} s")
         return v
-    starts = observer_states(plant, record) if estimate and horizon is not None else None
+    if not (estimate and horizon is not None):
+        starts = None
+    elif starts is None:
+        starts = observer_states(plant, record)
     try:
         yh, x = replay(plant, record, horizon, x0, starts)
     except SimulationError as e:
@@ -272,13 +276,15 @@ def validate(plant, record: Record, horizon: float | None = None, x0=None, estim
 HORIZONS = (0.05, 0.1, 0.2, 0.5)  # s: the horizons validate reports its fits over, besides its own
 
 
-def fits_by_horizon(plant, record: Record, horizons=HORIZONS) -> dict:
-    """The fit per channel of predictions over each horizon (from the model's own estimate), and of the free
-    replay (``"free"``; NaN where a replay leaves the admissible states): how far ahead the model predicts."""
+def fits_by_horizon(plant, record: Record, horizons=HORIZONS, starts=None) -> dict:
+    """The fit per channel of predictions over each horizon (from the model's own estimate, ``starts`` if
+    computed already), and of the free replay (``"free"``; NaN where a replay leaves the admissible states):
+    how far ahead the model predicts."""
+    starts = observer_states(plant, record) if starts is None else starts
     out = {}
     for h in (*horizons, None):
         try:
-            v = validate(plant, record, h, estimate=True)
+            v = validate(plant, record, h, estimate=True, starts=starts)
             out["free" if h is None else f"{h:g}"] = dict(zip(v.channels, map(float, v.fit)))
         except SimulationError:
             names = (*record.outputs, *(("i",) if record.current is not None else ()))

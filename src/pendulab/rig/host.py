@@ -171,14 +171,10 @@ def check_hello(hello, setup, rate: int, channels: int, where: str) -> None:
         raise ConfigError(f"{where}: the board's supply is {supply:g} V, {name} assumes {pwm[0]:g} V "
                           "([actuator] supply_voltage must match)")
     limits = setup.loop.get("u_limits")
-    if limits is not None and np.max(np.abs(np.asarray(limits, float))) > supply * (1 + 1e-6):
-        top = np.max(np.abs(np.asarray(limits, float)))
+    top = np.max(np.abs(np.asarray(limits, float))) if limits is not None else 0.0
+    if top > supply * (1 + 1e-6):
         raise ConfigError(f"{where}: {name} commands up to {top:g} V, beyond the board's {supply:g} V supply "
                           "(lower [actuator] limit, or use a board with that supply)")
-
-
-def _counted(table: dict, key: str) -> None:
-    table[key] = table.get(key, 0) + 1
 
 
 def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None,
@@ -196,6 +192,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
     time (its ``accepted`` echo) is a lost command. A board that takes a PWM duty gets V / supply."""
     import gc  # deferred: the host loop only
     import time  # deferred: the host loop only
+    from collections import Counter  # deferred: the host loop only
 
     import serial  # deferred: the host loop only
 
@@ -222,7 +219,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
     port = port if isinstance(port, str) else type(port).__name__
     decoder, rows, ended = Decoder(), [], None
     sequences = {kind: Sequence() for kind in (Hello, Command, Stop)}  # the host numbers its own messages
-    refused, faults, lost_commands = {}, {}, 0  # frames that decode but do not fit the run; faults by name
+    refused, faults = Counter(), Counter()  # frames that decode but do not fit the run; faults by name
     try:
         hello, deadline = None, clock.perf_counter() + 5.0
         while hello is None and clock.perf_counter() < deadline and not stopped():
@@ -236,7 +233,8 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                               f"pendulab speaks version {VERSION})" if other else "no HELLO within 5 s (is the board "
                               "or `pendulab rig emulate` running there?)"))
         check_hello(hello, setup, rate, channels, f"--port {port}")
-        scale = 1.0 / hello.supply_voltage if hello.input_kind == "duty" else 1.0  # what a command's value is
+        supply = hello.supply_voltage
+        wire = (lambda v: v) if hello.input_kind == "voltage" else (lambda v: min(max(v / supply, -1.0), 1.0))  # noqa: E731
         q = 2 * np.pi / np.asarray(hello.counts_per_rev, float)
         say(f"connected: {rate} Hz, {list(hello.counts_per_rev)} counts/rev, commands in {hello.input_kind}")
         dt, total = 1.0 / rate, int(round(duration * rate))
@@ -263,25 +261,25 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                 break
             for m in msgs:
                 if isinstance(m, Fault):
-                    _counted(faults, FAULTS.get(m.code, f"fault {m.code}"))
-                    ended = ended or f"the board latched a fault ({m.code}: {FAULTS.get(m.code, 'unknown')}) at sample {expected}"
+                    name = FAULTS.get(m.code, f"fault {m.code}")
+                    faults[name] += 1
+                    ended = ended or f"the board latched a fault ({m.code}: {name}) at sample {expected}"
                     continue
                 if isinstance(m, Stop):
                     ended = ended or f"the board stopped the run at sample {expected}"
                     continue
                 if not isinstance(m, Measurement):
-                    _counted(refused, f"{type(m).__name__.upper()} during the run")
+                    refused[f"{type(m).__name__.upper()} during the run"] += 1
                     continue
                 if len(m.counts) != channels:
-                    _counted(refused, f"MEASUREMENT with {len(m.counts)} channels, HELLO announced {channels}")
+                    refused[f"MEASUREMENT with {len(m.counts)} channels, HELLO announced {channels}"] += 1
                     continue
                 gap = (m.seq - expected) & 0xFFFF
                 if y is not None and gap >= 0x8000:
-                    _counted(refused, "MEASUREMENT whose sequence goes back")
+                    refused["MEASUREMENT whose sequence goes back"] += 1
                     continue
                 if m.faults:
-                    for name in m.fault_names():
-                        _counted(faults, name)
+                    faults.update(m.fault_names())
                     ended = ended or f"the board reports {', '.join(m.fault_names())} at sample {expected}"
                     break
                 if y is not None and gap > max(LOST_AFTER, 50 * dt) * rate:
@@ -293,15 +291,13 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                     rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True, False, False))
                     expected += 1
                 taken = m.accepted == ((m.seq - 1) & 0xFFFF)  # the board took the answer to the last measurement
-                lost_commands += bool(rows) and not taken
                 if offset is None:
                     offset = received - m.timestamp_us * 1e-6
                 y = np.asarray(m.counts, float) * q
                 c0 = clock.perf_counter()
                 v = host.step(y)
                 compute = clock.perf_counter() - c0
-                ser.write(encode(Command(float(np.clip(v[0] * scale, -1, 1) if scale != 1.0 else v[0]), m.seq,
-                                         sequences[Command].next())))
+                ser.write(encode(Command(wire(float(v[0])), m.seq, sequences[Command].next())))
                 sent = clock.perf_counter()
                 instant = offset + m.timestamp_us * 1e-6  # the sample's instant on the host's clock
                 miss, late = sent > instant + dt, received > instant + dt
@@ -320,7 +316,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
         except Exception:  # noqa: BLE001 - the link may be gone; the log is what matters now
             pass
         ser.close()
-    return rows, _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults, lost_commands)
+    return rows, _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults)
 
 
 def _row(k, m, received, compute, y, host, v, latency, miss, lost, command_lost, late) -> dict:
@@ -335,7 +331,7 @@ def _stats(v) -> dict:
     return {"median": float(np.median(v)), "p99": float(np.percentile(v, 99)), "max": float(v.max())} if v.size else {}
 
 
-def _summary(setup, host, rows, rejected: dict, ended, faults: dict, lost_commands: int) -> dict:
+def _summary(setup, host, rows, rejected: dict, ended, faults: dict) -> dict:
     L = host.loop.L
     final = np.nan
     if rows:
@@ -358,7 +354,7 @@ def _summary(setup, host, rows, rejected: dict, ended, faults: dict, lost_comman
         "on_time": float(on_time), "on_time_limit": budget,
         "deadline_misses": misses,
         "dropped_measurements": int(sum(r["lost"] for r in rows)),
-        "lost_commands": int(lost_commands),
+        "lost_commands": int(sum(r["command_lost"] for r in rows)),
         "faults": dict(faults), "watchdog_trips": int(faults.get("watchdog", 0)),
         "final_deviation": final, "final_deviation_limit": float(limit),
         "success": bool(ended is None and rows and final <= limit and on_time >= budget), "ended": ended or "completed",
