@@ -21,7 +21,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation.filters import Butterworth
-from pendulab.io.records import check_record, read_columns
+from pendulab.io.records import check_record, measured_columns, read_columns
 from pendulab.sim.replay import observe
 
 MAX_CONDITION = 1e10
@@ -274,7 +274,7 @@ def read_log(path, positions, inputs):
     """``(t, y, u)`` from a CSV log with a header: ``t``, each position (``<name>_meas`` preferred,
     as written by ``SimulationResult.save``) and each input; errors name the column and row."""
     cols = read_columns(path, ("t", *inputs))
-    names = [f"{p}_meas" if f"{p}_meas" in cols else p for p in positions]
+    names = measured_columns(cols, positions)
     missing = [n for n in names if n not in cols]
     if missing:
         raise ConfigError(f"{path}: missing column(s) {missing}; the header is {list(cols)}")

@@ -65,14 +65,14 @@ def read_record(path, plant, inputs=None, outputs=None, current: str | None = No
     ``<name>_meas``, else ``<name>``, of the model's measured outputs) and an optional current. A sample whose
     measurement was lost (``lost`` = 1 in a rig log, or an empty cell) is kept as missing, its last measurement
     held; one whose input or time is missing is an error."""
-    from pendulab.io.records import check_record, read_columns  # deferred: with the record
+    from pendulab.io.records import check_record, measured_columns, read_columns  # deferred: with the record
 
     cols = read_columns(path, ("t",))
     if inputs is None:
         applied = [f"{n}_applied" for n in plant.input_names]
         inputs = tuple(applied if all(a in cols for a in applied) else plant.input_names)
     inputs = tuple(inputs)
-    names = tuple(outputs) if outputs else tuple(f"{p}_meas" if f"{p}_meas" in cols else p for p in plant.output_names)
+    names = tuple(outputs) if outputs else tuple(measured_columns(cols, plant.output_names))
     absent = [n for n in (*names, *inputs) if n not in cols]
     if absent:
         raise ConfigError(f"{path}: missing column(s) {absent}; the header is {list(cols)}")

@@ -78,6 +78,12 @@ def parse_columns(lines, where: str, required=()) -> dict[str, np.ndarray]:
     return {h: data[:, i] for i, h in enumerate(header)}
 
 
+def measured_columns(cols: dict, positions) -> list[str]:
+    """The columns of ``cols`` that hold the measured ``positions``: ``<name>_meas`` (as
+    ``SimulationResult.save`` and ``rig_log.csv`` write them), else ``<name>``."""
+    return [f"{p}_meas" if f"{p}_meas" in cols else p for p in positions]
+
+
 def read_columns(path, required=()) -> dict[str, np.ndarray]:
     """:func:`parse_columns` of a CSV file."""
     path = Path(path)
