@@ -42,11 +42,12 @@ def rig200(tmp_path_factory):
 
 
 def host_variant(name, tmp_path, extra=""):
-    """Shipped experiment ``name`` without what only the board applies (link, PWM, current limit), its input
-    delayed one sample at least (a board applies a command at its next sample), plus ``extra`` lines."""
+    """Shipped experiment ``name`` without what only the board knows (a lost command, the motor's current and
+    deadband), its input delayed one sample at least (a board applies a command at its next sample), plus
+    ``extra`` lines. The PWM's quantization stays: the host knows what the bridge makes of a command."""
     text = (SHIPPED.parent / f"{name}.toml").read_text()
     text = re.sub(r"\n\[link\][^\[]*", "\n", text)
-    text = re.sub(r"\n(supply_voltage|pwm_bits|current_limit|deadband) = [^\n]*", "", text)
+    text = re.sub(r"\n(current_limit|deadband) = [^\n]*", "", text)
     if "delay_samples" not in text.partition("[actuator]")[2].partition("\n[")[0]:
         text = text.replace("[actuator]\n", "[actuator]\ndelay_samples = 1\n")
     path = tmp_path / f"{name}-host.toml"
@@ -59,12 +60,13 @@ def host_variant(name, tmp_path, extra=""):
                                   pytest.param("fivebar-compound-pfl-observer", marks=pytest.mark.slow)])
 def test_host_decides_as_the_compiled_simulation_to_the_bit(name, tmp_path):
     """Fed the measurements of a compiled rollout, the host sends the commands the rollout applied (one sample
-    or more later) and ends on its estimate: Luenberger, predictor, swing-up supervisor, model copy and PFL."""
+    or more later, through the board's PWM) and ends on its estimate: Luenberger, predictor, swing-up supervisor, model copy and PFL."""
     setup = experiment.build(host_variant(name, tmp_path))
     run = simulate(setup.plant, setup.x0, seed=setup.seed, **setup.loop)
     host = HostLoop(setup)
     commands = np.array([host.step(y) for y in run.y])
-    assert np.array_equal(commands[: -host.delay], run.u[host.delay:])
+    applied = commands if host.bridge is None else host.bridge.applied(commands)  # as the PWM makes them
+    assert np.array_equal(applied[: -host.delay], run.u[host.delay:])
     assert np.array_equal(host.estimate, run.xhat[-1])
     host.reset()
     assert np.array_equal(host.step(run.y[0]), commands[0])

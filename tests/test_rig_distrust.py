@@ -245,3 +245,25 @@ def test_validate_tells_the_true_model_from_a_wrong_one_on_a_balancing_log(setup
     assert right.horizon == other.horizon == AUTO_HORIZON and right.starts == "observer" and "balancing" in right.why
     assert right.passed(70.0) and not other.passed(70.0)
     assert not validate(true, record, horizon=AUTO_HORIZON).passed(70.0)  # rates fitted from quantized angles
+
+
+@pytest.mark.parametrize("change", ["", "on_drop = \"zero\"\n", "delay_samples = 3\n"])
+def test_the_log_says_what_the_board_applied_through_pwm_and_lost_commands(setup, tmp_path, change):
+    """``applied`` (the log's V_applied) is the input the board applied over each period: its PWM's
+    quantization, and a command the board did not take (known from its echo) replaced by the one it held, or 0
+    with on_drop = "zero", delay_samples − 1 samples later."""
+    text = SHIPPED.read_text().replace("drop_rate = 0.01", "drop_rate = 0.05").replace("current_limit = 5.0\n", "")
+    text = text.replace("delay_samples = 1\n", "") if "delay" in change else text
+    text = text.replace("[link]\n", "[link]\n" + change) if "on_drop" in change else text.replace(
+        "[actuator]\n", "[actuator]\n" + change)
+    path = tmp_path / "rig.toml"
+    path.write_text(text)
+    s5 = experiment.build(path)
+    clock = SimulatedClock()
+    port = SimulatedPort(Board(s5, seed=3), clock)
+    rows, s = run_host(s5, port, 1.0, clock=clock)
+    assert s["lost_commands"] > 20
+    board = np.array(port.applied)[: len(rows)]
+    logged = np.array([r["applied"] for r in rows])
+    assert np.array_equal(logged, board)
+    assert len(np.unique(np.round(logged / (24.0 / 1024), 9) % 1)) == 1  # on the PWM's grid

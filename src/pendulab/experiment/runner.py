@@ -16,7 +16,7 @@ name = "furuta-lqr"
 [actuator]    limit = 24.0, delay_samples = 0    # or u_min = [...], u_max = [...]
 [sensors]     encoder_ppr = 2000, decoding = 4, noise_std = 0.0, delay_samples = 0
 [friction]    q1 = { model = "dahl", sigma0 = 1.0, fc = 0.03 }   # per joint (pendulab.mechanics.friction)
-[excitation]  type = "chirp", amplitude = [...], f0, f1, t0, t1   # open-loop input
+[excitation]  type = "chirp", amplitude = [...], f0, f1, t0, t1   # open-loop input (or "prbs" with hold, seed)
 [uncertainty] amplitude = [...], frequency = 1.0             # induced γ(t), thesis B §3.4
 [identify]    model = "coulomb-viscous" | "dahl", window = [2, 8]
 [expect]      final_deviation_below = 0.01, max_input_below = 24.0, estimation_error_below = 1e-3
@@ -54,7 +54,7 @@ from pendulab.estimation import luenberger
 from pendulab.estimation.model_observer import nonlinear_luenberger, sliding_mode_observer, without_friction
 from pendulab.estimation.sliding_mode import gains_from_pole
 from pendulab.experiment.schema import EXPERIMENT
-from pendulab.identification.excitation import chirp
+from pendulab.identification.excitation import chirp, prbs
 from pendulab.identification.friction import friction_truth, identify_from_log
 from pendulab.io.config import as_numbers, read_toml, validate
 from pendulab.io.matrices import parse_matrix
@@ -444,16 +444,30 @@ def _uncertainty(u: dict, plant, t) -> np.ndarray:
     return np.outer(np.sin(2 * np.pi * f * t), a)
 
 
+EXCITATIONS = {"chirp": ("f0", "f1", "method"), "prbs": ("hold", "seed")}  # each type's own keys
+
+
 def _excitation(e: dict, plant, t) -> np.ndarray:
-    """Open-loop input (absolute) per input channel: a chirp over ``[t0, t1]`` (B Fig. 21)."""
-    if e.get("type", "chirp") != "chirp":
-        raise ConfigError(f"excitation.type = {e.get('type')!r}: experiment files support 'chirp'")
-    missing = [k for k in ("amplitude", "f0", "f1", "t0", "t1") if k not in e]
+    """Open-loop input (absolute) per input channel over ``[t0, t1]``: a chirp (B Fig. 21) or a PRBS."""
+    kind = e.get("type", "chirp")
+    own = EXCITATIONS[kind]
+    needs = ("amplitude", *(k for k in own if k not in ("method", "seed")), "t0", "t1")
+    missing = [k for k in needs if k not in e]
     if missing:
-        raise ConfigError(f"excitation needs {', '.join(missing)}")
+        raise ConfigError(f"excitation needs {', '.join(missing)} for type = {kind!r}")
+    other = [k for k in e if k not in own and any(k in keys for keys in EXCITATIONS.values())]
+    if other:
+        raise ConfigError(f"excitation.{other[0]}: a {kind!r} excitation has no {other[0]} (its own keys: "
+                          f"{', '.join(own)})")
     a = _per_joint(e["amplitude"], plant.input_names, "excitation.amplitude")
-    return np.column_stack([chirp(t, ai, e["f0"], e["f1"], e["t0"], e["t1"], e.get("method", "linear")) if ai > 0
-                            else np.zeros_like(t) for ai in a])
+    seed = int(e.get("seed", 0))
+
+    def signal(j, aj):
+        if kind == "prbs":
+            return prbs(t, aj, e["hold"], e["t0"], e["t1"], seed + j)
+        return chirp(t, aj, e["f0"], e["f1"], e["t0"], e["t1"], e.get("method", "linear"))
+
+    return np.column_stack([signal(j, aj) if aj > 0 else np.zeros_like(t) for j, aj in enumerate(a)])
 
 
 def _disturbances(items: list, plant, duration: float, dt: float):

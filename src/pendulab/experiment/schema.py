@@ -126,10 +126,13 @@ UNCERTAINTY = {
 }
 
 EXCITATION = {
-    "type": Key(str, "open-loop input signal: 'chirp'", "", "chirp"),
+    "type": Key(str, "open-loop input signal: 'chirp' (a swept sine) or 'prbs' (random ±amplitude steps)", "",
+                "chirp", rule=one_of("chirp", "prbs")),
     "amplitude": Key(PER_CHANNEL, "amplitude per input", "input units"),
-    "f0": Key(NUMBER, "start frequency", "Hz"),
-    "f1": Key(NUMBER, "end frequency", "Hz"),
+    "f0": Key(NUMBER, "chirp: start frequency", "Hz"),
+    "f1": Key(NUMBER, "chirp: end frequency", "Hz"),
+    "hold": Key(NUMBER, "prbs: time between possible switches", "s", rule=POSITIVE),
+    "seed": Key(int, "prbs: seed of the sequence (each input its own: seed + input index)", "", 0, rule=SEED),
     "t0": Key(NUMBER, "start time", "s"),
     "t1": Key(NUMBER, "end time", "s"),
     "method": Key(str, "frequency sweep: 'linear', 'quadratic', 'logarithmic' or 'hyperbolic' (scipy chirp)", "",

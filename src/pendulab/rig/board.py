@@ -235,6 +235,7 @@ class SimulatedPort:
         self.announced = -1.0
         self.hellos, self.faults = Sequence(), Sequence()
         self.received: list = []  # every message the host sent, in order
+        self.applied: list = []  # the input the board applied over each sample's period
         clock.waiting.append(self)
 
     def _send(self, message) -> None:
@@ -260,7 +261,8 @@ class SimulatedPort:
                 self.announced = due
                 continue
             value, echo = (None, NONE) if self.command is None else (self.command.value, self.command.echo)
-            m, _, tripped = self.board.sample(value, int(round((due - self.started) * 1e6)), echo)
+            m, u, tripped = self.board.sample(value, int(round((due - self.started) * 1e6)), echo)
+            self.applied.append(u)
             self.command = None
             self._send(m)
             if tripped:

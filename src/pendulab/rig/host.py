@@ -59,6 +59,7 @@ class HostLoop:
         self.u_min = sat.params.u_min if sat else np.full(loop.L.u_ref.size, -np.inf)
         self.u_max = sat.params.u_max if sat else np.full(loop.L.u_ref.size, np.inf)
         self.delay = keys["input_delay"].params.n if "input_delay" in keys else 1
+        self.bridge = keys.get("pwm")  # the board's PWM: the host knows the voltage it makes of a command
         self.loop, self.blocks = loop, blocks
         self.p = np.asarray(setup.plant.p, float) if hasattr(setup.plant, "p") else np.zeros(0)
         self.records = decision.records(1)
@@ -92,6 +93,8 @@ class HostLoop:
         if y.shape != L.y_eq.shape:
             raise ConfigError(f"measurement = {y.tolist()}: needs {L.y_eq.size} values")
         self.applied = self.in_flight.popleft()  # the input the plant receives over the coming period
+        if self.bridge is not None:
+            self.applied = self.bridge.applied(self.applied)
         self.module.host_step(self.k, y, self.applied, self.loop.dt, max(self.loop.substeps, 1), L, self.loop.K,
                               self.loop.pc, self.p, *self._blocks_and_signals)
         command = np.minimum(np.maximum(self.signals[4], self.u_min), self.u_max)
@@ -316,7 +319,24 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
         except Exception:  # noqa: BLE001 - the link may be gone; the log is what matters now
             pass
         ser.close()
+    _applied_as_taken(rows, host, setup.config.get("link", {}).get("on_drop", "hold"))
     return rows, _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults)
+
+
+def _applied_as_taken(rows, host: HostLoop, on_drop: str) -> None:
+    """Each row's ``applied`` as the board applied it: a command the board did not take (``command_lost``, known
+    one sample later from its echo) left the board holding the one before, or 0 with ``on_drop = "zero"``
+    (the experiment's [link]), ``delay_samples − 1`` samples before it reached the bridge."""
+    if not any(r["command_lost"] for r in rows):
+        return
+    taken = host.loop.L.u_ref.copy()  # what the board holds before its first command
+    queue = deque([taken] * (host.delay - 1))
+    for j, r in enumerate(rows):
+        if j:
+            taken = rows[j - 1]["command"] if not r["command_lost"] else 0.0 * taken if on_drop == "zero" else taken
+        queue.append(taken)
+        out = queue.popleft()
+        r["applied"] = out if host.bridge is None else host.bridge.applied(out)
 
 
 def _row(k, m, received, compute, y, host, v, latency, miss, lost, command_lost, late) -> dict:
@@ -368,7 +388,8 @@ def write_log(rows, setup, path) -> None:
     """``rig_log.csv``: one row per sample, every column with its unit (:func:`pendulab.io.records.split_header`):
     ``k``, ``t`` (k / rate), ``received`` (host clock), the counts and angles measured, the estimate, the command
     sent (``V``) and the input the host knows the plant receives over the period (``V_applied``: the command
-    ``max(delay_samples, 1)`` samples earlier, what ``pendulab validate --input V_applied`` replays), compute
+    ``max(delay_samples, 1)`` samples earlier, as the board's PWM of ``pwm_bits`` quantizes it; what
+    ``pendulab validate`` and ``identify`` replay), compute
     and reply times, deadline miss, lost measurement, lost command (the board did not take the answer to the
     measurement before in time), fault flags."""
     from pendulab.io.outputs import atomic_write  # deferred: with the log

@@ -68,9 +68,13 @@ class Pwm(Block):
             raise ConfigError("actuator.pwm_bits needs actuator.supply_voltage (duty = V / supply_voltage)")
         return (act["supply_voltage"], act.get("pwm_bits")) if "supply_voltage" in act else None
 
-    def ref_command(self, z, s):
+    def applied(self, u: np.ndarray) -> np.ndarray:
+        """The voltage (V) the bridge applies for the request ``u`` (V): what the host logs as applied."""
         P = self.params
-        duty = np.clip(s.u / P.supply, -1.0, 1.0)
+        duty = np.clip(u / P.supply, -1.0, 1.0)
         if P.steps > 0:
             duty = np.copysign(np.floor(np.abs(duty) * P.steps + 0.5) / P.steps, duty)
-        s.u[:] = duty * P.supply
+        return duty * P.supply
+
+    def ref_command(self, z, s):
+        s.u[:] = self.applied(s.u)
