@@ -81,8 +81,8 @@ def test_identify_cli_contract(log):
 
 
 def test_a_fit_that_predicts_worse_or_a_log_with_losses_is_a_warning():
-    """What identify warns about (and --strict makes exit 1): a fit worse than the set it started from, on the
-    channel it says; the samples the log lost."""
+    """What identify warns about (and --strict makes exit 1): a replay that does not follow the log, a fit worse
+    than the set it started from, on the channel it says; the samples the log lost."""
     from pendulab.identification.logs import Validation, _doubts
 
     t = np.arange(100) * 1e-3
@@ -91,7 +91,8 @@ def test_a_fit_that_predicts_worse_or_a_log_with_losses_is_a_warning():
     def fits(q1, q2):
         return Validation(("q1", "q2"), np.array([q1, q2]), np.zeros(2), np.zeros(2), t, record.y, record.y, "m")
 
-    worse, lost = _doubts(record, fits(45.0, 30.0), fits(50.0, -30690.0))
+    track, worse, lost = _doubts(record, fits(45.0, 30.0), fits(50.0, -30690.0))
+    assert track.startswith("the fitted model's replay does not follow the log (q2 -30690.0 %: worse than its mean")
     assert worse.startswith("the fitted values predict the log worse than the set they started from (q2 30.0 % → "
                             "-30690.0 %)") and "q1" not in worse
     assert lost.startswith("the log lost 5 of 100 measurements (5.0 %)")

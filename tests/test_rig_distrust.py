@@ -149,6 +149,8 @@ def test_a_run_longer_than_the_experiments_input_table_is_refused_in_one_line():
                                           r"over which its \[excitation\] is given"):
         HostLoop(experiment.build(cfg), 10.0)
     HostLoop(experiment.build(cfg), 3.0)  # as long as the table: fine
+    short = HostLoop(experiment.build(cfg), 1.0)  # shorter: the head of the table
+    assert short.loop.L.u_ff.shape == (1001, 1)
 
 
 def test_a_port_that_is_not_a_terminal_or_is_taken_is_refused_in_one_line(tmp_path):
@@ -267,3 +269,71 @@ def test_the_log_says_what_the_board_applied_through_pwm_and_lost_commands(setup
     logged = np.array([r["applied"] for r in rows])
     assert np.array_equal(logged, board)
     assert len(np.unique(np.round(logged / (24.0 / 1024), 9) % 1)) == 1  # on the PWM's grid
+
+
+IDENTIFY = SHIPPED.parent / "furuta-rig-identify.toml"
+TRUE = {"Jm": 3e-5, "d1": 2e-3, "d2": 2.5e-4}  # the rig the logs come from: each 2-3× the unam2020 set's
+
+
+@pytest.mark.slow  # 50 emulated runs and their identifications
+def test_identifys_intervals_cover_the_truth_at_their_stated_rate(tmp_path):
+    """50 logs of furuta-rig-identify through the emulated rig (PWM, encoders, lost commands), each of a plant
+    drawn ±40 % around TRUE with its own PRBS: identify, started from the unam2020 set, puts the truth inside
+    its 95 % intervals about 95 % of the time, and its standard errors are the errors' spread."""
+    from pendulab.identification.logs import identify, read_record
+    from pendulab.rig.host import write_log
+
+    nominal = experiment.build(IDENTIFY).plant
+    z = []
+    for i in range(50):
+        rng = np.random.default_rng(1000 + i)
+        true = {n: v * rng.uniform(0.6, 1.4) for n, v in TRUE.items()}
+        cfg = experiment.load(IDENTIFY)
+        cfg["model"]["parameters"] = true
+        cfg["excitation"]["seed"] = i
+        setup = experiment.build(cfg)
+        clock = SimulatedClock()
+        rows, s = run_host(setup, SimulatedPort(Board(setup, seed=i), clock), 4.0, clock=clock)
+        write_log(rows, setup, tmp_path / "rig_log.csv")
+        res = identify(nominal, read_record(tmp_path / "rig_log.csv", nominal), tuple(TRUE))
+        assert res.warnings == [] and s["lost_commands"] > 0
+        z.append([(v - true[n]) / (c / 1.959963984540054) for n, v, c in zip(res.names, res.values, res.ci95)])
+    z = np.array(z)
+    covered = np.mean(np.abs(z) < 1.959963984540054, axis=0)
+    assert np.all(covered >= 0.86), dict(zip(TRUE, covered))  # 43 of 50: below it, p < 2 % for a true 95 %
+    assert np.all((np.std(z, axis=0) > 0.5) & (np.std(z, axis=0) < 1.5)), np.std(z, axis=0)
+
+
+@pytest.mark.slow  # two emulated runs, three fits
+def test_identify_warns_on_a_balancing_log_and_proposes_an_excitation_that_determines_it(setup, tmp_path):
+    """On a balancing log the fitted replay cannot follow the log, which identify says (--strict: exit 1);
+    --propose writes an open-loop experiment whose emulated log determines the parameter to 0.1 %."""
+    import json
+
+    import tomli_w
+
+    from pendulab.identification.logs import identify, propose_excitation, read_record
+    from pendulab.rig.host import write_log
+    from test_cli import cli
+
+    def emulate(cfg, seconds, path):
+        cfg["model"]["parameters"] = {"d1": 2e-3}  # the rig's arm has twice the set's friction
+        s = experiment.build(cfg)
+        clock = SimulatedClock()
+        rows, _ = run_host(s, SimulatedPort(Board(s, seed=0), clock), seconds, clock=clock)
+        write_log(rows, s, path)
+        return path
+
+    balancing = emulate(experiment.load(SHIPPED), 3.0, tmp_path / "balancing.csv")
+    out = cli("identify", "furuta", str(balancing), "--fit", "d1", "--strict", "--propose",
+              str(tmp_path / "excite.toml"), "--json", check=False)
+    said = " ".join(out.stderr.split())
+    assert out.returncode == 1 and "warning: the fitted model's replay does not follow the log" in said
+    assert f"wrote {tmp_path / 'excite.toml'}: Proposed by `pendulab identify furuta` to determine d1" in said
+    proposed = experiment.load(tmp_path / "excite.toml")
+    assert proposed["excitation"]["type"] == "prbs" and json.loads(out.stdout)["warnings"]
+    plant = setup.plant
+    assert tomli_w.dumps(propose_excitation(plant, ("d1",), 8.0)) == (tmp_path / "excite.toml").read_text()
+    log = emulate(proposed, 8.0, tmp_path / "excited.csv")
+    res = identify(plant, read_record(log, plant), ("d1",))
+    assert abs(res.values[0] - 2e-3) < 1e-3 * 2e-3 and res.ci95[0] < 1e-2 * 2e-3 and res.warnings == []  # to 0.1 %

@@ -997,19 +997,33 @@ def identify_furuta(
     current: Optional[str] = CurrentOpt,
     horizon: float = typer.Option(0.25, "--horizon", help="Restart interval of the first, coarse fit, s."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when the identification is doubtful (a warning)."),
+    propose: Optional[Path] = typer.Option(None, "--propose", help="Also write an open-loop experiment (TOML) whose "
+                                           "log would determine the fitted parameters: a PRBS from hanging."),
     json_out: bool = JsonOpt,
 ):
-    """Fit the parameters thesis F had to assume (Jm, bm, d1, d2, ke) to a log: bounded least squares on the
-    model's replay, 95 % intervals, correlation; refuses parameters the log does not determine, and warns when
-    the fit predicts the log worse than the set it started from or the log lost samples (exit 1 with --strict)."""
-    from pendulab.identification.logs import identify  # deferred: CLI start-up
+    """Fit the parameters thesis F had to assume (Jm, bm, d1, d2, ke) to a log: least squares on the model's
+    replay, 95 % intervals, correlation; refuses parameters the log does not determine, and warns when the fit
+    predicts the log worse than the set it started from, its residuals are correlated (the intervals are then
+    widened) or the log lost samples (exit 1 with --strict). --propose FILE writes an excitation that would
+    determine them (written first: a refusal keeps it)."""
+    from pendulab.identification.logs import identify, propose_excitation  # deferred: CLI start-up
+    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
 
     if not (np.isfinite(horizon) and horizon > 0):
         raise ConfigError(f"--horizon {horizon}: must be a finite number of seconds > 0")
+    if propose is not None and (propose.exists() or propose.suffix != ".toml"):
+        raise ConfigError(f"--propose {propose}: " + ("exists; remove it or give another name" if propose.exists()
+                                                      else "must name a new .toml file"))
     plant, record = _record(log, "furuta", set_name, inputs, outputs, current)
     names = tuple(n.strip() for n in fit.split(",")) if fit else ("Jm", "d1", "d2") + (("ke",) if current else ())
+    if propose is not None:
+        import tomli_w  # deferred: only a proposal writes TOML
+
+        cfg = propose_excitation(plant, names, max(8.0, float(record.t[-1] - record.t[0])), set_name)
+        atomic_write(propose, lambda f: f.write(tomli_w.dumps(cfg).encode()))
+        err_console.print(f"wrote {propose}: {cfg['description']}", markup=False, highlight=False)
     with _status("identify furuta") as say:
-        say(f"bounded least squares of {', '.join(names)} on the replay of {log.name}")
+        say(f"least squares of {', '.join(names)} on the replay of {log.name}")
         res = identify(plant, record, names, horizon)
     data = res.as_dict()
     for warning in res.warnings:

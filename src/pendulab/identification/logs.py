@@ -10,8 +10,10 @@ plant, balanced in the record, diverges in a free replay). A log that logs the m
 compared on it too, ``i = (V − ke q̇)/R`` of the replay.
 
 **Identification** (:func:`identify`): the named parameters minimize the replay's error over every channel
-(each scaled by its spread), bounded at zero, by SciPy's ``least_squares``; the Jacobian at the optimum
-gives 95 % intervals and the correlation matrix. A parameter the record does not determine (its interval
+(each scaled by its spread), positive (fitted as the logarithm of each value over the set's: a weakly felt one
+cannot stick at a bound of 0), by SciPy's ``least_squares``; the Jacobian at the optimum gives 95 % intervals
+and the correlation matrix, widened where the residuals are correlated over time (Newey–West), which the
+least-squares intervals take for white noise. A parameter the record does not determine (its interval
 wider than its value) is refused: on a Furuta pendulum without inductance the arm's viscous friction d1,
 the motor's bm and the back-EMF through ``km ke/R`` act only as their sum, and only a logged current
 separates ke; a record that nothing excites determines nothing.
@@ -25,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError, PendulabError, SimulationError
+from pendulab.identification.excitation import prbs
 
 CONFIDENCE = 1.959963984540054  # two-sided 95 % of the normal distribution
 
@@ -321,9 +324,7 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
     from scipy.optimize import least_squares  # deferred: SciPy submodules load on use
 
     ps = plant.params
-    unknown = [n for n in names if n not in ps.values]
-    if unknown:
-        raise ConfigError(f"--fit {list(names)}: {unknown} are not parameters of {plant.name} ({list(ps.values)})")
+    _check_names(plant, names)
     if not np.any(np.ptp(record.u, axis=0) > 1e-9 * max(1.0, float(np.abs(record.u).max()))):
         raise ConfigError(f"the record's input {list(plant.input_names)} never changes: nothing excites the dynamics "
                           "to identify")
@@ -333,70 +334,179 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
     kept = record.kept[:, None]
     spread = np.maximum(np.std(y[record.kept], axis=0), 1e-12)
     x0 = initial_state(plant, record)
+    estimates = observer_states(plant, record)  # the coarse fit's restarts: rates from quantized angles mislead it
     nq = plant.C.shape[0]
     measured = [int(np.argmax(row)) for row in plant.C]
     free = measured + [m + nq for m in measured]  # the initial positions and rates, fitted with the parameters
     p = len(names)
 
     def model_at(theta):
-        return plant.model.plant(ps.with_values(**dict(zip(names, theta[:p] * scale))))
+        return plant.model.plant(ps.with_values(**dict(zip(names, scale * np.exp(theta[:p])))))
 
     def errors(theta, h):
         start = x0.copy()
         start[free] = theta[p:] if theta.size > p else x0[free]
         try:
-            return np.where(kept, validate(model_at(theta), record, h, None if h else start).yhat - y, 0.0)
+            return np.where(kept, validate(model_at(theta), record, h, None if h else start, estimates is not None,
+                                           starts=estimates).yhat - y, 0.0)
         except (SimulationError, ConfigError):
             return np.full(y.shape, 1e3 * spread)
 
     def residual(theta, h, weight):
         return (errors(theta, h) / weight).ravel()
 
-    first = least_squares(residual, np.ones(p), bounds=(0, np.inf), diff_step=1e-4, args=(horizon, spread))
-    lower = np.r_[np.zeros(p), np.full(len(free), -np.inf)]
-    sol = least_squares(residual, np.r_[first.x, x0[free]], bounds=(lower, np.inf), diff_step=1e-4,
+    first = least_squares(residual, np.zeros(p), diff_step=1e-4, args=(horizon, spread))
+    sol = least_squares(residual, np.r_[first.x, x0[free]], diff_step=1e-4,
                         args=(None, spread))
     # each channel weighted by its own residual noise, so the intervals use the noise the record has
     noise = np.maximum(np.sqrt(np.mean(errors(sol.x, None)[record.kept] ** 2, axis=0)), 1e-9 * spread)
-    sol = least_squares(residual, sol.x, bounds=(lower, np.inf), diff_step=1e-4, args=(None, noise))
+    sol = least_squares(residual, sol.x, diff_step=1e-4, args=(None, noise))
     s2 = 2 * sol.cost / max(int(record.kept.sum()) * y.shape[1] - sol.x.size, 1)
+    jtj = sol.jac.T @ sol.jac
     try:
-        cov = s2 * np.linalg.inv(sol.jac.T @ sol.jac)[:p, :p]
+        bread = np.linalg.inv(jtj)
     except np.linalg.LinAlgError:
-        cov = np.full((p, p), np.inf)
+        bread = np.full((sol.x.size, sol.x.size), np.inf)
+    cov = s2 * bread[:p, :p]
     sd = np.sqrt(np.maximum(np.diag(cov), 0))
+    with np.errstate(invalid="ignore"):
+        widened = np.sqrt(np.maximum(np.diag(_correlated(sol.jac, sol.fun, bread, record)), 0))[:p] / sd
+    widen = np.where(widened > CORRELATED, widened, 1.0)
+    cov, sd = cov * np.outer(widen, widen), sd * widen
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
-    values, ci = sol.x[:p] * scale, CONFIDENCE * sd * scale
+    values = scale * np.exp(sol.x[:p])
+    ci = CONFIDENCE * sd * values  # sd is of log(value): d value = value d log(value)
     loose = [k for k in range(p) if not ci[k] < abs(values[k])]
     if loose:
-        k = loose[0]
-        others = [j for j in range(p) if j != k]
-        partner = names[max(others, key=lambda j: abs(corr[k, j]))] if others else None
+        k, partner, r = _least_determined(loose, corr, jtj[:p, :p] if np.isinf(bread).all() else None)
         raise ConfigError(
             f"--fit {list(names)}: the record does not determine {names[k]} (95 % interval ±{ci[k]:.3g} around "
-            f"{values[k]:.3g}" + (f"; correlation {corr[k, names.index(partner)]:+.4f} with {partner}" if partner else "")
-            + "): excite the motion more, fit fewer parameters (on the Furuta pendulum d1, bm and the back-EMF "
-            "km ke/R act only as their sum), or log the motor current (--current) to separate ke")
+            f"{values[k]:.3g}" + (f"; correlation {r:+.4f} with {names[partner]}" if partner is not None else "")
+            + "): excite the motion more (--propose FILE writes an experiment that does), fit fewer parameters (on "
+            "the Furuta pendulum d1, bm and the back-EMF km ke/R act only as their sum), or log the motor current "
+            "(--current) to separate ke")
     fitted = model_at(sol.x)
     start = x0.copy()
     start[free] = sol.x[p:]
     before, after = validate(plant, record), validate(fitted, record, None, start)
     return Identified(tuple(names), values, ci, corr, nominal, before, after, fitted.params.notes(),
-                      _doubts(record, before, after))
+                      _doubts(record, before, after, dict(zip(names, widen))))
 
 
-def _doubts(record: Record, before: Validation, after: Validation) -> list[str]:
-    """What makes an identification doubtful: a fit that predicts the log worse than the set it started from
-    (the log does not excite what was fitted, or the replay cannot follow it), and samples the log lost (the
-    intervals assume a complete record)."""
+def _check_names(plant, names) -> None:
+    unknown = [n for n in names if n not in plant.params.values]
+    if unknown:
+        raise ConfigError(f"--fit {list(names)}: {unknown} are not parameters of {plant.name} "
+                          f"({list(plant.params.values)})")
+
+
+def _least_determined(loose, corr, singular=None) -> tuple[int, int | None, float]:
+    """``(k, partner, correlation)``: the parameter the record determines least, among the ``loose`` ones, and the
+    one it moves with. ``singular``: the parameters' block of a singular JᵀJ, whose null direction names both
+    (correlation ±1)."""
+    if singular is not None:
+        null = np.linalg.eigh(singular)[1][:, 0]
+        k, partner = (int(j) for j in np.argsort(-np.abs(null))[:2]) if null.size > 1 else (int(loose[0]), None)
+        return k, partner, 1.0 if partner is None else -float(np.sign(null[k] * null[partner]))
+    k = loose[0]
+    others = [j for j in range(corr.shape[0]) if j != k]
+    partner = max(others, key=lambda j: abs(corr[k, j])) if others else None
+    return k, partner, float(corr[k, partner]) if partner is not None else 1.0
+
+
+CORRELATED = 1.5  # interval ratio (allowing for correlated residuals / assuming white ones) above which identify widens
+CORRELATION_TIME = 0.05  # s: the lags over which identify allows residuals to be correlated
+
+
+def _correlated(jac, residual, bread, record: Record) -> np.ndarray:
+    """The covariance of the fitted values allowing for residuals correlated over :data:`CORRELATION_TIME`
+    (Newey–West: the Jacobian's scores per sample, Bartlett weights), where the least-squares one
+    ``s² (JᵀJ)⁻¹`` takes them as white noise."""
+    n = record.t.size
+    score = (jac * residual[:, None]).reshape(n, -1, jac.shape[1]).sum(axis=1)
+    lags = max(1, int(round(CORRELATION_TIME / record.dt)))
+    meat = score.T @ score
+    for lag in range(1, min(lags, n - 1) + 1):
+        cross = score[lag:].T @ score[:-lag]
+        meat += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
+    return bread @ meat @ bread
+
+
+def _doubts(record: Record, before: Validation, after: Validation, widened=None) -> list[str]:
+    """What makes an identification doubtful: a replay of the fitted model that does not follow the log (a fit
+    ≤ 0 %), a fit that predicts the log worse than the set it started from (the log does not excite what was
+    fitted, or the replay cannot follow it), residuals correlated over time
+    (``widened``: the factor each interval was widened by for it), and samples the log lost (the intervals
+    assume a complete record)."""
     doubts = []
+    lost_track = [f"{c} {a:.1f} %" for c, a in zip(after.channels, after.fit) if not a > 0]
+    if lost_track:
+        doubts.append(f"the fitted model's replay does not follow the log ({', '.join(lost_track)}: worse than its "
+                      "mean; a closed-loop log, balanced where the model alone is unstable?): the values say "
+                      "nothing; fit an open-loop log (--propose FILE writes an experiment for one)")
+    wide = {n: w for n, w in (widened or {}).items() if w > 1.0}
+    if wide:
+        doubts.append("the fit's residuals are correlated over time, not the white noise of encoder quantization: "
+                      "the 95 % intervals are widened for it (" + ", ".join(f"{n} {w:.1f}×" for n, w in wide.items())
+                      + "); the model or the logged input misses something (a PWM or a lost command the log does "
+                      "not show, friction the model lacks)")
     worse = [f"{c} {b:.1f} % → {a:.1f} %" for c, b, a in zip(after.channels, before.fit, after.fit) if a < b]
     if worse:
         doubts.append(f"the fitted values predict the log worse than the set they started from ({', '.join(worse)}): "
-                      "the log does not determine them; excite the motion (an open-loop chirp or steps) and fit again")
+                      "the log does not determine them; excite the motion (--propose FILE writes an open-loop "
+                      "experiment that does) and fit again")
     lost = int((~record.kept).sum())
     if lost:
         doubts.append(f"the log lost {lost} of {record.t.size} measurements ({100 * lost / record.t.size:.1f} %): "
                       "they are left out, and the 95 % intervals take the rest as a complete record")
     return doubts
+
+
+PROPOSAL_TEMPLATE = Path(__file__).parents[1] / "experiments" / "furuta-rig-identify.toml"
+AMPLITUDES = (12.0, 8.0, 6.0, 4.0, 3.0, 2.0, 1.5, 1.0, 0.5)  # V: the PRBS levels an excitation proposal tries
+SWING = np.radians(30.0)  # largest |q2| from hanging the proposal's PRBS may cause
+
+
+def propose_excitation(plant, names, duration: float = 8.0, set_name: str | None = None, why: str = "") -> dict:
+    """An open-loop experiment (furuta-rig-identify's, on ``plant``'s set) that excites ``names``: from hanging
+    at rest, a PRBS switching every quarter period of the hanging pendulum's mode at most, of the largest of
+    :data:`AMPLITUDES` whose simulated swing stays within :data:`SWING` of hanging (the model's linear range;
+    the arm turns freely). ``why``: the reason, for its description."""
+    from pendulab.analysis.linearize import linearize  # deferred: with the proposal
+    from pendulab.io.config import read_toml  # deferred: with the proposal
+    from pendulab.sim import simulate  # deferred: the simulation loads Numba
+
+    _check_names(plant, names)
+    eig = np.linalg.eigvals(linearize(plant, "hanging").A)
+    omega = float(np.abs(eig.imag).max() or np.abs(eig).max())
+    dt = 1e-3
+    hold = max(round(np.pi / (2 * omega), 2), 5 * dt)
+    t = np.arange(int(round(duration / dt)) + 1) * dt
+    swing = plant.state_names.index("q2")
+    for amplitude in AMPLITUDES:
+        u = prbs(t, amplitude, hold, 0.05, duration)
+        try:
+            r = simulate(plant, np.zeros(plant.nx), duration=duration, dt=dt, u_ff=u[:, None], name="proposal")
+        except SimulationError:
+            continue
+        peak = float(np.abs(r.x[:, swing]).max())
+        if peak <= SWING:
+            break
+    else:
+        raise ConfigError(f"--propose: no PRBS of {AMPLITUDES[-1]:g} V or more keeps {plant.describe()} within "
+                          f"{np.degrees(SWING):.0f} deg of hanging; write the excitation by hand")
+    cfg = read_toml(PROPOSAL_TEMPLATE)
+    cfg["name"] = "furuta-identify-" + "-".join(names)
+    cfg["description"] = (f"Proposed by `pendulab identify furuta` to determine {', '.join(names)}"
+                          + (f" ({why})" if why else "") + f": from hanging at rest, a ±{amplitude:g} V PRBS switching "
+                          f"every {hold:g} s at most (a quarter period of the hanging mode at {omega / (2 * np.pi):.2g} "
+                          f"Hz), swinging the pendulum up to {np.degrees(peak):.0f} deg in the "
+                          "model. Preview it with `pendulab simulate FILE`, record it with `pendulab rig run FILE`, "
+                          "fit its rig_log.csv with `pendulab identify furuta`. The rig's hardware (PWM, encoders, "
+                          "link) is furuta-rig's: change it to yours.")
+    cfg["model"]["parameter_set"] = set_name or plant.params.name
+    cfg["simulation"]["duration"] = float(duration)
+    cfg["excitation"].update(amplitude=amplitude, hold=hold, t1=float(duration))
+    cfg["expect"] = {"max_input_below": amplitude + 0.01}
+    return cfg

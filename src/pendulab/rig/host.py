@@ -39,7 +39,13 @@ class HostLoop:
             raise ConfigError(f"--duration {duration:g}: longer than {setup.name}'s [simulation] duration = "
                               f"{setup.loop['duration']:g} s, over which its {tables[0]} is given; give --duration <= "
                               f"{setup.loop['duration']:g} or a longer [simulation] duration")
-        loop = prepare(setup.plant, **{**setup.loop, **({"duration": duration} if duration else {})})
+        given = dict(setup.loop)
+        if duration:  # a shorter run reads the head of the tables
+            given["duration"] = duration
+            for key in ("u_ff", "disturbance"):
+                if isinstance(given.get(key), np.ndarray) and given[key].ndim == 2:
+                    given[key] = given[key][: int(round(duration / given["dt"])) + 1]
+        loop = prepare(setup.plant, **given)
         blocks = tuple(b for b in loop.blocks if b.role in DECIDING)
         if not any(b.role == "observer" for b in blocks):
             raise ConfigError(f"{setup.name}: the rig measures the angles only; the host needs an [observer]")
