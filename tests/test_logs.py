@@ -54,7 +54,7 @@ def test_validate_passes_the_right_model_and_fails_another_with_its_fit(log, tmp
     good = validate(true, read_record(path, true, current="i"))
     assert np.all(good.fit > 90)  # the free replay drifts only by the initial rates estimated from noisy angles
     out = cli("validate", str(path), "--model", "furuta", "--current", "i", "--out", str(tmp_path / "v"), check=False)
-    assert out.returncode == 1 and out.stderr.strip().startswith("validation failed: q2 fit")
+    assert out.returncode == 1 and out.stderr.strip().splitlines()[-1].startswith("validation failed: q2 fit")
     d = json.loads((tmp_path / "v" / "validation.json").read_text())
     assert d["passed"] is False and set(d["channels"]) == {"q1", "q2", "i"}
     assert d["channels"]["q2"]["fit_percent"] < 70 and (tmp_path / "v" / "validate.png").exists()
@@ -113,3 +113,26 @@ def test_strict_identification_exits_1_on_a_warning(log, tmp_path):
     out = cli("identify", "furuta", str(lossy), "--strict", "--json", check=False)
     assert out.returncode == 1 and "warning: the log lost 80 of 8001 measurements" in out.stderr
     assert json.loads(out.stdout)["warnings"][0].startswith("the log lost 80")
+
+
+def test_intervals_widen_only_for_residuals_correlated_over_time():
+    """The Newey–West covariance identify widens its intervals by: the least-squares one for white residuals,
+    several times wider for residuals that drift (an AR(1) of 0.95 per sample, over 8 s at 1 kHz)."""
+    from pendulab.identification.logs import CORRELATED, _correlated
+
+    rng = np.random.default_rng(0)
+    n, t = 8000, np.arange(8000) * 1e-3
+    record = Record(t, np.zeros((n, 1)), np.zeros((n, 1)), ("q1",))
+    jac = np.column_stack([np.sin(2 * np.pi * 0.5 * t), np.ones(n)])
+    bread = np.linalg.inv(jac.T @ jac)
+    white = rng.normal(0, 1, n)
+    drift = np.zeros(n)
+    for k in range(1, n):
+        drift[k] = 0.95 * drift[k - 1] + white[k]
+
+    def ratio(r):
+        plain = np.diag(np.mean(r ** 2) * bread)
+        return np.sqrt(np.diag(_correlated(jac, r, bread, record)) / plain)
+
+    assert np.all(np.abs(ratio(white) - 1) < 0.1)
+    assert np.all(ratio(drift) > 3 * CORRELATED)

@@ -356,8 +356,7 @@ def identify(plant, record: Record, names=("Jm", "bm", "d1", "d2", "ke"), horizo
         return (errors(theta, h) / weight).ravel()
 
     first = least_squares(residual, np.zeros(p), diff_step=1e-4, args=(horizon, spread))
-    sol = least_squares(residual, np.r_[first.x, x0[free]], diff_step=1e-4,
-                        args=(None, spread))
+    sol = least_squares(residual, np.r_[first.x, x0[free]], diff_step=1e-4, args=(None, spread))
     # each channel weighted by its own residual noise, so the intervals use the noise the record has
     noise = np.maximum(np.sqrt(np.mean(errors(sol.x, None)[record.kept] ** 2, axis=0)), 1e-9 * spread)
     sol = least_squares(residual, sol.x, diff_step=1e-4, args=(None, noise))
