@@ -719,6 +719,35 @@ def export_c(
                   markup=False, highlight=False)
 
 
+@export_app.command("firmware")
+def export_firmware(
+    ctx: typer.Context,
+    config: str = typer.Argument(..., help="Experiment TOML file, or the name of a shipped experiment."),
+    board: str = typer.Option(..., "--board", help="The port: posix (this computer, over a pseudo-terminal)."),
+    mode: str = typer.Option("on-board", "--mode", help="on-board (the controller runs on the board) or io (the "
+                             "board is the host loop's I/O: it applies the host's commands)."),
+    out: Path = typer.Option(..., "--out", help="Folder for the firmware's sources and Makefile."),
+    overwrite: bool = OverwriteOpt,
+    json_out: bool = JsonOpt,
+):
+    """Write the board's firmware: the experiment's controller (C99, float) in pendulab's board runtime (the
+    protocol, the sample handler, the watchdog and safe stop) with the port's HAL and a Makefile; `make -C OUT`
+    builds it with -Werror."""
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.export import firmware  # deferred: CLI start-up
+
+    setup = experiment.build(config)
+    fw, code = firmware.firmware_of(setup, board, mode)
+    with _output(ctx, out, overwrite) as folder:
+        firmware.write(fw, code, folder.path)
+        files = folder.commit(setup.config, fw.as_dict())
+    if json_out:
+        return _print_json({**fw.as_dict(), "files": [str(f) for f in files]})
+    console.print(f"{setup.name}: firmware for {board} ({mode}), {fw.rate_hz} Hz; wrote {len(files)} files to {out}; "
+                  f"`make -C {out}` builds it, `pendulab rig hil {config} --firmware {out} --duration 3 --out RUN` "
+                  "runs it against the simulated plant", markup=False, highlight=False)
+
+
 rig_app = typer.Typer(help="The way onto a rig: the board's emulator and the host loop (docs/rig.md).",
                       no_args_is_help=True)
 app.add_typer(rig_app, name="rig")
@@ -751,6 +780,51 @@ def rig_emulate(
     finally:
         link.close()
     err_console.print("emulator: " + ", ".join(f"{k} {v}" for k, v in counts.items()), markup=False, highlight=False)
+
+
+@rig_app.command("hil")
+def rig_hil(
+    ctx: typer.Context,
+    config: str = typer.Argument(..., help="Experiment TOML file or shipped name: its plant, sensors and drive."),
+    firmware_dir: Path = typer.Option(..., "--firmware", help="A folder `pendulab export firmware` wrote."),
+    duration: Optional[float] = typer.Option(None, "--duration", help="Length of the run, s (default: the "
+                                             "experiment's)."),
+    out: Path = typer.Option(Path("out/hil"), "--out", help="Folder for rig_log.csv, summary.json and run.json."),
+    overwrite: bool = OverwriteOpt,
+    json_out: bool = JsonOpt,
+):
+    """Hardware in the loop: the firmware (built with make) runs the controller, the experiment's plant runs
+    here, in lock step: each sample's encoder counts go to the board, its output comes back, then the plant
+    advances one period. The same result as `simulate --controller-from` for the same C build; exit 1 when the
+    run fails its checks."""
+    from pendulab import experiment  # deferred: CLI start-up
+    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
+    from pendulab.rig import hil  # deferred: CLI start-up
+    from pendulab.rig.host import write_log  # deferred: CLI start-up
+    from pendulab.sim.result import to_json  # deferred: CLI start-up
+
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise ConfigError(f"--duration {duration}: must be a finite number of seconds > 0")
+    setup = experiment.build(config)
+    with _output(ctx, out, overwrite) as folder:
+        outcome, link = hil.run(setup, firmware_dir, duration)
+        write_log(hil.rows_of(outcome, link), setup, folder.path / "rig_log.csv")
+        summary = hil.summary(setup, outcome, link, firmware_dir)
+        atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))
+        files = folder.commit(setup.config, {"experiment": setup.name, "firmware": str(firmware_dir)})
+    if json_out:
+        _print_json({**summary, "files": [str(f) for f in files]})
+    else:
+        r = summary["reply_us"]
+        console.print(f"{summary['samples']} samples in lock step with {summary['board']}: final deviation "
+                      f"{summary['final_deviation']:.4g} rad, success {summary['success']}; reply median "
+                      f"{r.get('median', float('nan')):.0f} µs; wrote {len(files)} files to {out}", markup=False,
+                      highlight=False)
+    failed = [c for c in summary["checks"] if not c["passed"]]
+    if failed:
+        err_console.print("rig hil: the run failed its check: " + "; ".join(
+            f"{c['name']} {c['value']:.4g} > {c['limit']:.4g}" for c in failed), markup=False, highlight=False)
+        raise typer.Exit(1)
 
 
 @rig_app.command("run")

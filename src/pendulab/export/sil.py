@@ -55,13 +55,16 @@ def read_export(folder) -> tuple[str, str, dict]:
     prefix = m.group(1)
     values = {k: float(v) for k, v in re.findall(rf"#define {prefix}_(NY|NU|NX) (\d+)", header)}
     dt = re.search(rf"#define {prefix}_DT \(?([-+0-9.eE]+)\)?", header)
+    resolution = re.search(rf"#define {prefix}_RESOLUTION \{{([^}}]*)\}}", header)
     experiment = re.search(r"from experiment '([^']*)'", header)
     model = re.search(r"\(model (.*), parameter set ", header)
     return header, texts[1], {"prefix": prefix.lower(), "ny": int(values["NY"]), "nu": int(values["NU"]),
                               "nx": int(values["NX"]), "dt": float(dt.group(1)) if dt else None,
                               "experiment": experiment.group(1) if experiment else None,
                               "model": model.group(1) if model else None,
-                              "float": bool(re.search(rf"#define {prefix}_REAL_FLOAT 1", header))}
+                              "float": bool(re.search(rf"#define {prefix}_REAL_FLOAT 1", header)),
+                              "resolution": [float(v.strip(" ()")) for v in resolution.group(1).split(",")]
+                              if resolution else None}
 
 
 def build(folder, real: str | None = None, simulation_trig: bool = True) -> Path:
@@ -145,6 +148,11 @@ class CLibrary:
         real_bytes = getattr(self.lib, f"{p}_controller_real_bytes")
         real_bytes.restype = ctypes.c_uint
         self.real = np.float32 if real_bytes() == 4 else np.float64
+        self._from_counts = None
+        if meta["resolution"] is not None:  # the board's conversion of encoder counts (C long) to y
+            self._from_counts = getattr(self.lib, f"{p}_measurement_from_counts")
+            self._from_counts.argtypes = [ctypes.c_void_p] * 2
+            self._from_counts.restype = None
         self.state = np.zeros(-(-nbytes() // 8))  # 8-byte aligned storage for the struct
         self.init()
 
@@ -168,15 +176,16 @@ class CLibrary:
         """The library as the loop's controller (``simulate(..., observer=...)``); ``loop`` gives the
         exported loop's ``C``, ``x_eq``, ``u_eq`` and ``wrap`` (:class:`ForeignController`)."""
         self.init()
+        counts = {} if self._from_counts is None or ctypes.sizeof(ctypes.c_long) != 8 else {
+            "from_counts": self._from_counts, "resolution": np.array(self.meta["resolution"])}
         return ForeignController(self._step, self._estimate, self.state.copy(), self.meta["ny"], self.meta["nu"],
-                                 self.meta["nx"], self.real == np.float32, self.meta["dt"], str(self.path), **loop)
+                                 self.meta["nx"], self.real == np.float32, self.meta["dt"], str(self.path), **loop,
+                                 **counts)
 
 
 def software_in_the_loop(setup, folder, real: str | None = None):
     """``setup`` (:class:`pendulab.experiment.runner.Setup`) with the exported controller in ``folder``
     running in place of its observer, supervisor, controller and saturation."""
-    from dataclasses import replace  # deferred: only here
-
     from pendulab.sim.loop import prepare  # deferred: only here
 
     original = prepare(setup.sim_plant, **setup.loop)
@@ -187,13 +196,25 @@ def software_in_the_loop(setup, folder, real: str | None = None):
     lib = CLibrary(folder, real)
     if lib.meta["experiment"] not in (None, setup.name):
         log.warning("%s was exported from experiment %r, running it in %r", folder, lib.meta["experiment"], setup.name)
+    return in_the_loop(setup, lambda **loop: lib.controller(**loop), "exported C"), lib
+
+
+def in_the_loop(setup, controller, what: str):
+    """``setup`` with ``controller(**loop)`` (a :class:`ForeignController`, given the exported loop's ``C``,
+    ``x_eq``, ``u_eq``, ``wrap`` and ``u_limits``) in place of its observer, supervisor, controller and
+    saturation; ``what`` names it in the run."""
+    from dataclasses import replace  # deferred: only here
+
+    from pendulab.sim.loop import prepare  # deferred: only here
+
+    original = prepare(setup.sim_plant, **setup.loop)
     L = original.L
     limits = None
     if "u_limits" in setup.loop:  # the exported code saturates as the experiment's loop does
         limits = (original.meta["u_min"], original.meta["u_max"])
-    fc = lib.controller(C=L.Cm, x_eq=L.x_ref, u_eq=L.u_ref, wrap=L.wrap if original.meta["wrap"] is not None else None,
-                        u_limits=limits)
+    fc = controller(C=L.Cm, x_eq=L.x_ref, u_eq=L.u_ref, wrap=L.wrap if original.meta["wrap"] is not None else None,
+                    u_limits=limits)
     loop = {k: v for k, v in setup.loop.items() if k not in ("controller", "observer", "feedback", "compensate",
                                                               "xhat0", "u_limits")}
-    loop.update(observer=fc, feedback="estimate", name=f"{setup.name} (exported C)")
-    return replace(setup, loop=loop), lib
+    loop.update(observer=fc, feedback="estimate", name=f"{setup.name} ({what})")
+    return replace(setup, loop=loop)

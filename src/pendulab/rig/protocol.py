@@ -7,7 +7,9 @@ written between two ``0x00`` delimiters, so a receiver finds the next frame afte
 
 Messages: :class:`Hello` (the board's capabilities), :class:`Measurement` (encoder counts, time stamp,
 fault flags, the command the board took), :class:`Command` (the input, echoing the measurement it answers),
-:class:`Fault` and :class:`Stop`. :func:`encode` writes one; a :class:`Decoder` takes bytes as they arrive
+:class:`Fault` and :class:`Stop`; for hardware in the loop and a controller on the board, :class:`Sense`
+(the counts of the board's next sample), :class:`Telemetry` (a sample with the output and the estimate) and
+:class:`Report` (the board's cycles and stack, after STOP). :func:`encode` writes one; a :class:`Decoder` takes bytes as they arrive
 and returns the messages they complete, counting every frame it rejects and why. Each side numbers its own
 messages (:class:`Sequence`). A frame that decodes can still be wrong for the run: the host checks every
 message against the board's HELLO (``pendulab.rig.host``).
@@ -25,6 +27,8 @@ DELIMITER = b"\x00"
 HEADER = struct.Struct("<BBHB")  # version, type, sequence, body length
 CRC = struct.Struct("<H")
 MEASUREMENT_HEAD = struct.Struct("<IBH")  # timestamp_us, faults, accepted; then one i32 count per channel
+TELEMETRY_HEAD = struct.Struct("<IBHfB")  # timestamp_us, faults, accepted, output, channels; counts, estimate
+REPORT = struct.Struct("<6I")  # samples, clock_hz, cycles_max, cycles_mean, stack_bytes, rejected
 MAX_BODY = 255
 INPUT_KINDS = {0: "voltage", 1: "duty"}  # what a Command's value is: volts, or a PWM duty in [-1, 1]
 FAULTS = {1: "watchdog", 2: "over-current", 3: "encoder", 4: "supply", 5: "host"}  # Fault.code and flag bits
@@ -132,6 +136,47 @@ class Stop:
     type = 5
 
 
+@dataclass(frozen=True)
+class Sense:
+    """Hardware in the loop: the encoder counts of the board's sample ``seq``, from the plant the host
+    simulates; the board runs that sample when it arrives (lock step)."""
+
+    counts: tuple[int, ...]
+    seq: int = 0
+    type = 6
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """A sample as the board ran it: a :class:`Measurement`'s fields, the voltage it applied over the sample
+    (V) and, with the controller on the board, its state estimate."""
+
+    timestamp_us: int
+    counts: tuple[int, ...]
+    output: float
+    estimate: tuple[float, ...] = ()
+    faults: int = 0
+    seq: int = 0
+    accepted: int = NONE
+    type = 7
+
+
+@dataclass(frozen=True)
+class Report:
+    """The board's account of a run, sent when STOP ends it: its samples, the sample handler's cycles (most
+    and mean, in ticks of a ``clock_hz`` counter; 0: the board has none), its stack's high-water mark (0: not
+    measured) and the frames from the host it dropped."""
+
+    samples: int
+    clock_hz: int
+    cycles_max: int
+    cycles_mean: int
+    stack_bytes: int
+    rejected: int = 0
+    seq: int = 0
+    type = 8
+
+
 def _body(m) -> bytes:
     if isinstance(m, Hello):
         kind = {v: k for k, v in INPUT_KINDS.items()}.get(m.input_kind)
@@ -147,7 +192,15 @@ def _body(m) -> bytes:
         return struct.pack("<B", m.code)
     if isinstance(m, Stop):
         return b""
-    raise ConfigError(f"message {m!r}: not a protocol message (Hello, Measurement, Command, Fault, Stop)")
+    if isinstance(m, Sense):
+        return struct.pack(f"<{len(m.counts)}i", *m.counts)
+    if isinstance(m, Telemetry):
+        return struct.pack(f"<IBHfB{len(m.counts)}i{len(m.estimate)}f", m.timestamp_us, m.faults, m.accepted, m.output,
+                           len(m.counts), *m.counts, *m.estimate)
+    if isinstance(m, Report):
+        return REPORT.pack(m.samples, m.clock_hz, m.cycles_max, m.cycles_mean, m.stack_bytes, m.rejected)
+    raise ConfigError(f"message {m!r}: not a protocol message (Hello, Measurement, Command, Fault, Stop, Sense, "
+                      "Telemetry, Report)")
 
 
 def encode(message) -> bytes:
@@ -196,6 +249,18 @@ def decode_packet(packet: bytes):
             return Fault(code, seq)
         if kind == 5 and not body:
             return Stop(seq)
+        if kind == 6 and len(body) % 4 == 0:
+            return Sense(struct.unpack(f"<{len(body) // 4}i", body), seq)
+        if kind == 7:
+            ts, faults, accepted, output, n = TELEMETRY_HEAD.unpack_from(body)
+            rest = len(body) - TELEMETRY_HEAD.size - 4 * n
+            if rest < 0 or rest % 4:
+                raise ValueError(f"telemetry body of {len(body)} bytes, not 12 + 4 per channel and state")
+            counts = struct.unpack_from(f"<{n}i", body, TELEMETRY_HEAD.size)
+            estimate = struct.unpack_from(f"<{rest // 4}f", body, TELEMETRY_HEAD.size + 4 * n)
+            return Telemetry(ts, counts, output, estimate, faults, seq, accepted)
+        if kind == 8:
+            return Report(*REPORT.unpack(body), seq)
     except struct.error as e:
         raise ValueError(f"type {kind} with a body of {len(body)} bytes ({e})") from None
     raise ValueError(f"unknown message type {kind}")

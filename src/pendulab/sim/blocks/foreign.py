@@ -10,6 +10,7 @@ disturbances of the experiment stay in the loop, as they stay on the rig.
 
 from __future__ import annotations
 
+import math
 import typing
 from dataclasses import dataclass
 
@@ -42,6 +43,8 @@ class ForeignController:
     u_eq: np.ndarray | None = None
     wrap: np.ndarray | None = None  # period per state of the deviations (a swing-up's winding angles)
     u_limits: tuple | None = None  # (u_min, u_max) the exported code saturates to, per input
+    from_counts: object = None  # from_counts(counts, y): the code's own conversion of encoder counts (C long)
+    resolution: np.ndarray | None = None  # rad per count per measurement, with from_counts
 
 
 class ForeignState(typing.NamedTuple):
@@ -49,6 +52,7 @@ class ForeignState(typing.NamedTuple):
     yf: np.ndarray  # the measurement in the code's precision
     uf: np.ndarray  # its input
     xf: np.ndarray  # its estimate
+    counts: np.ndarray  # the encoder counts of the measurement (with from_counts)
 
 
 class ForeignParams(typing.NamedTuple):
@@ -57,6 +61,8 @@ class ForeignParams(typing.NamedTuple):
 
     step: object  # step(c, y, u)
     estimate: object  # estimate(c, xhat)
+    from_counts: object  # from_counts(counts, y), or None: the measurement goes in as it is
+    q: np.ndarray  # rad per count per measurement, with from_counts
 
 
 @kernel
@@ -64,6 +70,19 @@ def foreign_sample(P, Z, L, y, e, xh):
     """One step of the C code with ``y``; its estimate is the loop's ``x̂``."""
     for i in range(NY):
         Z.yf[i] = y[i]
+    P.step(Z.mem.ctypes.data, Z.yf.ctypes.data, Z.uf.ctypes.data)
+    P.estimate(Z.mem.ctypes.data, Z.xf.ctypes.data)
+    for i in range(NX):
+        xh[i] = Z.xf[i]
+        e[i] = Z.xf[i] - L.x_ref[i]
+
+
+@kernel
+def foreign_sample_counts(P, Z, L, y, e, xh):
+    """One step of the C code on the encoder counts of ``y``, converted as the board converts them."""
+    for i in range(NY):
+        Z.counts[i] = math.floor(y[i] / P.q[i] + 0.5)
+    P.from_counts(Z.counts.ctypes.data, Z.yf.ctypes.data)
     P.step(Z.mem.ctypes.data, Z.yf.ctypes.data, Z.uf.ctypes.data)
     P.estimate(Z.mem.ctypes.data, Z.xf.ctypes.data)
     for i in range(NX):
@@ -83,6 +102,7 @@ class Foreign(Block):
     role = "observer"
     keyword = "observer"
     hooks = {"sample": foreign_sample, "command": foreign_command}
+    helpers = (foreign_sample_counts,)  # the sample hook of an instance whose code reads counts
 
     @classmethod
     def build(cls, fc, ctx):
@@ -96,18 +116,28 @@ class Foreign(Block):
         if fc.wrap is not None:
             ctx.notes["wrap"] = np.asarray(fc.wrap, float)
         real = np.float32 if fc.single else np.float64
-        state = ForeignState(fc.state.copy(), np.zeros(fc.ny, real), np.zeros(fc.nu, real), np.zeros(fc.nx, real))
+        counted = fc.from_counts is not None
+        state = ForeignState(fc.state.copy(), np.zeros(fc.ny, real), np.zeros(fc.nu, real), np.zeros(fc.nx, real),
+                             np.zeros(fc.ny if counted else 0, np.int64))
         meta = {"observer": {"type": "exported C", "library": fc.path},
                 "controller": {"type": "exported C", "library": fc.path}}
         if fc.u_limits is not None:  # the code saturates inside: its limits, for the saturation report
             meta.update(u_min=[float(v) for v in fc.u_limits[0]], u_max=[float(v) for v in fc.u_limits[1]])
-        return cls(ForeignParams(fc.step, fc.estimate), state=state, meta=meta)
+        q = np.asarray(fc.resolution if counted else np.zeros(0), float)
+        block = cls(ForeignParams(fc.step, fc.estimate, fc.from_counts, q), state=state, meta=meta)
+        if counted:  # the code reads counts, as on the board
+            block.hooks = {**cls.hooks, "sample": foreign_sample_counts}
+        return block
 
     def ref_start(self):
         return ForeignState(*(a.copy() for a in self.state))
 
     def ref_sample(self, z, s):
-        z.yf[:] = s.y
+        if self.params.from_counts is not None:
+            z.counts[:] = np.floor(s.y / self.params.q + 0.5)
+            self.params.from_counts(z.counts.ctypes.data, z.yf.ctypes.data)
+        else:
+            z.yf[:] = s.y
         self.params.step(z.mem.ctypes.data, z.yf.ctypes.data, z.uf.ctypes.data)
         self.params.estimate(z.mem.ctypes.data, z.xf.ctypes.data)
         s.xh[:] = z.xf
