@@ -327,9 +327,10 @@ def test_identify_warns_on_a_balancing_log_and_proposes_an_excitation_that_deter
     balancing = emulate(experiment.load(SHIPPED), 3.0, tmp_path / "balancing.csv")
     out = cli("identify", "furuta", str(balancing), "--fit", "d1", "--strict", "--propose",
               str(tmp_path / "excite.toml"), "--json", check=False)
-    said = " ".join(out.stderr.split())
-    assert out.returncode == 1 and "warning: the fitted model's replay does not follow the log" in said
-    assert f"wrote {tmp_path / 'excite.toml'}: Proposed by `pendulab identify furuta` to determine d1" in said
+    said = "".join(out.stderr.split())  # as printed, wrapped anywhere
+    assert out.returncode == 1 and "warning:thefittedmodel'sreplaydoesnotfollowthelog" in said
+    assert "".join(f"wrote {tmp_path / 'excite.toml'}: Proposed by `pendulab identify furuta` to determine d1".split()) \
+        in said
     proposed = experiment.load(tmp_path / "excite.toml")
     assert proposed["excitation"]["type"] == "prbs" and json.loads(out.stdout)["warnings"]
     plant = setup.plant

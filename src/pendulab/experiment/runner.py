@@ -148,6 +148,23 @@ class Setup:
     controller: object = None
     observer: object = None
 
+    def lasting(self, duration: float | None) -> "Setup":
+        """The experiment run for ``duration`` s (None: as it is): a shorter run reads the head of its input and
+        disturbance tables; a longer one than they cover is refused."""
+        if duration is None:
+            return self
+        tables = [t for key, t in (("u_ff", "[excitation]"), ("disturbance", "[disturbance] or [uncertainty]"))
+                  if self.loop.get(key) is not None]
+        if tables and duration > self.loop["duration"] * (1 + 1e-9):
+            raise ConfigError(f"--duration {duration:g}: longer than {self.name}'s [simulation] duration = "
+                              f"{self.loop['duration']:g} s, over which its {tables[0]} is given; give --duration <= "
+                              f"{self.loop['duration']:g} or a longer [simulation] duration")
+        loop = {**self.loop, "duration": float(duration)}
+        for key in ("u_ff", "disturbance"):
+            if isinstance(loop.get(key), np.ndarray) and loop[key].ndim == 2:
+                loop[key] = loop[key][: int(round(duration / loop["dt"])) + 1]
+        return replace(self, loop=loop)
+
 
 def build(config, name: str | None = None) -> Setup:
     """Build plant, design and loop from an experiment (file, shipped name or validated dict)."""

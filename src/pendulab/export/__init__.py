@@ -1,5 +1,6 @@
 """From design to firmware: the loop's digital controller as C99 (:mod:`.controller`, translated by
-:mod:`.ctranslate`), and the same code run from Python and in the loop (:mod:`.sil`)."""
+:mod:`.ctranslate`), the same code run from Python and in the loop (:mod:`.sil`), and inside the board's
+runtime for a port (:mod:`.firmware`, ``pendulab export firmware``)."""
 
 from __future__ import annotations
 

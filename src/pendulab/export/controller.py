@@ -344,10 +344,12 @@ def _source(info: dict, prog: Program, fields, body: str, prefix: str) -> str:
     if uses_math:
         lines.append("#include <math.h>")
     lines += [""] + ([f"typedef {p}_real pl_real;"] if p != "pl" else []) + [f"#ifdef {P}_REAL_FLOAT", "#define PL_K(x) x##f"]
-    lines += [f"#define PL_{m.upper()} {m}f" for m in sorted(prog.math_used)]
+    lines += [ln for m in sorted(prog.math_used) for ln in (f"#ifndef PL_{m.upper()}", f"#define PL_{m.upper()} {m}f",
+                                                             "#endif")]
     lines += ["#else", "#define PL_K(x) x"]
-    lines += [f"#define PL_{m.upper()} {m}" for m in sorted(prog.math_used)]
-    lines += ["#endif"]
+    lines += [ln for m in sorted(prog.math_used) for ln in (f"#ifndef PL_{m.upper()}", f"#define PL_{m.upper()} {m}",
+                                                             "#endif")]
+    lines += ["#endif"]  # a build may bind a function to its own (-DPL_SIN=...: the board runtime's pl_math)
     if "sin" in prog.math_used:  # the vector sines of the simulation (sincos); a host may bind them to its own
         lines += ["#ifndef PL_VSIN", "#define PL_VSIN PL_SIN", "#define PL_VCOS PL_COS", "#endif"]
     lines += [""] + [c[1] for c in prog.constants.values()]

@@ -26,6 +26,8 @@ from pendulab.sim.blocks.foreign import ForeignController
 
 log = logging.getLogger("pendulab")
 FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2"]
+BOARD_MATH = ("pl_math.h", "pl_math.c")  # a firmware folder's trigonometry (pendulab/firmware/runtime/pl_math.h)
+BOARD_MATH_FLAGS = ["-DPL_SIN=pl_sinf", "-DPL_COS=pl_cosf", "-DPL_ATAN2=pl_atan2f", "-include", "pl_math.h"]
 
 
 def compiler() -> str | None:
@@ -73,7 +75,8 @@ def build(folder, real: str | None = None, simulation_trig: bool = True) -> Path
     ``simulation_trig`` binds the code's vector sines (``PL_VSIN``) to the simulation's own
     (libmvec, where the simulation uses it), so that the code in the loop computes what the
     simulated controller computes to the last bit; without it the library is the board's code
-    as it is, with the C library's ``sin`` and ``cos`` (a few ulp apart)."""
+    as it is, with the C library's ``sin`` and ``cos`` (a few ulp apart). A firmware folder's float code
+    uses the board runtime's own trigonometry (``pl_math.c``), as the firmware does."""
     header, source, meta = read_export(folder)
     real = real or ("float" if meta["float"] else "double")
     cc = compiler()
@@ -81,7 +84,12 @@ def build(folder, real: str | None = None, simulation_trig: bool = True) -> Path
         raise ExportError("no C compiler on this machine (set CC, or install gcc): --controller-from needs one")
     flags = FLAGS + (["-DPL_REAL_FLOAT", f"-D{meta['prefix'].upper()}_REAL_FLOAT"] if real == "float" else [])
     shim = simulation_trig and real != "float" and "PL_VSIN" in source and vecmath.WIDTH > 1
-    key = hashlib.sha256("\n".join([header, source, *flags, str(shim)]).encode()).hexdigest()[:20]
+    board_math = [Path(folder) / n for n in BOARD_MATH if (Path(folder) / n).is_file()]  # a firmware folder's
+    board_math = board_math if len(board_math) == len(BOARD_MATH) and real == "float" else []
+    texts = [p.read_text() for p in board_math]
+    if board_math:
+        flags += BOARD_MATH_FLAGS
+    key = hashlib.sha256("\n".join([header, source, *texts, *flags, str(shim)]).encode()).hexdigest()[:20]
     lib = cache_root() / "sil" / key / "controller.so"
     if lib.exists():
         return lib
@@ -89,8 +97,10 @@ def build(folder, real: str | None = None, simulation_trig: bool = True) -> Path
     work.mkdir(parents=True, exist_ok=True)
     (work / "controller.h").write_text(header)
     (work / "controller.c").write_text(source)
+    for path, text in zip(board_math, texts):
+        (work / path.name).write_text(text)
     tmp = work / f"controller.so.{os.getpid()}.tmp"
-    objects, extra = [], []
+    objects, extra = ([str(work / "pl_math.c"), "-I", str(work)] if board_math else []), []
     if shim:
         objects, extra = _simulation_trig(cc, work)
     _compile(cc, [*flags, *extra, "-fPIC", "-shared", "-o", str(tmp), str(work / "controller.c"), *objects, "-lm"],

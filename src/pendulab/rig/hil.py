@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.errors import ConfigError, PendulabError
+from pendulab.experiment import run_setup
 from pendulab.export import firmware
 from pendulab.export.sil import in_the_loop, read_export
 from pendulab.rig.host import check_hello
@@ -41,25 +42,25 @@ class HilError(PendulabError):
 class Lockstep:
     """The link to a running firmware: one sample per :meth:`sample`, its telemetry kept in order."""
 
-    def __init__(self, fd: int, ny: int, nx: int, where: str):
-        self.fd, self.ny, self.nx, self.where = fd, ny, nx, where
-        self.decoder, self.inbox, self.ignored = Decoder(), deque(), 0
+    def __init__(self, fd: int, ny: int, nu: int, nx: int, where: str):
+        self.fd, self.ny, self.nu, self.nx, self.where = fd, ny, nu, nx, where
+        self.decoder, self.inbox, self.other = Decoder(), deque(), []
         self.k, self.telemetry, self.reply_s, self.received_s = 0, [], [], []
         self.started = time.perf_counter()
         self.failure: BaseException | None = None  # what stopped the exchange (raised after the loop)
-        self.output, self.estimate = np.zeros(1, np.float32), np.zeros(nx, np.float32)
+        self.outputs, self.estimate = np.zeros(nu, np.float32), np.zeros(nx, np.float32)
         self.report: Report | None = None  # the board's account of the run, after STOP
 
     def receive(self, kind, within: float = ANSWER_WITHIN):
-        """The next message of type ``kind`` (messages of other types are counted in ``ignored``), waiting at
-        most ``within`` s for it."""
+        """The next message of type ``kind`` (messages of other types are kept in ``other``), waiting at most
+        ``within`` s for it."""
         end = time.monotonic() + within
         while True:
             while self.inbox:
                 m = self.inbox.popleft()
                 if isinstance(m, kind):
                     return m
-                self.ignored += 1
+                self.other.append(m)
             left = end - time.monotonic()
             if left <= 0 or not select.select([self.fd], [], [], left)[0]:
                 raise HilError(f"{self.where}: no {kind.__name__.upper()} within {within:g} s"
@@ -81,16 +82,17 @@ class Lockstep:
         if t.faults:
             names = [FAULTS.get(b + 1, f"fault {b + 1}") for b in range(8) if t.faults >> b & 1]
             raise HilError(f"{self.where}: the board reports {', '.join(names)} at sample {self.k}")
-        if len(t.estimate) != self.nx:
-            raise HilError(f"{self.where}: TELEMETRY with {len(t.estimate)} estimated states, the controller has "
-                           f"{self.nx}: a firmware in I/O mode? (export it with --mode on-board)")
-        self.output[0], self.estimate[:] = t.output, t.estimate
+        if (len(t.outputs), len(t.estimate)) != (self.nu, self.nx):
+            raise HilError(f"{self.where}: TELEMETRY with {len(t.outputs)} inputs and {len(t.estimate)} estimated "
+                           f"states, the controller has {self.nu} and {self.nx}: a firmware in I/O mode, or of "
+                           "another experiment?")
+        self.outputs[:], self.estimate[:] = t.outputs, t.estimate
         self.telemetry.append(t)
         self.k += 1
 
     def controller(self, meta: dict, **loop) -> ForeignController:
         """The board as the loop's exported controller: callbacks in place of the library's functions."""
-        ny, nx = self.ny, self.nx
+        ny, nu, nx = self.ny, self.nu, self.nx
 
         def guarded(f):
             def call(*args):
@@ -108,13 +110,13 @@ class Lockstep:
             np.ctypeslib.as_array((ctypes.c_float * ny).from_address(y))[:] = 0.0  # the board converts them
 
         def step(c, y, u):
-            np.ctypeslib.as_array((ctypes.c_float * 1).from_address(u))[:] = self.output
+            np.ctypeslib.as_array((ctypes.c_float * nu).from_address(u))[:] = self.outputs
 
         def estimate(c, xhat):
             np.ctypeslib.as_array((ctypes.c_float * nx).from_address(xhat))[:] = self.estimate
 
         self._callbacks = (_STEP(guarded(step)), _PAIR(guarded(estimate)), _PAIR(guarded(from_counts)))
-        return ForeignController(self._callbacks[0], self._callbacks[1], np.zeros(1), ny, meta["nu"], nx, True,
+        return ForeignController(self._callbacks[0], self._callbacks[1], np.zeros(1), ny, nu, nx, True,
                                  meta["dt"], self.where, **loop, from_counts=self._callbacks[2],
                                  resolution=np.array(meta["resolution"]))
 
@@ -165,10 +167,7 @@ def run(setup, folder, duration: float | None = None):
     """Run ``setup`` with the firmware in ``folder`` as its controller, in lock step, for ``duration`` s
     (default: the experiment's). Returns ``(run, lockstep)``: the experiment's run (its result and
     ``[expect]`` checks) and the exchange (telemetry, reply times)."""
-    import dataclasses  # deferred: only here
     import tty  # deferred: POSIX terminals only
-
-    from pendulab.experiment import run_setup  # deferred: the experiment layer runs the loop
 
     folder = Path(folder)
     fw = firmware.read(folder)
@@ -179,13 +178,12 @@ def run(setup, folder, duration: float | None = None):
         raise ConfigError(f"--firmware {folder}: mode {fw['mode']!r}; hardware in the loop runs the controller on "
                           "the board (export it with --mode on-board)")
     _, _, meta = read_export(folder)
-    if duration is not None:
-        setup = dataclasses.replace(setup, loop={**setup.loop, "duration": float(duration)})
+    setup = setup.lasting(duration)
     proc, path = start(folder)
     fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
     try:
         tty.setraw(fd)
-        link = Lockstep(fd, meta["ny"], meta["nx"], f"--firmware {folder}")
+        link = Lockstep(fd, meta["ny"], meta["nu"], meta["nx"], f"--firmware {folder}")
         hello = link.receive(Hello)
         check_hello(hello, setup, int(round(1 / setup.loop["dt"])), meta["ny"], f"--firmware {folder}")
         os.write(fd, encode(Hello(hello.rate_hz, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
@@ -209,7 +207,7 @@ def rows_of(outcome, link: Lockstep) -> list[dict]:
     for k, t in enumerate(link.telemetry):
         out.append({"k": k, "board_t": t.timestamp_us * 1e-6, "received": link.received_s[k], "counts": t.counts,
                     "faults": t.faults, "y": r.y[k], "xhat": np.asarray(t.estimate, float),
-                    "command": np.array([t.output]), "applied": r.u[k], "compute": np.nan, "latency": link.reply_s[k],
+                    "command": np.array(t.outputs, float), "applied": r.u[k], "compute": np.nan, "latency": link.reply_s[k],
                     "deadline_miss": False, "lost": False, "command_lost": False, "late": False})
     return out
 
@@ -234,7 +232,7 @@ def summary(setup, outcome, link: Lockstep, folder) -> dict:
         "success": outcome.passed, "ended": "completed",
         "checks": [{"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed} for c in outcome.checks],
         "compute_us": {}, "reply_us": stats, "jitter_us": {},
-        "rejected_frames": dict(link.decoder.rejected), "ignored_messages": link.ignored,
+        "rejected_frames": dict(link.decoder.rejected), "other_messages": len(link.other),
         "firmware": {"board": board, **_cost(link.report, board), **firmware.memory(folder)},
     }
 

@@ -33,18 +33,7 @@ class HostLoop:
     def __init__(self, setup, duration: float | None = None):
         """``setup``: a built experiment (:func:`pendulab.experiment.build`); ``duration``: how long it will run
         (s; default: the experiment's), for the feed-forward table the controller reads."""
-        tables = [t for key, t in (("u_ff", "[excitation]"), ("disturbance", "[disturbance] or [uncertainty]"))
-                  if setup.loop.get(key) is not None]
-        if tables and duration and duration > setup.loop["duration"] * (1 + 1e-9):
-            raise ConfigError(f"--duration {duration:g}: longer than {setup.name}'s [simulation] duration = "
-                              f"{setup.loop['duration']:g} s, over which its {tables[0]} is given; give --duration <= "
-                              f"{setup.loop['duration']:g} or a longer [simulation] duration")
-        given = dict(setup.loop)
-        if duration:  # a shorter run reads the head of the tables
-            given["duration"] = duration
-            for key in ("u_ff", "disturbance"):
-                if isinstance(given.get(key), np.ndarray) and given[key].ndim == 2:
-                    given[key] = given[key][: int(round(duration / given["dt"])) + 1]
+        given = setup.lasting(duration).loop
         loop = prepare(setup.plant, **given)
         blocks = tuple(b for b in loop.blocks if b.role in DECIDING)
         if not any(b.role == "observer" for b in blocks):

@@ -27,7 +27,7 @@ DELIMITER = b"\x00"
 HEADER = struct.Struct("<BBHB")  # version, type, sequence, body length
 CRC = struct.Struct("<H")
 MEASUREMENT_HEAD = struct.Struct("<IBH")  # timestamp_us, faults, accepted; then one i32 count per channel
-TELEMETRY_HEAD = struct.Struct("<IBHfB")  # timestamp_us, faults, accepted, output, channels; counts, estimate
+TELEMETRY_HEAD = struct.Struct("<IBHBB")  # timestamp_us, faults, accepted, channels, inputs; counts, outputs, estimate
 REPORT = struct.Struct("<6I")  # samples, clock_hz, cycles_max, cycles_mean, stack_bytes, rejected
 MAX_BODY = 255
 INPUT_KINDS = {0: "voltage", 1: "duty"}  # what a Command's value is: volts, or a PWM duty in [-1, 1]
@@ -148,12 +148,12 @@ class Sense:
 
 @dataclass(frozen=True)
 class Telemetry:
-    """A sample as the board ran it: a :class:`Measurement`'s fields, the voltage it applied over the sample
-    (V) and, with the controller on the board, its state estimate."""
+    """A sample as the board ran it: a :class:`Measurement`'s fields, the voltage it applied over the sample on
+    each input (V) and, with the controller on the board, its state estimate."""
 
     timestamp_us: int
     counts: tuple[int, ...]
-    output: float
+    outputs: tuple[float, ...]
     estimate: tuple[float, ...] = ()
     faults: int = 0
     seq: int = 0
@@ -195,8 +195,8 @@ def _body(m) -> bytes:
     if isinstance(m, Sense):
         return struct.pack(f"<{len(m.counts)}i", *m.counts)
     if isinstance(m, Telemetry):
-        return struct.pack(f"<IBHfB{len(m.counts)}i{len(m.estimate)}f", m.timestamp_us, m.faults, m.accepted, m.output,
-                           len(m.counts), *m.counts, *m.estimate)
+        return struct.pack(f"<IBHBB{len(m.counts)}i{len(m.outputs) + len(m.estimate)}f", m.timestamp_us, m.faults,
+                           m.accepted, len(m.counts), len(m.outputs), *m.counts, *m.outputs, *m.estimate)
     if isinstance(m, Report):
         return REPORT.pack(m.samples, m.clock_hz, m.cycles_max, m.cycles_mean, m.stack_bytes, m.rejected)
     raise ConfigError(f"message {m!r}: not a protocol message (Hello, Measurement, Command, Fault, Stop, Sense, "
@@ -252,13 +252,13 @@ def decode_packet(packet: bytes):
         if kind == 6 and len(body) % 4 == 0:
             return Sense(struct.unpack(f"<{len(body) // 4}i", body), seq)
         if kind == 7:
-            ts, faults, accepted, output, n = TELEMETRY_HEAD.unpack_from(body)
-            rest = len(body) - TELEMETRY_HEAD.size - 4 * n
+            ts, faults, accepted, m, n = TELEMETRY_HEAD.unpack_from(body)
+            rest = len(body) - TELEMETRY_HEAD.size - 4 * (m + n)
             if rest < 0 or rest % 4:
-                raise ValueError(f"telemetry body of {len(body)} bytes, not 12 + 4 per channel and state")
-            counts = struct.unpack_from(f"<{n}i", body, TELEMETRY_HEAD.size)
-            estimate = struct.unpack_from(f"<{rest // 4}f", body, TELEMETRY_HEAD.size + 4 * n)
-            return Telemetry(ts, counts, output, estimate, faults, seq, accepted)
+                raise ValueError(f"telemetry body of {len(body)} bytes, not 9 + 4 per channel, input and state")
+            counts = struct.unpack_from(f"<{m}i", body, TELEMETRY_HEAD.size)
+            values = struct.unpack_from(f"<{n + rest // 4}f", body, TELEMETRY_HEAD.size + 4 * m)
+            return Telemetry(ts, counts, values[:n], values[n:], faults, seq, accepted)
         if kind == 8:
             return Report(*REPORT.unpack(body), seq)
     except struct.error as e:

@@ -24,17 +24,26 @@ static void latch(pl_board *b, uint8_t code)
     if (b->fault)
         return;
     b->fault = code;
-    pl_hal_duty(0.0f);
+    pl_board_safe(b);
     send(PL_MSG_FAULT, b->seq[PL_MSG_FAULT]++, &code, 1);
 }
 #endif
+
+void pl_board_safe(pl_board *b)
+{
+    float zero[PL_NU];
+    int i;
+    for (i = 0; i < PL_NU; i++)
+        zero[i] = b->volts[i] = 0.0f;
+    pl_hal_duty(zero);
+}
 
 void pl_board_init(pl_board *b)
 {
     memset(b, 0, sizeof *b);
     b->echo = PL_NONE;
     pl_controller_init(&b->controller);
-    pl_hal_duty(0.0f);
+    pl_board_safe(b);
 }
 
 void pl_board_hello(pl_board *b)
@@ -76,7 +85,7 @@ void pl_board_receive(pl_board *b, uint8_t byte)
     } else if (p.type == PL_MSG_STOP) {
         uint8_t report[24];
         b->started = 0;
-        pl_hal_duty(0.0f);
+        pl_board_safe(b);
         pl_put_u32(report, b->k);
         pl_put_u32(report + 4, PL_HAL_CLOCK_HZ);
         pl_put_u32(report + 8, b->cycles_max);
@@ -105,17 +114,19 @@ static float clip(float v, float limit)
 
 void pl_board_sample(pl_board *b, const long counts[PL_NY], uint32_t timestamp_us)
 {
-    uint8_t body[12 + 4 * PL_NY + 4 * PL_NX];
+    uint8_t body[9 + 4 * PL_NY + 4 * PL_NU + 4 * PL_NX];
     uint16_t accepted = PL_NONE;
     uint32_t began = pl_hal_cycles(), cycles;
-    float volts;
+    float duty[PL_NU];
+    size_t n = 0;
     int i;
 #if PLB_ON_BOARD
     pl_real y[PL_NY], u[PL_NU], xhat[PL_NX];
     pl_measurement_from_counts(counts, y);
     pl_controller_step(&b->controller, y, u);
     pl_controller_estimate(&b->controller, xhat);
-    volts = (float)u[0];
+    for (i = 0; i < PL_NU; i++)
+        b->volts[i] = (float)u[i];
 #else
     if (b->pending) {
         b->held = b->command;
@@ -129,33 +140,35 @@ void pl_board_sample(pl_board *b, const long counts[PL_NY], uint32_t timestamp_u
     if (b->quiet >= PLB_WATCHDOG_SAMPLES)
         latch(b, PL_FAULT_WATCHDOG);
 #endif
-    volts = PLB_INPUT_KIND == 1 ? b->held * PLB_SUPPLY_V : b->held;
+    b->volts[0] = PLB_INPUT_KIND == 1 ? b->held * PLB_SUPPLY_V : b->held;
 #endif
-    volts = b->fault ? 0.0f : clip(volts, PLB_SUPPLY_V);
-    b->volts = volts;
-    pl_hal_duty(volts / PLB_SUPPLY_V);
+    for (i = 0; i < PL_NU; i++) {
+        b->volts[i] = b->fault ? 0.0f : clip(b->volts[i], PLB_SUPPLY_V);
+        duty[i] = b->volts[i] / PLB_SUPPLY_V;
+    }
+    pl_hal_duty(duty);
     cycles = pl_hal_cycles() - began;  /* from the counts to the output */
     b->cycles_sum += cycles;
     b->cycles_max = cycles > b->cycles_max ? cycles : b->cycles_max;
     pl_put_u32(body, timestamp_us);
     body[4] = b->fault ? (uint8_t)(1u << (b->fault - 1u)) : 0u;
     pl_put_u16(body + 5, accepted);
-    if (!(PLB_ON_BOARD || b->lockstep)) {
-        for (i = 0; i < PL_NY; i++)
-            pl_put_u32(body + 7 + 4 * i, (uint32_t)(int32_t)counts[i]);
-        send(PL_MSG_MEASUREMENT, (uint16_t)b->k, body, (uint8_t)(7 + 4 * PL_NY));
+    if (!(PLB_ON_BOARD || b->lockstep)) {  /* an I/O board on its own tick: the host loop's MEASUREMENT */
+        for (i = 0, n = 7; i < PL_NY; i++, n += 4)
+            pl_put_u32(body + n, (uint32_t)(int32_t)counts[i]);
+        send(PL_MSG_MEASUREMENT, (uint16_t)b->k, body, (uint8_t)n);
     } else {
-        pl_put_f32(body + 7, volts);
-        body[11] = PL_NY;
-        for (i = 0; i < PL_NY; i++)
-            pl_put_u32(body + 12 + 4 * i, (uint32_t)(int32_t)counts[i]);
+        body[7] = PL_NY;
+        body[8] = PL_NU;
+        for (i = 0, n = 9; i < PL_NY; i++, n += 4)
+            pl_put_u32(body + n, (uint32_t)(int32_t)counts[i]);
+        for (i = 0; i < PL_NU; i++, n += 4)
+            pl_put_f32(body + n, b->volts[i]);
 #if PLB_ON_BOARD
-        for (i = 0; i < PL_NX; i++)
-            pl_put_f32(body + 12 + 4 * PL_NY + 4 * i, (float)xhat[i]);
-        send(PL_MSG_TELEMETRY, (uint16_t)b->k, body, (uint8_t)sizeof body);
-#else
-        send(PL_MSG_TELEMETRY, (uint16_t)b->k, body, (uint8_t)(12 + 4 * PL_NY));
+        for (i = 0; i < PL_NX; i++, n += 4)
+            pl_put_f32(body + n, (float)xhat[i]);
 #endif
+        send(PL_MSG_TELEMETRY, (uint16_t)b->k, body, (uint8_t)n);
     }
     b->k++;
 }

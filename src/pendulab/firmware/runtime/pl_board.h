@@ -4,7 +4,7 @@
  *   PLB_ON_BOARD 1   the exported controller runs here: counts -> pl_measurement_from_counts ->
  *                    pl_controller_step -> duty, and a TELEMETRY per sample (the host supervises: HELLO
  *                    starts a run, STOP ends it);
- *   PLB_ON_BOARD 0   an I/O board: a MEASUREMENT per sample, the host's COMMAND applied at the next sample,
+ *   PLB_ON_BOARD 0   an I/O board (one input): a MEASUREMENT per sample, the host's COMMAND applied at the next sample,
  *                    the held one when none came, zero volts and a latched FAULT after
  *                    PLB_WATCHDOG_SAMPLES samples without one.
  * A latched fault holds zero volts until the host's next HELLO (a new run) restarts the board. */
@@ -36,12 +36,14 @@ typedef struct {
     float held;                  /* the command in force */
     uint32_t quiet;              /* samples in a row without a command */
     uint32_t k;                  /* the samples of this run */
-    float volts;                 /* the voltage applied over the latest sample */
+    float volts[PL_NU];          /* the voltages applied over the latest sample */
     uint32_t cycles_max;         /* the sample handler's cycles (pl_hal_cycles), most and in all */
     uint32_t cycles_sum;
 } pl_board;
 
 void pl_board_init(pl_board *b);
+/* The safe stop: zero volts on every output now. */
+void pl_board_safe(pl_board *b);
 /* Announce the board (HELLO); the port calls it every 100 ms until pl_board_started. */
 void pl_board_hello(pl_board *b);
 int pl_board_started(const pl_board *b);

@@ -24,8 +24,8 @@ void pl_hal_write(const uint8_t *data, size_t n);
 int pl_hal_read_byte(void);
 /* The encoder counts now, zeroed at the model's zero position, in the order of controller.h's y. */
 void pl_hal_counts(long counts[PL_NY]);
-/* Drive the H-bridge: duty in [-1, 1] of the supply (sign: the direction of positive volts). */
-void pl_hal_duty(float duty);
+/* Drive the H-bridges: per input, a duty in [-1, 1] of the supply (sign: the direction of positive volts). */
+void pl_hal_duty(const float duty[PL_NU]);
 /* Microseconds on the board's clock (wrapping at 2^32). */
 uint32_t pl_hal_micros(void);
 

@@ -14,8 +14,7 @@
 #include "pl_board.h"
 #include "pl_hal.h"
 
-static int master = -1;
-static float duty_now;
+static int master = -1;  /* the terminal: the port's one handle */
 
 void pl_hal_write(const uint8_t *data, size_t n)
 {
@@ -43,9 +42,9 @@ void pl_hal_counts(long counts[PL_NY])
         counts[i] = 0;  /* no encoders: SENSE brings the counts */
 }
 
-void pl_hal_duty(float duty)
+void pl_hal_duty(const float duty[PL_NU])
 {
-    duty_now = duty;
+    (void)duty;  /* no bridge: the output goes to the host in TELEMETRY */
 }
 
 uint32_t pl_hal_micros(void)

@@ -78,7 +78,7 @@ void pl_hal_counts(long counts[PL_NY])
         counts[i] = 0;  /* no encoders: SENSE brings the counts */
 }
 
-void pl_hal_duty(float duty)
+void pl_hal_duty(const float duty[PL_NU])
 {
     (void)duty;  /* no bridge: the output goes to the host in TELEMETRY */
 }

@@ -1,0 +1,202 @@
+"""The board's firmware (issue 30): pendulab's C99 board runtime around the exported controller, built for a
+port, speaking the protocol with the host's own decoder, and run against the simulated plant in lock step
+(`pendulab rig hil`): to the last bit of `simulate --controller-from`, on the posix port and on an emulated
+Cortex-M4 (QEMU's mps2-an386, built with Debian's gcc-arm-none-eabi)."""
+
+import os
+import shutil
+import time
+import tty
+
+import numpy as np
+import pytest
+from test_cli import cli
+
+from pendulab import experiment
+from pendulab.errors import ConfigError
+from pendulab.experiment import run_setup
+from pendulab.export import firmware
+from pendulab.export.sil import software_in_the_loop
+from pendulab.rig import hil
+from pendulab.rig.protocol import Command, Decoder, Fault, Hello, Report, Sense, Stop, Telemetry, encode
+
+QEMU = pytest.mark.skipif(not (shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm")),
+                          reason="needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi, qemu-system-arm "
+                                 "(.ci/run installs them)")
+
+
+def export(name, board, folder, mode="on-board", **changes):
+    cfg = experiment.load(name)
+    for table, values in changes.items():
+        cfg.setdefault(table, {}).update(values)
+    setup = experiment.build(cfg)
+    fw, code = firmware.firmware_of(setup, board, mode)
+    firmware.write(fw, code, folder)
+    return setup
+
+
+class Board:
+    """A built firmware in a process, its terminal opened raw, and the host's decoder on it."""
+
+    def __init__(self, folder):
+        self.proc, path = hil.start(folder)
+        self.fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(self.fd)
+        self.link = hil.Lockstep(self.fd, 2, 1, 4, "test")
+
+    def send(self, *messages, raw=b""):
+        os.write(self.fd, raw + b"".join(encode(m) for m in messages))
+
+    def close(self):
+        os.close(self.fd)
+        self.proc.terminate()
+        self.proc.wait(5)
+
+
+@pytest.fixture(scope="module")
+def posix_lqr(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fw") / "furuta-lqr"
+    return export("furuta-lqr", "posix", folder), folder
+
+
+def test_the_firmware_speaks_the_protocol_and_survives_bad_frames(posix_lqr):
+    """The C board's HELLO, TELEMETRY and REPORT decode with the host's decoder; garbage, a flipped bit and a
+    body of the wrong size from the host are dropped, counted in the REPORT, and the board goes on."""
+    setup, folder = posix_lqr
+    board = Board(folder)
+    try:
+        hello = board.link.receive(Hello)
+        assert (hello.rate_hz, hello.counts_per_rev, hello.input_kind, hello.supply_voltage) == (1000, (8000, 8000),
+                                                                                              "voltage", 24.0)
+        flipped = bytearray(encode(Sense((0, 4000), 0)))
+        flipped[5] ^= 0x01
+        assert 0 not in flipped[1:-1]
+        board.send(Hello(1000, (8000, 8000)))
+        board.send(raw=b"\x07garbage\x00" + bytes(flipped) + encode(Sense((0, 4000, 1), 0)))  # a flipped bit; 3 for 2
+        board.send(Sense((0, 4000), 0))
+        t = board.link.receive(Telemetry)
+        assert t.seq == 0 and t.counts == (0, 4000) and len(t.estimate) == 4 and t.faults == 0
+        assert t.outputs == (pytest.approx(24.0),) and t.estimate[1] == pytest.approx(np.radians(170), abs=1e-6)
+        board.send(Stop())
+        report = board.link.receive(Report)
+        assert report.samples == 1 and report.rejected == 3 and report.clock_hz == 10 ** 9
+        assert board.link.decoder.rejected == {}
+    finally:
+        board.close()
+
+
+def test_an_io_board_takes_the_command_at_the_next_sample_and_trips_its_watchdog(tmp_path):
+    """I/O mode: the host's COMMAND for measurement k is applied at sample k + 1 and echoed in ``accepted``; the
+    held command stays while none comes, and after [link] watchdog_samples without one the board latches the
+    watchdog fault: zero volts, a FAULT, the flag in every sample."""
+    export("furuta-lqr", "posix", tmp_path / "io", mode="io", link={"watchdog_samples": 3})
+    board = Board(tmp_path / "io")
+    try:
+        board.link.receive(Hello)
+        board.send(Hello(1000, (8000, 8000)))
+
+        def sample(k):
+            board.send(Sense((k, -k), k))
+            return board.link.receive(Telemetry)
+
+        first = sample(0)
+        assert first.accepted == 0xFFFF and first.outputs == (0.0,) and first.estimate == ()
+        board.send(Command(5.0, echo=0))
+        taken = sample(1)
+        assert taken.accepted == 0 and taken.outputs == (5.0,) and taken.counts == (1, -1)
+        assert [sample(k).outputs for k in (2, 3)] == [(5.0,), (5.0,)]  # held
+        tripped = sample(4)  # the third sample in a row without a command
+        assert tripped.faults == 1 and tripped.outputs == (0.0,)
+        assert [m.code for m in board.link.other if isinstance(m, Fault)] == [1]  # sent before the sample
+        board.send(Command(5.0, echo=4))
+        assert sample(5).outputs == (0.0,)  # latched until the next run's HELLO
+    finally:
+        board.close()
+
+
+def test_hardware_in_the_loop_on_posix_is_the_simulation_to_the_bit(posix_lqr, tmp_path):
+    """The posix firmware in lock step with the plant gives simulate --controller-from's run exactly: the same
+    float C, compiled with the same flags, reading the same counts."""
+    setup, folder = posix_lqr
+    outcome, link = hil.run(setup, folder, 1.0)
+    sil, _ = software_in_the_loop(setup, folder)
+    reference = run_setup(sil.lasting(1.0)).result
+    r = outcome.result
+    assert np.array_equal(r.x, reference.x) and np.array_equal(r.u, reference.u)
+    assert np.array_equal(r.xhat, reference.xhat) and len(link.telemetry) == r.t.size == 1001
+    assert outcome.passed and link.report.samples == 1001
+
+
+def test_the_rig_hil_command_writes_the_rig_files(posix_lqr, tmp_path):
+    import json
+
+    from pendulab.identification.logs import read_record
+
+    setup, folder = posix_lqr
+    out = cli("rig", "hil", "furuta-lqr", "--firmware", str(folder), "--duration", "3", "--out",
+              str(tmp_path / "run"), "--json")
+    s = json.loads(out.stdout)
+    assert s["samples"] == 3001 and s["success"] and s["lockstep"] and s["deadline_misses"] == 0
+    assert s["firmware"]["static_ram_bytes"] > 0 and s["firmware"]["cycles_per_step"]["max"] > 0
+    assert {p.name for p in (tmp_path / "run").iterdir()} == {"rig_log.csv", "summary.json", "run.json"}
+    record = read_record(tmp_path / "run" / "rig_log.csv", setup.plant)
+    assert record.t.size == 3001 and record.missing is None
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--duration", "nan"], "--duration nan: must be a finite number of seconds > 0"),
+    (["--duration", "0"], "--duration 0.0: must be a finite number of seconds > 0"),
+    (["--firmware", "MISSING"], "--firmware MISSING: no firmware.json (write the folder with `pendulab export "
+                                "firmware`)"),
+])
+def test_rig_hil_bad_input_is_one_line(posix_lqr, args, message, tmp_path):
+    _, folder = posix_lqr
+    full = ["rig", "hil", "furuta-lqr", "--firmware", str(folder), "--duration", "1", "--out", str(tmp_path / "r")]
+    for flag, value in zip(args[::2], args[1::2]):
+        full[full.index(flag) + 1] = value
+    out = cli(*full, check=False)
+    assert out.returncode == 2 and out.stderr.strip().splitlines()[-1] == f"error: {message}"
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_firmware_of_another_experiment_or_mode_or_hello_is_refused(posix_lqr, tmp_path):
+    setup, folder = posix_lqr
+    with pytest.raises(ConfigError, match=r"exported from experiment 'furuta-lqr', not 'furuta-swingup'"):
+        hil.run(experiment.build("furuta-swingup"), folder, 0.1)
+    export("furuta-lqr", "posix", tmp_path / "io", mode="io")
+    with pytest.raises(ConfigError, match=r"mode 'io'; hardware in the loop runs the controller on the board"):
+        hil.run(setup, tmp_path / "io", 0.1)
+    cfg = experiment.load("furuta-lqr")
+    cfg["sensors"]["encoder_ppr"] = 1000
+    with pytest.raises(ConfigError, match=r"the board counts \[8000, 8000\] per revolution, furuta-lqr 4000"):
+        hil.run(experiment.build(cfg), folder, 0.1)
+
+
+def test_export_firmware_bad_input_is_one_line(tmp_path):
+    for args, message in ((["--board", "arduino"], "--board 'arduino': must be one of posix, qemu-mps2-an386"),
+                          (["--board", "posix", "--mode", "both"], "--mode 'both': must be one of on-board, io")):
+        out = cli("export", "firmware", "furuta-lqr", *args, "--out", str(tmp_path / "f"), check=False)
+        assert out.returncode == 2 and out.stderr.strip().splitlines()[-1] == f"error: {message}"
+    out = cli("export", "firmware", "furuta-drop", "--board", "posix", "--out", str(tmp_path / "f"), check=False)
+    assert out.returncode == 2 and "a board reads encoders" in out.stderr and not (tmp_path / "f").exists()
+
+
+@QEMU
+@pytest.mark.slow  # builds for Cortex-M4 and runs it under QEMU
+@pytest.mark.parametrize("name", ["furuta-lqr", "furuta-swingup", "fivebar-compound-lqr-observer"])
+def test_hardware_in_the_loop_on_an_emulated_cortex_m4_is_the_simulation_within_1e_4(name, tmp_path):
+    """The same firmware built for a Cortex-M4 and run under QEMU gives simulate --controller-from's run over
+    3 s to the last bit (the issue asked for 1e-4 of each state's scale): IEEE single arithmetic without
+    contraction, and the runtime's own sinf, cosf and atan2f instead of the C library's (newlib's and glibc's
+    differ by an ulp, which an encoder count then turns into a different run). The REPORT gives the
+    instructions per step and the stack, the link map the static RAM."""
+    setup = export(name, "qemu-mps2-an386", tmp_path / "fw")
+    export(name, "posix", tmp_path / "posix")
+    started = time.perf_counter()
+    outcome, link = hil.run(setup, tmp_path / "fw", 3.0)
+    assert time.perf_counter() - started < 600
+    sil, _ = software_in_the_loop(setup, tmp_path / "posix")
+    reference = run_setup(sil.lasting(3.0)).result
+    assert np.array_equal(outcome.result.x, reference.x)  # the board's own trigonometry: the same floats
+    s = hil.summary(setup, outcome, link, tmp_path / "fw")["firmware"]
+    assert s["instructions_per_step"]["max"] > 0 and 0 < s["stack_bytes"] < 16384 and s["static_ram_bytes"] > 0
