@@ -8,6 +8,7 @@ nav:
       - Five-bar linkage: tutorials/fivebar.md
       - Your own controller, observer and blocks: tutorials/blocks.md
       - From design to firmware: tutorials/firmware.md
+      - Your rig, step by step: tutorials/board.md
       - Cart-pole and a mechanism of your own: tutorials/cartpole.md
       - Acrobot: tutorials/acrobot.md
       - Pendubot: tutorials/pendubot.md

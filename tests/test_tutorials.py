@@ -16,10 +16,12 @@ def blocks(page: str) -> list[str]:
 
 
 @pytest.mark.parametrize("page", [pytest.param("furuta.md", marks=pytest.mark.slow), pytest.param("fivebar.md", marks=pytest.mark.slow),
-                                  pytest.param("blocks.md", marks=pytest.mark.slow), "firmware.md", "cartpole.md",
+                                  pytest.param("blocks.md", marks=pytest.mark.slow), "firmware.md",
+                                  pytest.param("board.md", marks=pytest.mark.slow),
+                                  "cartpole.md",
                                   "acrobot.md", "pendubot.md", "reaction-wheel.md", "qube-servo2.md"])
 def test_tutorial_runs(page, tmp_path, monkeypatch):
-    if page == "firmware.md" and shutil.which("gcc") is None:
+    if page in ("firmware.md", "board.md") and shutil.which("gcc") is None:
         pytest.skip("the firmware tutorial compiles C: it needs gcc (CI has it)")
     monkeypatch.chdir(tmp_path)
     code = blocks(page)
