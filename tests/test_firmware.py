@@ -200,3 +200,23 @@ def test_hardware_in_the_loop_on_an_emulated_cortex_m4_is_the_simulation_within_
     assert np.array_equal(outcome.result.x, reference.x)  # the board's own trigonometry: the same floats
     s = hil.summary(setup, outcome, link, tmp_path / "fw")["firmware"]
     assert s["instructions_per_step"]["max"] > 0 and 0 < s["stack_bytes"] < 16384 and s["static_ram_bytes"] > 0
+
+
+ARM_GCC = pytest.mark.skipif(not shutil.which("arm-none-eabi-gcc"), reason="needs Debian's gcc-arm-none-eabi and "
+                             "libnewlib-arm-none-eabi (.ci/run installs them)")
+
+
+@ARM_GCC
+def test_the_stm32_port_compiles_cleanly_and_is_not_run_here(tmp_path):
+    """The real-board port (STM32F405/407: timer encoders, PWM, USART) builds with -Werror for the Cortex-M4F,
+    two inputs included; hardware in the loop refuses it, naming the boards that run here."""
+    import subprocess
+
+    for name in ("furuta-swingup", "fivebar-compound-lqr-observer"):
+        setup = export(name, "stm32f4", tmp_path / name)
+        subprocess.run(["make", "-s", "-C", str(tmp_path / name)], check=True)
+        m = firmware.memory(tmp_path / name)
+        assert 0 < m["static_ram_bytes"] < 4096 and 0 < m["code_bytes"] < 64 * 1024
+    with pytest.raises(ConfigError, match=r"board 'stm32f4' does not run on this computer; boards that do: posix, "
+                                          r"qemu-mps2-an386"):
+        hil.run(setup, tmp_path / "fivebar-compound-lqr-observer", 0.1)

@@ -723,7 +723,8 @@ def export_c(
 def export_firmware(
     ctx: typer.Context,
     config: str = typer.Argument(..., help="Experiment TOML file, or the name of a shipped experiment."),
-    board: str = typer.Option(..., "--board", help="The port: posix (this computer, over a pseudo-terminal)."),
+    board: str = typer.Option(..., "--board", help="The port: posix (this computer, over a pseudo-terminal), "
+                              "qemu-mps2-an386 (an emulated Cortex-M4) or stm32f4 (an STM32F405/407 board)."),
     mode: str = typer.Option("on-board", "--mode", help="on-board (the controller runs on the board) or io (the "
                              "board is the host loop's I/O: it applies the host's commands)."),
     out: Path = typer.Option(..., "--out", help="Folder for the firmware's sources and Makefile."),

@@ -29,6 +29,8 @@ BOARDS = {
     "posix": "this computer, over a pseudo-terminal, in lock step with `pendulab rig hil` (no encoders or bridge)",
     "qemu-mps2-an386": "a Cortex-M4 emulated by QEMU (mps2-an386), its UART on a pseudo-terminal, in lock step with "
                        "`pendulab rig hil`; built with Debian's gcc-arm-none-eabi and libnewlib-arm-none-eabi",
+    "stm32f4": "an STM32F405/407 board: TIM2 and TIM3 read the encoders, TIM1's PWM and two pins drive the bridges, "
+               "USART2 talks to the host (compiled in CI with gcc-arm-none-eabi, not run there: flash it yourself)",
 }
 PACKAGES = {"arm-none-eabi-gcc": "gcc-arm-none-eabi libnewlib-arm-none-eabi", "qemu-system-arm": "qemu-system-arm",
             "cc": "gcc"}  # tool -> the Debian packages that install it
@@ -38,6 +40,9 @@ BUILDS = {  # board -> (compiler, extra flags, link flags, the build's file, cyc
     "qemu-mps2-an386": ("arm-none-eabi-gcc", CORTEX_M4, "-T mps2-an386.ld -nostartfiles --specs=nano.specs "
                         "--specs=nosys.specs -Wl,--gc-sections -Wl,-Map=build/firmware.map -lm",
                         "build/firmware.elf", 25_000_000),
+    "stm32f4": ("arm-none-eabi-gcc", CORTEX_M4, "-T stm32f407.ld -nostartfiles --specs=nano.specs "
+                "--specs=nosys.specs -Wl,--gc-sections -Wl,-Map=build/firmware.map -lm", "build/firmware.elf",
+                16_000_000),
 }
 MODES = ("on-board", "io")  # the controller runs on the board; or the board is the host loop's I/O
 
@@ -153,7 +158,7 @@ Run it against the simulated plant: `pendulab rig hil {fw.experiment} --firmware
 """
 
 
-SIZE_TOOLS = {"posix": "size", "qemu-mps2-an386": "arm-none-eabi-size"}
+SIZE_TOOLS = {"posix": "size", "qemu-mps2-an386": "arm-none-eabi-size", "stm32f4": "arm-none-eabi-size"}
 CODE_SECTIONS = (".vectors", ".text", ".rodata", ".ARM.exidx")
 
 
