@@ -18,7 +18,7 @@ from pendulab.experiment import run_setup
 from pendulab.export import firmware
 from pendulab.export.sil import software_in_the_loop
 from pendulab.rig import hil
-from pendulab.rig.protocol import Command, Decoder, Fault, Hello, Report, Sense, Stop, Telemetry, encode
+from pendulab.rig.protocol import Command, Fault, Hello, Report, Sense, Stop, Telemetry, encode
 
 QEMU = pytest.mark.skipif(not (shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm")),
                           reason="needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi, qemu-system-arm "
@@ -173,7 +173,7 @@ def test_a_firmware_of_another_experiment_or_mode_or_hello_is_refused(posix_lqr,
 
 
 def test_export_firmware_bad_input_is_one_line(tmp_path):
-    for args, message in ((["--board", "arduino"], "--board 'arduino': must be one of posix, qemu-mps2-an386"),
+    for args, message in ((["--board", "arduino"], "--board 'arduino': must be one of posix, qemu-mps2-an386, stm32f4"),
                           (["--board", "posix", "--mode", "both"], "--mode 'both': must be one of on-board, io")):
         out = cli("export", "firmware", "furuta-lqr", *args, "--out", str(tmp_path / "f"), check=False)
         assert out.returncode == 2 and out.stderr.strip().splitlines()[-1] == f"error: {message}"

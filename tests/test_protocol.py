@@ -14,7 +14,10 @@ from pendulab.rig.protocol import (
     Fault,
     Hello,
     Measurement,
+    Report,
+    Sense,
     Stop,
+    Telemetry,
     cobs_decode,
     cobs_encode,
     crc16,
@@ -25,6 +28,7 @@ from pendulab.rig.protocol import (
 SETTINGS = settings(max_examples=40, derandomize=True, deadline=None)
 u16, u32 = st.integers(0, 2**16 - 1), st.integers(0, 2**32 - 1)
 f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
+i32 = st.integers(-2**31, 2**31 - 1)
 messages = st.one_of(
     st.builds(Hello, st.integers(1, 100_000), st.lists(u32, min_size=1, max_size=8).map(tuple),
               st.sampled_from(["voltage", "duty"]), f32, u16),
@@ -33,6 +37,10 @@ messages = st.one_of(
     st.builds(Command, f32, u16, u16),
     st.builds(Fault, st.integers(0, 255), u16),
     st.builds(Stop, u16),
+    st.builds(Sense, st.lists(i32, max_size=16).map(tuple), u16),
+    st.builds(Telemetry, u32, st.lists(i32, max_size=8).map(tuple), st.lists(f32, max_size=4).map(tuple),
+              st.lists(f32, max_size=12).map(tuple), st.integers(0, 255), u16, u16),
+    st.builds(Report, u32, u32, u32, u32, u32, u32, u16),
 )
 
 

@@ -499,7 +499,8 @@ def propose_excitation(plant, names, duration: float = 8.0, set_name: str | None
     cfg["name"] = "furuta-identify-" + "-".join(names)
     cfg["description"] = (f"Proposed by `pendulab identify furuta` to determine {', '.join(names)}"
                           + (f" ({why})" if why else "") + f": from hanging at rest, a ±{amplitude:g} V PRBS switching "
-                          f"every {hold:g} s at most (a quarter period of the hanging mode at {omega / (2 * np.pi):.2g} "
+                          f"every {hold:g} s at most (a quarter period of the hanging mode at "
+                          f"{omega / (2 * np.pi):.2g} "
                           f"Hz), swinging the pendulum up to {np.degrees(peak):.0f} deg in the "
                           "model. Preview it with `pendulab simulate FILE`, record it with `pendulab rig run FILE`, "
                           "fit its rig_log.csv with `pendulab identify furuta`. The rig's hardware (PWM, encoders, "

@@ -207,7 +207,8 @@ def rows_of(outcome, link: Lockstep) -> list[dict]:
     for k, t in enumerate(link.telemetry):
         out.append({"k": k, "board_t": t.timestamp_us * 1e-6, "received": link.received_s[k], "counts": t.counts,
                     "faults": t.faults, "y": r.y[k], "xhat": np.asarray(t.estimate, float),
-                    "command": np.array(t.outputs, float), "applied": r.u[k], "compute": np.nan, "latency": link.reply_s[k],
+                    "command": np.array(t.outputs, float), "applied": r.u[k], "compute": np.nan,
+                    "latency": link.reply_s[k],
                     "deadline_miss": False, "lost": False, "command_lost": False, "late": False})
     return out
 
