@@ -808,7 +808,12 @@ def rig_hil(
         raise ConfigError(f"--duration {duration}: must be a finite number of seconds > 0")
     setup = experiment.build(config)
     with _output(ctx, out, overwrite) as folder:
-        outcome, link = hil.run(setup, firmware_dir, duration)
+        try:
+            outcome, link = hil.run(setup, firmware_dir, duration)
+        except KeyboardInterrupt:
+            err_console.print(f"rig hil interrupted: the firmware is stopped, nothing written to {out}", markup=False,
+                              highlight=False)
+            raise typer.Exit(INTERRUPTED) from None
         write_log(hil.rows_of(outcome, link), setup, folder.path / "rig_log.csv")
         summary = hil.summary(setup, outcome, link, firmware_dir)
         atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))

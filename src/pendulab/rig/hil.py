@@ -63,8 +63,11 @@ class Lockstep:
                 self.other.append(m)
             left = end - time.monotonic()
             if left <= 0 or not select.select([self.fd], [], [], left)[0]:
+                refused = "; ".join(f"{n} × {why}" for why, n in self.decoder.rejected.items())
                 raise HilError(f"{self.where}: no {kind.__name__.upper()} within {within:g} s"
-                               + (f" after sample {self.k - 1}" if self.k else ""))
+                               + (f" after sample {self.k - 1}" if self.k else "")
+                               + (f" (frames refused: {refused}; a firmware of another pendulab? export it again)"
+                                  if refused else ""))
             self.inbox.extend(self.decoder.feed(os.read(self.fd, 4096)))
 
     def sample(self, counts) -> None:
@@ -218,6 +221,8 @@ def summary(setup, outcome, link: Lockstep, folder) -> dict:
     the experiment's checks, and the board's cost: cycles per step, stack, code and static RAM."""
     board = firmware.read(folder)["board"]
     final = next((c for c in outcome.checks if c.name.startswith("final |position deviation|")), None)
+    r = outcome.result
+    deviation = float(np.abs(r.deviation()[-1, :len(r.output_names)]).max())  # as simulate's check computes it
     reply = np.asarray(link.reply_s) * 1e6
     stats = {"median": float(np.median(reply)), "p99": float(np.percentile(reply, 99)), "max": float(reply.max())} \
         if reply.size else {}
@@ -228,8 +233,7 @@ def summary(setup, outcome, link: Lockstep, folder) -> dict:
         "achieved_rate_hz": float((len(link.received_s) - 1) / wall) if wall > 0 else 0.0,
         "late_samples": 0, "worst_gap_s": 0.0, "on_time": 1.0, "on_time_limit": 1.0, "deadline_misses": 0,
         "dropped_measurements": 0, "lost_commands": 0, "faults": {}, "watchdog_trips": 0,
-        "final_deviation": final.value if final else float("nan"),
-        "final_deviation_limit": final.limit if final else float("nan"),
+        "final_deviation": deviation, "final_deviation_limit": final.limit if final else float("nan"),
         "success": outcome.passed, "ended": "completed",
         "checks": [{"name": c.name, "value": c.value, "limit": c.limit, "passed": c.passed} for c in outcome.checks],
         "compute_us": {}, "reply_us": stats, "jitter_us": {},
