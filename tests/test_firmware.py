@@ -220,3 +220,51 @@ def test_the_stm32_port_compiles_cleanly_and_is_not_run_here(tmp_path):
     with pytest.raises(ConfigError, match=r"board 'stm32f4' does not run on this computer; boards that do: posix, "
                                           r"qemu-mps2-an386"):
         hil.run(setup, tmp_path / "fivebar-compound-lqr-observer", 0.1)
+
+
+@pytest.mark.parametrize("cc", ["cc", pytest.param("arm-none-eabi-gcc", marks=ARM_GCC)])
+def test_the_headers_byte_counts_are_sizeof_the_struct_and_the_counter_wraps_safely(cc, tmp_path):
+    """controller.h's state sizes are the compilers' sizeof (a 64-bit host's long and a 32-bit board's), and
+    the sample counter wraps below 2^30 by a multiple of every ring it indexes (an int on every target)."""
+    import re
+    import subprocess
+
+    from pendulab.export import export_c
+
+    code = export_c("fivebar-compound-lqr-observer", real="float")
+    code.write(tmp_path)
+    info = code.info
+    size = info["state_bytes" if cc == "cc" else "state_bytes_32bit"]["float"]
+    assert f"{size} in float" in code.header.replace("\n * ", " ") or f"and {size} on a 32-bit" in code.header
+    (tmp_path / "check.c").write_text('#include "controller.h"\n'
+                                      f"typedef char sized[sizeof(pl_controller) == {size} ? 1 : -1];\n")
+    flags = ["-std=c99", "-Wall", "-Werror", "-Wno-unused-local-typedefs", "-DPL_REAL_FLOAT", "-c", "-o",
+             str(tmp_path / "check.o")]
+    target = firmware.CORTEX_M4.split() if cc != "cc" else []
+    subprocess.run([cc, *flags, *target, "-I", str(tmp_path), str(tmp_path / "check.c")], check=True)
+    span = int(re.search(r"c->k -= (\d+)L", code.source).group(1))
+    rings = {int(n) for n in re.findall(r"\(k(?: - back)?\) % (\d+)", code.source)}  # the model copy's readings
+    assert rings and all(span % n == 0 for n in rings) and span == info["k_span"] and 2**28 < span <= 2**29
+
+
+def test_the_sample_counter_wraps_without_a_trace(tmp_path):
+    """Across the counter's wrap the controller computes what it computes one span earlier: the rings it
+    indexes by k see no jump."""
+    from pendulab.export import export_c
+    from pendulab.export.controller import K_WRAP
+    from pendulab.export.sil import CLibrary
+
+    code = export_c("fivebar-compound-lqr-observer", real="float")
+    code.write(tmp_path)
+    lib = CLibrary(tmp_path)
+    span, y = code.info["k_span"], np.array([0.01, 0.1 + 1e-3, -0.02])[: lib.meta["ny"]]
+
+    def run(k0):
+        lib.init()
+        lib.state.view(np.int64)[0] = k0  # the struct's first field: the counter (a 64-bit long here)
+        out = [lib.step(y * (1 + 0.1 * j)) for j in range(8)]
+        return np.array(out), int(lib.state.view(np.int64)[0])
+
+    wrapped, k_after = run(K_WRAP - 3)
+    assert k_after == K_WRAP - 3 + 8 - span
+    assert np.array_equal(wrapped, run(K_WRAP - 3 - span)[0])

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ast
 import inspect
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +53,7 @@ PLANT_SIDE = {"quantizer": "encoder quantization", "noise": "measurement noise",
               "disturbance": "disturbance", "missed_counts": "missed encoder counts", "link": "the host ↔ board link",
               "pwm": "PWM duty and supply", "deadband": "dead zone", "current_limit": "bridge current limit"}
 EXPORTED = {"luenberger", "model_copy", "swing_up", "state_feedback", "delayed_feedback", "pfl", "saturation"}
+K_WRAP = 2**30  # the sample counter stays below it (an int everywhere): it wraps back by k_span
 UNAVAILABLE = {"x": "the plant's true state", "xt": "the plant's state between samples", "p": "the plant's own parameters",
                "seed": "the simulation's noise seed", "w": "the disturbance"}
 
@@ -257,14 +259,31 @@ def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, n
         "plant_side": [PLANT_SIDE[b.key] for b in loop.blocks if b.key in PLANT_SIDE],
         "flops_per_step": int(flops),
         "state_reals": int(reals),
-        "state_bytes": {"double": 8 * reals + 8, "float": 4 * reals + 8},
+        "state_bytes": {"double": _struct_bytes(reals, 8, 8), "float": _struct_bytes(reals, 4, 8)},  # 64-bit host
+        "state_bytes_32bit": {"double": _struct_bytes(reals, 8, 4), "float": _struct_bytes(reals, 4, 4)},
         "constant_bytes": {"double": int(const_double), "float": int(const_float)},
         "math": sorted(prog.math_used),
         "encoder_resolution": None if enc is None else [float(q) for q in enc.params.q],
         "u_min": None if sat is None else [float(v) for v in sat.params.u_min],
         "u_max": None if sat is None else [float(v) for v in sat.params.u_max],
         "x_ref": [float(v) for v in loop.L.x_ref],
+        "k_span": _k_span(blocks),
     }
+
+
+def _struct_bytes(reals: int, real: int, long: int) -> int:
+    """sizeof the controller's struct: a ``long`` counter then ``reals`` reals, padded to the larger alignment."""
+    offset = -(-long // real) * real  # the first real after the counter
+    return -(-(offset + reals * real) // max(real, long)) * max(real, long)
+
+
+def _k_span(blocks) -> int:
+    """By how much the board's sample counter wraps back at :data:`K_WRAP`: the largest multiple of every
+    block's ``k_period`` in half of it (far above every window), so that no hook sees the wrap."""
+    period = math.lcm(*(b.k_period for b in blocks))
+    if period > K_WRAP // 4:
+        raise ExportError(f"the blocks use the sample index modulo {period}: beyond what a board's counter wraps by")
+    return (K_WRAP // 2) // period * period
 
 
 def _header(info: dict, fields, prefix: str, real: str) -> str:
@@ -296,7 +315,8 @@ def _header(info: dict, fields, prefix: str, real: str) -> str:
  *
  * Cost: at most {info['flops_per_step']} floating-point operations per step (+ - * /, comparisons
  * and math calls; loops at their largest trip counts). State: {info['state_reals']} reals and a
- * sample counter ({info['state_bytes']['double']} bytes in double, {info['state_bytes']['float']} in float).
+ * sample counter (sizeof: {info['state_bytes']['double']} bytes in double, {info['state_bytes']['float']} in float on a 64-bit
+ * host; {info['state_bytes_32bit']['double']} and {info['state_bytes_32bit']['float']} on a 32-bit board, whose long has 4 bytes).
  * Constants: {info['constant_bytes']['double']} bytes in double ({info['constant_bytes']['float']} in float).
  * <math.h> functions used: {math_note}.
  */
@@ -366,8 +386,11 @@ def _source(info: dict, prog: Program, fields, body: str, prefix: str) -> str:
     lines += init_tables + [""]
     lines += [em.source for em in prog.emitted]
     lines += [f"void {p}_controller_init({p}_controller *c)", "{", "    int i;", "    c->k = 0;", *init, "}", ""]
+    span = info["k_span"]
     lines += [f"void {p}_controller_step({p}_controller *c, const {p}_real y[{P}_NY], {p}_real u[{P}_NU])", "{",
-              body.rstrip("\n"), "    c->k = c->k + 1;", "}", ""]
+              body.rstrip("\n"), "    c->k = c->k + 1;",
+              f"    if (c->k >= {K_WRAP}L) c->k -= {span}L;  /* the counter wraps by a multiple of what its "
+              "rings need */", "}", ""]
     lines += [f"void {p}_controller_estimate(const {p}_controller *c, {p}_real xhat[{P}_NX])", "{", "    int i;",
               f"    for (i = 0; i < {P}_NX; i++) xhat[i] = c->xhat[i];", "}", ""]
     lines += [f"unsigned {p}_controller_bytes(void) {{ return (unsigned)sizeof({p}_controller); }}",

@@ -189,6 +189,12 @@ class Block:
         """Whether the block reads the plant's true state (a simulation-only oracle no rig provides)."""
         return False
 
+    @property
+    def k_period(self) -> int:
+        """How the hooks use the sample index ``k`` once it is past every window: only modulo this period
+        (a ring of readings), 1 if not at all. A board's sample counter wraps by a multiple of it."""
+        return 1
+
     def signature(self) -> tuple:
         """What fixes the generated code besides the plant: the block and the shapes of its states."""
         shapes = tuple(np.shape(a) for a in self.state) if isinstance(self.state, tuple) else self.state.shape

@@ -165,6 +165,10 @@ class ModelCopy(Block):
     helpers = (sos_step,)
     records = {"GH": "NY", "VR": "NY"}
 
+    @property
+    def k_period(self) -> int:
+        return int(self.params.window) + 1  # the ring of readings; min(window, k) is the window past it
+
     @classmethod
     def build(cls, observer, ctx):
         if not isinstance(observer, ModelObserver):
