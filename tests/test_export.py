@@ -37,11 +37,13 @@ def _made(name, root):
 
 
 def _compiles_cleanly(name, dbl, flt, tmp_path):
-    for folder in (dbl, flt):
-        for extra in ([], ["-DPL_REAL_FLOAT"]):
-            out = subprocess.run([GCC, *FLAGS, *extra, "-c", str(folder / "controller.c"), "-o", str(tmp_path / "c.o")],
-                                 capture_output=True, text=True)
-            assert out.returncode == 0, out.stderr
+    """With gcc and, where it is installed (.ci/run installs it), clang: -std=c99 -Wall -Wextra -Wpedantic -Werror."""
+    for cc in (GCC, *filter(None, [shutil.which("clang")])):
+        for folder in (dbl, flt):
+            for extra in ([], ["-DPL_REAL_FLOAT"]):
+                out = subprocess.run([cc, *FLAGS, *extra, "-c", str(folder / "controller.c"), "-o",
+                                      str(tmp_path / "c.o")], capture_output=True, text=True)
+                assert out.returncode == 0, f"{cc}: {out.stderr}"
     text = (dbl / "controller.h").read_text()
     for contract in ("#define PL_NY", "#define PL_NU", "#define PL_DT", "typedef double pl_real;",
                      "void pl_controller_init(pl_controller *c);",

@@ -268,3 +268,12 @@ def test_the_sample_counter_wraps_without_a_trace(tmp_path):
     wrapped, k_after = run(K_WRAP - 3)
     assert k_after == K_WRAP - 3 + 8 - span
     assert np.array_equal(wrapped, run(K_WRAP - 3 - span)[0])
+
+
+@pytest.mark.skipif(not shutil.which("clang"), reason="needs clang (.ci/run installs it)")
+def test_the_posix_firmware_compiles_cleanly_with_clang_too(tmp_path):
+    import subprocess
+
+    export("furuta-swingup", "posix", tmp_path / "fw")
+    subprocess.run(["make", "-s", "-C", str(tmp_path / "fw"), "CC=clang"], check=True)
+    assert (tmp_path / "fw" / "build" / "firmware").is_file()

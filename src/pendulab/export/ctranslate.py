@@ -372,7 +372,7 @@ class Translator:
             if isinstance(test, Const):
                 return f + self.block(s.body if test.value else s.orelse, depth)
             test = self.scalar(test, s)
-            self.emit(f"if ({test.code}) {{", depth)
+            self.emit(f"if ({_unwrapped(test.code)}) {{", depth)  # clang: no extraneous parentheses
             self.runtime_depth += 1
             fa = self.block(s.body, depth + 1)
             fb = 0
@@ -906,3 +906,15 @@ _UNARY_PY = {ast.USub: lambda a: -a, ast.UAdd: lambda a: +a, ast.Not: lambda a: 
 _CMP = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
 _CMP_PY = {ast.Lt: lambda a, b: a < b, ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b,
            ast.GtE: lambda a, b: a >= b, ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b}
+
+
+def _unwrapped(code: str) -> str:
+    """``code`` without the parentheses that enclose all of it, if a pair does."""
+    if not (code.startswith("(") and code.endswith(")")):
+        return code
+    depth = 0
+    for i, c in enumerate(code):
+        depth += (c == "(") - (c == ")")
+        if depth == 0 and i < len(code) - 1:
+            return code  # the first parenthesis closes before the end: "(a) && (b)"
+    return code[1:-1]
