@@ -25,6 +25,7 @@ BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-com
               "fivebar-spherical-lqr-observer", "qube-servo2-lqr", "reaction-wheel-lqr"]  # slow job
 SLOW = ["furuta-observer"] + IN_LOOP + BOARD_ONLY
 CASES = FAST + [pytest.param(n, marks=pytest.mark.slow) for n in SLOW]
+DELAYED = ["furuta-rig", "furuta-delay"]  # an observer behind an input delay: tests/test_firmware.py
 
 
 def _made(name, root):
@@ -101,11 +102,10 @@ def test_every_exportable_shipped_experiment_is_checked():
         try:
             export_c(prepare(setup.plant, **setup.loop), experiment=name)
         except ExportError as e:
-            assert any(why in str(e) for why in ("no controller or observer", "add an observer", "analog observer",
-                                                 "commands in flight")), e
+            assert any(why in str(e) for why in ("no controller or observer", "add an observer", "analog observer")), e
         else:
             exportable.append(name)
-    assert sorted(exportable) == sorted(FAST + SLOW)
+    assert sorted(exportable) == sorted(FAST + SLOW + DELAYED)
 
 
 def test_export_writes_files_without_a_compiler(tmp_path, monkeypatch):

@@ -7,6 +7,7 @@ import os
 import shutil
 import time
 import tty
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from pendulab.export.sil import software_in_the_loop
 from pendulab.rig import hil
 from pendulab.rig.protocol import Command, Fault, Hello, Report, Sense, Stop, Telemetry, encode
 
+SHIPPED_DIR = Path(experiment.__file__).parents[1] / "experiments"
 QEMU = pytest.mark.skipif(not (shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm")),
                           reason="needs Debian's gcc-arm-none-eabi, libnewlib-arm-none-eabi, qemu-system-arm "
                                  "(.ci/run installs them)")
@@ -277,3 +279,26 @@ def test_the_posix_firmware_compiles_cleanly_with_clang_too(tmp_path):
     export("furuta-swingup", "posix", tmp_path / "fw")
     subprocess.run(["make", "-s", "-C", str(tmp_path / "fw"), "CC=clang"], check=True)
     assert (tmp_path / "fw" / "build" / "firmware").is_file()
+
+
+@pytest.mark.parametrize("name", ["furuta-rig", pytest.param("furuta-delay", marks=pytest.mark.slow)])
+def test_a_delay_aware_design_with_an_observer_exports_and_runs_on_the_board(name, tmp_path):
+    """The board keeps its commands in flight and drives its observer with what the plant receives (through
+    the input delay and the PWM it knows): without what only the rig knows (lost commands, the bridge's current
+    limit, a dead zone, missed counts) the exported code in the loop is the built-in controller's run to the
+    bit; the shipped experiment, all of it in the loop, runs on the posix board and passes its checks."""
+    import re
+
+    from pendulab.export import export_c
+
+    text = (SHIPPED_DIR / f"{name}.toml").read_text()
+    text = re.sub(r"\n\[link\][^\[]*", "\n", text)
+    text = re.sub(r"\n(current_limit|deadband|missed_count_rate) = [^\n]*", "", text)
+    (tmp_path / "board.toml").write_text(text)
+    setup = experiment.build(tmp_path / "board.toml")
+    export_c(setup).write(tmp_path / "c")
+    sil, _ = software_in_the_loop(setup, tmp_path / "c")
+    assert np.array_equal(run_setup(sil).result.x, run_setup(setup).result.x)
+    shipped = export(name, "posix", tmp_path / "fw")
+    outcome, link = hil.run(shipped, tmp_path / "fw")
+    assert outcome.passed and len(link.telemetry) == outcome.result.t.size

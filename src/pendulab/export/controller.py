@@ -53,6 +53,7 @@ PLANT_SIDE = {"quantizer": "encoder quantization", "noise": "measurement noise",
               "disturbance": "disturbance", "missed_counts": "missed encoder counts", "link": "the host ↔ board link",
               "pwm": "PWM duty and supply", "deadband": "dead zone", "current_limit": "bridge current limit"}
 EXPORTED = {"luenberger", "model_copy", "swing_up", "state_feedback", "delayed_feedback", "pfl", "saturation"}
+FEEDS_OBSERVER = {"input_delay", "pwm"}  # rig-side, but the board knows them: its observer's input goes through them
 K_WRAP = 2**30  # the sample counter stays below it (an int everywhere): it wraps back by k_span
 UNAVAILABLE = {"x": "the plant's true state", "xt": "the plant's state between samples", "p": "the plant's own parameters",
                "seed": "the simulation's noise seed", "w": "the disturbance"}
@@ -92,10 +93,8 @@ def exported_blocks(loop) -> list:
         if b.key not in EXPORTED:
             raise ExportError(f"block {b.key!r} ({b.role}) has no C export")
         out.append(b)
-    if any(b.key == "input_delay" for b in loop.blocks) and any(b.role == "observer" for b in out):
-        raise ExportError("actuator.delay_samples with an observer: in the loop the observer is driven by the input "
-                          "the plant receives, on the board it would be driven by the command it sends now; a board "
-                          "observer that keeps the commands in flight is not exported yet")
+    if any(b.role == "observer" for b in out):  # its input is what the plant receives: the board's copy of it
+        out += [b for b in loop.blocks if b.key in FEEDS_OBSERVER]
     if not any(b.role in ("observer", "supervisor", "controller") for b in out):
         raise ExportError(f"{loop.meta['name']}: no controller or observer to export (the loop runs open: u = u_ff)")
     for b in out:
@@ -140,8 +139,14 @@ def step_source(loop, blocks: list) -> str:
     lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
     lines += [_call(b, "command") for b in by_role["supervisor"] if "command" in b.hooks]
     lines += ["for j in range(NU):", "    u[j] = v[j]"]
-    lines += [_call(b, "command") for b in by_role["actuator"]]
-    lines += [_call(b, "update") for r in ROLES for b in by_role[r] if "update" in b.hooks]
+    lines += [_call(b, "command") for b in by_role["actuator"] if b.key not in FEEDS_OBSERVER]
+    feed = [b for b in by_role["actuator"] if b.key in FEEDS_OBSERVER]
+    observed = {"u": "uo"} if feed else None  # the observer's input: the command as the plant receives it
+    if feed:  # u, sent now, reaches the plant later and through the PWM: the observer is driven by that
+        lines += ["uo = np.empty(NU)", "for j in range(NU):", "    uo[j] = u[j]"]
+        lines += [_call(b, "command", {"u": "uo"}) for b in feed]
+    lines += [_call(b, "update", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
+              if "update" in b.hooks and b.key not in FEEDS_OBSERVER]
     if cont:  # the observer's model copy, integrated over the period by the loop's own steps
         (b,) = cont
         tb = loop.config.tableau
@@ -149,12 +154,13 @@ def step_source(loop, blocks: list) -> str:
         lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(tb.stages)]
 
         def derivative(j, args, ks, tau):
-            return _call(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau})
+            return _call(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau, **(observed or {})})
 
         states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")]
         lines += ["h = ts / nsub", "for sub in range(nsub):", "    tau = sub * h",
                   *["    " + ln for ln in fixed_step_lines(tb, states, derivative)]]
-    lines += [_call(b, "after") for r in ROLES for b in by_role[r] if "after" in b.hooks]
+    lines += [_call(b, "after", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
+              if "after" in b.hooks]
     state = [f"Z_{b.key}" for b in blocks if _has_state(b)] + [f"S_{b.key}" for b in cont]
     return "def controller_step(k, y, u, XHAT, " + ", ".join(state) + "):\n" + "".join(f"    {ln}\n" for ln in lines)
 
@@ -255,7 +261,8 @@ def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, n
         "measurements": [{"name": f"{n}_meas", "unit": _unit(plant, loop.L.Cm[i])} for i, n in enumerate(loop.output_names)],
         "inputs": [{"name": n, "unit": u or "model units"} for n, u in zip(plant.input_names, plant.input_units)],
         "states": list(plant.state_names),
-        "exported": [b.key for b in blocks],
+        "exported": [b.key for b in blocks if b.key not in FEEDS_OBSERVER],
+        "observer_input": [PLANT_SIDE[b.key] for b in blocks if b.key in FEEDS_OBSERVER],
         "plant_side": [PLANT_SIDE[b.key] for b in loop.blocks if b.key in PLANT_SIDE],
         "flops_per_step": int(flops),
         "state_reals": int(reals),

@@ -35,7 +35,7 @@ from pendulab.errors import PendulabError
 
 REAL, INT = "real", "int"
 MATH = {"sin", "cos", "tan", "sqrt", "atan2", "atan", "asin", "acos", "exp", "log", "floor", "ceil", "fabs", "sinh",
-        "cosh", "tanh"}  # the <math.h> functions math.* maps to
+        "cosh", "tanh", "copysign"}  # the <math.h> functions math.* maps to
 
 
 class ExportError(PendulabError, ValueError):

@@ -43,6 +43,10 @@ class InputDelay(Block):
     def from_config(cls, cfg):
         return cfg.get("actuator", {}).get("delay_samples")
 
+    @property
+    def k_period(self) -> int:
+        return int(self.params.n)  # slot k mod n holds the input decided n samples ago
+
     def ref_start(self):
         return deque(self.state.reshape(self.params.n, -1).copy())
 
