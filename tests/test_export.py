@@ -102,7 +102,8 @@ def test_every_exportable_shipped_experiment_is_checked():
         try:
             export_c(prepare(setup.plant, **setup.loop), experiment=name)
         except ExportError as e:
-            assert any(why in str(e) for why in ("no controller or observer", "add an observer", "analog observer")), e
+            assert any(why in str(e) for why in ("no controller or observer", "add an observer", "analog observer",
+                                                 "varies with time")), e
         else:
             exportable.append(name)
     assert sorted(exportable) == sorted(FAST + SLOW + DELAYED)
