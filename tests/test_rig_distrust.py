@@ -338,3 +338,25 @@ def test_identify_warns_on_a_balancing_log_and_proposes_an_excitation_that_deter
     log = emulate(proposed, 8.0, tmp_path / "excited.csv")
     res = identify(plant, read_record(log, plant), ("d1",))
     assert abs(res.values[0] - 2e-3) < 1e-3 * 2e-3 and res.ci95[0] < 1e-2 * 2e-3 and res.warnings == []  # to 0.1 %
+
+
+def test_a_board_that_runs_its_controller_is_supervised_and_logged(setup, tmp_path):
+    """rig run --mode board: the board (here the twin running the exported C) decides; the host starts the run,
+    logs each TELEMETRY (outputs, estimate), counts a lost one, and stops it; nothing is commanded."""
+    from pendulab.export import export_c
+    from pendulab.export.sil import CLibrary
+    from pendulab.identification.logs import read_record
+    from pendulab.rig.host import write_log
+
+    export_c(setup, real="float").write(tmp_path / "c")
+    lib = CLibrary(tmp_path / "c")
+    clock = SimulatedClock()
+    drop = lambda m: None if isinstance(m, protocol.Telemetry) and m.seq == 500 else m  # noqa: E731
+    port = SimulatedPort(Board(setup, seed=0), clock, tamper=drop, controller=lib)
+    rows, s = run_host(setup, port, 3.0, clock=clock, board=True)
+    assert s["ended"] == "completed" and s["samples"] == 3000 and s["success"], s
+    assert s["dropped_measurements"] == 1 and not any(isinstance(m, protocol.Command) for m in port.received)
+    assert rows[10]["xhat"].shape == (4,) and np.isnan(rows[500]["xhat"]).all()
+    write_log(rows, setup, tmp_path / "rig_log.csv")
+    record = read_record(tmp_path / "rig_log.csv", setup.plant)
+    assert int(record.missing.sum()) == 1 and np.array_equal(record.u[:, 0], [r["applied"][0] for r in rows])

@@ -842,12 +842,14 @@ def rig_run(
     baud: int = typer.Option(115200, "--baud", help="Serial baud rate."),
     duration: float = typer.Option(..., "--duration", help="Length of the run, s."),
     out: Path = typer.Option(Path("out/rig"), "--out", help="Folder for rig_log.csv and summary.json."),
+    mode: str = typer.Option("host", "--mode", help="host (the observer and controller run here) or board (they "
+                             "run on the board, `export firmware --mode on-board`: the host starts, logs, stops)."),
     overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
     """Run the experiment's observer and controller against a board: HELLO, one command per measurement, STOP;
-    every sample logged. Ctrl-C, a lost link or a board fault send STOP and write the log (exit 130, 1, 1); a
-    run that fails its check exits 1 too."""
+    every sample logged. With --mode board the board runs them and the host logs its TELEMETRY. Ctrl-C, a lost
+    link or a board fault send STOP and write the log (exit 130, 1, 1); a run that fails its check exits 1 too."""
     from pendulab import experiment  # deferred: CLI start-up
     from pendulab.io.outputs import atomic_write, stop_requested  # deferred: CLI start-up
     from pendulab.rig.host import run as run_host, write_log  # deferred: CLI start-up
@@ -857,11 +859,14 @@ def rig_run(
         raise ConfigError(f"--duration {duration}: must be a finite number of seconds > 0")
     if baud <= 0:
         raise ConfigError(f"--baud {baud}: must be > 0")
+    if mode not in ("host", "board"):
+        raise ConfigError(f"--mode {mode!r}: must be host or board")
     setup = experiment.build(config)
     with _output(ctx, out, overwrite) as folder:
         with stop_requested() as stopped:
             rows, summary = run_host(setup, port, duration, baud, stopped,
-                                     say=lambda t: err_console.print(f"rig: {t}", markup=False, highlight=False))
+                                     say=lambda t: err_console.print(f"rig: {t}", markup=False, highlight=False),
+                                     board=mode == "board")
         write_log(rows, setup, folder.path / "rig_log.csv")
         atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))
         files = folder.commit(setup.config, {"experiment": setup.name, "ended": summary["ended"]})

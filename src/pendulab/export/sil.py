@@ -177,6 +177,16 @@ class CLibrary:
         self._step(self.state.ctypes.data, yv.ctypes.data, u.ctypes.data)
         return u.astype(float)
 
+    def measurement_from_counts(self, counts) -> np.ndarray:
+        """``y`` of encoder ``counts`` as the code converts them (``pl_measurement_from_counts``)."""
+        if self._from_counts is None:
+            raise ExportError(f"{self.path}: the export reads no encoders (no {self.meta['prefix']}_RESOLUTION)")
+        c = np.ascontiguousarray(counts, dtype=np.int64) if ctypes.sizeof(ctypes.c_long) == 8 else \
+            np.ascontiguousarray(counts, dtype=np.int32)
+        y = np.zeros(self.meta["ny"], self.real)
+        self._from_counts(c.ctypes.data, y.ctypes.data)
+        return y
+
     def estimate(self) -> np.ndarray:
         x = np.zeros(self.meta["nx"], self.real)
         self._estimate(self.state.ctypes.data, x.ctypes.data)

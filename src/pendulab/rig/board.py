@@ -16,7 +16,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.rig.protocol import FAULTS, NONE, Command, Decoder, Fault, Hello, Measurement, Sequence, Stop, encode
+from pendulab.rig.protocol import (FAULTS, NONE, Command, Decoder, Fault, Hello, Measurement, Sequence, Stop,
+                                   Telemetry, encode)
 from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.loop import prepare
 
@@ -89,21 +90,45 @@ class Board:
             self.fault = bool(self.z["link"].Z[2] > 0)
         if arrived:
             self.held = np.array([command], float)
+        u = self._drive()
+        counts = self._counts()
+        self.k += 1
+        flags = (1 << (WATCHDOG - 1)) if self.fault else 0
+        accepted = echo & 0xFFFF if taken else NONE
+        return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF, accepted), u, self.fault and not was
+
+    def sample_on_board(self, controller, timestamp_us: int) -> tuple[Telemetry, np.ndarray]:
+        """Sample k of a board that runs ``controller`` itself (a :class:`pendulab.export.CLibrary`: the
+        exported C): the encoders, its step on their counts, its output through the drive (no link: nothing
+        crosses one). Returns the TELEMETRY and the voltage applied over the period."""
+        s, k = self.s, self.k
+        s.k, s.x = k, self.x
+        counts = self._counts()
+        out = controller.step(controller.measurement_from_counts(counts))
+        s.u = out.copy()
+        u = self._drive()
+        self.k += 1
+        return Telemetry(timestamp_us & 0xFFFFFFFF, counts, tuple(float(v) for v in out),
+                         tuple(float(v) for v in controller.estimate()), 0, k & 0xFFFF), u
+
+    def _drive(self) -> np.ndarray:
+        """``s.u`` through the input delay and the drive's blocks: the voltage applied over the period."""
+        s = self.s
         if self.in_flight:
             self.in_flight.append(s.u.copy())
             s.u = self.in_flight.popleft()
         for b in self.drive:
             b.ref_command(self.z[b.key], s)
-        u = s.u.copy()
+        self.applied = s.u.copy()
+        return self.applied
+
+    def _counts(self) -> tuple[int, ...]:
+        """The encoders at sample ``s.k``: the sensors' chain on the state, in counts."""
+        s = self.s
         s.y = self.loop.L.Cm @ self.x
         for b in self.sensors:
             b.ref_sample(self.z[b.key], s)
-        counts = tuple(int(c) for c in np.round(s.y / self.q))
-        flags = (1 << (WATCHDOG - 1)) if self.fault else 0
-        self.applied = u
-        self.k += 1
-        accepted = echo & 0xFFFF if taken else NONE
-        return Measurement(timestamp_us & 0xFFFFFFFF, counts, flags, k & 0xFFFF, accepted), u, self.fault and not was
+        return tuple(int(c) for c in np.round(s.y / self.q))
 
     def advance(self) -> None:
         """The plant over the period of the latest sample, under the input applied then (the experiment's
@@ -228,8 +253,10 @@ class SimulatedPort:
     bytes, or None: nothing), a misbehaving board for the host's tests.
     ``read`` waits as pyserial's does: up to ``timeout`` of simulated time for a first byte."""
 
-    def __init__(self, board: Board, clock: SimulatedClock, lose_after: int | None = None, tamper=None):
+    def __init__(self, board: Board, clock: SimulatedClock, lose_after: int | None = None, tamper=None,
+                 controller=None):
         self.board, self.clock, self.lose_after, self.tamper = board, clock, lose_after, tamper
+        self.controller = controller  # the exported C the board runs itself (TELEMETRY, no commands), or None
         self.timeout, self.started, self.stopped = 0.0, None, False
         self.inbox, self.command, self.decoder = bytearray(), None, Decoder()
         self.announced = -1.0
@@ -261,7 +288,12 @@ class SimulatedPort:
                 self.announced = due
                 continue
             value, echo = (None, NONE) if self.command is None else (self.command.value, self.command.echo)
-            m, u, tripped = self.board.sample(value, int(round((due - self.started) * 1e6)), echo)
+            stamp = int(round((due - self.started) * 1e6))
+            if self.controller is not None:
+                m, u = self.board.sample_on_board(self.controller, stamp)
+                tripped = False
+            else:
+                m, u, tripped = self.board.sample(value, stamp, echo)
             self.applied.append(u)
             self.command = None
             self._send(m)

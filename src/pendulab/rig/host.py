@@ -176,8 +176,10 @@ def check_hello(hello, setup, rate: int, channels: int, where: str) -> None:
 
 
 def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None,
-        clock=None):
+        clock=None, board: bool = False):
     """Connect (HELLO checked: :func:`check_hello`), answer every measurement for ``duration`` s, send STOP.
+    ``board``: the controller runs on the board (`pendulab export firmware --mode on-board`); the host only
+    supervises: it starts the run, logs the board's TELEMETRY (its outputs and estimate) and stops it.
     Returns ``(rows, summary)``; ``rows`` holds every sample even when the run ends early (then ``summary``
     says why, and :class:`RigError` follows once the caller has written them). ``port``: a device path or
     URL (:func:`open_port`), or an open port; ``clock``: what gives the time and waits (default: the ``time``
@@ -204,12 +206,14 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
         Measurement,
         Sequence,
         Stop,
+        Telemetry,
         encode,
     )
 
     host = HostLoop(setup, duration)
-    host.step(host.loop.L.y_eq)  # compiles (or loads) the step and runs its code paths once, before any deadline
-    host.reset()
+    if not board:
+        host.step(host.loop.L.y_eq)  # compiles (or loads) the step and runs its code paths once, before any deadline
+        host.reset()
     rate = int(round(1 / host.loop.dt))
     channels = host.loop.L.Cm.shape[0]
     clock = clock or time
@@ -266,7 +270,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                 if isinstance(m, Stop):
                     ended = ended or f"the board stopped the run at sample {expected}"
                     continue
-                if not isinstance(m, Measurement):
+                if not isinstance(m, Telemetry if board else Measurement):
                     refused[f"{type(m).__name__.upper()} during the run"] += 1
                     continue
                 if len(m.counts) != channels:
@@ -285,13 +289,26 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                     break
                 last_seen = received = clock.perf_counter()
                 for _ in range(gap if y is not None else 0):  # lost measurements: hold the last
-                    held = host.step(y)  # the host's timeline goes on; no command is sent for it
+                    held = rows[-1]["command"] if board else host.step(y)  # the host's timeline goes on; nothing sent
                     rows.append(_row(expected, None, np.nan, np.nan, y, host, held, np.nan, False, True, False, False))
+                    if board:  # what the board did then is lost with its TELEMETRY: its last output is logged
+                        rows[-1].update(applied=rows[-2]["applied"], xhat=np.full(host.estimate.size, np.nan))
                     expected += 1
                 taken = m.accepted == ((m.seq - 1) & 0xFFFF)  # the board took the answer to the last measurement
                 if offset is None:
                     offset = received - m.timestamp_us * 1e-6
                 y = np.asarray(m.counts, float) * q
+                if board:  # the board decided: log what it did
+                    row = _row(expected, m, received - t0, np.nan, y, host, m.outputs, np.nan, False, False, False,
+                               False)
+                    outputs = np.asarray(m.outputs, float)
+                    row.update(applied=outputs if host.bridge is None else host.bridge.applied(outputs),
+                               xhat=np.asarray(m.estimate, float) if m.estimate else np.full(host.estimate.size, np.nan))
+                    rows.append(row)
+                    expected += 1
+                    if len(rows) >= total:
+                        break
+                    continue
                 c0 = clock.perf_counter()
                 v = host.step(y)
                 compute = clock.perf_counter() - c0
