@@ -6,55 +6,23 @@
 #include <stdint.h>
 
 #include "pl_board.h"
+#include "pl_cortex_m.h"
 #include "pl_hal.h"
 
-#define REG(addr) (*(volatile uint32_t *)(addr))
-#define UART_DATA REG(0x40004000u)
-#define UART_STATE REG(0x40004004u)  /* bit 0: TX full, bit 1: RX full */
-#define UART_CTRL REG(0x40004008u)   /* bit 0: TX enable, bit 1: RX enable */
-#define UART_BAUDDIV REG(0x40004010u)
-#define SYST_CSR REG(0xE000E010u)
-#define SYST_RVR REG(0xE000E014u)
-#define SYST_CVR REG(0xE000E018u)
-#define CPACR REG(0xE000ED88u)
+#define UART_DATA PL_REG(0x40004000u)
+#define UART_STATE PL_REG(0x40004004u)  /* bit 0: TX full, bit 1: RX full */
+#define UART_CTRL PL_REG(0x40004008u)   /* bit 0: TX enable, bit 1: RX enable */
+#define UART_BAUDDIV PL_REG(0x40004010u)
+#define SYST_CSR PL_REG(0xE000E010u)
+#define SYST_RVR PL_REG(0xE000E014u)
+#define SYST_CVR PL_REG(0xE000E018u)
 #define CLOCK_HZ 25000000u           /* the MPS2's system clock */
-#define PAINT 0xA5A5A5A5u
-
-extern uint32_t __data_load, __data_start, __data_end, __bss_start, __bss_end, __stack_bottom, __stack_top;
-int main(void);
-void pl_reset(void);
-void pl_systick(void);
-static void hang(void)
-{
-    for (;;) {
-    }
-}
-
-__attribute__((section(".vectors"), used)) static void (*const vectors[16])(void) = {
-    (void (*)(void))(uintptr_t)&__stack_top, pl_reset, hang, hang, hang, hang, hang, 0, 0, 0, 0, hang, hang, 0,
-    hang, pl_systick};
 
 static volatile uint32_t milliseconds;
 
 void pl_systick(void)
 {
     milliseconds++;
-}
-
-void pl_reset(void)
-{
-    uint32_t *from = &__data_load, *to = &__data_start;
-    volatile uint32_t *paint;
-    while (to < &__data_end)
-        *to++ = *from++;
-    for (to = &__bss_start; to < &__bss_end; to++)
-        *to = 0;
-    for (paint = &__stack_bottom; (uintptr_t)paint < (uintptr_t)&__stack_top - 256u; paint++)
-        *paint = PAINT;  /* below the frames in use now */
-    CPACR |= 0xFu << 20;  /* the FPU */
-    __asm__ volatile("dsb\n\tisb");
-    main();
-    hang();
 }
 
 void pl_hal_write(const uint8_t *data, size_t n)
@@ -83,32 +51,27 @@ void pl_hal_duty(const float duty[PL_NU])
     (void)duty;  /* no bridge: the output goes to the host in TELEMETRY */
 }
 
-uint32_t pl_hal_micros(void)
+/* The milliseconds since reset and the SysTick's ticks into the current one, read together. */
+static uint32_t now(uint32_t *ms)
 {
-    uint32_t ms, cvr;
+    uint32_t cvr;
     do {
-        ms = milliseconds;
+        *ms = milliseconds;
         cvr = SYST_CVR;
-    } while (ms != milliseconds);
-    return ms * 1000u + (CLOCK_HZ / 1000u - 1u - cvr) / (CLOCK_HZ / 1000000u);
+    } while (*ms != milliseconds);
+    return CLOCK_HZ / 1000u - 1u - cvr;  /* the counter counts down from CLOCK_HZ / 1000 - 1 */
 }
 
 uint32_t pl_hal_cycles(void)
 {
-    uint32_t ms, cvr;
-    do {
-        ms = milliseconds;
-        cvr = SYST_CVR;
-    } while (ms != milliseconds);
-    return ms * (CLOCK_HZ / 1000u) + (CLOCK_HZ / 1000u - 1u - cvr);
+    uint32_t ms, ticks = now(&ms);
+    return ms * (CLOCK_HZ / 1000u) + ticks;
 }
 
-uint32_t pl_hal_stack_used(void)
+uint32_t pl_hal_micros(void)
 {
-    const volatile uint32_t *p = &__stack_bottom;
-    while ((uintptr_t)p < (uintptr_t)&__stack_top && *p == PAINT)
-        p++;
-    return (uint32_t)((uintptr_t)&__stack_top - (uintptr_t)p);
+    uint32_t ms, ticks = now(&ms);
+    return ms * 1000u + ticks / (CLOCK_HZ / 1000000u);
 }
 
 int main(void)

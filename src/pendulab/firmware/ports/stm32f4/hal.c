@@ -6,16 +6,17 @@
  *   encoder 2: TIM3 in encoder mode x4, PA6 / PA7 (AF2), 16 bits extended to 32 in software
  *   bridge:    TIM1 PWM at 20 kHz, CH1 on PA8 and CH2 on PA9 (AF1); direction on PB0 and PB1
  *   host:      USART2 at 115200 baud, TX PA2, RX PA3 (AF7)
- *   tick:      SysTick at PLB_RATE_HZ; cycles: the DWT cycle counter; stack: painted at reset
+ *   tick:      SysTick at PLB_RATE_HZ; cycles: the DWT cycle counter (pl_cortex_m.c: start-up, stack)
  *
  * Zero the encoders (power up) with the pendulum where the model's zero is, or add the offset in
  * pl_hal_counts. */
 #include <stdint.h>
 
 #include "pl_board.h"
+#include "pl_cortex_m.h"
 #include "pl_hal.h"
 
-#define REG(addr) (*(volatile uint32_t *)(addr))
+#define REG(addr) PL_REG(addr)
 #define CLOCK_HZ 16000000u
 #define RCC 0x40023800u
 #define GPIOA 0x40020000u
@@ -25,43 +26,12 @@
 #define TIM3 0x40000400u
 #define USART2 0x40004400u
 #define PWM_HZ 20000u
-#define PAINT 0xA5A5A5A5u
-
-extern uint32_t __data_load, __data_start, __data_end, __bss_start, __bss_end, __stack_bottom, __stack_top;
-int main(void);
-void pl_reset(void);
-void pl_systick(void);
-static void hang(void)
-{
-    for (;;) {
-    }
-}
-
-__attribute__((section(".vectors"), used)) static void (*const vectors[16])(void) = {
-    (void (*)(void))(uintptr_t)&__stack_top, pl_reset, hang, hang, hang, hang, hang, 0, 0, 0, 0, hang, hang, 0,
-    hang, pl_systick};
 
 static volatile uint32_t ticks;  /* samples due, counted by the SysTick */
 
 void pl_systick(void)
 {
     ticks++;
-}
-
-void pl_reset(void)
-{
-    uint32_t *from = &__data_load, *to = &__data_start;
-    volatile uint32_t *paint;
-    while (to < &__data_end)
-        *to++ = *from++;
-    for (to = &__bss_start; to < &__bss_end; to++)
-        *to = 0;
-    for (paint = &__stack_bottom; (uintptr_t)paint < (uintptr_t)&__stack_top - 256u; paint++)
-        *paint = PAINT;
-    REG(0xE000ED88u) |= 0xFu << 20;  /* the FPU */
-    __asm__ volatile("dsb\n\tisb");
-    main();
-    hang();
 }
 
 static void pin(uint32_t gpio, int n, uint32_t mode, uint32_t alternate)
@@ -160,14 +130,6 @@ uint32_t pl_hal_micros(void)
 uint32_t pl_hal_cycles(void)
 {
     return REG(0xE0001004u);  /* DWT_CYCCNT */
-}
-
-uint32_t pl_hal_stack_used(void)
-{
-    const volatile uint32_t *p = &__stack_bottom;
-    while ((uintptr_t)p < (uintptr_t)&__stack_top && *p == PAINT)
-        p++;
-    return (uint32_t)((uintptr_t)&__stack_top - (uintptr_t)p);
 }
 
 int main(void)
