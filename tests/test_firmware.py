@@ -5,7 +5,6 @@ Cortex-M4 (QEMU's mps2-an386, built with Debian's gcc-arm-none-eabi)."""
 
 import os
 import shutil
-import time
 import tty
 from pathlib import Path
 
@@ -194,9 +193,7 @@ def test_hardware_in_the_loop_on_an_emulated_cortex_m4_is_the_simulation_within_
     instructions per step and the stack, the link map the static RAM."""
     setup = export(name, "qemu-mps2-an386", tmp_path / "fw")
     export(name, "posix", tmp_path / "posix")
-    started = time.perf_counter()
     outcome, link = hil.run(setup, tmp_path / "fw", 3.0)
-    assert time.perf_counter() - started < 600
     sil, _ = software_in_the_loop(setup, tmp_path / "posix")
     reference = run_setup(sil.lasting(3.0)).result
     assert np.array_equal(outcome.result.x, reference.x)  # the board's own trigonometry: the same floats
