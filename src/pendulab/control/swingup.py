@@ -63,7 +63,8 @@ class EnergySwingUp:
         return plant.energy(x) - 0.5 * self.Ja * float(np.sum(x[nq + self.actuated] ** 2))
 
     def params(self) -> np.ndarray:
-        return np.array([self.kE, self.E0, self.a_max, self.kp, self.kd, 1.0 if self.pfl else 0.0, self.Ja], float)
+        """The law's numbers as the loop's block holds them: ``[kE, E0, a_max, kp, kd]``."""
+        return np.array([self.kE, self.E0, self.a_max, self.kp, self.kd], float)
 
     def as_dict(self) -> dict:
         return {"kE": self.kE, "E0": self.E0, "limit": self.a_max, "kp": self.kp, "kd": self.kd, "pfl": self.pfl,
@@ -126,19 +127,9 @@ class Supervisor:
     def u_eq(self):
         return self.balance.u_eq
 
-    def kernel_args(self) -> tuple:
-        c = np.ascontiguousarray
-        return (True, c(self.P, dtype=float), float(self.rho_in), float(self.rho_out), c(self.wrap, dtype=float),
-                c(self.cyclic, dtype=float), self.swing.params(), self.swing.actuated, self.swing.pendulum)
-
     def as_dict(self) -> dict:
         return {"type": "supervisor", "balance": self.balance.as_dict(), "swing_up": self.swing.as_dict(),
                 "rho_in": self.rho_in, "rho_out": self.rho_out}
-
-
-def no_supervisor(nx: int) -> tuple:
-    """The kernel's supervisor tuple when there is none."""
-    return (False, np.zeros((nx, nx)), 0.0, 0.0, np.zeros(nx), np.zeros(nx), np.zeros(7), np.zeros(0, np.int64), 0)
 
 
 def supervisor(swing: EnergySwingUp, balance, rho: float, *, hysteresis: float = 2.0, P=None, wrap=None,

@@ -31,7 +31,9 @@ class SwingUpParams(typing.NamedTuple):
     rho_out: float
     wrap: np.ndarray  # period per state (0: none)
     cyclic: np.ndarray  # 1 for the states re-anchored at the hand-over
-    su: np.ndarray  # [kE, E0, v_max, kp, kd, pfl, Ja] (pendulab.control.swingup.EnergySwingUp.params)
+    su: np.ndarray  # the law's numbers [kE, E0, v_max, kp, kd] (pendulab.control.swingup.EnergySwingUp.params)
+    pfl: bool  # the law commands actuated accelerations, realized by collocated PFL (else the input itself)
+    Ja: float  # the arm's own inertia about its axis (kg m²), left out of the energy
     act: IntArray  # actuated joints
     pend: int  # the pendulum joint
 
@@ -45,10 +47,10 @@ class SwingUpState(typing.NamedTuple):
 
 
 @kernel(inline=False)
-def energy_pumping(x, pc, su, act, pend, Mb, v):
+def energy_pumping(x, pc, su, Ja, act, pend, Mb, v):
     """Actuated command ``v`` of energy swing-up (Åström & Furuta 2000) at state ``x``.
 
-    ``su = [kE, E0, v_max, kp, kd, pfl, Ja]``: ``E`` is the energy of the unactuated bodies,
+    ``su = [kE, E0, v_max, kp, kd]``: ``E`` is the energy of the unactuated bodies,
     the model's energy less the actuated link's own kinetic energy ``½ Ja q̇_act²``; with
     ``b = M[pend, act]`` their inertial coupling, ``dE/dt = −b q̇_pend q̈_act`` up to Coriolis
     terms, so ``v = sat_{v_max}(kE (E − E0) sign(b q̇_pend) − kp q_act − kd q̇_act)`` drives E
@@ -59,7 +61,7 @@ def energy_pumping(x, pc, su, act, pend, Mb, v):
     mass(x, pc, Mb)
     for a in range(act.size):
         j = act[a]
-        E -= 0.5 * su[6] * x[nq + j] ** 2
+        E -= 0.5 * Ja * x[nq + j] ** 2
     for a in range(act.size):
         j = act[a]
         c = Mb[pend, j] * x[nq + pend]
@@ -108,8 +110,8 @@ def swing_up_command(P, Z, L, pc, x, xh, gh, v):
     if Z.mode[0] == 0.0:
         for i in range(NX):
             Z.xa[i] = xh[i] if L.feedback_estimate else x[i]
-        energy_pumping(Z.xa, pc, P.su, P.act, P.pend, Z.Ms, Z.va)
-        if P.su[5] > 0.0:  # the law commands the actuated accelerations: realize them by collocated PFL
+        energy_pumping(Z.xa, pc, P.su, P.Ja, P.act, P.pend, Z.Ms, Z.va)
+        if P.pfl:  # the law commands the actuated accelerations: realize them by collocated PFL
             pfl_input(Z.xa, Z.va, pc, P.act, gh, v)
         else:  # the law is the input itself (e.g. volts), about the operating-point input
             for j in range(NU):
@@ -121,6 +123,7 @@ class SwingUp(Block):
     role = "supervisor"
     keyword = "controller"
     hooks = {"sample": swing_up_mode, "command": swing_up_command}
+    tunable = ("P", "rho_in", "rho_out", "su")
     helpers = (energy_pumping, supervise)
     records = {"MODE": 1}
 
@@ -134,7 +137,7 @@ class SwingUp(Block):
             raise ConfigError(f"supervisor P is {controller.P.shape}: {ctx.plant.name} has {ctx.nx} states")
         sw = controller.swing
         params = record(SwingUpParams, P=controller.P, rho_in=controller.rho_in, rho_out=controller.rho_out,
-                        wrap=controller.wrap, cyclic=controller.cyclic, su=sw.params(), act=sw.actuated,
+                        wrap=controller.wrap, cyclic=controller.cyclic, su=sw.params(), pfl=sw.pfl, Ja=sw.Ja, act=sw.actuated,
                         pend=sw.pendulum)
         ctx.notes.setdefault("pc", sw.p)  # the swing-up's model (the nominal one), unless the balance has its own
         ctx.notes["wrap"] = np.asarray(controller.wrap, float)
@@ -166,8 +169,8 @@ class SwingUp(Block):
         P, plant = self.params, s.plant
         su, act, n = P.su, P.act, s.x_ref.size
         xa = s.xh.copy() if s.L.feedback_estimate else s.x[:n].copy()
-        E = plant.compiled.energy(xa, s.pc) - 0.5 * su[6] * np.sum(xa[n // 2 + act] ** 2)
+        E = plant.compiled.energy(xa, s.pc) - 0.5 * P.Ja * np.sum(xa[n // 2 + act] ** 2)
         b = plant.compiled.mass(xa, s.pc)[P.pend, act] * xa[n // 2 + P.pend]
         cmd = su[0] * (E - su[1]) * np.where(b >= 0, 1.0, -1.0) - su[3] * xa[act] - su[4] * xa[n // 2 + act]
         cmd = np.clip(cmd, -su[2], su[2])
-        s.v[:] = pfl_reference(plant, xa, cmd, s.pc, act, s.gh) if su[5] > 0 else s.L.u_ref + cmd
+        s.v[:] = pfl_reference(plant, xa, cmd, s.pc, act, s.gh) if P.pfl else s.L.u_ref + cmd
