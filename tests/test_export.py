@@ -249,3 +249,41 @@ def test_the_readme_says_which_math_functions_the_c_uses():
         readme = export_c(prepare(setup.plant, **setup.loop), experiment=name).readme
         assert "for nothing" not in readme
         assert ("no `<math.h>`" in readme) if math is None else ("`<math.h>` only for" in readme and math in readme)
+
+
+@needs_gcc
+def test_tunable_parameters_live_in_the_struct_and_the_code_id_covers_the_rest(tmp_path):
+    """The blocks' tunable parameters (gains, limits, the hand-over's metric) are ``c->parameters``, laid out as
+    the header says: ``init`` loads the exported ones, ``set_parameters`` changes them, ``restart`` keeps them.
+    The code id does not depend on the precision, the run's length or a gain, and changes with the model."""
+    swing = experiment.build("furuta-swingup")
+    code = export_c(prepare(swing.plant, **swing.loop), experiment="furuta-swingup")
+    names = [p["name"] for p in code.info["parameters"]]
+    assert names == ["K", "model_copy.Lo", "model_copy.So", "model_copy.c3", "swing_up.P", "swing_up.rho_in",
+                     "swing_up.rho_out", "swing_up.su", "saturation.u_min", "saturation.u_max"]
+    assert "#define PL_NPARAM 47" in code.header and f"#define PL_CODE_ID 0x{code.info['code_id']:08X}UL" in code.header
+    code.write(tmp_path / "c")
+    lib = CLibrary(tmp_path / "c")
+    assert lib.code_id == code.info["code_id"] and np.array_equal(lib.parameters, code.info["parameter_values"])
+    y = np.array([0.01, 3.1])
+    first = lib.step(y)
+    su = next(p["offset"] for p in code.info["parameters"] if p["name"] == "swing_up.su")
+    lib.set_parameters([0.0], first=su)  # kE = 0: no energy pumping
+    lib.restart()
+    assert lib.parameters[su] == 0.0 and lib.step(y) != first
+    lib.init()
+    assert np.array_equal(lib.parameters, code.info["parameter_values"]) and lib.step(y) == first
+    with pytest.raises(ExportError, match=r"parameters \[46, 48\): the controller has 47"):
+        lib.set_parameters([1.0, 2.0], first=46)
+
+    def code_id(cfg, **kw):
+        s = experiment.build(cfg)
+        loop = prepare(s.plant, **s.lasting(kw.pop("duration", None)).loop)
+        return export_c(loop, experiment="x", **kw).info["code_id"]
+
+    cfg = experiment.load("furuta-swingup")
+    assert code_id(cfg, real="float") == code_id(cfg, duration=0.5) == code.info["code_id"]
+    cfg["swing_up"]["kE"] *= 2
+    assert code_id(cfg) == code.info["code_id"]
+    cfg["model"]["parameter_set"] = "qube-servo2"
+    assert code_id(cfg) != code.info["code_id"]

@@ -22,6 +22,7 @@ import ast
 import inspect
 import math
 import sys
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -176,6 +177,59 @@ def _fields(b) -> list[tuple[str, np.ndarray]]:
     return [(f"Z_{b.key}", np.asarray(b.state, float))]
 
 
+@dataclass(frozen=True)
+class Tunable:
+    """A parameter the board holds in RAM and takes from its host between runs: ``name`` (``K``, the loop's
+    gain, or ``block.field``), its place in ``c->parameters``, its exported value and what it is."""
+
+    name: str
+    offset: int
+    value: np.ndarray
+    what: str
+
+    def runtime(self):
+        """How the translated code reads it: an element of ``c->parameters`` (a scalar) or a view."""
+        if self.value.ndim == 0:
+            return Scalar(f"c->parameters[{self.offset}]", REAL)
+        return Arr("c->parameters", self.value.shape, contiguous(self.value.shape), REAL, True, self.offset)
+
+
+def tunable_parameters(loop, blocks) -> list[Tunable]:
+    """The exported blocks' tunable parameters (:attr:`pendulab.sim.blocks.base.Block.tunable`) and the loop's
+    gain ``K`` when a block reads it, laid out one after the other."""
+    out, offset = [], 0
+
+    def add(name, value, what):
+        nonlocal offset
+        value = np.asarray(value, float)
+        out.append(Tunable(name, offset, value, what))
+        offset += value.size
+
+    if any("K" in hook_arguments(f) for b in blocks for f in b.hooks.values()):
+        add("K", loop.K, "the controller's state-feedback gain")
+    for b in blocks:
+        for f in b.tunable:
+            add(f"{b.key}.{f}", getattr(b.params, f), f"{b.role} {b.key}")
+    return out
+
+
+CODE_ID_PLACEHOLDER, PARAMETERS_PLACEHOLDER = "@CODE_ID@", "@PARAMETERS@"
+
+
+def code_id(header: str, source: str, prefix: str) -> int:
+    """CRC-32 of the exported code without its parameters' values and its comments: two exports with the same
+    id differ only in what a host may send the board between runs (HELLO announces it)."""
+    lines = [ln for text in (header, source) for ln in text.splitlines()
+             if not ln.strip().startswith(("/*", "* ", "*/")) and ln.strip() != "*" and CODE_ID_PLACEHOLDER not in ln
+             and PARAMETERS_PLACEHOLDER not in ln]
+    return zlib.crc32("\n".join(lines).encode()) & 0xFFFFFFFF
+
+
+def _parameter_table(tunables, prefix: str) -> str:
+    values = [real_literal(float(v)) for t in tunables for v in t.value.ravel()]
+    return f"static const pl_real {prefix}_parameters_exported[{max(len(values), 1)}] = {{{', '.join(values) or '0'}}};"
+
+
 def export_c(loop, *, experiment: str, prefix: str = "pl", real: str = "double") -> CExport:
     """The C99 files of ``loop``'s digital controller (a :class:`pendulab.sim.loop.Loop`)."""
     if real not in ("double", "float"):
@@ -215,9 +269,16 @@ def export_c(loop, *, experiment: str, prefix: str = "pl", real: str = "double")
            "XHAT": Arr("c->xhat", (nx,), (1,))}
     for n, why in UNAVAILABLE.items():
         env[n] = Missing(n, why)
+    tunables = tunable_parameters(loop, blocks)
+    at = {t.name: t for t in tunables}
+    if "K" in at:
+        env["K"] = at["K"].runtime()
     fields = [("xhat", np.asarray(loop.L.x_ref, float))]
     for b in blocks:
         env[f"P_{b.key}"] = Const(b.params)
+        if any(f"{b.key}.{f}" in at for f in b.params._fields):
+            env[f"P_{b.key}"] = Struct(tuple((f, at[f"{b.key}.{f}"].runtime() if f"{b.key}.{f}" in at else Const(
+                v.item() if isinstance(v, np.generic) else v)) for f, v in zip(b.params._fields, b.params)))
         if _has_state(b):
             fl = _fields(b)
             fields += [(n, v) for n, v in fl]
@@ -232,9 +293,12 @@ def export_c(loop, *, experiment: str, prefix: str = "pl", real: str = "double")
     t.env.update(env)
     t.params.update({"c", "y", "u"})
     body, flops = t.function_body(functions["controller_step"])
-    info = _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, ny)
+    info = _info(loop, blocks, prog, fields, tunables, flops, experiment, real, prefix, nx, nu, ny)
     header = _header(info, fields, prefix, real)
     source = _source(info, prog, fields, body, prefix)
+    info["code_id"] = code_id(_header(info, fields, prefix, "double"), source, prefix)  # of either precision
+    header = header.replace(CODE_ID_PLACEHOLDER, f"0x{info['code_id']:08X}UL")
+    source = source.replace(PARAMETERS_PLACEHOLDER, _parameter_table(tunables, prefix))
     readme = _readme(info, prefix)
     return CExport(header, source, readme, info)
 
@@ -247,9 +311,10 @@ def _unit(plant, row: np.ndarray) -> str:
     return plant.state_units[int(picked[0])] or "model units"
 
 
-def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, ny) -> dict:
+def _info(loop, blocks, prog, fields, tunables, flops, experiment, real, prefix, nx, nu, ny) -> dict:
     plant = loop.plant
-    reals = sum(max(v.size, 1) for _, v in fields)
+    count = sum(t.value.size for t in tunables)
+    reals = sum(max(v.size, 1) for _, v in fields) + max(count, 1)
     const_double = sum(c[2] for c in prog.constants.values())
     const_float = sum(c[3] for c in prog.constants.values())
     enc = next((b for b in loop.blocks if b.key == "quantizer"), None)
@@ -275,6 +340,10 @@ def _info(loop, blocks, prog, fields, flops, experiment, real, prefix, nx, nu, n
         "u_max": None if sat is None else [float(v) for v in sat.params.u_max],
         "x_ref": [float(v) for v in loop.L.x_ref],
         "k_span": _k_span(blocks),
+        "parameter_count": int(count),
+        "parameters": [{"name": t.name, "offset": t.offset, "shape": list(t.value.shape), "what": t.what}
+                       for t in tunables],
+        "parameter_values": [float(v) for t in tunables for v in t.value.ravel()],
     }
 
 
@@ -305,6 +374,8 @@ def _header(info: dict, fields, prefix: str, real: str) -> str:
         enc = (f"\n * Encoders: {P}_RESOLUTION rad per count per channel; {p}_measurement_from_counts() turns\n"
                " * counts, zeroed at the model's zero position, into y.")
     struct = "\n".join(f"    pl_real {n}[{max(v.size, 1)}];" for n, v in fields).replace("pl_real", f"{p}_real")
+    params = "\n".join(f" *   {'[' + str(t['offset']) + ']':<6} {t['name']:<22} {' x '.join(map(str, t['shape'])) or 'scalar'}"
+                        for t in info["parameters"]) or " *   (none)"
     default = f"#ifndef {P}_REAL_FLOAT\n#define {P}_REAL_FLOAT 1\n#endif\n" if real == "float" else ""
     math_note = ", ".join(info["math"]) or "none"
     text = f"""/* Generated by pendulab {info['pendulab']} from experiment {info['experiment']!r}
@@ -326,6 +397,11 @@ def _header(info: dict, fields, prefix: str, real: str) -> str:
  * host; {info['state_bytes_32bit']['double']} and {info['state_bytes_32bit']['float']} on a 32-bit board, whose long has 4 bytes).
  * Constants: {info['constant_bytes']['double']} bytes in double ({info['constant_bytes']['float']} in float).
  * <math.h> functions used: {math_note}.
+ *
+ * Parameters: {P}_NPARAM reals in c->parameters, from {p}_controller_init; a host may change them between runs
+ * ({p}_controller_set_parameters, then {p}_controller_restart). Where each starts, row-major:
+{params}
+ * {P}_CODE_ID identifies everything else in this code (the model, the structure, the rate).
  */
 #ifndef {P}_CONTROLLER_H
 #define {P}_CONTROLLER_H
@@ -334,6 +410,8 @@ def _header(info: dict, fields, prefix: str, real: str) -> str:
 #define {P}_NU {info['nu']}   /* inputs per sample */
 #define {P}_NX {info['nx']}   /* states of the estimate */
 #define {P}_DT {real_literal(info['dt']).replace('PL_K(', '(')}   /* sample period, s */
+#define {P}_NPARAM {info['parameter_count']}   /* tunable parameters */
+#define {P}_CODE_ID {CODE_ID_PLACEHOLDER}   /* the code beside its parameters (CRC-32) */
 
 #ifdef {P}_REAL_FLOAT
 typedef float {p}_real;
@@ -342,11 +420,20 @@ typedef double {p}_real;
 #endif
 
 typedef struct {{
-    long k;  /* samples taken since init */
+    long k;  /* samples taken since the run began */
+    {p}_real parameters[{max(info['parameter_count'], 1)}];  /* the tunable parameters (above) */
 {struct}
 }} {p}_controller;  /* all state, fixed size */
 
+/* the exported parameters and the initial state */
 void {p}_controller_init({p}_controller *c);
+/* a new run: the initial state, the parameters kept */
+void {p}_controller_restart({p}_controller *c);
+/* parameters[first .. first + n - 1] = values; 0, or -1 (nothing changed) beyond {P}_NPARAM */
+int {p}_controller_set_parameters({p}_controller *c, unsigned first, unsigned n, const {p}_real *values);
+void {p}_controller_parameters(const {p}_controller *c, {p}_real values[]);  /* all {P}_NPARAM of them */
+unsigned {p}_controller_parameter_count(void);
+unsigned long {p}_controller_code_id(void);
 void {p}_controller_step({p}_controller *c, const {p}_real y[{P}_NY], {p}_real u[{P}_NU]);
 /* the state estimate formed at the last step (absolute, NX values; the measured state without an observer) */
 void {p}_controller_estimate(const {p}_controller *c, {p}_real xhat[{P}_NX]);
@@ -390,9 +477,20 @@ def _source(info: dict, prog: Program, fields, body: str, prefix: str) -> str:
             init.append(f"    for (i = 0; i < {flat.size}; i++) c->{n}[i] = {table}[i];")
         else:
             init.append(f"    for (i = 0; i < {max(flat.size, 1)}; i++) c->{n}[i] = 0;")
-    lines += init_tables + [""]
+    lines += [PARAMETERS_PLACEHOLDER, *init_tables, ""]
     lines += [em.source for em in prog.emitted]
-    lines += [f"void {p}_controller_init({p}_controller *c)", "{", "    int i;", "    c->k = 0;", *init, "}", ""]
+    n = info["parameter_count"]
+    lines += [f"void {p}_controller_init({p}_controller *c)", "{", "    int i;",
+              f"    for (i = 0; i < {P}_NPARAM; i++) c->parameters[i] = {p}_parameters_exported[i];",
+              f"    {p}_controller_restart(c);", "}", ""]
+    lines += [f"void {p}_controller_restart({p}_controller *c)", "{", "    int i;", "    c->k = 0;", *init, "}", ""]
+    lines += [f"int {p}_controller_set_parameters({p}_controller *c, unsigned first, unsigned n, const {p}_real *values)",
+              "{", "    unsigned i;", f"    if (first > {n}u || n > {n}u - first)", "        return -1;",
+              "    for (i = 0; i < n; i++) c->parameters[first + i] = values[i];", "    return 0;", "}", "",
+              f"void {p}_controller_parameters(const {p}_controller *c, {p}_real values[])", "{", "    int i;",
+              f"    for (i = 0; i < {P}_NPARAM; i++) values[i] = c->parameters[i];", "}", "",
+              f"unsigned {p}_controller_parameter_count(void) {{ return {P}_NPARAM; }}",
+              f"unsigned long {p}_controller_code_id(void) {{ return {P}_CODE_ID; }}", ""]
     span = info["k_span"]
     lines += [f"void {p}_controller_step({p}_controller *c, const {p}_real y[{P}_NY], {p}_real u[{P}_NU])", "{",
               body.rstrip("\n"), "    c->k = c->k + 1;",
@@ -454,6 +552,15 @@ Left to the rig: {', '.join(info['plant_side']) or 'nothing'}.
 Cost per step: at most {info['flops_per_step']} floating-point operations; state
 {info['state_bytes']['double']} bytes (double) / {info['state_bytes']['float']} (float); constants
 {info['constant_bytes']['double']} / {info['constant_bytes']['float']} bytes.
+
+## Parameters
+
+The tunable parameters ({info['parameter_count']} reals: {', '.join(t['name'] for t in info['parameters']) or 'none'})
+are `c.parameters`, laid out as `controller.h` lists them. `{p}_controller_init` loads the exported ones;
+to run other gains of the same design, call `{p}_controller_set_parameters(&c, first, n, values)` between
+runs, then `{p}_controller_restart(&c)`. `{P}_CODE_ID` identifies the rest of the code (the model, the
+blocks, the rate): pendulab's board runtime announces it, and `pendulab rig run --mode board` sends the
+experiment's parameters to a board whose code is the experiment's.
 
 ## A main loop for a board
 

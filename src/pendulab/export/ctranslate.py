@@ -71,9 +71,10 @@ class Arr:
 
 @dataclass(frozen=True)
 class Struct:
-    """A NamedTuple of runtime arrays (a block's discrete state): its fields by name."""
+    """A NamedTuple whose fields are known at run time: a block's discrete state (arrays), or its parameters
+    when some are the board's tunable ones (arrays and scalars in its RAM beside constants)."""
 
-    fields: tuple  # ((name, Arr), ...)
+    fields: tuple  # ((name, Arr | Scalar | Const), ...)
 
     def get(self, name: str):
         for f, v in self.fields:
@@ -160,7 +161,7 @@ def value_key(v) -> tuple:
     if isinstance(v, Arr):
         return v.key()
     if isinstance(v, Struct):
-        return ("struct",) + tuple((f, a.key()) for f, a in v.fields)
+        return ("struct",) + tuple((f, value_key(a)) for f, a in v.fields)
     if isinstance(v, Missing):
         return ("missing", v.name)
     raise ExportError(f"cannot pass {v!r}")
@@ -258,9 +259,16 @@ def specialize(prog: Program, name: str, args: list) -> Emitted:
         elif isinstance(a, Struct):
             fields = []
             for f, v in a.fields:
+                if isinstance(v, Const):
+                    fields.append((f, v))
+                    continue
                 ct = "pl_real" if v.ctype == REAL else "int"
-                c_params.append(f"{'const ' if v.const else ''}{ct} *{p}_{f}")
-                fields.append((f, Arr(f"{p}_{f}", v.shape, v.strides, v.ctype, v.const)))
+                if isinstance(v, Scalar):
+                    c_params.append(f"{ct} {p}_{f}")
+                    fields.append((f, Scalar(f"{p}_{f}", v.ctype)))
+                else:
+                    c_params.append(f"{'const ' if v.const else ''}{ct} *{p}_{f}")
+                    fields.append((f, Arr(f"{p}_{f}", v.shape, v.strides, v.ctype, v.const)))
                 t.params.add(f"{p}_{f}")
             t.bind(p, Struct(tuple(fields)))
         else:
@@ -847,7 +855,8 @@ class Translator:
             elif isinstance(a, Arr):
                 passed.append(pointer(a))
             elif isinstance(a, Struct):
-                passed += [pointer(v) for _, v in a.fields]
+                passed += [v.code if isinstance(v, Scalar) else pointer(v) for _, v in a.fields
+                           if not isinstance(v, Const)]
         code = f"{em.name}({', '.join(passed)})"
         if em.returns is None:
             self.emit(code + ";", depth)

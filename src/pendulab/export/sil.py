@@ -139,7 +139,9 @@ def _simulation_trig(cc: str, work: Path) -> tuple[list, list]:
 
 
 class CLibrary:
-    """An exported controller loaded with ctypes: ``init()``, ``step(y) -> u``, ``estimate()``."""
+    """An exported controller loaded with ctypes: ``init()`` (the exported parameters and the initial state),
+    ``restart()`` (the initial state, the parameters kept), ``step(y) -> u``, ``estimate()``, and its tunable
+    ``parameters`` (read, and set with :meth:`set_parameters`), ``code_id`` and ``real_bytes``."""
 
     def __init__(self, folder, real: str | None = None, simulation_trig: bool = True):
         _, _, meta = read_export(folder)
@@ -150,14 +152,23 @@ class CLibrary:
         self._step = getattr(self.lib, f"{p}_controller_step")
         self._init = getattr(self.lib, f"{p}_controller_init")
         self._estimate = getattr(self.lib, f"{p}_controller_estimate")
-        for f, n in ((self._step, 3), (self._init, 1), (self._estimate, 2)):
+        self._restart = getattr(self.lib, f"{p}_controller_restart")
+        self._parameters = getattr(self.lib, f"{p}_controller_parameters")
+        for f, n in ((self._step, 3), (self._init, 1), (self._estimate, 2), (self._restart, 1), (self._parameters, 2)):
             f.argtypes = [ctypes.c_void_p] * n
             f.restype = None
+        self._set = getattr(self.lib, f"{p}_controller_set_parameters")
+        self._set.argtypes = [ctypes.c_void_p, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p]
+        self._set.restype = ctypes.c_int
+        count, code = getattr(self.lib, f"{p}_controller_parameter_count"), getattr(self.lib, f"{p}_controller_code_id")
+        count.restype, code.restype = ctypes.c_uint, ctypes.c_ulong
+        self.parameter_count, self.code_id = int(count()), int(code()) & 0xFFFFFFFF
         nbytes = getattr(self.lib, f"{p}_controller_bytes")
         nbytes.restype = ctypes.c_uint
         real_bytes = getattr(self.lib, f"{p}_controller_real_bytes")
         real_bytes.restype = ctypes.c_uint
-        self.real = np.float32 if real_bytes() == 4 else np.float64
+        self.real_bytes = int(real_bytes())
+        self.real = np.float32 if self.real_bytes == 4 else np.float64
         self._from_counts = None
         if meta["resolution"] is not None:  # the board's conversion of encoder counts (C long) to y
             self._from_counts = getattr(self.lib, f"{p}_measurement_from_counts")
@@ -168,6 +179,22 @@ class CLibrary:
 
     def init(self):
         self._init(self.state.ctypes.data)
+
+    def restart(self):
+        self._restart(self.state.ctypes.data)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The tunable parameters the controller holds (``c->parameters``, as the header lays them out)."""
+        out = np.zeros(max(self.parameter_count, 1), self.real)
+        self._parameters(self.state.ctypes.data, out.ctypes.data)
+        return out[:self.parameter_count].astype(float)
+
+    def set_parameters(self, values, first: int = 0) -> None:
+        """``parameters[first:first + len(values)] = values`` (in the controller's reals)."""
+        v = np.ascontiguousarray(values, dtype=self.real).ravel()
+        if first < 0 or self._set(self.state.ctypes.data, first, v.size, v.ctypes.data) != 0:
+            raise ExportError(f"parameters [{first}, {first + v.size}): the controller has {self.parameter_count}")
 
     def step(self, y) -> np.ndarray:
         yv = np.ascontiguousarray(y, dtype=self.real)
@@ -193,9 +220,9 @@ class CLibrary:
         return x.astype(float)
 
     def controller(self, **loop) -> ForeignController:
-        """The library as the loop's controller (``simulate(..., observer=...)``); ``loop`` gives the
-        exported loop's ``C``, ``x_eq``, ``u_eq`` and ``wrap`` (:class:`ForeignController`)."""
-        self.init()
+        """The library as the loop's controller (``simulate(..., observer=...)``), with the parameters it holds;
+        ``loop`` gives the exported loop's ``C``, ``x_eq``, ``u_eq`` and ``wrap`` (:class:`ForeignController`)."""
+        self.restart()
         counts = {} if self._from_counts is None or ctypes.sizeof(ctypes.c_long) != 8 else {
             "from_counts": self._from_counts, "resolution": np.array(self.meta["resolution"])}
         return ForeignController(self._step, self._estimate, self.state.copy(), self.meta["ny"], self.meta["nu"],

@@ -162,6 +162,8 @@ class Block:
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
     records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)
+    tunable: typing.ClassVar[tuple] = ()  # parameter fields a board takes from its host between runs (gains,
+    # limits): the exported C holds them in RAM; the rest (the model, the structure) is compiled in
     binds: typing.ClassVar[bool] = False  # its hooks call functions an instance binds (``functions``): they are
     # compiled in the loop module, not in the kernel library every loop of a plant shares
     functions: dict = {}  # global name -> function its hooks call (user code; bound into the loop module)

@@ -47,6 +47,7 @@ class DelayedFeedback(Block):
     role = "controller"
     keyword = "controller"
     hooks = {"sample": delayed_feedback, "update": remember_command}
+    tunable = ("Kh",)
 
     @classmethod
     def build(cls, controller, ctx):

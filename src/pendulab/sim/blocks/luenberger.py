@@ -66,6 +66,7 @@ class Luenberger(Block):
     role = "observer"
     keyword = "observer"
     hooks = {"sample": luenberger_estimate, "update": luenberger_update}
+    tunable = ("Ao", "Bo_u", "Bo_y")
     helpers = (luenberger_correct,)
 
     @classmethod

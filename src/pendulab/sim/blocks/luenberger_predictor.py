@@ -70,6 +70,7 @@ class LuenbergerPredictor(Block):
     role = "observer"
     keyword = "observer"
     hooks = {"sample": predictor_estimate, "update": predictor_update}
+    tunable = ("Ao", "Bo_u", "Bo_y", "Phi", "Gam")
     helpers = (luenberger_correct,)
 
     @classmethod

@@ -162,6 +162,7 @@ class ModelCopy(Block):
     keyword = "observer"
     hooks = {"sample": model_copy_estimate, "update": model_copy_track, "derivative": model_copy_rhs,
              "after": model_copy_uncertainty}
+    tunable = ("Lo", "So", "c3")
     helpers = (sos_step,)
     records = {"GH": "NY", "VR": "NY"}
 

@@ -56,6 +56,7 @@ class Pfl(Block):
     role = "controller"
     keyword = "controller"
     hooks = {"sample": pfl_command}
+    tunable = ("Lam", "Lam3", "gamma")
 
     @classmethod
     def build(cls, controller, ctx):

@@ -45,6 +45,7 @@ class Saturation(Block):
         "u_max": Key((float, list), "upper input limit, one value or one per input (inf: none)", "input units"),
     }}
     hooks = {"command": saturate}
+    tunable = ("u_min", "u_max")
 
     @classmethod
     def build(cls, limits, ctx):
