@@ -15,10 +15,23 @@ from test_cli import cli
 from pendulab import experiment
 from pendulab.errors import ConfigError
 from pendulab.experiment import run_setup
-from pendulab.export import firmware
-from pendulab.export.sil import software_in_the_loop
+from pendulab.export import export_c, firmware
+from pendulab.export.sil import CLibrary, software_in_the_loop
 from pendulab.rig import hil
-from pendulab.rig.protocol import Command, Fault, Hello, Report, Sense, Stop, Telemetry, encode
+from pendulab.rig.protocol import (
+    Command,
+    Fault,
+    Hello,
+    Parameters,
+    Report,
+    Sense,
+    Stop,
+    Taken,
+    Telemetry,
+    crc16,
+    encode,
+    parameter_bytes,
+)
 
 SHIPPED_DIR = Path(experiment.__file__).parents[1] / "experiments"
 QEMU = pytest.mark.skipif(not (shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm")),
@@ -27,7 +40,7 @@ QEMU = pytest.mark.skipif(not (shutil.which("arm-none-eabi-gcc") and shutil.whic
 
 
 def export(name, board, folder, mode="on-board", **changes):
-    cfg = experiment.load(name)
+    cfg = experiment.load(name) if isinstance(name, str) else name
     for table, values in changes.items():
         cfg.setdefault(table, {}).update(values)
     setup = experiment.build(cfg)
@@ -139,6 +152,7 @@ def test_the_rig_hil_command_writes_the_rig_files(posix_lqr, tmp_path):
     s = json.loads(out.stdout)
     assert s["samples"] == 3001 and s["success"] and s["lockstep"] and s["deadline_misses"] == 0
     assert s["firmware"]["static_ram_bytes"] > 0 and s["firmware"]["cycles_per_step"]["max"] > 0
+    assert s["parameters"]["sent"] == 34
     assert {p.name for p in (tmp_path / "run").iterdir()} == {"rig_log.csv", "summary.json", "run.json"}
     record = read_record(tmp_path / "run" / "rig_log.csv", setup.plant)
     assert record.t.size == 3001 and record.missing is None
@@ -160,9 +174,65 @@ def test_rig_hil_bad_input_is_one_line(posix_lqr, args, message, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+def test_the_board_takes_parameters_between_runs_only_and_a_new_run_keeps_them(posix_lqr):
+    """HELLO announces the controller's code id and parameter count (the export's); PARAMETERS between runs are
+    taken whole and confirmed by the CRC of all the board holds; in another width, past the end or during a
+    run they are refused (TAKEN 0). The run that follows computes with them: the exported C given the same
+    parameters (CLibrary, the firmware's own float build) gives the board's output to the bit."""
+    setup, folder = posix_lqr
+    info = export_c(setup).info
+    gain = (-0.5, 3.0, -0.25, 0.375)
+    board = Board(folder)
+    try:
+        hello = board.link.receive(Hello)
+        assert (hello.real_bytes, hello.code_id, hello.parameters) == (4, info["code_id"], info["parameter_count"])
+        assert info["parameters"][0] == {"name": "K", "offset": 0, "shape": [1, 4],
+                                         "what": "the controller's state-feedback gain"}
+        board.send(Parameters(0, gain, 4))
+        held = list(gain) + info["parameter_values"][4:]
+        assert board.link.receive(Taken) == Taken(0, 4, crc16(parameter_bytes(held, 4)), 0)
+        for refused in (Parameters(0, (1.0,), 8), Parameters(info["parameter_count"] - 1, (1.0, 2.0), 4)):
+            board.send(refused)
+            assert board.link.receive(Taken).count == 0
+        board.send(Hello(1000, (8000, 8000)))
+        board.send(Sense((3, 3990), 0))
+        during = Parameters(0, (0.0,), 4)
+        board.send(during)
+        t, taken = board.link.receive(Telemetry), board.link.receive(Taken)
+        assert taken.count == 0 and taken.crc == crc16(parameter_bytes(held, 4))
+        lib = CLibrary(folder)
+        lib.set_parameters(gain)
+        lib.restart()
+        assert t.outputs == (lib.step(lib.measurement_from_counts((3, 3990)))[0],) and abs(t.outputs[0]) < 24
+    finally:
+        board.close()
+
+
+def test_a_firmware_runs_another_experiments_gains_to_the_bit(posix_lqr, tmp_path):
+    """Gain updates between runs: the firmware of furuta-lqr, run for an experiment whose LQR weights differ
+    (the same code, other gains), is sent that experiment's parameters and runs its design: the same run, to
+    the bit, as simulate --controller-from that experiment's own export, and not the flashed design's."""
+    setup, folder = posix_lqr
+    cfg = experiment.load("furuta-lqr")
+    cfg["controller"]["Q"] = "100*diag(50, 25, 2, 1)"
+    other = experiment.build(cfg)
+    export(cfg, "posix", tmp_path / "own")
+    outcome, link = hil.run(other, folder, 1.0)
+    assert link.parameters == {"code_id": f"{export_c(setup).info['code_id']:08X}", "sent": 34,
+                               "crc": link.parameters["crc"]}
+    sil, _ = software_in_the_loop(other, tmp_path / "own")
+    own = run_setup(sil.lasting(1.0)).result
+    assert np.array_equal(outcome.result.x, own.x) and np.array_equal(outcome.result.u, own.u)
+    flashed, _ = software_in_the_loop(setup, folder)
+    assert np.abs(outcome.result.u - run_setup(flashed.lasting(1.0)).result.u).max() > 1.0
+
+
 def test_a_firmware_of_another_experiment_or_mode_or_hello_is_refused(posix_lqr, tmp_path):
     setup, folder = posix_lqr
-    with pytest.raises(ConfigError, match=r"exported from experiment 'furuta-lqr', not 'furuta-swingup'"):
+    code = export_c(setup).info["code_id"]
+    with pytest.raises(ConfigError, match=rf"--firmware {folder}: the board runs controller code {code:08X} \(34 "
+                       r"parameters\), furuta-swingup exports [0-9A-F]{8} \(47\): they differ beyond their "
+                       r"parameters \(the model, the blocks, the rate\); export the firmware from furuta-swingup$"):
         hil.run(experiment.build("furuta-swingup"), folder, 0.1)
     export("furuta-lqr", "posix", tmp_path / "io", mode="io")
     with pytest.raises(ConfigError, match=r"mode 'io'; hardware in the loop runs the controller on the board"):

@@ -14,9 +14,11 @@ from pendulab.rig.protocol import (
     Fault,
     Hello,
     Measurement,
+    Parameters,
     Report,
     Sense,
     Stop,
+    Taken,
     Telemetry,
     cobs_decode,
     cobs_encode,
@@ -31,7 +33,7 @@ f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
 i32 = st.integers(-2**31, 2**31 - 1)
 messages = st.one_of(
     st.builds(Hello, st.integers(1, 100_000), st.lists(u32, min_size=1, max_size=8).map(tuple),
-              st.sampled_from(["voltage", "duty"]), f32, u16),
+              st.sampled_from(["voltage", "duty"]), f32, u16, st.sampled_from([0, 4, 8]), u32, u16),
     st.builds(Measurement, u32, st.lists(st.integers(-2**31, 2**31 - 1), max_size=16).map(tuple),
               st.integers(0, 255), u16, u16),
     st.builds(Command, f32, u16, u16),
@@ -41,6 +43,9 @@ messages = st.one_of(
     st.builds(Telemetry, u32, st.lists(i32, max_size=8).map(tuple), st.lists(f32, max_size=4).map(tuple),
               st.lists(f32, max_size=12).map(tuple), st.integers(0, 255), u16, u16),
     st.builds(Report, u32, u32, u32, u32, u32, u32, u16),
+    st.builds(Parameters, u16, st.lists(f32, max_size=63).map(tuple), st.just(4), u16),
+    st.builds(Parameters, u16, st.lists(st.floats(allow_nan=False), max_size=31).map(tuple), st.just(8), u16),
+    st.builds(Taken, u16, u16, u16, u16),
 )
 
 
@@ -126,3 +131,16 @@ def test_the_specification_page_example_runs():
     page = (Path(__file__).parents[1] / "docs" / "protocol.md").read_text()
     for block in re.findall(r"```python\n(.*?)```", page, re.S):
         exec(compile(block, "docs/protocol.md", "exec"), {})
+
+
+def test_a_hello_without_a_controller_decodes_as_one_announcing_none():
+    """A board without a controller (an I/O board of an earlier runtime, the emulator) may end HELLO after its
+    counts: it announces no reals, no code and no parameters; any other length is refused."""
+    body = struct.pack("<IBfB2I", 1000, 0, 24.0, 2, 8000, 8000)
+    packet = struct.pack("<BBHB", VERSION, 1, 3, len(body)) + body
+    assert decode_packet(packet + struct.pack("<H", crc16(packet))) == Hello(1000, (8000, 8000), seq=3)
+    packet = struct.pack("<BBHB", VERSION, 1, 3, len(body) + 2) + body + b"\x04\x00"
+    with pytest.raises(ValueError, match="hello body of 20 bytes"):
+        decode_packet(packet + struct.pack("<H", crc16(packet)))
+    with pytest.raises(ConfigError, match="Parameters.real_bytes = 2: must be 4 or 8"):
+        encode(Parameters(0, (1.0,), 2))

@@ -360,3 +360,36 @@ def test_a_board_that_runs_its_controller_is_supervised_and_logged(setup, tmp_pa
     write_log(rows, setup, tmp_path / "rig_log.csv")
     record = read_record(tmp_path / "rig_log.csv", setup.plant)
     assert int(record.missing.sum()) == 1 and np.array_equal(record.u[:, 0], [r["applied"][0] for r in rows])
+
+
+def test_a_board_is_sent_the_experiments_parameters_before_the_run(setup, tmp_path):
+    """rig run --mode board re-tunes the board between runs: the twin runs furuta-rig's exported C, the
+    experiment asks for other LQR weights; the host sends its parameters (the same code: HELLO's code id
+    matches) and the run is, to the bit, the one of a board flashed with that experiment's own export. A board
+    of another controller (a swing-up) is refused with one line before anything runs."""
+    from pendulab.errors import ConfigError
+    from pendulab.export import export_c
+    from pendulab.export.sil import CLibrary
+
+    cfg = experiment.load(SHIPPED)
+    cfg["controller"]["Q"] = "100*diag(50, 25, 2, 1)"
+    retuned = experiment.build(cfg)
+    export_c(setup, real="float").write(tmp_path / "flashed")
+    export_c(retuned, real="float").write(tmp_path / "own")
+
+    def run(folder):
+        clock = SimulatedClock()
+        port = SimulatedPort(Board(retuned, seed=0), clock, controller=CLibrary(tmp_path / folder))
+        return run_host(retuned, port, 1.0, clock=clock, board=True)
+
+    (rows, s), (own, s_own) = run("flashed"), run("own")
+    assert s["parameters"]["sent"] == s_own["parameters"]["sent"] == 35 and s["success"]
+    assert all(np.array_equal(a["applied"], b["applied"]) and np.array_equal(a["xhat"], b["xhat"])
+               for a, b in zip(rows, own)) and len(rows) == 1000
+    export_c(experiment.build("furuta-swingup"), real="float").write(tmp_path / "swingup")
+    with pytest.raises(ConfigError, match=r"the board runs controller code [0-9A-F]{8} \(47 parameters\), "
+                                          r"furuta-rig exports [0-9A-F]{8} \(35\): they differ beyond"):
+        run("swingup")
+    clock = SimulatedClock()
+    with pytest.raises(ConfigError, match=r"the board runs no controller \(its HELLO announces none\)"):
+        run_host(retuned, SimulatedPort(Board(retuned, seed=0), clock), 1.0, clock=clock, board=True)

@@ -796,8 +796,9 @@ def rig_hil(
 ):
     """Hardware in the loop: the firmware (built with make) runs the controller, the experiment's plant runs
     here, in lock step: each sample's encoder counts go to the board, its output comes back, then the plant
-    advances one period. The same result as `simulate --controller-from` for the same C build; exit 1 when the
-    run fails its checks."""
+    advances one period. The board first gets the experiment's parameters (gains, limits), so a firmware of
+    another experiment with the same code runs this one's design. The same result as `simulate
+    --controller-from` for the same C build; exit 1 when the run fails its checks."""
     from pendulab import experiment  # deferred: CLI start-up
     from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
     from pendulab.rig import hil  # deferred: CLI start-up
@@ -843,7 +844,8 @@ def rig_run(
     duration: float = typer.Option(..., "--duration", help="Length of the run, s."),
     out: Path = typer.Option(Path("out/rig"), "--out", help="Folder for rig_log.csv and summary.json."),
     mode: str = typer.Option("host", "--mode", help="host (the observer and controller run here) or board (they "
-                             "run on the board, `export firmware --mode on-board`: the host starts, logs, stops)."),
+                             "run on the board, `export firmware --mode on-board`: the host sends the experiment's "
+                             "parameters, starts, logs, stops)."),
     overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):

@@ -16,8 +16,23 @@ from types import SimpleNamespace
 import numpy as np
 
 from pendulab.errors import ConfigError
-from pendulab.rig.protocol import (FAULTS, NONE, Command, Decoder, Fault, Hello, Measurement, Sequence, Stop,
-                                   Telemetry, encode)
+from pendulab.rig.protocol import (
+    FAULTS,
+    NONE,
+    Command,
+    Decoder,
+    Fault,
+    Hello,
+    Measurement,
+    Parameters,
+    Sequence,
+    Stop,
+    Taken,
+    Telemetry,
+    crc16,
+    encode,
+    parameter_bytes,
+)
 from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.loop import prepare
 
@@ -70,9 +85,13 @@ class Board:
         self.fault = False
         self.k = 0
 
-    def hello(self, seq: int = 0) -> Hello:
+    def hello(self, seq: int = 0, controller=None) -> Hello:
+        """The board's HELLO; with the ``controller`` it runs (a :class:`pendulab.export.CLibrary`), its code's
+        id and parameters."""
         supply = next((b.params.supply for b in self.drive if b.key == "pwm"), 24.0)
-        return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply), seq)
+        code = (0, 0, 0) if controller is None else (controller.real_bytes, controller.code_id,
+                                                     controller.parameter_count)
+        return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply), seq, *code)
 
     def sample(self, command: float | None, timestamp_us: int, echo: int = NONE) -> tuple[Measurement, np.ndarray, bool]:
         """Read the encoders at sample k and apply ``command`` (None: none arrived; ``echo``: the measurement it
@@ -260,7 +279,7 @@ class SimulatedPort:
         self.timeout, self.started, self.stopped = 0.0, None, False
         self.inbox, self.command, self.decoder = bytearray(), None, Decoder()
         self.announced = -1.0
-        self.hellos, self.faults = Sequence(), Sequence()
+        self.hellos, self.faults, self.taken = Sequence(), Sequence(), Sequence()
         self.received: list = []  # every message the host sent, in order
         self.applied: list = []  # the input the board applied over each sample's period
         clock.waiting.append(self)
@@ -284,7 +303,7 @@ class SimulatedPort:
         """Everything the board does up to simulated time ``until``."""
         while (due := self._due()) <= until:
             if self.started is None:
-                self._send(self.board.hello(self.hellos.next()))
+                self._send(self.board.hello(self.hellos.next(), self.controller))
                 self.announced = due
                 continue
             value, echo = (None, NONE) if self.command is None else (self.command.value, self.command.echo)
@@ -319,11 +338,25 @@ class SimulatedPort:
             self.received.append(m)
             if isinstance(m, Hello) and self.started is None:
                 self.started = self.clock.now  # sample 0 is now
+                if self.controller is not None:
+                    self.controller.restart()  # a new run, with the parameters the host set
+            elif isinstance(m, Parameters):
+                self._send(self._take(m))
             elif isinstance(m, Command):
                 self.command = m
             elif isinstance(m, Stop):
                 self.stopped = True
         return len(data)
+
+    def _take(self, m: Parameters) -> Taken:
+        """PARAMETERS as the board runtime takes them (pl_board.c): whole, between runs, in its reals' width."""
+        c, taken = self.controller, 0
+        if c is not None and self.started is None and m.real_bytes == c.real_bytes and \
+                0 <= m.offset and m.offset + len(m.values) <= c.parameter_count:
+            c.set_parameters(m.values, m.offset)
+            taken = len(m.values)
+        held = () if c is None else tuple(c.parameters)
+        return Taken(m.offset, taken, crc16(parameter_bytes(held, c.real_bytes if c else 4)), self.taken.next())
 
     def reset_input_buffer(self) -> None:
         self.inbox.clear()

@@ -5,7 +5,9 @@ The plant, its sensors and its drive are the compiled loop of ``pendulab simulat
 board the sample's encoder counts (SENSE) and waits for the board's TELEMETRY: the voltage it applied and
 its estimate. The plant advances one period only when the board has answered it, so the run does not
 depend on how fast this computer or an emulated CPU is; with the same C build and C library (the posix
-board) it is the simulation's to the last bit.
+board) it is the simulation's to the last bit. Before the run the board gets the experiment's parameters
+(:func:`pendulab.rig.host.send_parameters`): a firmware exported from another experiment runs this one's
+gains and limits, if the rest of its code is this experiment's.
 """
 
 from __future__ import annotations
@@ -24,9 +26,9 @@ import numpy as np
 
 from pendulab.errors import ConfigError, PendulabError
 from pendulab.experiment import run_setup
-from pendulab.export import firmware
+from pendulab.export import export_c, firmware
 from pendulab.export.sil import in_the_loop, read_export
-from pendulab.rig.host import check_hello
+from pendulab.rig.host import check_hello, send_parameters
 from pendulab.rig.protocol import FAULTS, Decoder, Hello, Report, Sense, Stop, Telemetry, encode
 from pendulab.sim.blocks.foreign import ForeignController
 
@@ -50,6 +52,7 @@ class Lockstep:
         self.failure: BaseException | None = None  # what stopped the exchange (raised after the loop)
         self.outputs, self.estimate = np.zeros(nu, np.float32), np.zeros(nx, np.float32)
         self.report: Report | None = None  # the board's account of the run, after STOP
+        self.parameters: dict = {}  # what the host sent the board before the run (pendulab.rig.host.send_parameters)
 
     def receive(self, kind, within: float = ANSWER_WITHIN):
         """The next message of type ``kind`` (messages of other types are kept in ``other``), waiting at most
@@ -174,14 +177,12 @@ def run(setup, folder, duration: float | None = None):
 
     folder = Path(folder)
     fw = firmware.read(folder)
-    if fw["experiment"] != setup.name:
-        raise ConfigError(f"--firmware {folder}: exported from experiment {fw['experiment']!r}, not {setup.name!r} "
-                          "(export it from this experiment)")
     if fw["mode"] != "on-board":
         raise ConfigError(f"--firmware {folder}: mode {fw['mode']!r}; hardware in the loop runs the controller on "
                           "the board (export it with --mode on-board)")
     _, _, meta = read_export(folder)
     setup = setup.lasting(duration)
+    code = export_c(setup)  # what the board must run; its parameters are sent before the run
     proc, path = start(folder)
     fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
     try:
@@ -189,6 +190,7 @@ def run(setup, folder, duration: float | None = None):
         link = Lockstep(fd, meta["ny"], meta["nu"], meta["nx"], f"--firmware {folder}")
         hello = link.receive(Hello)
         check_hello(hello, setup, int(round(1 / setup.loop["dt"])), meta["ny"], f"--firmware {folder}")
+        link.parameters = send_parameters(hello, code, lambda b: os.write(fd, b), link.receive, f"--firmware {folder}")
         os.write(fd, encode(Hello(hello.rate_hz, hello.counts_per_rev, hello.input_kind, hello.supply_voltage)))
         outcome = run_setup(in_the_loop(setup, lambda **loop: link.controller(meta, **loop), f"firmware {fw['board']}"))
         if link.failure is not None:
@@ -239,6 +241,7 @@ def summary(setup, outcome, link: Lockstep, folder) -> dict:
         "compute_us": {}, "reply_us": stats, "jitter_us": {},
         "rejected_frames": dict(link.decoder.rejected), "other_messages": len(link.other),
         "firmware": {"board": board, **_cost(link.report, board), **firmware.memory(folder)},
+        "parameters": link.parameters,
     }
 
 

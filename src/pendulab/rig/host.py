@@ -17,6 +17,7 @@ from collections import deque
 import numpy as np
 
 from pendulab.errors import ConfigError
+from pendulab.export.controller import export_c
 from pendulab.sim.loop import prepare
 
 DECIDING = ("observer", "supervisor", "controller")
@@ -175,11 +176,55 @@ def check_hello(hello, setup, rate: int, channels: int, where: str) -> None:
                           "(lower [actuator] limit, or use a board with that supply)")
 
 
+def send_parameters(hello, code, write, receive, where: str) -> dict:
+    """Check that the board runs ``code``'s controller (a :class:`pendulab.export.CExport` of the experiment)
+    but for its parameters (HELLO's code id and parameter count), and send it ``code``'s parameters, which the
+    board's following runs use: the gains of a re-tuned design, without flashing it again. ``write(bytes)``
+    sends; ``receive(kind)`` is the board's next message of that type. Returns ``summary.json``'s
+    ``parameters``: the code id, how many were sent and the CRC-16 the board confirmed."""
+    from pendulab.rig.protocol import (  # deferred: the host loop only
+        MAX_BODY,
+        Parameters,
+        Sequence,
+        Taken,
+        crc16,
+        encode,
+        parameter_bytes,
+    )
+
+    info, name = code.info, code.info["experiment"]
+    if not hello.real_bytes:
+        raise ConfigError(f"{where}: the board runs no controller (its HELLO announces none): export it with "
+                          "`pendulab export firmware --mode on-board`")
+    if hello.real_bytes not in (4, 8):
+        raise ConfigError(f"{where}: HELLO real_bytes = {hello.real_bytes}: must be 4 (float) or 8 (double)")
+    if (hello.code_id, hello.parameters) != (info["code_id"], info["parameter_count"]):
+        raise ConfigError(f"{where}: the board runs controller code {hello.code_id:08X} ({hello.parameters} "
+                          f"parameters), {name} exports {info['code_id']:08X} ({info['parameter_count']}): they "
+                          f"differ beyond their parameters (the model, the blocks, the rate); export the firmware "
+                          f"from {name}")
+    values, width = info["parameter_values"], hello.real_bytes
+    per, seq, held = (MAX_BODY - 3) // width, Sequence(), None
+    for first in range(0, len(values), per):
+        chunk = tuple(values[first:first + per])
+        write(encode(Parameters(first, chunk, width, seq.next())))
+        taken = receive(Taken)
+        if (taken.offset, taken.count) != (first, len(chunk)):
+            raise ConfigError(f"{where}: the board took {taken.count} of the {len(chunk)} parameters from {first} "
+                              "(a board takes them between runs only)")
+        held = taken.crc
+    sent = crc16(parameter_bytes(values, width))
+    if values and held != sent:
+        raise ConfigError(f"{where}: the board holds parameters of CRC {held:04X}, pendulab sent {sent:04X}")
+    return {"code_id": f"{info['code_id']:08X}", "sent": len(values), "crc": f"{sent:04X}"}
+
+
 def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False, say=lambda text: None,
         clock=None, board: bool = False):
     """Connect (HELLO checked: :func:`check_hello`), answer every measurement for ``duration`` s, send STOP.
     ``board``: the controller runs on the board (`pendulab export firmware --mode on-board`); the host only
-    supervises: it starts the run, logs the board's TELEMETRY (its outputs and estimate) and stops it.
+    supervises: it sends the experiment's parameters (:func:`send_parameters`), starts the run, logs the
+    board's TELEMETRY (its outputs and estimate) and stops it.
     Returns ``(rows, summary)``; ``rows`` holds every sample even when the run ends early (then ``summary``
     says why, and :class:`RigError` follows once the caller has written them). ``port``: a device path or
     URL (:func:`open_port`), or an open port; ``clock``: what gives the time and waits (default: the ``time``
@@ -219,7 +264,7 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
     clock = clock or time
     ser = open_port(port, baud) if isinstance(port, str) else port
     port = port if isinstance(port, str) else type(port).__name__
-    decoder, rows, ended = Decoder(), [], None
+    decoder, rows, ended, parameters = Decoder(), [], None, None
     sequences = {kind: Sequence() for kind in (Hello, Command, Stop)}  # the host numbers its own messages
     refused, faults = Counter(), Counter()  # frames that decode but do not fit the run; faults by name
     try:
@@ -235,6 +280,19 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                               f"pendulab speaks version {VERSION})" if other else "no HELLO within 5 s (is the board "
                               "or `pendulab rig emulate` running there?)"))
         check_hello(hello, setup, rate, channels, f"--port {port}")
+        if board:
+            def receive(kind):
+                end = clock.perf_counter() + FIRST_WITHIN
+                while clock.perf_counter() < end and not stopped():
+                    found = [m for m in decoder.feed(ser.read(4096) or b"") if isinstance(m, kind)]
+                    if found:
+                        return found[0]
+                    clock.sleep(0.001)
+                raise ConfigError(f"--port {port}: no {kind.__name__.upper()} within {FIRST_WITHIN:g} s")
+
+            parameters = send_parameters(hello, export_c(host.loop, experiment=setup.name), ser.write, receive,
+                                         f"--port {port}")
+            say(f"parameters: {parameters['sent']} sent to controller {parameters['code_id']}")
         supply = hello.supply_voltage
         wire = (lambda v: v) if hello.input_kind == "voltage" else (lambda v: min(max(v / supply, -1.0), 1.0))  # noqa: E731
         q = 2 * np.pi / np.asarray(hello.counts_per_rev, float)
@@ -332,7 +390,10 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
             pass
         ser.close()
     _applied_as_taken(rows, host, setup.config.get("link", {}).get("on_drop", "hold"))
-    return rows, _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults)
+    summary = _summary(setup, host, rows, {**decoder.rejected, **refused}, ended, faults)
+    if parameters is not None:
+        summary["parameters"] = parameters
+    return rows, summary
 
 
 def _applied_as_taken(rows, host: HostLoop, on_drop: str) -> None:

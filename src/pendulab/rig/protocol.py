@@ -9,9 +9,10 @@ Messages: :class:`Hello` (the board's capabilities), :class:`Measurement` (encod
 fault flags, the command the board took), :class:`Command` (the input, echoing the measurement it answers),
 :class:`Fault` and :class:`Stop`; for hardware in the loop and a controller on the board, :class:`Sense`
 (the counts of the board's next sample), :class:`Telemetry` (a sample with the output and the estimate) and
-:class:`Report` (the board's cycles and stack, after STOP). :func:`encode` writes one; a :class:`Decoder` takes bytes as they arrive
-and returns the messages they complete, counting every frame it rejects and why. Each side numbers its own
-messages (:class:`Sequence`). A frame that decodes can still be wrong for the run: the host checks every
+:class:`Report` (the board's cycles and stack, after STOP); between runs, :class:`Parameters` (new values for
+the board's controller) and :class:`Taken` (what it took). :func:`encode` writes one; a :class:`Decoder` takes
+bytes as they arrive and returns the messages they complete, counting every frame it rejects and why. Each side
+numbers its own messages (:class:`Sequence`). A frame that decodes can still be wrong for the run: the host checks every
 message against the board's HELLO (``pendulab.rig.host``).
 """
 
@@ -29,6 +30,7 @@ CRC = struct.Struct("<H")
 MEASUREMENT_HEAD = struct.Struct("<IBH")  # timestamp_us, faults, accepted; then one i32 count per channel
 TELEMETRY_HEAD = struct.Struct("<IBHBB")  # timestamp_us, faults, accepted, channels, inputs; counts, outputs, estimate
 REPORT = struct.Struct("<6I")  # samples, clock_hz, cycles_max, cycles_mean, stack_bytes, rejected
+HELLO_TAIL = struct.Struct("<BIH")  # after the counts: real_bytes, code_id, parameters (a controller's board)
 MAX_BODY = 255
 INPUT_KINDS = {0: "voltage", 1: "duty"}  # what a Command's value is: volts, or a PWM duty in [-1, 1]
 FAULTS = {1: "watchdog", 2: "over-current", 3: "encoder", 4: "supply", 5: "host"}  # Fault.code and flag bits
@@ -80,13 +82,18 @@ def cobs_decode(data: bytes) -> bytes:
 @dataclass(frozen=True)
 class Hello:
     """The board's capabilities: sample rate (Hz), counts per revolution of each encoder channel, what a
-    command's value is (``"voltage"`` or ``"duty"``) and the supply voltage (V)."""
+    command's value is (``"voltage"`` or ``"duty"``) and the supply voltage (V); a board that runs the
+    controller also says the bytes of its reals, its code's id (``PL_CODE_ID``: the exported code beside its
+    parameters) and how many parameters it takes (:class:`Parameters`). 0 for a board without a controller."""
 
     rate_hz: int
     counts_per_rev: tuple[int, ...]
     input_kind: str = "voltage"
     supply_voltage: float = 24.0
     seq: int = 0
+    real_bytes: int = 0
+    code_id: int = 0
+    parameters: int = 0
     type = 1
 
 
@@ -177,13 +184,44 @@ class Report:
     type = 8
 
 
+@dataclass(frozen=True)
+class Parameters:
+    """Between runs, host → board: the controller's parameters from ``offset`` on, in the board's reals
+    (``real_bytes`` 4 or 8, as its HELLO says). The board takes them whole or not at all and says so
+    (:class:`Taken`); the runs that follow use them."""
+
+    offset: int
+    values: tuple[float, ...]
+    real_bytes: int = 4
+    seq: int = 0
+    type = 9
+
+
+@dataclass(frozen=True)
+class Taken:
+    """The board's answer to :class:`Parameters`: their offset, how many it took (0: none; it takes them only
+    between runs) and the CRC-16 of every parameter it now holds, as its reals' bytes."""
+
+    offset: int
+    count: int
+    crc: int
+    seq: int = 0
+    type = 10
+
+
+def parameter_bytes(values, real_bytes: int) -> bytes:
+    """``values`` as a board of ``real_bytes``-byte reals holds them, little-endian (what :class:`Taken`'s
+    CRC covers)."""
+    return struct.pack(f"<{len(values)}{'f' if real_bytes == 4 else 'd'}", *values)
+
+
 def _body(m) -> bytes:
     if isinstance(m, Hello):
         kind = {v: k for k, v in INPUT_KINDS.items()}.get(m.input_kind)
         if kind is None:
             raise ConfigError(f"Hello.input_kind = {m.input_kind!r}: must be one of {', '.join(INPUT_KINDS.values())}")
-        return struct.pack(f"<IBfB{len(m.counts_per_rev)}I", m.rate_hz, kind, m.supply_voltage, len(m.counts_per_rev),
-                           *m.counts_per_rev)
+        return struct.pack(f"<IBfB{len(m.counts_per_rev)}IBIH", m.rate_hz, kind, m.supply_voltage,
+                           len(m.counts_per_rev), *m.counts_per_rev, m.real_bytes, m.code_id, m.parameters)
     if isinstance(m, Measurement):
         return struct.pack(f"<IBH{len(m.counts)}i", m.timestamp_us, m.faults, m.accepted, *m.counts)
     if isinstance(m, Command):
@@ -199,8 +237,14 @@ def _body(m) -> bytes:
                            m.accepted, len(m.counts), len(m.outputs), *m.counts, *m.outputs, *m.estimate)
     if isinstance(m, Report):
         return REPORT.pack(m.samples, m.clock_hz, m.cycles_max, m.cycles_mean, m.stack_bytes, m.rejected)
+    if isinstance(m, Parameters):
+        if m.real_bytes not in (4, 8):
+            raise ConfigError(f"Parameters.real_bytes = {m.real_bytes!r}: must be 4 or 8")
+        return struct.pack("<HB", m.offset, m.real_bytes) + parameter_bytes(m.values, m.real_bytes)
+    if isinstance(m, Taken):
+        return struct.pack("<HHH", m.offset, m.count, m.crc)
     raise ConfigError(f"message {m!r}: not a protocol message (Hello, Measurement, Command, Fault, Stop, Sense, "
-                      "Telemetry, Report)")
+                      "Telemetry, Report, Parameters, Taken)")
 
 
 def encode(message) -> bytes:
@@ -231,10 +275,14 @@ def decode_packet(packet: bytes):
     try:
         if kind == 1:
             rate, input_kind, supply, n = struct.unpack_from("<IBfB", body)
-            counts = struct.unpack(f"<{n}I", body[10:])
+            counts = struct.unpack_from(f"<{n}I", body, 10)
             if input_kind not in INPUT_KINDS:
                 raise ValueError(f"input kind {input_kind}")
-            return Hello(rate, counts, INPUT_KINDS[input_kind], supply, seq)
+            tail = body[10 + 4 * n:]  # a board without a controller may end here
+            if len(tail) not in (0, HELLO_TAIL.size):
+                raise ValueError(f"hello body of {len(body)} bytes, not 10 + 4 per channel (+ 7)")
+            controller = HELLO_TAIL.unpack(tail) if tail else (0, 0, 0)
+            return Hello(rate, counts, INPUT_KINDS[input_kind], supply, seq, *controller)
         if kind == 2:
             if (len(body) - MEASUREMENT_HEAD.size) % 4:
                 raise ValueError(f"measurement body of {len(body)} bytes, not 7 + 4 per channel")
@@ -261,6 +309,14 @@ def decode_packet(packet: bytes):
             return Telemetry(ts, counts, values[:n], values[n:], faults, seq, accepted)
         if kind == 8:
             return Report(*REPORT.unpack(body), seq)
+        if kind == 9:
+            offset, width = struct.unpack_from("<HB", body)
+            if width not in (4, 8) or (len(body) - 3) % width:
+                raise ValueError(f"parameters body of {len(body)} bytes, not 3 + {width} per value")
+            values = struct.unpack_from(f"<{(len(body) - 3) // width}{'f' if width == 4 else 'd'}", body, 3)
+            return Parameters(offset, values, width, seq)
+        if kind == 10:
+            return Taken(*struct.unpack("<HHH", body), seq)
     except struct.error as e:
         raise ValueError(f"type {kind} with a body of {len(body)} bytes ({e})") from None
     raise ValueError(f"unknown message type {kind}")

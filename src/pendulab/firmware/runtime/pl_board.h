@@ -7,7 +7,9 @@
  *   PLB_ON_BOARD 0   an I/O board (one input): a MEASUREMENT per sample, the host's COMMAND applied at the next sample,
  *                    the held one when none came, zero volts and a latched FAULT after
  *                    PLB_WATCHDOG_SAMPLES samples without one.
- * A latched fault holds zero volts until the host's next HELLO (a new run) restarts the board. */
+ * A latched fault holds zero volts until the host's next HELLO (a new run) restarts the board.
+ * HELLO announces the controller's code (PL_CODE_ID) and its PL_NPARAM parameters: between runs the host
+ * may send new values for them (PARAMETERS), which the following runs use; a new run keeps them. */
 #ifndef PL_BOARD_H
 #define PL_BOARD_H
 
@@ -24,9 +26,6 @@
 #define PL_FAULT_HOST 5u
 
 typedef struct {
-    pl_controller controller;
-    pl_receiver rx;
-    uint16_t seq[PL_MSG_TYPES];  /* the next HELLO's and FAULT's numbers (a sample's is its k) */
     uint8_t started;             /* the host answered HELLO: samples are sent */
     uint8_t lockstep;            /* SENSE messages drive the samples (hardware in the loop) */
     uint8_t fault;               /* the latched fault's code, 0 if none */
@@ -39,6 +38,13 @@ typedef struct {
     float volts[PL_NU];          /* the voltages applied over the latest sample */
     uint32_t cycles_max;         /* the sample handler's cycles (pl_hal_cycles), most and in all */
     uint32_t cycles_sum;
+} pl_run;  /* what a run holds: all zero (echo PL_NONE) when the host's HELLO starts one */
+
+typedef struct {
+    pl_controller controller;    /* its parameters persist across runs: the host sets them between */
+    pl_receiver rx;
+    uint16_t seq[PL_MSG_TYPES];  /* the next HELLO's, FAULT's, ... numbers (a sample's is its k) */
+    pl_run run;
 } pl_board;
 
 void pl_board_init(pl_board *b);
@@ -48,7 +54,8 @@ void pl_board_safe(pl_board *b);
 void pl_board_hello(pl_board *b);
 int pl_board_started(const pl_board *b);
 /* One byte from the host: HELLO (re)starts a run, COMMAND is taken at the next sample, STOP ends the
- * run (answered by a REPORT: samples, cycles per sample, stack), SENSE runs a sample on its counts. */
+ * run (answered by a REPORT: samples, cycles per sample, stack), SENSE runs a sample on its counts,
+ * PARAMETERS (between runs, controller on board) sets controller parameters, answered by TAKEN. */
 void pl_board_receive(pl_board *b, uint8_t byte);
 /* The sample handler: counts (the encoders now) to the output and the message of the sample. */
 void pl_board_sample(pl_board *b, const long counts[PL_NY], uint32_t timestamp_us);

@@ -5,7 +5,11 @@
 
 uint16_t pl_crc16(const uint8_t *data, size_t n)
 {
-    uint16_t crc = 0xFFFFu;
+    return pl_crc16_update(0xFFFFu, data, n);
+}
+
+uint16_t pl_crc16_update(uint16_t crc, const uint8_t *data, size_t n)
+{
     size_t i;
     int bit;
     for (i = 0; i < n; i++) {
@@ -124,6 +128,14 @@ void pl_put_f32(uint8_t *at, float v)
     pl_put_u32(at, bits);
 }
 
+void pl_put_f64(uint8_t *at, double v)
+{
+    uint64_t bits;
+    memcpy(&bits, &v, sizeof bits);
+    pl_put_u32(at, (uint32_t)bits);
+    pl_put_u32(at + 4, (uint32_t)(bits >> 32));
+}
+
 uint16_t pl_get_u16(const uint8_t *at)
 {
     return (uint16_t)(at[0] | (at[1] << 8));
@@ -138,6 +150,14 @@ float pl_get_f32(const uint8_t *at)
 {
     uint32_t bits = pl_get_u32(at);
     float v;
+    memcpy(&v, &bits, sizeof v);
+    return v;
+}
+
+double pl_get_f64(const uint8_t *at)
+{
+    uint64_t bits = (uint64_t)pl_get_u32(at) | (uint64_t)pl_get_u32(at + 4) << 32;
+    double v;
     memcpy(&v, &bits, sizeof v);
     return v;
 }

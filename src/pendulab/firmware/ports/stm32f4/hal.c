@@ -146,7 +146,7 @@ int main(void)
         if (ticks != done) {  /* a sample is due */
             done = ticks;
             pl_hal_counts(counts);
-            if (pl_board_started(&board) && !board.lockstep)
+            if (pl_board_started(&board) && !board.run.lockstep)
                 pl_board_sample(&board, counts, pl_hal_micros());
             else if (done - announced >= PLB_RATE_HZ / 10u) {
                 pl_board_hello(&board);
