@@ -139,8 +139,8 @@ def test_decimated_records_keep_every_nth_sample_of_the_same_run():
     (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "banana"), ("banana", "tcp://HOST:PORT")),
     (("montecarlo", "furuta-montecarlo", "--n", "2", "--dask", "tcp://h:0"), ("tcp://h:0", "1 to 65535")),
     (("tune", "furuta-montecarlo", "--n", "0"), ("tune n", "0", ">= 1")),
-    (("tune", "furuta-montecarlo", "--iterations", "0"), ("tune iterations", ">= 2")),
-    (("tune", "furuta-montecarlo", "--iterations", "-1"), ("tune iterations", "-1")),
+    (("tune", "furuta-montecarlo", "--iterations", "0"), ("tune trials = 0", "--iterations", ">= 1")),
+    (("tune", "furuta-montecarlo", "--trials", "-1"), ("tune trials = -1", "--trials", ">= 1")),
     (("reproduce", "furuta-lqx"), ("furuta-lqx", "did you mean")),
 ])
 def test_command_line_errors_name_field_value_rule(tmp_path, args, words):

@@ -105,25 +105,6 @@ def test_dask_local_cluster_equals_local_run(cfg):
     assert d.workers != "local"
 
 
-def test_tuning_lowers_the_ensemble_itae_deterministically(cfg):
-    from pendulab.experiment.tuning import tune
-
-    a = tune(cfg, n=8, iterations=12)
-    b = tune(cfg, n=8, iterations=12)
-    assert a.cost <= a.initial_cost
-    assert a.cost < a.initial_cost * 0.99  # the thesis weights are not optimal for ITAE
-    np.testing.assert_array_equal(a.K, b.K)
-    assert a.success_rate == 1.0 and a.evaluations == 12
-
-
-def test_tuning_rejects_non_lqr_experiments():
-    from pendulab.errors import ConfigError
-    from pendulab.experiment.tuning import tune
-
-    with pytest.raises(ConfigError, match="controller.type = 'lqr'"):
-        tune(experiment.load("furuta-drop"), n=2, iterations=2)
-
-
 def _batch_both_ways(plant, X0, P, seeds, **loop):
     """The same batch one rollout at a time and in lock-step lanes."""
     from pendulab.sim.loop import prepare

@@ -576,47 +576,94 @@ def _sweep(ctx, cfg, spec, vary, out, dask, no_plots, overwrite, json_out):
 @app.command()
 def tune(
     ctx: typer.Context,
-    config: str = typer.Argument(..., help="Experiment TOML with an LQR controller; its [tune] table sets defaults."),
-    n: Optional[int] = typer.Option(None, "--n", help="Ensemble size per evaluation."),
-    iterations: Optional[int] = typer.Option(None, "--iterations", help="Cost evaluations (Nelder-Mead)."),
-    quantile: Optional[float] = typer.Option(None, "--quantile", help="Minimize this ITAE quantile instead of the mean."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Ensemble seed."),
-    out: Path = typer.Option(Path("out/tune"), "--out", help="Folder for tune.json and history.csv."),
+    config: str = typer.Argument(..., help="Experiment TOML file or shipped name; its [tune] table sets defaults."),
+    param: Optional[list[str]] = typer.Option(None, "--param", help="A tuned number, TABLE.KEY=LOW:HIGH[:log] "
+                                              "(e.g. swing_up.kE=10:1000:log, controller.Q[1]=1:1e4:log); repeat "
+                                              "for more. None: the LQR's diagonal Q and R."),
+    objective: Optional[str] = typer.Option(None, "--objective", help="success_rate (maximized), itae_mean, "
+                                            "itae_q90 or catch_time_q90 (any _qNN); default itae_mean."),
+    trials: Optional[int] = typer.Option(None, "--trials", "--iterations", help="Trials (ensemble evaluations); "
+                                         "default [tune] iterations, 60."),
+    n: Optional[int] = typer.Option(None, "--n", help="Ensemble size per trial."),
+    quantile: Optional[float] = typer.Option(None, "--quantile", help="Objective: this ITAE quantile "
+                                             "(--objective itae_qNN)."),
+    sampler: str = typer.Option("tpe", "--sampler", help="Optuna's tpe or cmaes."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Ensemble and search seed."),
+    out: Path = typer.Option(Path("out/tune"), "--out", help="Folder for tune.json, trials.csv, best.toml, "
+                             "tune.png."),
     dask: Optional[str] = typer.Option(None, "--dask", help="Dask scheduler tcp://HOST:PORT, or local:N."),
     overwrite: bool = OverwriteOpt,
     json_out: bool = JsonOpt,
 ):
-    """Search diagonal Q/R (log-space) minimizing the ensemble ITAE under the actuator limits."""
+    """Tune experiment parameters against the Monte Carlo ensemble (Optuna): every trial rebuilds the experiment
+    with its values and runs the same drawn plants. Ctrl-C stops after the trial in flight and writes the
+    finished trials (exit 130)."""
     from pendulab import experiment  # deferred: CLI start-up
     from pendulab.experiment import montecarlo as mc  # deferred: CLI start-up
-    from pendulab.experiment.tuning import tune as run_tune  # deferred: CLI start-up
-    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
-    from pendulab.sim.result import to_json  # deferred: CLI start-up
+    from pendulab.experiment.tuning import Param, tune as run_tune  # deferred: CLI start-up
 
+    if quantile is not None:
+        if objective is not None:
+            raise ConfigError("--quantile and --objective: give one (--quantile q is --objective itae_qNN)")
+        if not (np.isfinite(quantile) and 0 < quantile <= 1):
+            raise ConfigError(f"--quantile {quantile}: must be in (0, 1]")
+        objective = f"itae_q{round(100 * quantile)}"
+    params = [Param.parse(p) for p in param or []]
     cfg = experiment.load(config)
     with _output(ctx, out, overwrite) as folder:
         client = mc.connect(dask) if dask else None
         try:
-            with _progress("tuning", None) as say:  # the total comes with each update
-                res = run_tune(cfg, n=n, iterations=iterations, quantile=quantile, seed=seed, client=client,
-                               progress=say)
+            with _progress("tuning", trials or 0) as say:
+                res = run_tune(cfg, params, objective=objective, trials=trials, n=n, seed=seed, sampler=sampler,
+                               client=client, progress=say)
         finally:
             if client is not None:
                 client.close()
-        data = {"experiment": cfg.get("name"), **res.as_dict()}
-        atomic_write(folder.path / "tune.json", lambda f: f.write(to_json(data).encode()))
-        nx = len(data["Q_diag"])
-        header = ",".join(["evaluation", "cost"] + [f"log10_Q{i + 1}" for i in range(nx)]
-                          + [f"log10_R{j + 1}" for j in range(len(data["R_diag"]))])
-        atomic_write(folder.path / "history.csv", lambda f: np.savetxt(
-            f, np.array(res.history), delimiter=",", header=header, comments="", fmt="%.10g"))
-        folder.commit(cfg, {"experiment": cfg.get("name")})
+        files = _write_tuning(res, folder.path)
+        folder.commit(cfg, {"experiment": cfg.get("name"), "interrupted": res.interrupted})
+    data = res.as_dict()
     if json_out:
-        return _print_json(data)
-    console.print(f"cost {res.initial_cost:.5g} -> {res.cost:.5g} in {res.evaluations} evaluations "
-                  f"(success {100 * res.success_rate:.1f} %)")
-    console.print(f"Q = diag({', '.join(f'{v:.4g}' for v in data['Q_diag'])}), R = diag({', '.join(f'{v:.4g}' for v in data['R_diag'])})")
-    console.print(f"wrote {out / 'tune.json'} and {out / 'history.csv'}")
+        _print_json({"experiment": cfg.get("name"), **data, "files": [str(out / f.name) for f in files]})
+    else:
+        first = "" if res.initial is None else f"{res.initial.value:.5g} (the file's) -> "
+        console.print(f"{res.objective} {first}{res.best.value:.5g} in {len(res.trials)} trials (success "
+                      f"{100 * res.best.success_rate:.1f} %): " + ", ".join(f"{k} = {v:.5g}" for k, v in
+                                                                            res.best.values.items()),
+                      markup=False, highlight=False)
+        console.print(f"wrote {', '.join(f.name for f in files)} to {out}", markup=False, highlight=False)
+    if res.interrupted:
+        err_console.print(f"interrupted: {len(res.trials)} trials finished, written to {out}", markup=False,
+                          highlight=False)
+        raise typer.Exit(INTERRUPTED)
+
+
+def _write_tuning(res, folder: Path) -> list[Path]:
+    """tune.json, trials.csv, best.toml and tune.png of a tuning (and history.csv, the Q/R tuning's log10 weights
+    per evaluation, as earlier versions wrote it)."""
+    import csv  # deferred: CLI start-up
+    import io  # deferred: CLI start-up
+
+    import tomli_w  # deferred: CLI start-up
+
+    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
+    from pendulab.sim.result import to_json  # deferred: CLI start-up
+    from pendulab.viz.plots import plot_tuning  # deferred: CLI start-up
+
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(res.columns())
+    writer.writerows([f"{v:.10g}" if isinstance(v, float) else v for v in row] for row in res.rows())
+    files = [folder / "tune.json", folder / "trials.csv", folder / "best.toml"]
+    atomic_write(files[0], lambda f: f.write(to_json(res.as_dict()).encode()))
+    atomic_write(files[1], lambda f: f.write(text.getvalue().encode()))
+    atomic_write(files[2], lambda f: f.write(tomli_w.dumps(res.best_config).encode()))
+    if all(p.table == "controller" and p.key in ("Q", "R") and p.index is not None for p in res.params):
+        header = ["evaluation", "cost"] + [f"log10_{p.key}{p.index + 1}" for p in res.params]
+        history = [[t.number + 1, t.searched, *(np.log10(t.values[p.name]) for p in res.params)] for t in res.trials]
+        files.append(folder / "history.csv")
+        atomic_write(files[-1], lambda f: np.savetxt(f, np.array(history), delimiter=",", header=",".join(header),
+                                                     comments="", fmt="%.10g"))
+    return files + [plot_tuning(res, folder / "tune.png")]
 
 
 @app.command()

@@ -8,6 +8,7 @@ entries (``Block.schema``), merged in here.
 
 from __future__ import annotations
 
+from pendulab.errors import ConfigError, unknown_key_error
 from pendulab.estimation.model_observer import MODEL_AT, UNCERTAINTY_ORDERS
 from pendulab.io.config import FRACTION, NONNEGATIVE, NUMBER, POSITIVE, SEED, SPREAD, Key, Mapping, Rule, markdown, one_of
 from pendulab.params import GENERIC, declaration
@@ -172,8 +173,8 @@ TUNE = {
     "n": Key(int, "ensemble size of every evaluation", "", 32),
     "seed": Key(int, "seed of the ensemble (default: [montecarlo] seed)", rule=SEED),
     "spread": Key(NUMBER, "relative spread of the ensemble (default: [montecarlo] spread)"),
-    "iterations": Key(int, "cost evaluations of the Nelder–Mead search", "", 60),
-    "quantile": Key(NUMBER, "cost: this quantile of the ITAE instead of its mean, in (0, 1]"),
+    "iterations": Key(int, "trials of the search (ensemble evaluations)", "", 60),
+    "quantile": Key(NUMBER, "objective: this quantile of the ITAE instead of its mean, in (0, 1]"),
     "q_bounds": Key(list, "[low, high] of log10 of each Q entry", "", [-3.0, 6.0]),
     "r_bounds": Key(list, "[low, high] of log10 of each R entry", "", [-3.0, 3.0]),
 }
@@ -211,6 +212,25 @@ EXPERIMENT = {
     "montecarlo": Key(MONTECARLO, "defaults of `pendulab montecarlo`"),
     "tune": Key(TUNE, "defaults of `pendulab tune`"),
 }
+
+
+def entry(name: str, where: str) -> tuple[str, str, object]:
+    """``(table, key, type)`` of the experiment-file entry ``table.key``, or of a bare ``key`` when one table
+    alone has it; an unknown one is a ConfigError that starts with ``where`` and suggests the nearest."""
+    tables = {t: k.type for t, k in EXPERIMENT.items() if isinstance(k.type, dict)}
+    if "." in name:
+        table, key = name.split(".", 1)
+        if table not in tables:
+            raise unknown_key_error(ConfigError, where, table, list(tables))
+    else:
+        owners = [t for t, keys in tables.items() if name in keys]
+        if len(owners) != 1:
+            raise ConfigError(f"{where}: {name!r} is in " + (f"the tables {owners}: name one, e.g. "
+                              f"{owners[0]}.{name}" if owners else "no table of the experiment"))
+        table, key = owners[0], name
+    if key not in tables[table]:
+        raise unknown_key_error(ConfigError, f"{where} in [{table}]", key, list(tables[table]))
+    return table, key, tables[table][key].type
 
 
 FORMATS = ("experiment", "parameters", "mechanism")

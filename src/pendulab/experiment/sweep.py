@@ -16,9 +16,9 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pendulab.errors import ConfigError, unknown_key_error
+from pendulab.errors import ConfigError
 from pendulab.experiment import montecarlo as mc, runner
-from pendulab.experiment.schema import EXPERIMENT
+from pendulab.experiment.schema import EXPERIMENT, entry
 from pendulab.io.config import validate
 from pendulab.io.outputs import atomic_write
 from pendulab.sim.loop import prepare
@@ -42,20 +42,7 @@ def parse_vary(text: str) -> Vary:
     if "=" not in text:
         raise ConfigError(f"--vary {text!r}: must be KEY=VALUES, e.g. actuator.delay_samples=0:5")
     name, _, spec = text.partition("=")
-    tables = {t: k.type for t, k in EXPERIMENT.items() if isinstance(k.type, dict)}
-    if "." in name:
-        table, key = name.split(".", 1)
-        if table not in tables:
-            raise unknown_key_error(ConfigError, f"--vary {text!r}", table, list(tables))
-    else:
-        owners = [t for t, keys in tables.items() if name in keys]
-        if len(owners) != 1:
-            raise ConfigError(f"--vary {text!r}: {name!r} is in " + (f"the tables {owners}: name one, e.g. "
-                              f"{owners[0]}.{name}" if owners else "no table of the experiment"))
-        table, key = owners[0], name
-    if key not in tables[table]:
-        raise unknown_key_error(ConfigError, f"--vary {text!r} in [{table}]", key, list(tables[table]))
-    kind = tables[table][key].type
+    table, key, kind = entry(name, f"--vary {text!r}")
     return Vary(table, key, _values(spec, kind, f"--vary {text!r}"))
 
 

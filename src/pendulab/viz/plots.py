@@ -108,6 +108,39 @@ def plot_montecarlo(mc, folder, envelope: int = 40) -> list[Path]:
     return [_save(fig, folder / "montecarlo.png"), *paths]
 
 
+def plot_tuning(res, path) -> Path:
+    """``tune.png``: the objective of every trial and the best so far, then the objective against each tuned
+    parameter (a failed or invalid trial at the search's penalty)."""
+    plt = _pyplot()
+    k = len(res.params)
+    cols = min(k + 1, 4)
+    rows = -(-(k + 1) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), squeeze=False)
+    axes = axes.ravel()
+    value = np.array([t.searched for t in res.trials])
+    best = np.maximum.accumulate(value) if res.direction == "maximize" else np.minimum.accumulate(value)
+    axes[0].plot(value, "o", ms=3, color="tab:blue", label="trial")
+    axes[0].plot(best, "-", color="tab:red", label="best so far")
+    axes[0].set_xlabel("trial")
+    axes[0].set_ylabel(res.objective)
+    axes[0].legend(fontsize=7)
+    for ax, p in zip(axes[1:], res.params):
+        ax.plot([t.values[p.name] for t in res.trials], value, "o", ms=3, color="tab:blue")
+        ax.axvline(res.best.values[p.name], color="tab:red", lw=1)
+        ax.set_xscale("log" if p.log else "linear")
+        ax.set_xlabel(p.name)
+    for ax in axes[k + 1:]:
+        ax.set_visible(False)
+    for ax in axes[: k + 1]:
+        ax.grid(alpha=0.3)
+    if res.direction == "minimize" and np.all(value > 0) and value.max() > 100 * value.min():
+        for ax in axes[: k + 1]:
+            ax.set_yscale("log")
+    fig.suptitle(f"{res.best_config.get('name')}: {res.objective} over {res.n} plants, {res.sampler}", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
 def plot_validation(v, path, label: str = "model") -> Path:
     """Each channel of a record against the model's replay (``pendulab validate``), with the fit in the title."""
     plt = _pyplot()
