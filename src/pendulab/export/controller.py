@@ -318,6 +318,8 @@ def _info(loop, blocks, prog, fields, tunables, flops, experiment, real, prefix,
     const_double = sum(c[2] for c in prog.constants.values())
     const_float = sum(c[3] for c in prog.constants.values())
     enc = next((b for b in loop.blocks if b.key == "quantizer"), None)
+    if enc is not None and not np.all(enc.params.q > 0):
+        enc = None  # a channel no encoder reads (a cart's position): the board gives y itself, not counts
     sat = next((b for b in blocks if b.key == "saturation"), None)
     return {
         "experiment": experiment, "pendulab": __version__, "model": plant.reference,
