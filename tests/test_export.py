@@ -20,7 +20,8 @@ from pendulab.sim.loop import prepare
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="needs gcc to compile the exported C (CI has it)")
 FAST = ["furuta-lqr"]  # cheap to run
-IN_LOOP = ["furuta-swingup", "fivebar-compound-lqr-observer", "fivebar-spherical-pfl-observer"]  # + SIL, slow job
+IN_LOOP = ["furuta-swingup", "cartpole-swingup", "reaction-wheel-swingup", "fivebar-compound-lqr-observer",
+           "fivebar-spherical-pfl-observer"]  # + SIL, slow job
 BOARD_ONLY = ["furuta-montecarlo", "fivebar-compound-pfl-observer", "fivebar-compound-pfl-observer-calm",
               "fivebar-spherical-lqr-observer", "qube-servo2-lqr", "reaction-wheel-lqr"]  # slow job
 SLOW = ["furuta-observer"] + IN_LOOP + BOARD_ONLY

@@ -133,3 +133,54 @@ def test_region_of_attraction_sees_the_saturation_however_the_file_gives_it():
     symmetric = rho({"limit": 24.0})
     assert rho({"u_min": -24.0, "u_max": 24.0}) == symmetric
     assert rho({}) != symmetric  # the saturation does move the estimate: the check above can fail
+
+
+def test_the_pendulums_own_energy_is_the_textbook_one():
+    """swing_up.energy = 'pendulum' regulates ½ (Ip + mp l²) θ̇² + mp g l cos θ on the cart-pole (θ = 0 upright):
+    the pole's energy with the cart held still, whatever the cart does."""
+    run = experiment.build("cartpole-swingup")
+    swing, plant = run.controller.swing, run.sim_plant
+    v = plant.params.values
+    rng = np.random.default_rng(3)
+    for x in rng.normal(0, 2, (20, 4)):
+        textbook = 0.5 * (v["Ip"] + v["mp"] * v["l"] ** 2) * x[3] ** 2 + v["mp"] * v["g"] * v["l"] * np.cos(x[1])
+        assert swing.energy(plant, x) == pytest.approx(textbook, rel=1e-12, abs=1e-14)
+    assert swing.E0 == pytest.approx(v["mp"] * v["g"] * v["l"], rel=1e-14)
+    cfg = experiment.load("reaction-wheel-swingup")
+    cfg["swing_up"]["actuated"] = "psi"
+    with pytest.raises(DesignError, match=r"swing-up joint 'psi': must be one of \['theta', 'phi'\]"):
+        experiment.build(cfg)
+    cfg["swing_up"].pop("actuated")
+    cfg["swing_up"]["energy"] = "unactuated"
+    with pytest.raises(DesignError, match="defines no arm inertia to leave out of its energy"):
+        experiment.build(cfg)
+
+
+def test_leaving_the_state_limit_fails_a_monte_carlo_rollout():
+    """The ensemble's success test takes [expect]'s state limit: a cart that leaves a 0.5 m rail has failed,
+    however well it catches."""
+    from pendulab.experiment import montecarlo as mc
+
+    cfg = experiment.load("cartpole-swingup")
+    ok = mc.run(cfg, mc.spec_from_config(cfg, n=4))
+    cfg["expect"]["bound_below"] = 0.5
+    tight = mc.run(cfg, mc.spec_from_config(cfg, n=4))
+    assert ok.summary()["success_rate"] == 1.0 and tight.summary()["success_rate"] == 0.0
+    assert np.all(tight.column("peak_bound") > 0.5) and np.array_equal(ok.column("itae"), tight.column("itae"))
+
+
+@pytest.mark.slow  # 100 plants of 10 s each, twice
+@pytest.mark.parametrize("name", ["cartpole-swingup", "reaction-wheel-swingup"])
+def test_a_shipped_swing_up_catches_in_nine_of_ten_perturbed_plants(name):
+    """Issue 32: from hanging at rest, caught inside the region of attraction, within the input and state
+    limits, in >= 90 % of 100 plants drawn ±20 % (masses, inertias, friction), on the file's [montecarlo]
+    seed; the gains were chosen (or tuned) on another seed."""
+    from pendulab.experiment import montecarlo as mc
+
+    cfg = experiment.load(name)
+    spec = mc.spec_from_config(cfg)
+    assert (spec.n, spec.spread, spec.seed) == (100, 0.2, 11) and "N m s/rad" in spec.vary
+    assert "seed 0" in cfg["description"] or "not tuned on the Monte Carlo seed" in cfg["description"]
+    res = mc.run(cfg, spec)
+    assert res.summary()["success_rate"] >= 0.9
+    assert np.all(res.column("peak_input") <= cfg["actuator"]["limit"] + 1e-9)

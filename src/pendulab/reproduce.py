@@ -38,6 +38,7 @@ from pendulab.version import __version__
 from pendulab.viz.animation import frames_of, write_html
 from pendulab.viz.plots import (
     plot_friction_fit,
+    plot_montecarlo,
     plot_motor,
     plot_poles,
     plot_result,
@@ -294,6 +295,28 @@ def _swingup_rows(rep: Report, run, out: Path) -> None:
     rep.notes = "None of the theses swung the pendulum up: there is no published number to compare."
 
 
+def _swingup_ensemble_rows(rep: Report, run, out: Path) -> None:
+    """A swing-up's run, then its Monte Carlo (the file's [montecarlo]: plants drawn around the nominal one, a
+    state limit left or no catch a failure): the success rate, the catch time's distribution, the worst cases."""
+    from pendulab.experiment import montecarlo as mc  # deferred: only these cases run an ensemble
+
+    _swingup_rows(rep, run, out)
+    cfg = experiment.load(run.name)
+    res = mc.run(cfg, mc.spec_from_config(cfg))
+    s = res.summary()
+    catch = res.column("settling_time")[res.column("success") > 0.5]
+    rep.numbers[f"success over {s['completed']} plants ±{100 * s['spread']:.0f} % (seed {s['seed']})"] = \
+        s["success_rate"]
+    if catch.size:
+        for q in (50, 90, 100):
+            rep.numbers[f"catch time into ±1°, {'max' if q == 100 else f'{q}th percentile'} (s)"] = \
+                float(np.percentile(catch, q))
+    rep.numbers["worst cases (sample: catch time s, peak bound)"] = "; ".join(
+        f"{int(i)}: {res.values[int(np.flatnonzero(res.index == i)[0]), 2]:.3g}, "
+        f"{res.values[int(np.flatnonzero(res.index == i)[0]), -1]:.3g}" for i in res.worst_indices())
+    rep.figures += plot_montecarlo(res, out, envelope=20)
+
+
 CASES = {
     "furuta-drop": ("furuta-drop", None),
     "furuta-observer": ("furuta-observer", _furuta_observer_rows),
@@ -314,6 +337,8 @@ CASES = {
     "fivebar-compound-pfl-observer-calm": ("fivebar-compound-pfl-observer-calm", _loop_observer_rows),
     "fivebar-compound-pfl-observer": ("fivebar-compound-pfl-observer", _loop_observer_rows),
     "furuta-swingup": ("furuta-swingup", _swingup_rows),
+    "cartpole-swingup": ("cartpole-swingup", _swingup_ensemble_rows),
+    "reaction-wheel-swingup": ("reaction-wheel-swingup", _swingup_ensemble_rows),
 }
 
 

@@ -49,6 +49,7 @@ class EnergySwingUp:
     pendulum: int
     pfl: bool = False  # True: the command is an arm acceleration realized by collocated PFL
     Ja: float = 0.0  # the arm's own inertia about its axis (kg m²), excluded from E
+    energy_of: str = "unactuated"  # or "pendulum": E of the pendulum alone, the actuated joints held still
 
     def cyclic(self, nx: int) -> np.ndarray:
         """1 on the actuated positions: the dynamics do not depend on them (the Furuta arm angle)."""
@@ -57,9 +58,16 @@ class EnergySwingUp:
         return c
 
     def energy(self, plant, x) -> float:
-        """The energy the law regulates: ``plant``'s energy less the arm's own kinetic energy (J)."""
+        """The energy the law regulates (J): ``plant``'s energy less the arm's own kinetic energy
+        (``energy_of = "unactuated"``), or the pendulum's alone, ``½ M_pp q̇_p² + V(q)`` with ``M_pp`` its
+        inertia at ``q`` (``"pendulum"``, Åström & Furuta's: no kinetic energy of the actuated joints' motion,
+        nor of its coupling to the pendulum's)."""
         x = np.asarray(x, float)
         nq = plant.nx // 2
+        if self.energy_of == "pendulum":
+            rest = np.concatenate([x[:nq], np.zeros(x.size - nq)])
+            M = plant.compiled.mass(x, plant.p)
+            return plant.energy(rest) + 0.5 * M[self.pendulum, self.pendulum] * x[nq + self.pendulum] ** 2
         return plant.energy(x) - 0.5 * self.Ja * float(np.sum(x[nq + self.actuated] ** 2))
 
     def params(self) -> np.ndarray:
@@ -68,18 +76,22 @@ class EnergySwingUp:
 
     def as_dict(self) -> dict:
         return {"kE": self.kE, "E0": self.E0, "limit": self.a_max, "kp": self.kp, "kd": self.kd, "pfl": self.pfl,
-                "Ja": self.Ja}
+                "Ja": self.Ja, "energy": self.energy_of}
 
 
 def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: float = 0.0, at: str = "upright",
                     actuated=None, pendulum: str | None = None, pfl: bool = False,
-                    arm_inertia: float | None = None) -> EnergySwingUp:
+                    arm_inertia: float | None = None, energy: str = "unactuated") -> EnergySwingUp:
     """Swing-up for ``plant``: the ``actuated`` positions (a name or a list; default the first)
     pump the energy of the ``pendulum`` joint (default: the second position, or the first
     unactuated one).
 
-    ``arm_inertia`` defaults to the system's own (``System.arm_inertia(params)``, Furuta:
-    ``m1 lc1² + Iyy1 + Jm``)."""
+    ``energy``: what the law regulates to the upright's (:meth:`EnergySwingUp.energy`): ``"unactuated"``, the
+    model's energy less the arm's own kinetic energy, with ``arm_inertia`` defaulting to the system's own
+    (``System.arm_inertia(params)``, Furuta: ``m1 lc1² + Iyy1 + Jm``); or ``"pendulum"``, the pendulum's
+    alone, which needs no arm inertia (a cart, a wheel)."""
+    if energy not in ("unactuated", "pendulum"):
+        raise DesignError(f"swing_up.energy = {energy!r}: must be 'unactuated' or 'pendulum'")
     if not hasattr(plant, "compiled") or plant.nx != 2 * len(plant.output_names):
         raise DesignError(f"energy swing-up needs a mechanical model with state [q, q̇]: {plant.name} does not qualify")
     names = list(plant.output_names)
@@ -96,14 +108,15 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
     for field_name, value in (("kp", kp), ("kd", kd)):
         if not value >= 0:
             raise DesignError(f"swing-up {field_name} = {value!r}: must be >= 0")
-    if arm_inertia is None:
+    if arm_inertia is None and energy == "unactuated":
         rule = getattr(plant.model.system, "arm_inertia", None)
         if rule is None:
-            raise DesignError(f"energy swing-up: pass arm_inertia (kg m²); {plant.name} does not define one")
+            raise DesignError(f"energy swing-up: {plant.name} defines no arm inertia to leave out of its energy; "
+                              "regulate the pendulum's own (swing_up.energy = 'pendulum')")
         arm_inertia = rule(plant.params.values)
     x_up, _ = plant.equilibrium(at)
     return EnergySwingUp(np.asarray(plant.p, float), float(kE), plant.energy(x_up), float(a_max), float(kp),
-                         float(kd), np.array(act, np.int64), int(pend), bool(pfl), float(arm_inertia))
+                         float(kd), np.array(act, np.int64), int(pend), bool(pfl), float(arm_inertia or 0.0), energy)
 
 
 @dataclass(frozen=True)

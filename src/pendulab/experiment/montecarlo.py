@@ -49,21 +49,27 @@ class MonteCarloSpec:
     band: float = float(np.deg2rad(1.0))
     worst: int = 3
     chunk: int = 250
+    bound_channel: str | None = None  # a state limit (a rail, a cable): success needs |x| <= bound throughout
+    bound: float = float("inf")
 
     def metric(self, setup) -> BatchMetric:
         channel = self.channel or setup.plant.output_names[-1]
         settle = self.settle_from if self.settle_from is not None else setup.loop["duration"] / 2
-        return BatchMetric(channel, self.threshold, settle, self.band)
+        bounded = self.bound_channel or (setup.plant.output_names[0] if np.isfinite(self.bound) else None)
+        return BatchMetric(channel, self.threshold, settle, self.band, bounded, self.bound)
 
 
 def spec_from_config(cfg: dict, **overrides) -> MonteCarloSpec:
-    """Spec from the experiment's ``[montecarlo]`` table, with CLI overrides (None = keep)."""
+    """Spec from the experiment's ``[montecarlo]`` table, with CLI overrides (None = keep); the state limit of
+    ``[expect]`` (``bound_channel``, ``bound_below``: a rail, a cable) fails a rollout that leaves it."""
     mc = dict(cfg.get("montecarlo", {}))
+    expect = cfg.get("expect", {})
     vals = {
         "n": mc.get("n", 100), "seed": mc.get("seed", 0), "spread": mc.get("spread", 0.2),
         "vary": tuple(mc.get("vary", INERTIAL)), "channel": mc.get("channel"),
         "threshold": float(np.deg2rad(mc.get("threshold_deg", 2.0))), "settle_from": mc.get("settle_from"),
         "band": float(np.deg2rad(mc.get("band_deg", 1.0))), "worst": mc.get("worst", 3), "chunk": mc.get("chunk", 250),
+        "bound_channel": expect.get("bound_channel"), "bound": float(expect.get("bound_below", np.inf)),
     }
     vals.update({k: v for k, v in overrides.items() if v is not None})
     for name, least in (("n", 1), ("seed", 0), ("worst", 0), ("chunk", 1)):

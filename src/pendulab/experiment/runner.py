@@ -403,7 +403,9 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
     if missing:
         raise ConfigError(f"swing_up needs {', '.join(missing)}")
     swing = energy_swing_up(plant, kE=float(su["kE"]), limit=float(su["limit"]), kp=float(su.get("kp", 0.0)),
-                            kd=float(su.get("kd", 0.0)), pfl=su.get("pfl", False))
+                            kd=float(su.get("kd", 0.0)), pfl=su.get("pfl", False),
+                            energy=su.get("energy", "unactuated"), actuated=su.get("actuated"),
+                            pendulum=su.get("pendulum"))
     roa = None
     if "rho" in su:
         rho = float(su["rho"])

@@ -111,6 +111,11 @@ SWING_UP = {
     "kp": Key(NUMBER, "arm-centring proportional gain", "", 0.0, rule=NONNEGATIVE),
     "kd": Key(NUMBER, "arm-centring derivative gain", "", 0.0, rule=NONNEGATIVE),
     "pfl": Key(bool, "pump energy through partial feedback linearization", "", False),
+    "actuated": Key((str, list), "the joint(s) that pump (default: the first position)"),
+    "pendulum": Key(str, "the joint whose energy is pumped (default: the first position not actuated)"),
+    "energy": Key(str, "what the law regulates: 'unactuated' (the model's energy less the arm's own kinetic "
+                  "energy) or 'pendulum' (the pendulum's alone, the actuated joints held still: a cart, a wheel)",
+                  "", "unactuated", rule=one_of("unactuated", "pendulum")),
     "rho": Key(NUMBER, "hand-over level of the LQR's Lyapunov function x'Sx (default: estimated region of "
                "attraction)", rule=POSITIVE),
     "hysteresis": Key(NUMBER, "the supervisor hands back when x'Sx exceeds hysteresis·rho", "", 2.0,

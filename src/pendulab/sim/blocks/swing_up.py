@@ -34,6 +34,7 @@ class SwingUpParams(typing.NamedTuple):
     su: np.ndarray  # the law's numbers [kE, E0, v_max, kp, kd] (pendulab.control.swingup.EnergySwingUp.params)
     pfl: bool  # the law commands actuated accelerations, realized by collocated PFL (else the input itself)
     Ja: float  # the arm's own inertia about its axis (kg m²), left out of the energy
+    own: bool  # the pendulum's own energy (the actuated joints held still) instead
     act: IntArray  # actuated joints
     pend: int  # the pendulum joint
 
@@ -44,24 +45,31 @@ class SwingUpState(typing.NamedTuple):
     xa: np.ndarray  # scratch: the fed-back state
     va: np.ndarray  # scratch: the pumping command
     Ms: np.ndarray  # scratch: mass matrix (NQ × NQ)
+    xq: np.ndarray  # scratch: the fed-back positions at rest
 
 
 @kernel(inline=False)
-def energy_pumping(x, pc, su, Ja, act, pend, Mb, v):
+def energy_pumping(x, pc, su, Ja, own, act, pend, Mb, xq, v):
     """Actuated command ``v`` of energy swing-up (Åström & Furuta 2000) at state ``x``.
 
     ``su = [kE, E0, v_max, kp, kd]``: ``E`` is the energy of the unactuated bodies,
-    the model's energy less the actuated link's own kinetic energy ``½ Ja q̇_act²``; with
+    the model's energy less the actuated link's own kinetic energy ``½ Ja q̇_act²`` (``own``: the
+    pendulum's alone, ``½ M_pp q̇_p² + V(q)``, ``xq`` the positions at rest); with
     ``b = M[pend, act]`` their inertial coupling, ``dE/dt = −b q̇_pend q̈_act`` up to Coriolis
     terms, so ``v = sat_{v_max}(kE (E − E0) sign(b q̇_pend) − kp q_act − kd q̇_act)`` drives E
     to E0 while the arm terms keep ``q_act`` bounded; ``sign(0) = +1`` starts it from rest.
     """
     nq = NX // 2
-    E = energy(x, pc)
     mass(x, pc, Mb)
-    for a in range(act.size):
-        j = act[a]
-        E -= 0.5 * Ja * x[nq + j] ** 2
+    if own:
+        for i in range(NX):
+            xq[i] = x[i] if i < nq else 0.0
+        E = energy(xq, pc) + 0.5 * Mb[pend, pend] * x[nq + pend] ** 2
+    else:
+        E = energy(x, pc)
+        for a in range(act.size):
+            j = act[a]
+            E -= 0.5 * Ja * x[nq + j] ** 2
     for a in range(act.size):
         j = act[a]
         c = Mb[pend, j] * x[nq + pend]
@@ -110,7 +118,7 @@ def swing_up_command(P, Z, L, pc, x, xh, gh, v):
     if Z.mode[0] == 0.0:
         for i in range(NX):
             Z.xa[i] = xh[i] if L.feedback_estimate else x[i]
-        energy_pumping(Z.xa, pc, P.su, P.Ja, P.act, P.pend, Z.Ms, Z.va)
+        energy_pumping(Z.xa, pc, P.su, P.Ja, P.own, P.act, P.pend, Z.Ms, Z.xq, Z.va)
         if P.pfl:  # the law commands the actuated accelerations: realize them by collocated PFL
             pfl_input(Z.xa, Z.va, pc, P.act, gh, v)
         else:  # the law is the input itself (e.g. volts), about the operating-point input
@@ -137,12 +145,12 @@ class SwingUp(Block):
             raise ConfigError(f"supervisor P is {controller.P.shape}: {ctx.plant.name} has {ctx.nx} states")
         sw = controller.swing
         params = record(SwingUpParams, P=controller.P, rho_in=controller.rho_in, rho_out=controller.rho_out,
-                        wrap=controller.wrap, cyclic=controller.cyclic, su=sw.params(), pfl=sw.pfl, Ja=sw.Ja, act=sw.actuated,
+                        wrap=controller.wrap, cyclic=controller.cyclic, su=sw.params(), pfl=sw.pfl, Ja=sw.Ja, own=sw.energy_of == "pendulum", act=sw.actuated,
                         pend=sw.pendulum)
         ctx.notes.setdefault("pc", sw.p)  # the swing-up's model (the nominal one), unless the balance has its own
         ctx.notes["wrap"] = np.asarray(controller.wrap, float)
         state = SwingUpState(np.zeros(1), np.zeros(ctx.nx), np.zeros(ctx.nx), np.zeros(sw.actuated.size),
-                             np.zeros((ctx.nq, ctx.nq)))
+                             np.zeros((ctx.nq, ctx.nq)), np.zeros(ctx.nx))
         return cls(params, state=state, meta={"supervisor": controller.as_dict()})
 
     def ref_start(self):
@@ -169,8 +177,13 @@ class SwingUp(Block):
         P, plant = self.params, s.plant
         su, act, n = P.su, P.act, s.x_ref.size
         xa = s.xh.copy() if s.L.feedback_estimate else s.x[:n].copy()
-        E = plant.compiled.energy(xa, s.pc) - 0.5 * P.Ja * np.sum(xa[n // 2 + act] ** 2)
-        b = plant.compiled.mass(xa, s.pc)[P.pend, act] * xa[n // 2 + P.pend]
+        M = plant.compiled.mass(xa, s.pc)
+        if P.own:
+            E = plant.compiled.energy(np.where(np.arange(n) < n // 2, xa, 0.0), s.pc) + \
+                0.5 * M[P.pend, P.pend] * xa[n // 2 + P.pend] ** 2
+        else:
+            E = plant.compiled.energy(xa, s.pc) - 0.5 * P.Ja * np.sum(xa[n // 2 + act] ** 2)
+        b = M[P.pend, act] * xa[n // 2 + P.pend]
         cmd = su[0] * (E - su[1]) * np.where(b >= 0, 1.0, -1.0) - su[3] * xa[act] - su[4] * xa[n // 2 + act]
         cmd = np.clip(cmd, -su[2], su[2])
         s.v[:] = pfl_reference(plant, xa, cmd, s.pc, act, s.gh) if P.pfl else s.L.u_ref + cmd
