@@ -184,3 +184,21 @@ def test_a_shipped_swing_up_catches_in_nine_of_ten_perturbed_plants(name):
     res = mc.run(cfg, spec)
     assert res.summary()["success_rate"] >= 0.9
     assert np.all(res.column("peak_input") <= cfg["actuator"]["limit"] + 1e-9)
+
+
+def test_the_supervisor_re_anchors_only_what_the_dynamics_ignore():
+    """The hand-over leaves out, and the balance re-anchors, the actuated positions the dynamics do not depend
+    on: the Furuta arm, the cart, the wheel; never the acrobot's elbow, which gravity and inertia feel. With
+    energy = 'total' the law regulates the model's energy (Spong's, for two swinging links)."""
+    for name, cyclic in (("furuta-swingup", [1, 0, 0, 0]), ("cartpole-swingup", [1, 0, 0, 0]),
+                         ("reaction-wheel-swingup", [0, 1, 0, 0])):
+        assert experiment.build(name).controller.cyclic.tolist() == cyclic
+    from pendulab.systems import resolve
+
+    acrobot = resolve("acrobot", "spong1995")
+    swing = energy_swing_up(acrobot, kE=1.0, limit=10.0, actuated="q2", pendulum="q1", energy="total", pfl=True)
+    assert swing.cyclic(4).tolist() == [0, 0, 0, 0] and swing.Ja == 0.0
+    x = np.array([0.3, -0.2, 1.0, 2.0])
+    assert swing.energy(acrobot, x) == acrobot.energy(x)
+    with pytest.raises(DesignError, match="swing_up.energy = 'kinetic': must be one of 'unactuated', 'pendulum'"):
+        energy_swing_up(acrobot, kE=1.0, limit=10.0, actuated="q2", energy="kinetic")

@@ -19,7 +19,8 @@ def blocks(page: str) -> list[str]:
                                   pytest.param("blocks.md", marks=pytest.mark.slow), "firmware.md",
                                   pytest.param("board.md", marks=pytest.mark.slow),
                                   "cartpole.md",
-                                  "acrobot.md", "pendubot.md", "reaction-wheel.md", "qube-servo2.md"])
+                                  "acrobot.md", "pendubot.md", "reaction-wheel.md",
+                                  pytest.param("qube-servo2.md", marks=pytest.mark.slow)])
 def test_tutorial_runs(page, tmp_path, monkeypatch):
     if page in ("firmware.md", "board.md") and shutil.which("gcc") is None:
         pytest.skip("the firmware tutorial compiles C: it needs gcc (CI has it)")

@@ -49,12 +49,14 @@ class EnergySwingUp:
     pendulum: int
     pfl: bool = False  # True: the command is an arm acceleration realized by collocated PFL
     Ja: float = 0.0  # the arm's own inertia about its axis (kg m²), excluded from E
-    energy_of: str = "unactuated"  # or "pendulum": E of the pendulum alone, the actuated joints held still
+    energy_of: str = "unactuated"  # "pendulum": E of the pendulum alone, the actuated joints held still; "total"
+    free: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # actuated joints the dynamics ignore
 
     def cyclic(self, nx: int) -> np.ndarray:
-        """1 on the actuated positions: the dynamics do not depend on them (the Furuta arm angle)."""
+        """1 on the actuated positions the dynamics do not depend on (the Furuta arm angle, a cart's position, a
+        wheel's angle): the balancing loop takes over wherever they are."""
         c = np.zeros(nx)
-        c[self.actuated] = 1.0
+        c[self.free] = 1.0
         return c
 
     def energy(self, plant, x) -> float:
@@ -88,10 +90,11 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
 
     ``energy``: what the law regulates to the upright's (:meth:`EnergySwingUp.energy`): ``"unactuated"``, the
     model's energy less the arm's own kinetic energy, with ``arm_inertia`` defaulting to the system's own
-    (``System.arm_inertia(params)``, Furuta: ``m1 lc1² + Iyy1 + Jm``); or ``"pendulum"``, the pendulum's
-    alone, which needs no arm inertia (a cart, a wheel)."""
-    if energy not in ("unactuated", "pendulum"):
-        raise DesignError(f"swing_up.energy = {energy!r}: must be 'unactuated' or 'pendulum'")
+    (``System.arm_inertia(params)``, Furuta: ``m1 lc1² + Iyy1 + Jm``); ``"pendulum"``, the pendulum's alone,
+    which needs no arm inertia (a cart, a wheel); or ``"total"``, the model's energy (Spong's, for two links
+    that both swing: the acrobot, the pendubot)."""
+    if energy not in ENERGIES:
+        raise DesignError(f"swing_up.energy = {energy!r}: must be one of {', '.join(map(repr, ENERGIES))}")
     if not hasattr(plant, "compiled") or plant.nx != 2 * len(plant.output_names):
         raise DesignError(f"energy swing-up needs a mechanical model with state [q, q̇]: {plant.name} does not qualify")
     names = list(plant.output_names)
@@ -108,6 +111,8 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
     for field_name, value in (("kp", kp), ("kd", kd)):
         if not value >= 0:
             raise DesignError(f"swing-up {field_name} = {value!r}: must be >= 0")
+    if energy == "total":
+        arm_inertia = 0.0
     if arm_inertia is None and energy == "unactuated":
         rule = getattr(plant.model.system, "arm_inertia", None)
         if rule is None:
@@ -116,7 +121,25 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
         arm_inertia = rule(plant.params.values)
     x_up, _ = plant.equilibrium(at)
     return EnergySwingUp(np.asarray(plant.p, float), float(kE), plant.energy(x_up), float(a_max), float(kp),
-                         float(kd), np.array(act, np.int64), int(pend), bool(pfl), float(arm_inertia or 0.0), energy)
+                         float(kd), np.array(act, np.int64), int(pend), bool(pfl), float(arm_inertia or 0.0), energy,
+                         np.array([j for j in act if _ignored(plant, j)], np.int64))
+
+
+ENERGIES = ("unactuated", "pendulum", "total")
+
+
+def _ignored(plant, j: int, tries: int = 8) -> bool:
+    """Whether ``plant``'s dynamics do not depend on position ``j``: its state derivative, at states drawn
+    about hanging with random inputs, does not change when ``q_j`` moves by a radian (a metre)."""
+    rng = np.random.default_rng(0)
+    for _ in range(tries):
+        x, u = rng.normal(0.0, 1.0, plant.nx), rng.normal(0.0, 1.0, plant.nu)
+        moved = x.copy()
+        moved[j] += 1.0
+        a, b = plant.rhs(x, u), plant.rhs(moved, u)
+        if not np.allclose(a, b, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(a).max())):
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -149,9 +172,9 @@ def supervisor(swing: EnergySwingUp, balance, rho: float, *, hysteresis: float =
                cyclic=None, roa=None) -> Supervisor:
     """Hand over at ``dᵀ P d < rho`` (``P`` default: the balancing LQR's Riccati solution).
 
-    ``wrap`` default: 2π on every position; ``cyclic`` default: the actuated position (the
-    Furuta arm angle: the dynamics do not depend on it, so the balancing loop takes over
-    wherever the arm is and holds it there).
+    ``wrap`` default: 2π on every position; ``cyclic`` default: the actuated positions the dynamics do not
+    depend on (:meth:`EnergySwingUp.cyclic`: the Furuta arm angle, so the balancing loop takes over wherever
+    the arm is and holds it there).
     """
     P = getattr(balance, "S", None) if P is None else np.asarray(P, float)
     if P is None:

@@ -114,8 +114,9 @@ SWING_UP = {
     "actuated": Key((str, list), "the joint(s) that pump (default: the first position)"),
     "pendulum": Key(str, "the joint whose energy is pumped (default: the first position not actuated)"),
     "energy": Key(str, "what the law regulates: 'unactuated' (the model's energy less the arm's own kinetic "
-                  "energy) or 'pendulum' (the pendulum's alone, the actuated joints held still: a cart, a wheel)",
-                  "", "unactuated", rule=one_of("unactuated", "pendulum")),
+                  "energy), 'pendulum' (the pendulum's alone, the actuated joints held still: a cart, a wheel) or "
+                  "'total' (the model's: an acrobot, a pendubot)", "", "unactuated",
+                  rule=one_of("unactuated", "pendulum", "total")),
     "rho": Key(NUMBER, "hand-over level of the LQR's Lyapunov function x'Sx (default: estimated region of "
                "attraction)", rule=POSITIVE),
     "hysteresis": Key(NUMBER, "the supervisor hands back when x'Sx exceeds hysteresis·rho", "", 2.0,
