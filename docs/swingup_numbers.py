@@ -42,23 +42,31 @@ def roa_table() -> str:
     return "\n".join(rows)
 
 
+HAND_TUNED = {"kE": 50.0, "limit": 16.0, "kp": 4.0, "kd": 0.3}  # the gains before `pendulab tune` found the file's
+
+
 def robustness_table(n: int = 200, seed: int = 7) -> str:
+    """The shipped gains and the hand-tuned ones they replaced, on the same drawn plants."""
     from pendulab.experiment.montecarlo import MonteCarloSpec, drawn_plants
     from pendulab.sim.batch import BatchMetric, simulate_batch
 
-    built = setup()
-    spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
-    plant = built.plant
-    P, _, _ = drawn_plants(built, spec, range(n))
-    metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
-    res = simulate_batch(plant, np.zeros((n, 4)), metric=metric, params=P, **built.loop)
-    st = res.column("settling_time")
-    ok = res.success
-    return "\n".join(["| draws | success | median time into ±1° (s) | 90th percentile (s) | peak ∣V∣ (V) | peak ∣q1∣ (rad) |",
-                      "|---|---|---|---|---|---|",
-                      f"| {n} (±20 %, seed {seed}) | {100 * ok.mean():.1f} % | {np.median(st[ok]):.3g} | "
-                      f"{np.percentile(st[ok], 90):.3g} | {res.column('peak_input').max():.3g} | "
-                      f"{res.column('peak_bound').max():.3g} |"])
+    rows = ["| gains | draws | success | median time into ±1° (s) | 90th percentile (s) | peak ∣V∣ (V) | "
+            "peak ∣q1∣ (rad) |", "|---|---|---|---|---|---|---|"]
+    for label, gains in (("shipped (pendulab tune)", None), ("hand-tuned, before", HAND_TUNED)):
+        cfg = experiment.load("furuta-swingup")
+        cfg["swing_up"].update(gains or {})
+        built = setup() if gains is None else experiment.build(cfg)
+        su = built.controller.swing
+        spec = MonteCarloSpec(n=n, seed=seed, spread=0.2)
+        P, _, _ = drawn_plants(built, spec, range(n))
+        metric = BatchMetric("q2", threshold=np.deg2rad(2.0), settle_from=10.0, bound_channel="q1", bound=np.pi)
+        res = simulate_batch(built.plant, np.zeros((n, 4)), metric=metric, params=P, **built.loop)
+        st = res.column("settling_time")
+        ok = res.success
+        rows.append(f"| {label}: kE {su.kE:g}, limit {su.a_max:g}, kp {su.kp:g}, kd {su.kd:g} | {n} (±20 %, seed "
+                    f"{seed}) | {100 * ok.mean():.1f} % | {np.median(st[ok]):.3g} | {np.percentile(st[ok], 90):.3g} | "
+                    f"{res.column('peak_input').max():.3g} | {res.column('peak_bound').max():.3g} |")
+    return "\n".join(rows)
 
 
 def fivebar_table() -> str:

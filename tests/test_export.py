@@ -261,8 +261,8 @@ def test_tunable_parameters_live_in_the_struct_and_the_code_id_covers_the_rest(t
     code = export_c(prepare(swing.plant, **swing.loop), experiment="furuta-swingup")
     names = [p["name"] for p in code.info["parameters"]]
     assert names == ["K", "model_copy.Lo", "model_copy.So", "model_copy.c3", "swing_up.P", "swing_up.rho_in",
-                     "swing_up.rho_out", "swing_up.su", "saturation.u_min", "saturation.u_max"]
-    assert "#define PL_NPARAM 47" in code.header and f"#define PL_CODE_ID 0x{code.info['code_id']:08X}UL" in code.header
+                     "swing_up.rho_out", "swing_up.su", "swing_up.target", "saturation.u_min", "saturation.u_max"]
+    assert "#define PL_NPARAM 48" in code.header and f"#define PL_CODE_ID 0x{code.info['code_id']:08X}UL" in code.header
     code.write(tmp_path / "c")
     lib = CLibrary(tmp_path / "c")
     assert lib.code_id == code.info["code_id"] and np.array_equal(lib.parameters, code.info["parameter_values"])
@@ -274,8 +274,8 @@ def test_tunable_parameters_live_in_the_struct_and_the_code_id_covers_the_rest(t
     assert lib.parameters[su] == 0.0 and lib.step(y) != first
     lib.init()
     assert np.array_equal(lib.parameters, code.info["parameter_values"]) and lib.step(y) == first
-    with pytest.raises(ExportError, match=r"parameters \[46, 48\): the controller has 47"):
-        lib.set_parameters([1.0, 2.0], first=46)
+    with pytest.raises(ExportError, match=r"parameters \[47, 49\): the controller has 48"):
+        lib.set_parameters([1.0, 2.0], first=47)
 
     def code_id(cfg, **kw):
         s = experiment.build(cfg)

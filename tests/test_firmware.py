@@ -231,7 +231,7 @@ def test_a_firmware_of_another_experiment_or_mode_or_hello_is_refused(posix_lqr,
     setup, folder = posix_lqr
     code = export_c(setup).info["code_id"]
     with pytest.raises(ConfigError, match=rf"--firmware {folder}: the board runs controller code {code:08X} \(34 "
-                       r"parameters\), furuta-swingup exports [0-9A-F]{8} \(47\): they differ beyond their "
+                       r"parameters\), furuta-swingup exports [0-9A-F]{8} \(48\): they differ beyond their "
                        r"parameters \(the model, the blocks, the rate\); export the firmware from furuta-swingup$"):
         hil.run(experiment.build("furuta-swingup"), folder, 0.1)
     export("furuta-lqr", "posix", tmp_path / "io", mode="io")

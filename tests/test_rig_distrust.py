@@ -387,7 +387,7 @@ def test_a_board_is_sent_the_experiments_parameters_before_the_run(setup, tmp_pa
     assert all(np.array_equal(a["applied"], b["applied"]) and np.array_equal(a["xhat"], b["xhat"])
                for a, b in zip(rows, own)) and len(rows) == 1000
     export_c(experiment.build("furuta-swingup"), real="float").write(tmp_path / "swingup")
-    with pytest.raises(ConfigError, match=r"the board runs controller code [0-9A-F]{8} \(47 parameters\), "
+    with pytest.raises(ConfigError, match=r"the board runs controller code [0-9A-F]{8} \(48 parameters\), "
                                           r"furuta-rig exports [0-9A-F]{8} \(35\): they differ beyond"):
         run("swingup")
     clock = SimulatedClock()

@@ -59,7 +59,8 @@ def test_any_parameter_is_tuned_and_the_best_file_gives_its_objective(tmp_path):
     cfg = experiment.load("furuta-swingup")
     params = [Param.parse("swing_up.kE=20:120:log"), Param.parse("swing_up.limit=10:24")]
     res = tune(cfg, params, objective="success_rate", n=10, trials=5)
-    assert res.initial.values == {"swing_up.kE": 50.0, "swing_up.limit": 16.0} and len(res.trials) == 5
+    assert res.initial.values == {"swing_up.kE": cfg["swing_up"]["kE"], "swing_up.limit": cfg["swing_up"]["limit"]}
+    assert len(res.trials) == 5
     assert res.best.value == max(t.value for t in res.trials) and res.best_config["swing_up"]["kE"] == \
         res.best.values["swing_up.kE"] and "Tuned by `pendulab tune`" in res.best_config["description"]
     (tmp_path / "best.toml").write_text(tomli_w.dumps(res.best_config))

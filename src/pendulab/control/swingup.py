@@ -6,7 +6,7 @@ arm's own kinetic energy ``½ Ja q̇1²``, so that the pendulum's motion carried
 counts — and ``b = M12(q)`` its inertial coupling to the arm, ``dE/dt = −b q̇2 q̈1`` up to
 Coriolis terms. The command
 
-    v = sat_v_max( kE (E − E0) sign(b q̇2) − kp q1 − kd q̇1 )
+    v = sat_v_max( kE (E − E0) sign(b q̇2) − kp (q1 − target) − kd q̇1 )
 
 drives ``E`` to ``E0``, the energy of the upright rest, while ``kp``, ``kd`` keep the arm
 near zero (the arm-angle term of Åström & Furuta §5). Written against the voltage input
@@ -51,6 +51,7 @@ class EnergySwingUp:
     Ja: float = 0.0  # the arm's own inertia about its axis (kg m²), excluded from E
     energy_of: str = "unactuated"  # "pendulum": E of the pendulum alone, the actuated joints held still; "total"
     free: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # actuated joints the dynamics ignore
+    target: np.ndarray = field(default_factory=lambda: np.zeros(0))  # where kp holds each actuated joint (rad, m)
 
     def cyclic(self, nx: int) -> np.ndarray:
         """1 on the actuated positions the dynamics do not depend on (the Furuta arm angle, a cart's position, a
@@ -78,12 +79,12 @@ class EnergySwingUp:
 
     def as_dict(self) -> dict:
         return {"kE": self.kE, "E0": self.E0, "limit": self.a_max, "kp": self.kp, "kd": self.kd, "pfl": self.pfl,
-                "Ja": self.Ja, "energy": self.energy_of}
+                "Ja": self.Ja, "energy": self.energy_of, "target": self.target.tolist()}
 
 
 def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: float = 0.0, at: str = "upright",
                     actuated=None, pendulum: str | None = None, pfl: bool = False,
-                    arm_inertia: float | None = None, energy: str = "unactuated") -> EnergySwingUp:
+                    arm_inertia: float | None = None, energy: str = "unactuated", target=None) -> EnergySwingUp:
     """Swing-up for ``plant``: the ``actuated`` positions (a name or a list; default the first)
     pump the energy of the ``pendulum`` joint (default: the second position, or the first
     unactuated one).
@@ -92,7 +93,8 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
     model's energy less the arm's own kinetic energy, with ``arm_inertia`` defaulting to the system's own
     (``System.arm_inertia(params)``, Furuta: ``m1 lc1² + Iyy1 + Jm``); ``"pendulum"``, the pendulum's alone,
     which needs no arm inertia (a cart, a wheel); or ``"total"``, the model's energy (Spong's, for two links
-    that both swing: the acrobot, the pendubot)."""
+    that both swing: the acrobot, the pendubot). ``kp`` pulls each actuated joint to its ``target`` (default 0:
+    the arm centred; a pendubot's shoulder, upright)."""
     if energy not in ENERGIES:
         raise DesignError(f"swing_up.energy = {energy!r}: must be one of {', '.join(map(repr, ENERGIES))}")
     if not hasattr(plant, "compiled") or plant.nx != 2 * len(plant.output_names):
@@ -103,6 +105,10 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
         if a not in names:
             raise DesignError(f"swing-up joint {a!r}: must be one of {names}")
     act = [names.index(a) for a in act_names]
+    target = np.zeros(len(act)) if target is None else np.array(target, float, ndmin=1)
+    if target.shape != (len(act),) or not np.all(np.isfinite(target)):
+        raise DesignError(f"swing_up.target = {target.tolist()}: needs one finite value per actuated joint "
+                          f"({', '.join(act_names)})")
     pend = names.index(pendulum) if pendulum else next(i for i in range(len(names)) if i not in act)
     a_max = limit
     for field_name, value in (("kE", kE), ("limit", limit)):
@@ -122,7 +128,7 @@ def energy_swing_up(plant, *, kE: float, limit: float, kp: float = 0.0, kd: floa
     x_up, _ = plant.equilibrium(at)
     return EnergySwingUp(np.asarray(plant.p, float), float(kE), plant.energy(x_up), float(a_max), float(kp),
                          float(kd), np.array(act, np.int64), int(pend), bool(pfl), float(arm_inertia or 0.0), energy,
-                         np.array([j for j in act if _ignored(plant, j)], np.int64))
+                         np.array([j for j in act if _ignored(plant, j)], np.int64), target)
 
 
 ENERGIES = ("unactuated", "pendulum", "total")

@@ -405,7 +405,7 @@ def _supervisor(su: dict, plant, balance, dt: float, act: dict):
     swing = energy_swing_up(plant, kE=float(su["kE"]), limit=float(su["limit"]), kp=float(su.get("kp", 0.0)),
                             kd=float(su.get("kd", 0.0)), pfl=su.get("pfl", False),
                             energy=su.get("energy", "unactuated"), actuated=su.get("actuated"),
-                            pendulum=su.get("pendulum"))
+                            pendulum=su.get("pendulum"), target=su.get("target"))
     roa = None
     if "rho" in su:
         rho = float(su["rho"])

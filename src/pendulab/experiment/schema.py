@@ -113,6 +113,8 @@ SWING_UP = {
     "pfl": Key(bool, "pump energy through partial feedback linearization", "", False),
     "actuated": Key((str, list), "the joint(s) that pump (default: the first position)"),
     "pendulum": Key(str, "the joint whose energy is pumped (default: the first position not actuated)"),
+    "target": Key((NUMBER, list), "where kp holds each actuated joint (default 0; a pendubot's shoulder: upright)",
+                  "rad or m"),
     "energy": Key(str, "what the law regulates: 'unactuated' (the model's energy less the arm's own kinetic "
                   "energy), 'pendulum' (the pendulum's alone, the actuated joints held still: a cart, a wheel) or "
                   "'total' (the model's: an acrobot, a pendubot)", "", "unactuated",

@@ -35,6 +35,7 @@ class SwingUpParams(typing.NamedTuple):
     pfl: bool  # the law commands actuated accelerations, realized by collocated PFL (else the input itself)
     Ja: float  # the arm's own inertia about its axis (kg m²), left out of the energy
     own: bool  # the pendulum's own energy (the actuated joints held still) instead
+    target: np.ndarray  # where kp holds each actuated joint
     act: IntArray  # actuated joints
     pend: int  # the pendulum joint
 
@@ -49,14 +50,14 @@ class SwingUpState(typing.NamedTuple):
 
 
 @kernel(inline=False)
-def energy_pumping(x, pc, su, Ja, own, act, pend, Mb, xq, v):
+def energy_pumping(x, pc, su, Ja, own, act, target, pend, Mb, xq, v):
     """Actuated command ``v`` of energy swing-up (Åström & Furuta 2000) at state ``x``.
 
     ``su = [kE, E0, v_max, kp, kd]``: ``E`` is the energy of the unactuated bodies,
     the model's energy less the actuated link's own kinetic energy ``½ Ja q̇_act²`` (``own``: the
     pendulum's alone, ``½ M_pp q̇_p² + V(q)``, ``xq`` the positions at rest); with
     ``b = M[pend, act]`` their inertial coupling, ``dE/dt = −b q̇_pend q̈_act`` up to Coriolis
-    terms, so ``v = sat_{v_max}(kE (E − E0) sign(b q̇_pend) − kp q_act − kd q̇_act)`` drives E
+    terms, so ``v = sat_{v_max}(kE (E − E0) sign(b q̇_pend) − kp (q_act − target) − kd q̇_act)`` drives E
     to E0 while the arm terms keep ``q_act`` bounded; ``sign(0) = +1`` starts it from rest.
     """
     nq = NX // 2
@@ -73,7 +74,7 @@ def energy_pumping(x, pc, su, Ja, own, act, pend, Mb, xq, v):
     for a in range(act.size):
         j = act[a]
         c = Mb[pend, j] * x[nq + pend]
-        cmd = su[0] * (E - su[1]) * (1.0 if c >= 0.0 else -1.0) - su[3] * x[j] - su[4] * x[nq + j]
+        cmd = su[0] * (E - su[1]) * (1.0 if c >= 0.0 else -1.0) - su[3] * (x[j] - target[a]) - su[4] * x[nq + j]
         v[a] = min(max(cmd, -su[2]), su[2])
 
 
@@ -118,7 +119,7 @@ def swing_up_command(P, Z, L, pc, x, xh, gh, v):
     if Z.mode[0] == 0.0:
         for i in range(NX):
             Z.xa[i] = xh[i] if L.feedback_estimate else x[i]
-        energy_pumping(Z.xa, pc, P.su, P.Ja, P.own, P.act, P.pend, Z.Ms, Z.xq, Z.va)
+        energy_pumping(Z.xa, pc, P.su, P.Ja, P.own, P.act, P.target, P.pend, Z.Ms, Z.xq, Z.va)
         if P.pfl:  # the law commands the actuated accelerations: realize them by collocated PFL
             pfl_input(Z.xa, Z.va, pc, P.act, gh, v)
         else:  # the law is the input itself (e.g. volts), about the operating-point input
@@ -131,7 +132,7 @@ class SwingUp(Block):
     role = "supervisor"
     keyword = "controller"
     hooks = {"sample": swing_up_mode, "command": swing_up_command}
-    tunable = ("P", "rho_in", "rho_out", "su")
+    tunable = ("P", "rho_in", "rho_out", "su", "target")
     helpers = (energy_pumping, supervise)
     records = {"MODE": 1}
 
@@ -145,7 +146,7 @@ class SwingUp(Block):
             raise ConfigError(f"supervisor P is {controller.P.shape}: {ctx.plant.name} has {ctx.nx} states")
         sw = controller.swing
         params = record(SwingUpParams, P=controller.P, rho_in=controller.rho_in, rho_out=controller.rho_out,
-                        wrap=controller.wrap, cyclic=controller.cyclic, su=sw.params(), pfl=sw.pfl, Ja=sw.Ja, own=sw.energy_of == "pendulum", act=sw.actuated,
+                        wrap=controller.wrap, cyclic=controller.cyclic, su=sw.params(), pfl=sw.pfl, Ja=sw.Ja, own=sw.energy_of == "pendulum", target=sw.target, act=sw.actuated,
                         pend=sw.pendulum)
         ctx.notes.setdefault("pc", sw.p)  # the swing-up's model (the nominal one), unless the balance has its own
         ctx.notes["wrap"] = np.asarray(controller.wrap, float)
@@ -184,6 +185,7 @@ class SwingUp(Block):
         else:
             E = plant.compiled.energy(xa, s.pc) - 0.5 * P.Ja * np.sum(xa[n // 2 + act] ** 2)
         b = M[P.pend, act] * xa[n // 2 + P.pend]
-        cmd = su[0] * (E - su[1]) * np.where(b >= 0, 1.0, -1.0) - su[3] * xa[act] - su[4] * xa[n // 2 + act]
+        cmd = su[0] * (E - su[1]) * np.where(b >= 0, 1.0, -1.0) - su[3] * (xa[act] - P.target) - \
+            su[4] * xa[n // 2 + act]
         cmd = np.clip(cmd, -su[2], su[2])
         s.v[:] = pfl_reference(plant, xa, cmd, s.pc, act, s.gh) if P.pfl else s.L.u_ref + cmd
