@@ -202,3 +202,8 @@ def test_the_supervisor_re_anchors_only_what_the_dynamics_ignore():
     assert swing.energy(acrobot, x) == acrobot.energy(x)
     with pytest.raises(DesignError, match="swing_up.energy = 'kinetic': must be one of 'unactuated', 'pendulum'"):
         energy_swing_up(acrobot, kE=1.0, limit=10.0, actuated="q2", energy="kinetic")
+    pendubot = resolve("pendubot", "spong1995")
+    held = energy_swing_up(pendubot, kE=1.0, limit=10.0, energy="total", target=np.pi)  # the shoulder upright
+    assert held.actuated.tolist() == [0] and held.target.tolist() == [np.pi]
+    with pytest.raises(DesignError, match=r"swing_up.target = \[1.0, 2.0\]: needs one finite value per actuated"):
+        energy_swing_up(pendubot, kE=1.0, limit=10.0, energy="total", target=[1.0, 2.0])
