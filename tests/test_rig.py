@@ -57,6 +57,8 @@ def host_variant(name, tmp_path, extra=""):
 
 @pytest.mark.parametrize("name", ["furuta-rig", pytest.param("furuta-delay", marks=pytest.mark.slow),
                                   pytest.param("furuta-swingup", marks=pytest.mark.slow),
+                                  pytest.param("cartpole-swingup", marks=pytest.mark.slow),
+                                  pytest.param("reaction-wheel-swingup", marks=pytest.mark.slow),
                                   pytest.param("fivebar-compound-pfl-observer", marks=pytest.mark.slow)])
 def test_host_decides_as_the_compiled_simulation_to_the_bit(name, tmp_path):
     """Fed the measurements of a compiled rollout, the host sends the commands the rollout applied (one sample
