@@ -132,3 +132,27 @@ def test_hot_paths_borrow_and_allocating_callees_count(furuta, design):
     friction = simulate(furuta, lin.x_eq + [0, -0.1, 0, 0], duration=0.2, controller=ctrl, u_limits=(-24, 24),
                         friction=JointFriction({"q1": (Viscous(1e-3),)}), seed=0)
     assert np.isfinite(friction.x).all()  # the borrowing loop runs the counting friction_rhs
+
+
+def test_a_result_converts_to_pandas_and_xarray_with_labels_and_units(monkeypatch):
+    """As python-control's TimeResponseData: a DataFrame indexed by t with a column per signal of trajectory.csv
+    and their units, and an xarray Dataset on t whose variables carry their units; without the library, one
+    line that says what to install."""
+    from pendulab import experiment
+
+    r = experiment.run("furuta-observer").result
+    df = r.to_pandas()
+    assert df.index.name == "t" and np.array_equal(df.index.to_numpy(), r.t)
+    assert list(df.columns) == [n for n in r.signals if n != "t"] and np.array_equal(df["q2_hat"], r.xhat[:, 1])
+    assert df.attrs["units"]["q2"] == "rad" and df.attrs["units"]["V"] == "V"
+    ds = r.to_xarray()
+    assert ds["t"].attrs["units"] == "s" and ds["dq1"].attrs["units"] == "rad/s"
+    assert np.array_equal(ds["V"].values, r.u[:, 0]) and ds.attrs["name"] == r.meta["name"]
+    import builtins
+
+    real = builtins.__import__
+    monkeypatch.setattr(builtins, "__import__", lambda name, *a, **k: (_ for _ in ()).throw(ImportError(name))
+                        if name == "pandas" else real(name, *a, **k))
+    monkeypatch.delitem(__import__("sys").modules, "pandas")
+    with pytest.raises(ConfigError, match=r"SimulationResult.to_pandas\(\) needs pandas: pip install 'pendulab\[data\]'"):
+        r.to_pandas()

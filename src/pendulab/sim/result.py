@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pendulab.errors import ConfigError
 from pendulab.io.outputs import atomic_write
 
 
@@ -164,6 +165,39 @@ class SimulationResult:
         atomic_write(path, lambda f: savemat(f, mat, do_compression=True))
         paths.append(path)
         return paths
+
+
+    def to_pandas(self):
+        """The run as a :class:`pandas.DataFrame`: one column per signal of ``trajectory.csv`` (states, their
+        estimate, inputs, measurements, ...), indexed by ``t`` (s); ``df.attrs["units"]`` gives each column's
+        unit, ``df.attrs["meta"]`` the run's. Needs pandas (``pip install 'pendulab[data]'``)."""
+        pd = _optional("pandas", "to_pandas")
+        sig = self.signals
+        frame = pd.DataFrame({n: v for n, v in sig.items() if n != "t"}, index=pd.Index(self.t, name="t"))
+        frame.attrs.update(units=self.units, meta=dict(self.meta))
+        return frame
+
+    def to_xarray(self):
+        """The run as an :class:`xarray.Dataset` on the coordinate ``t`` (s): one variable per signal, each with
+        its ``units`` attribute; the run's metadata in the dataset's attributes (JSON-able values only).
+        Needs xarray (``pip install 'pendulab[data]'``)."""
+        xr = _optional("xarray", "to_xarray")
+        units = self.units
+        sig = self.signals
+        data = {n: ("t", v, {"units": units[n]}) for n, v in sig.items() if n != "t"}
+        meta = {k: v for k, v in self.meta.items() if isinstance(v, (str, int, float, bool))}
+        return xr.Dataset(data, coords={"t": ("t", self.t, {"units": "s"})}, attrs=meta)
+
+
+def _optional(module: str, method: str):
+    """An optional library, or a ConfigError that says how to install it."""
+    import importlib  # deferred: only for the optional converters
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ConfigError(f"SimulationResult.{method}() needs {module}: pip install 'pendulab[data]' (or "
+                          f"{module} itself)") from None
 
 
 def _cells(strings) -> np.ndarray:
