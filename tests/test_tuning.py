@@ -79,6 +79,8 @@ def test_any_parameter_is_tuned_and_the_best_file_gives_its_objective(tmp_path):
     (["--param", "model.name=1:2"], ("[model] name is not a number",)),
     (["--param", "observer.poles[9]=-9:-1"], ("observer.poles[9]", "not a list of more than 9 values")),
     (["--param", "swing_up.kE=1:2", "--param", "swing_up.kE=3:4"], ("swing_up.kE is given twice",)),
+    (["--param", "controller.Q[9]=1:2"], ("--param controller.Q[9]: furuta-swingup has a 4 × 4 Q (indices 0 to 3)",)),
+    (["--param", "actuator.limit=-5:-1"], ("no trial's values gave an experiment (2 tried)", "need u_min < u_max")),
     (["--objective", "fastest"], ("--objective 'fastest': must be one of",)),
     (["--sampler", "grid"], ("--sampler 'grid': must be one of tpe, cmaes",)),
     (["--trials", "0"], ("tune trials = 0", ">= 1")),

@@ -32,6 +32,7 @@ import numpy as np
 from pendulab.errors import ConfigError, DesignError, PendulabError
 from pendulab.experiment import montecarlo as mc, runner
 from pendulab.experiment.schema import entry
+from pendulab.io.outputs import recorded_interrupt
 
 FAILURE_PENALTY = 1000.0
 SAMPLERS = ("tpe", "cmaes")
@@ -244,6 +245,10 @@ def tune(config, params: list[Param] | None = None, *, objective: str | None = N
     if len(set(names)) != len(names):
         raise ConfigError(f"--param: {next(x for x in names if names.count(x) > 1)} is given twice")
     for p in params:
+        if p.index is not None and (p.table, p.key) in MATRICES and current_value(cfg, p, setup) is None:
+            M = getattr(_lqr(setup.controller), p.key, None)
+            raise ConfigError(f"--param {p.name}: {cfg.get('name')} has " + (f"a {M.shape[0]} × {M.shape[1]} "
+                              f"{p.key} (indices 0 to {M.shape[0] - 1})" if M is not None else f"no LQR {p.key}"))
         if p.index is not None and (p.table, p.key) not in MATRICES and current_value(cfg, p, setup) is None:
             raise ConfigError(f"--param {p.name}: [{p.table}] {p.key} is not a list of more than {p.index} values "
                               f"in {cfg.get('name')}")
@@ -258,29 +263,41 @@ def tune(config, params: list[Param] | None = None, *, objective: str | None = N
     if inside:
         study.enqueue_trial(own)
     worst = 0.0 if direction == "maximize" else FAILURE_PENALTY * 2
-    done, t0, interrupted = [], time.perf_counter(), False
-    for number in range(trials):
-        trial = study.ask(distributions)
-        values = {p.name: (int if p.whole else float)(trial.params[p.name]) for p in params}
+    def evaluate(number: int, values: dict) -> Trial | None:
+        """The trial of ``values`` over the ensemble; None when Ctrl-C stopped it."""
         try:
             res = mc.run(with_values(cfg, params, values, setup), spec, client=client)
         except (DesignError, ConfigError) as e:  # these values give no experiment (an LQR without a solution)
-            study.tell(trial, worst)
-            done.append(Trial(number, values, worst, worst, 0.0, math.nan, math.nan, str(e).splitlines()[0]))
-        else:
-            if res.interrupted:
+            return Trial(number, values, worst, worst, 0.0, math.nan, math.nan, str(e).splitlines()[0])
+        if res.interrupted:
+            return None
+        value, searched = statistic(res.values)
+        catch = res.column("settling_time")[res.column("success") > 0.5]
+        return Trial(number, values, value, searched, float(_ok(res.values).mean()), float(res.column("itae").mean()),
+                     float(np.median(catch)) if catch.size else math.inf)
+
+    done, t0, interrupted = [], time.perf_counter(), False
+    with recorded_interrupt() as stopped:  # Ctrl-C: the trial in flight is dropped, the finished ones kept
+        for number in range(trials):
+            trial = study.ask(distributions)
+            try:
+                row = evaluate(number, {p.name: (int if p.whole else float)(trial.params[p.name]) for p in params})
+            except KeyboardInterrupt:
+                row = None
+            if row is None:
                 study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            else:
+                study.tell(trial, row.searched)
+                done.append(row)
+                if progress:
+                    progress(number + 1, trials)
+            if row is None or stopped():
                 interrupted = True
                 break
-            value, searched = statistic(res.values)
-            study.tell(trial, searched)
-            catch = res.column("settling_time")[res.column("success") > 0.5]
-            done.append(Trial(number, values, value, searched, float(_ok(res.values).mean()),
-                              float(res.column("itae").mean()), float(np.median(catch)) if catch.size else math.inf))
-        if progress:
-            progress(number + 1, trials)
     if not done:
         raise PendulabError("tune: interrupted before its first trial finished; nothing to report")
+    if all(t.error for t in done):
+        raise ConfigError(f"tune: no trial's values gave an experiment ({len(done)} tried); the first: {done[0].error}")
     sign = -1.0 if direction == "maximize" else 1.0
     best = min(done, key=lambda x: (sign * x.searched, x.number))
     best_cfg = with_values(cfg, params, best.values, setup)
