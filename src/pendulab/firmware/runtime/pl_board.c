@@ -91,6 +91,7 @@ static void parameters(pl_board *b, const pl_packet *p)
 {
     uint8_t bytes[8], reply[6];
     unsigned first = pl_get_u16(p->body), n = 0, i;
+    int k;
     uint16_t crc = 0xFFFFu;
     const unsigned width = (unsigned)sizeof(pl_real);
     if (PLB_ON_BOARD && !b->run.started && p->length >= 3 && p->body[2] == width && (p->length - 3u) % width == 0) {
@@ -101,8 +102,8 @@ static void parameters(pl_board *b, const pl_packet *p)
         if (pl_controller_set_parameters(&b->controller, first, n, values) != 0)
             n = 0;
     }
-    for (i = 0; i < (unsigned)PL_NPARAM; i++) {
-        put_real(bytes, b->controller.parameters[i]);
+    for (k = 0; k < PL_NPARAM; k++) {  /* an int: no warning when a controller has none */
+        put_real(bytes, b->controller.parameters[k]);
         crc = pl_crc16_update(crc, bytes, width);
     }
     pl_put_u16(reply, (uint16_t)first);
