@@ -118,3 +118,16 @@ def test_tune_writes_its_files_and_an_interrupted_one_keeps_its_trials(tmp_path,
     s = json.loads((tmp_path / "i" / "tune.json").read_text())
     assert s["interrupted"] and s["evaluations"] == 2
     assert len((tmp_path / "i" / "trials.csv").read_text().splitlines()) == 3
+
+
+@pytest.mark.slow  # starts a local Dask cluster
+def test_a_tuning_on_dask_is_the_local_one():
+    """--dask: every trial's ensemble runs on the workers, with the same draws: the same trials and values."""
+    cfg = experiment.load("furuta-montecarlo")
+    client = mc.connect("local:2")
+    try:
+        remote = tune(cfg, n=8, trials=3, client=client)
+    finally:
+        client.close()
+    local = tune(cfg, n=8, trials=3)
+    assert [(t.values, t.value) for t in remote.trials] == [(t.values, t.value) for t in local.trials]
