@@ -1,6 +1,5 @@
 """The benchmark baselines simulate the same system as the engine (else their ratios mean nothing)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -52,12 +51,9 @@ def test_mujoco_rollout_reproduces_the_drops(setup):
 
 
 def test_performance_record_plots_every_release(tmp_path):
-    """benchmarks/results holds `pendulab bench --json` per release; history.py plots their ratios."""
-    import importlib.util
+    """pendulab/benchmarks/record holds `pendulab bench --json` per release; .history plots their ratios."""
+    from pendulab.benchmarks import history
 
-    spec = importlib.util.spec_from_file_location("history", Path(__file__).parents[1] / "benchmarks" / "history.py")
-    history = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(history)
     data = history.records()
     assert data and all({"machine", "workloads"} <= set(d) for _, d in data)
     assert any(k in data[-1][1]["workloads"]["ratios"] for k in history.RATIOS)

@@ -1,6 +1,6 @@
 """Median seconds of the simulation of shipped experiments, and a checksum of what they computed.
 
-    python benchmarks/experiment_loops.py furuta-swingup fivebar-friction-id-dahl [--save DIR]
+    python -m pendulab.benchmarks.experiment_loops furuta-swingup fivebar-friction-id-dahl [--save DIR]
 
 Times ``simulate`` of each experiment as ``pendulab`` runs it (its plant, initial state, seed and
 loop), after one call that compiles or loads the loop; ``--save DIR`` writes each run's

@@ -1,16 +1,18 @@
-"""The performance record: ``pendulab bench --json`` of each release in ``benchmarks/results/VERSION.json``,
-its ratios plotted over the versions into ``docs/img/performance-history.png`` (docs/performance.md).
+"""The performance record: ``pendulab bench --json`` of each release in ``record/VERSION.json`` beside this
+module, its ratios plotted over the versions into ``docs/img/performance-history.png`` (docs/performance.md).
 
-Record a release: ``.venv/bin/pendulab bench --json > benchmarks/results/$(.venv/bin/python -c
-"import pendulab; print(pendulab.__version__)").json``, then ``.venv/bin/python benchmarks/history.py``.
-Ratios, not times: absolute times move between machines and with their load.
+Record a release: ``.venv/bin/pendulab bench --json > src/pendulab/benchmarks/record/$(.venv/bin/python -c
+"import pendulab; print(pendulab.__version__)").json``, then ``.venv/bin/python -m pendulab.benchmarks.history``
+(in the repository: it writes the docs' figure). Ratios, not times: absolute times move between machines and
+with their load.
 """
 
 import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).parents[1]
+RECORD = Path(__file__).parent / "record"
+FIGURE = Path(__file__).parents[3] / "docs" / "img" / "performance-history.png"  # in the repository
 RATIOS = {  # ratio -> its label; lower is better for every one
     "W2_bare_vs_limit": "W2 bare / limit kernel",
     "W3_engine_per_rollout_vs_single_limit_per_core": "W3 per rollout / (limit / cores)",
@@ -19,7 +21,7 @@ RATIOS = {  # ratio -> its label; lower is better for every one
 }
 
 
-def records(folder: Path = ROOT / "benchmarks" / "results") -> list[tuple[str, dict]]:
+def records(folder: Path = RECORD) -> list[tuple[str, dict]]:
     """``(version, bench output)`` of every recorded release, oldest first."""
     def key(path):
         return tuple(int(p) if p.isdigit() else p for p in path.stem.replace("-", ".").split("."))
@@ -27,7 +29,7 @@ def records(folder: Path = ROOT / "benchmarks" / "results") -> list[tuple[str, d
     return [(p.stem, json.loads(p.read_text())) for p in sorted(folder.glob("*.json"), key=key)]
 
 
-def plot(out: Path = ROOT / "docs" / "img" / "performance-history.png") -> Path:
+def plot(out: Path = FIGURE) -> Path:
     import matplotlib  # deferred: only the plot needs it
 
     matplotlib.use("Agg")
@@ -52,4 +54,4 @@ def plot(out: Path = ROOT / "docs" / "img" / "performance-history.png") -> Path:
 
 
 if __name__ == "__main__":
-    print(plot(Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "img" / "performance-history.png"))
+    print(plot(Path(sys.argv[1]) if len(sys.argv) > 1 else FIGURE))
