@@ -311,9 +311,10 @@ def _swingup_ensemble_rows(rep: Report, run, out: Path) -> None:
         for q in (50, 90, 100):
             rep.numbers[f"catch time into ±1°, {'max' if q == 100 else f'{q}th percentile'} (s)"] = \
                 float(np.percentile(catch, q))
+    row = {int(i): k for k, i in enumerate(res.index)}
+    settle, bound = res.column("settling_time"), res.column("peak_bound")
     rep.numbers["worst cases (sample: catch time s, peak bound)"] = "; ".join(
-        f"{int(i)}: {res.values[int(np.flatnonzero(res.index == i)[0]), 2]:.3g}, "
-        f"{res.values[int(np.flatnonzero(res.index == i)[0]), -1]:.3g}" for i in res.worst_indices())
+        f"{i}: {settle[row[i]]:.3g}, {bound[row[i]]:.3g}" for i in map(int, res.worst_indices()))
     rep.figures += plot_montecarlo(res, out, envelope=20)
 
 
