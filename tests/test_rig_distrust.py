@@ -393,3 +393,22 @@ def test_a_board_is_sent_the_experiments_parameters_before_the_run(setup, tmp_pa
     clock = SimulatedClock()
     with pytest.raises(ConfigError, match=r"the board runs no controller \(its HELLO announces none\)"):
         run_host(retuned, SimulatedPort(Board(retuned, seed=0), clock), 1.0, clock=clock, board=True)
+
+
+def test_ctrl_c_before_the_run_began_is_an_interrupted_run(setup, tmp_path):
+    """Ctrl-C while the host waits for HELLO or sends the board its parameters ends as an interrupted run with no
+    sample (rig run then exits 130), not as a board that did not answer."""
+    from pendulab.export import export_c
+    from pendulab.export.sil import CLibrary
+
+    export_c(setup, real="float").write(tmp_path / "c")
+    for board, controller in ((False, None), (True, CLibrary(tmp_path / "c"))):
+        clock = SimulatedClock()
+        port = SimulatedPort(Board(setup, seed=0), clock, controller=controller)
+        if board:  # Ctrl-C once the first PARAMETERS is sent: while the host waits for its TAKEN
+            stopped = lambda: any(isinstance(m, protocol.Parameters) for m in port.received)  # noqa: E731
+        else:  # Ctrl-C at once: while the host waits for HELLO
+            stopped = lambda: True  # noqa: E731
+        rows, s = run_host(setup, port, 1.0, clock=clock, board=board, stopped=stopped)
+        assert rows == [] and s["ended"] == "interrupted" and s["samples"] == 0
+        assert not any(isinstance(m, protocol.Hello) for m in port.received)  # the run was never started

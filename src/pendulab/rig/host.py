@@ -104,6 +104,10 @@ ON_TIME = 0.99  # fraction of samples answered before their deadline a run needs
 FIRST_WITHIN = 5.0  # s the first measurement may take after the HELLOs (a board starting up)
 
 
+class _Interrupted(Exception):
+    """Ctrl-C while the host waited for the board, before any sample."""
+
+
 class RigError(ConfigError):
     """The run ended on the rig's side (a fault, a lost link); the log up to there is complete."""
 
@@ -274,6 +278,8 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                 if isinstance(m, Hello):
                     hello = m
             clock.sleep(0.001)
+        if hello is None and stopped():
+            raise _Interrupted
         if hello is None:
             other = sum(n for r, n in decoder.rejected.items() if r.startswith("protocol version"))
             raise ConfigError(f"--port {port}: " + (f"the peer speaks another protocol version ({other} packets refused; "
@@ -288,6 +294,8 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                     if found:
                         return found[0]
                     clock.sleep(0.001)
+                if stopped():
+                    raise _Interrupted
                 raise ConfigError(f"--port {port}: no {kind.__name__.upper()} within {FIRST_WITHIN:g} s")
 
             parameters = send_parameters(hello, export_c(host.loop, experiment=setup.name), ser.write, receive,
@@ -381,6 +389,8 @@ def run(setup, port, duration: float, baud: int = 115200, stopped=lambda: False,
                     break
         if ended is None and len(rows) < total:
             ended = "interrupted"
+    except _Interrupted:  # Ctrl-C before the run began (waiting for HELLO, sending parameters): nothing ran
+        ended = "interrupted"
     finally:
         gc.enable()
         try:
