@@ -145,3 +145,26 @@ def test_package_docstrings_name_their_modules():
         for mod in init.parent.glob("*.py"):
             if mod.name != "__init__.py":
                 assert mod.stem in doc or mod.stem.replace("_", " ") in doc, f"{init.parent.name}: {mod.stem}"
+
+
+def test_generated_names_are_declared_and_exist():
+    """The templates and kernels read names that only generated code defines (issue 33): each is declared in
+    pendulab.mechanics.generated, and each declared name exists in a generated model module (an open chain with
+    a motor, a closed chain), a loop, or a user block's compiled functions: the declarations cannot go stale."""
+    import typing
+
+    import pendulab.mechanics.generated as declared
+    from pendulab.sim.blocks.user import UserControllerBlock, UserObserverBlock
+    from pendulab.systems import resolve
+
+    names = set(typing.get_type_hints(declared)) | {n for n, v in vars(declared).items()
+                                                    if callable(v) and v.__module__ == declared.__name__}
+    defined = set()
+    for name, parameter_set in (("furuta", "unam2020"), ("fivebar", "cicese2020")):
+        defined |= set(vars(resolve(name, parameter_set).code))
+    defined |= {"NY"} | {cls.key for cls in (UserControllerBlock, UserObserverBlock)}  # a loop's; a user's code
+    assert names - defined == set(), "declared in pendulab.mechanics.generated but defined by no generated code"
+
+    found = subprocess.run([sys.executable, "-m", "ruff", "check", str(SRC), "--isolated", "--select", "F821",
+                            "--output-format", "concise"], capture_output=True, text=True)
+    assert found.returncode == 0, f"names no module defines or declares:\n{found.stdout}"

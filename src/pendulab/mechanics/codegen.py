@@ -31,6 +31,7 @@ from types import FunctionType, ModuleType
 from typing import Callable
 
 from pendulab.mechanics import progress, vecmath
+from pendulab.mechanics.generated import END_OF_DECLARATIONS
 from pendulab.mechanics.jitflags import BORROWED
 from pendulab.version import __version__
 
@@ -65,8 +66,9 @@ def cache_root() -> Path:
 
 
 def template_source(kind: str) -> str:
+    """The generated text of template ``kind``: the file after its declarations (:mod:`.generated`)."""
     package, name = TEMPLATES[kind]
-    return resources.files(package).joinpath(name).read_text()
+    return resources.files(package).joinpath(name).read_text().split(END_OF_DECLARATIONS, 1)[-1]
 
 
 def cache_key(material: str, templates: tuple[str, ...]) -> str:

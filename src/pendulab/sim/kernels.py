@@ -14,8 +14,22 @@ from __future__ import annotations
 import inspect
 import math
 import textwrap
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import (
+        NANGLE,
+        NX,
+        component_force,
+        lu_factor,
+        lu_solve,
+        plant_rhs,
+        rhs_table,
+        trig_args,
+    )
+    from pendulab.mechanics.vecmath import sincos_lanes
 
 
 def kernel(fn=None, *, inline: bool = True, allocates: bool = False):

@@ -1,3 +1,16 @@
+# Declarations for readers and linters: the generator cuts this header (pendulab.mechanics.generated).
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numba import njit
+    from pendulab.mechanics.generated import (
+        DEPENDENT, INDEPENDENT, NC, NQ, NQF, NTRIG, NU, closure, closure_trig, coriolis_q, coulomb, damping,
+        dynamics_q, gravity_q, input_matrix, jpsi, jpsi_dot, lu_factor, lu_solve, mass_q, phi_dot_qd, phi_jac,
+        potential_q, solve_spd,
+    )
+    from pendulab.mechanics.jitflags import BORROWED, COUNTED
+# --- end of declarations ---
 # Template appended to generated closed-chain models (see pendulab.mechanics.constraints).
 # Reduced state x = [η, η̇]; uses closure, closure_trig, phi_jac, phi_dot_qd, dynamics_q, jpsi,
 # jpsi_dot, mass_q, coriolis_q, gravity_q, damping, coulomb, input_matrix, potential_q and the

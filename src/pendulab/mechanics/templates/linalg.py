@@ -1,3 +1,12 @@
+# Declarations for readers and linters: the generator cuts this header (pendulab.mechanics.generated).
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import math
+    import numpy as np
+    from numba import njit
+    from pendulab.mechanics.jitflags import BORROWED
+# --- end of declarations ---
 # Small dense linear algebra for generated modules (no allocation, no Python): Cholesky and LU solves.
 
 

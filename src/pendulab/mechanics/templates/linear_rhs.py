@@ -1,3 +1,11 @@
+# Declarations for readers and linters: the generator cuts this header (pendulab.mechanics.generated).
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numba import njit
+    from pendulab.mechanics.generated import NU, NX
+    from pendulab.mechanics.jitflags import BORROWED
+# --- end of declarations ---
 # Template for linear plants ``ẋ = f0 + A (x − x_eq) + B (u − u_eq)``; ``p = [vec A, vec B, x_eq, u_eq, f0]``
 # (``f0``: the drift of an affine linearization, zero at an equilibrium).
 

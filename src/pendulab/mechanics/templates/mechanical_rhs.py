@@ -1,3 +1,13 @@
+# Declarations for readers and linters: the generator cuts this header (pendulab.mechanics.generated).
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numba import njit
+    from pendulab.mechanics.generated import NANGLE, NQ, NZ, mass_force_t, solve_spd, trig_args, zdot
+    from pendulab.mechanics.jitflags import BORROWED, COUNTED
+    from pendulab.mechanics.vecmath import sincos
+# --- end of declarations ---
 # Template appended to every generated mechanical model (see pendulab.mechanics.codegen).
 # It uses the generated functions ``trig_args``, ``mass_force_t`` and ``zdot``, the constants
 # NQ, NZ, NANGLE and the linalg template.

@@ -1,3 +1,12 @@
+# Declarations for readers and linters: the generator cuts this header (pendulab.mechanics.generated).
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numba import njit
+    from pendulab.mechanics.generated import NQ, NU, force, input_matrix, lu_factor, lu_solve, mass
+    from pendulab.mechanics.jitflags import COUNTED
+# --- end of declarations ---
 # Partial feedback linearization (Spong 1994; thesis B §5.3) for mechanical and closed-chain modules.
 # Uses the module's ``mass``, ``force`` and ``input_matrix`` and the linalg template.
 

@@ -15,6 +15,9 @@ from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU
+
 
 class DeadbandParams(typing.NamedTuple):
     width: float  # half-width of the dead zone, input units

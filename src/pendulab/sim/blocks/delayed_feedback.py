@@ -16,6 +16,9 @@ from pendulab.control.statefeedback import StateFeedback as Design
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX
+
 
 class DelayedFeedbackParams(typing.NamedTuple):
     Kh: np.ndarray  # gain on the commands in flight (NU × n·NU)

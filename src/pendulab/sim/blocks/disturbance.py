@@ -13,6 +13,9 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NQ
+
 
 class DisturbanceParams(typing.NamedTuple):
     W: np.ndarray  # (N + 1) × NQ

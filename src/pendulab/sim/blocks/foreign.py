@@ -19,6 +19,9 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, kernel
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX, NY
+
 
 @dataclass
 class ForeignController:

@@ -9,12 +9,16 @@ in flight, slot ``k mod n`` the one decided ``n`` samples ago.
 from __future__ import annotations
 
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pendulab.io.config import SAMPLES, Key
 from pendulab.sim.blocks.base import Block, kernel, record
 from pendulab.sim.blocks.measurement_delay import DelayParams, check_delay, delay_line
+
+if TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU
 
 
 @kernel

@@ -24,6 +24,10 @@ from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 from pendulab.sim.kernels import reference_uniform
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU
+    from pendulab.sim.kernels import uniform
+
 STREAM = 1 << 20  # the channel index of the link's draws (sensor channels draw 0 .. NY − 1)
 
 

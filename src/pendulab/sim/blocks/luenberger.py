@@ -14,6 +14,9 @@ import numpy as np
 from pendulab.estimation.luenberger import LuenbergerObserver
 from pendulab.sim.blocks.base import Block, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX, NY
+
 
 class LuenbergerParams(typing.NamedTuple):
     Ao: np.ndarray

@@ -20,6 +20,9 @@ from pendulab.estimation.luenberger import LuenbergerObserver
 from pendulab.sim.blocks.base import Block, kernel, record
 from pendulab.sim.blocks.luenberger import initial_deviation, luenberger_correct
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX, NY
+
 
 class PredictorParams(typing.NamedTuple):
     Ao: np.ndarray

@@ -17,6 +17,9 @@ from pendulab.errors import ConfigError
 from pendulab.io.config import SAMPLES, Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NY
+
 
 class DelayParams(typing.NamedTuple):
     n: int  # delay in samples (>= 1)

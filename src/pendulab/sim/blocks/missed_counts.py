@@ -20,6 +20,10 @@ from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 from pendulab.sim.kernels import reference_uniform
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NY
+    from pendulab.sim.kernels import uniform
+
 
 class MissedCountParams(typing.NamedTuple):
     q: np.ndarray  # resolution per channel (0: not an encoder)

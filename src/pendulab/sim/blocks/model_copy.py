@@ -29,6 +29,9 @@ from pendulab.errors import ConfigError
 from pendulab.estimation.model_observer import UNCERTAINTY_ORDERS, ModelObserver
 from pendulab.sim.blocks.base import Block, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NX, NY, mass, plant_rhs
+
 MODEL_AT_ESTIMATE, MODEL_AT_MEASURED, MODEL_AT_PLANT = 0, 1, 2
 
 

@@ -17,6 +17,10 @@ from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 from pendulab.sim.kernels import reference_gaussian
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NY
+    from pendulab.sim.kernels import gaussian
+
 
 class NoiseParams(typing.NamedTuple):
     std: np.ndarray  # standard deviation per channel

@@ -17,6 +17,9 @@ from pendulab.control.pfl import PartialFeedbackLinearization
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, IntArray, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX, pfl_input
+
 
 class PflParams(typing.NamedTuple):
     Lam: np.ndarray  # actuated rows of the design A (na × NX)

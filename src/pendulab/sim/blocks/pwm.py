@@ -18,6 +18,9 @@ from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU
+
 
 class PwmParams(typing.NamedTuple):
     supply: float  # V

@@ -18,6 +18,9 @@ from pendulab.errors import ConfigError
 from pendulab.io.config import Key, Rule
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NY
+
 
 PPR = Rule(lambda v: v >= 1, "a whole number >= 1")
 DECODING = Rule(lambda v: v in (1, 2, 4), "1, 2 or 4 (quadrature counts x1, x2 or x4)")

@@ -10,6 +10,9 @@ from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, record
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU
+
 
 class SaturationParams(typing.NamedTuple):
     u_min: np.ndarray

@@ -12,6 +12,9 @@ import typing
 from pendulab.control.statefeedback import StateFeedback as Design
 from pendulab.sim.blocks.base import Block, kernel
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX
+
 
 class NoParams(typing.NamedTuple):
     pass

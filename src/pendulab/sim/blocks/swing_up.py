@@ -24,6 +24,9 @@ from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, IntArray, kernel, record
 from pendulab.sim.blocks.pfl import pfl_reference
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX, energy, mass, pfl_input
+
 
 class SwingUpParams(typing.NamedTuple):
     P: np.ndarray  # hand-over metric dᵀ P d

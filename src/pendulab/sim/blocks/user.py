@@ -28,6 +28,9 @@ from numba.core.registry import CPUDispatcher
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, check_number, kernel
 
+if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
+    from pendulab.mechanics.generated import NU, NX, user_controller, user_observer
+
 
 @dataclass(frozen=True)
 class UserController:
@@ -113,7 +116,7 @@ class UserControllerBlock(Block):
         block = cls(NoParams(), state=UserControllerState(np.zeros(controller.memory), np.zeros(ctx.nx)),
                     meta={"controller": {"type": "user", "function": getattr(controller.step, "__name__", "?"),
                                          "memory": controller.memory}})
-        block.functions = {"user_controller": controller.step}
+        block.functions = {cls.key: controller.step}  # the kernels call it by the block's key
         return block
 
     def ref_start(self):
@@ -141,7 +144,7 @@ class UserObserverBlock(Block):
         xh0 = ctx.notes.get("xhat0")
         block = cls(NoParams(), state=UserObserverState(ctx.x_ref.copy() if xh0 is None else xh0.copy(), np.zeros(ctx.nu)),
                     meta={"observer": {"type": "user", "function": getattr(observer.step, "__name__", "?")}})
-        block.functions = {"user_observer": observer.step}
+        block.functions = {cls.key: observer.step}
         return block
 
     def ref_start(self):
