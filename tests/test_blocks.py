@@ -11,7 +11,7 @@ import pendulab as pl
 from pendulab import experiment
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks import REGISTRY
-from pendulab.sim.blocks.base import PHASES, ROLES, SIGNALS, LoopParams, hook_arguments
+from pendulab.sim.blocks.base import PHASES, PLACEMENTS, ROLES, SIGNALS, LoopParams, hook_arguments
 from pendulab.sim.loop import prepare
 
 
@@ -27,6 +27,8 @@ def test_every_block_keeps_the_contract():
     names = {}
     for b in REGISTRY:
         assert b.role in ROLES and sys.modules[b.__module__].__doc__, b.key
+        assert b.placement in PLACEMENTS and b.title, f"{b.key}: declare where it runs on a rig and what it is"
+        assert not b.feeds_observer or (b.placement, b.role) == ("plant", "actuator"), b.key
         assert set(b.hooks) <= set(PHASES), b.key
         for f in (*b.hooks.values(), *b.helpers):
             assert f.pendulab_kernel and f.__doc__, f"{b.key}: {f.__name__} needs the kernel marker and a docstring"

@@ -49,12 +49,6 @@ from pendulab.sim.blocks.base import ROLES, hook_arguments
 from pendulab.sim.integrators import fixed_step_lines
 from pendulab.version import __version__
 
-PLANT_SIDE = {"quantizer": "encoder quantization", "noise": "measurement noise",
-              "measurement_delay": "measurement delay", "input_delay": "input delay",
-              "disturbance": "disturbance", "missed_counts": "missed encoder counts", "link": "the host ↔ board link",
-              "pwm": "PWM duty and supply", "deadband": "dead zone", "current_limit": "bridge current limit"}
-EXPORTED = {"luenberger", "model_copy", "swing_up", "state_feedback", "delayed_feedback", "pfl", "saturation"}
-FEEDS_OBSERVER = {"input_delay", "pwm"}  # rig-side, but the board knows them: its observer's input goes through them
 K_WRAP = 2**30  # the sample counter stays below it (an int everywhere): it wraps back by k_span
 UNAVAILABLE = {"x": "the plant's true state", "xt": "the plant's state between samples", "p": "the plant's own parameters",
                "seed": "the simulation's noise seed", "w": "the disturbance"}
@@ -85,27 +79,16 @@ def exported_blocks(loop) -> list:
     exportable or a part of the rig."""
     out = []
     for b in loop.blocks:
-        if b.key in ("user_controller", "user_observer"):
-            fn = b.meta.get("controller", b.meta.get("observer", {})).get("function", "?")
-            raise ExportError(f"{b.role} = user function {fn!r}: a Python function cannot be exported as C "
-                              "(write it as an experiment's controller/observer, or port it by hand)")
-        if b.key in PLANT_SIDE:
+        if b.placement == "plant":
             continue
-        if b.key not in EXPORTED:
-            raise ExportError(f"block {b.key!r} ({b.role}) has no C export")
+        refusal = b.export_refusal()
+        if refusal:
+            raise ExportError(refusal)
         out.append(b)
     if any(b.role == "observer" for b in out):  # its input is what the plant receives: the board's copy of it
-        out += [b for b in loop.blocks if b.key in FEEDS_OBSERVER]
+        out += [b for b in loop.blocks if b.feeds_observer]
     if not any(b.role in ("observer", "supervisor", "controller") for b in out):
         raise ExportError(f"{loop.meta['name']}: no controller or observer to export (the loop runs open: u = u_ff)")
-    for b in out:
-        if b.key == "model_copy":
-            if b.params.continuous:
-                raise ExportError("observer.continuous = true: an analog observer reads the plant between samples "
-                                  "and has no sampled form to export")
-            if b.params.model_at == 2:
-                raise ExportError("observer evaluates its model at the plant's true state (a simulation-only "
-                                  "oracle): nothing a board can run")
     observer = [b for b in out if b.role == "observer"]
     if observer and not loop.L.feedback_estimate:
         raise ExportError("feedback = 'state': the controller feeds back the plant's true state, which the board "
@@ -140,14 +123,14 @@ def step_source(loop, blocks: list) -> str:
     lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
     lines += [_call(b, "command") for b in by_role["supervisor"] if "command" in b.hooks]
     lines += ["for j in range(NU):", "    u[j] = v[j]"]
-    lines += [_call(b, "command") for b in by_role["actuator"] if b.key not in FEEDS_OBSERVER]
-    feed = [b for b in by_role["actuator"] if b.key in FEEDS_OBSERVER]
+    lines += [_call(b, "command") for b in by_role["actuator"] if not b.feeds_observer]
+    feed = [b for b in by_role["actuator"] if b.feeds_observer]
     observed = {"u": "uo"} if feed else None  # the observer's input: the command as the plant receives it
     if feed:  # u, sent now, reaches the plant later and through the PWM: the observer is driven by that
         lines += ["uo = np.empty(NU)", "for j in range(NU):", "    uo[j] = u[j]"]
         lines += [_call(b, "command", {"u": "uo"}) for b in feed]
     lines += [_call(b, "update", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
-              if "update" in b.hooks and b.key not in FEEDS_OBSERVER]
+              if "update" in b.hooks and not b.feeds_observer]
     if cont:  # the observer's model copy, integrated over the period by the loop's own steps
         (b,) = cont
         tb = loop.config.tableau
@@ -328,9 +311,9 @@ def _info(loop, blocks, prog, fields, tunables, flops, experiment, real, prefix,
         "measurements": [{"name": f"{n}_meas", "unit": _unit(plant, loop.L.Cm[i])} for i, n in enumerate(loop.output_names)],
         "inputs": [{"name": n, "unit": u or "model units"} for n, u in zip(plant.input_names, plant.input_units)],
         "states": list(plant.state_names),
-        "exported": [b.key for b in blocks if b.key not in FEEDS_OBSERVER],
-        "observer_input": [PLANT_SIDE[b.key] for b in blocks if b.key in FEEDS_OBSERVER],
-        "plant_side": [PLANT_SIDE[b.key] for b in loop.blocks if b.key in PLANT_SIDE],
+        "exported": [b.key for b in blocks if not b.feeds_observer],
+        "observer_input": [b.title for b in blocks if b.feeds_observer],
+        "plant_side": [b.title for b in loop.blocks if b.placement == "plant"],
         "flops_per_step": int(flops),
         "state_reals": int(reals),
         "state_bytes": {"double": _struct_bytes(reals, 8, 8), "float": _struct_bytes(reals, 4, 8)},  # 64-bit host

@@ -44,10 +44,11 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.sim.kernels import hook_arguments, kernel, kernel_source
 
-__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "ROLES", "SIGNALS", "check_number", "hook_arguments",
-           "kernel", "kernel_source", "record"]
+__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "PLACEMENTS", "ROLES", "SIGNALS", "check_number",
+           "hook_arguments", "kernel", "kernel_source", "record"]
 
 ROLES = ("sensor", "observer", "supervisor", "controller", "actuator", "disturbance")
+PLACEMENTS = ("board", "plant")  # where a block runs on a rig: in the controller, or in the world it controls
 PHASES = ("sample", "command", "update", "derivative", "after")
 
 SIGNALS = {
@@ -157,6 +158,12 @@ class Block:
 
     key: typing.ClassVar[str]  # registry name, also the prefix of its arguments in the generated loop
     role: typing.ClassVar[str]  # one of ROLES
+    placement: typing.ClassVar[str]  # one of PLACEMENTS: "board", a part of the controller (exported to C, run
+    # by a host), or "plant", a part of the rig the controller runs on (simulated, never exported)
+    title: typing.ClassVar[str]  # what it is, in a few words ("encoder quantization"), for exports and reports
+    feeds_observer: typing.ClassVar[bool] = False  # a plant-side actuator the board knows: its observer's input
+    # is the command as it reaches the plant, through this block (an input delay, a PWM bridge)
+    exportable: typing.ClassVar[bool] = True  # a board-side block whose hooks the C export translates
     keyword: typing.ClassVar[str | None] = None  # the keyword of pendulab.sim.simulate that configures it
     schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: Key}} (pendulab.io.config.Key)
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
@@ -185,6 +192,10 @@ class Block:
     def from_config(cls, cfg: dict):
         """The keyword value an experiment file gives (its ``schema`` entries), or None."""
         return None
+
+    def export_refusal(self) -> str | None:
+        """Why this board-side block, as configured, cannot run as C on a board (None: it can)."""
+        return None if self.exportable else f"block {self.key!r} ({self.role}) has no C export"
 
     @property
     def reads_plant(self) -> bool:

@@ -38,6 +38,8 @@ def limit_current(P, p, x, u):
 class CurrentLimit(Block):
     key = "current_limit"
     role = "actuator"
+    placement = "plant"
+    title = "bridge current limit"
     keyword = "current_limit"
     schema = {"actuator": {"current_limit": Key(float, "the H-bridge's current limit on the DC motor: the motor "
                                                 "voltage is held within ke q̇ ± R current_limit", "A")}}

@@ -33,6 +33,8 @@ def dead_zone(P, u):
 class Deadband(Block):
     key = "deadband"
     role = "actuator"
+    placement = "plant"
+    title = "dead zone"
     keyword = "deadband"
     schema = {"actuator": {"deadband": Key(float, "dead zone of the drive: inputs within ±deadband apply nothing, "
                                           "others lose deadband", "input units", 0.0)}}

@@ -48,6 +48,8 @@ def remember_command(L, Z, v):
 class DelayedFeedback(Block):
     key = "delayed_feedback"
     role = "controller"
+    placement = "board"
+    title = "delay-aware state feedback"
     keyword = "controller"
     hooks = {"sample": delayed_feedback, "update": remember_command}
     tunable = ("Kh",)

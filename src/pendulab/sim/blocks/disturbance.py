@@ -31,6 +31,8 @@ def hold_disturbance(P, k, w):
 class Disturbance(Block):
     key = "disturbance"
     role = "disturbance"
+    placement = "plant"
+    title = "disturbance"
     keyword = "disturbance"
     hooks = {"update": hold_disturbance}
 

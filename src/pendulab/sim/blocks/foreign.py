@@ -103,6 +103,9 @@ def foreign_command(Z, v):
 class Foreign(Block):
     key = "foreign"
     role = "observer"
+    placement = "board"
+    title = "exported C controller in the loop"
+    exportable = False
     keyword = "observer"
     hooks = {"sample": foreign_sample, "command": foreign_command}
     helpers = (foreign_sample_counts,)  # the sample hook of an instance whose code reads counts

@@ -30,6 +30,9 @@ def delay_input(P, Z, k, u):
 class InputDelay(Block):
     key = "input_delay"
     role = "actuator"
+    placement = "plant"
+    title = "input delay"
+    feeds_observer = True
     keyword = "input_delay"
     schema = {"actuator": {"delay_samples": Key(int, "whole samples between the controller's command and the plant's input "
                                               "(a pure transport delay)", "samples", 0, rule=SAMPLES)}}

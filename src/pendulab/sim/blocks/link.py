@@ -91,6 +91,8 @@ def link_command(P, Z, seed, k, r, u, LINK):
 class LinkBlock(Block):
     key = "link"
     role = "actuator"
+    placement = "plant"
+    title = "the host ↔ board link"
     keyword = "link"
     schema = {"link": {
         "drop_rate": Key(float, "fraction of the host's commands the link loses", "", 0.0),

@@ -67,6 +67,8 @@ def initial_deviation(ctx) -> np.ndarray:
 class Luenberger(Block):
     key = "luenberger"
     role = "observer"
+    placement = "board"
+    title = "Luenberger observer"
     keyword = "observer"
     hooks = {"sample": luenberger_estimate, "update": luenberger_update}
     tunable = ("Ao", "Bo_u", "Bo_y")

@@ -71,6 +71,9 @@ def predictor_update(P, L, Z, u):
 class LuenbergerPredictor(Block):
     key = "luenberger_predictor"
     role = "observer"
+    placement = "board"
+    title = "Luenberger observer with delay prediction"
+    exportable = False
     keyword = "observer"
     hooks = {"sample": predictor_estimate, "update": predictor_update}
     tunable = ("Ao", "Bo_u", "Bo_y", "Phi", "Gam")

@@ -57,6 +57,8 @@ def check_delay(value, field: str, samples: int) -> int:
 class MeasurementDelay(Block):
     key = "measurement_delay"
     role = "sensor"
+    placement = "plant"
+    title = "measurement delay"
     keyword = "measurement_delay"
     schema = {"sensors": {"delay_samples": Key(int, "whole samples between a measurement and its arrival at the "
                                              "observer or controller", "samples", 0, rule=SAMPLES)}}

@@ -46,6 +46,8 @@ def miss_counts(P, Z, seed, k, y):
 class MissedCounts(Block):
     key = "missed_counts"
     role = "sensor"
+    placement = "plant"
+    title = "missed encoder counts"
     keyword = "missed_count_rate"
     schema = {"sensors": {"missed_count_rate": Key(float, "probability per sample that a moving encoder misses one "
                                                   "count (lost for good: the reading drifts); needs encoder_ppr",

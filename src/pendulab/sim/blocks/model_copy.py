@@ -162,12 +162,23 @@ def model_copy_uncertainty(P, Z, S, r, ts, VR):
 class ModelCopy(Block):
     key = "model_copy"
     role = "observer"
+    placement = "board"
+    title = "model-copy observer"
     keyword = "observer"
     hooks = {"sample": model_copy_estimate, "update": model_copy_track, "derivative": model_copy_rhs,
              "after": model_copy_uncertainty}
     tunable = ("Lo", "So", "c3")
     helpers = (sos_step,)
     records = {"GH": "NY", "VR": "NY"}
+
+    def export_refusal(self) -> str | None:
+        if self.params.continuous:
+            return ("observer.continuous = true: an analog observer reads the plant between samples and has no "
+                    "sampled form to export")
+        if self.params.model_at == 2:
+            return ("observer evaluates its model at the plant's true state (a simulation-only oracle): nothing a "
+                    "board can run")
+        return None
 
     @property
     def k_period(self) -> int:

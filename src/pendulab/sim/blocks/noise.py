@@ -37,6 +37,8 @@ def add_noise(P, seed, k, y):
 class Noise(Block):
     key = "noise"
     role = "sensor"
+    placement = "plant"
+    title = "measurement noise"
     keyword = "noise_std"
     schema = {"sensors": {"noise_std": Key((float, list), "standard deviation of white Gaussian measurement noise, one "
                                           "value for every channel or one per channel", "output units", 0.0)}}

@@ -57,6 +57,8 @@ def pfl_command(P, Z, L, K, pc, k, d, gh, v):
 class Pfl(Block):
     key = "pfl"
     role = "controller"
+    placement = "board"
+    title = "partial feedback linearization"
     keyword = "controller"
     hooks = {"sample": pfl_command}
     tunable = ("Lam", "Lam3", "gamma")

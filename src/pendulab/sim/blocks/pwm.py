@@ -40,6 +40,9 @@ def pwm(P, u):
 class Pwm(Block):
     key = "pwm"
     role = "actuator"
+    placement = "plant"
+    title = "PWM duty and supply"
+    feeds_observer = True
     keyword = "pwm"
     schema = {"actuator": {
         "supply_voltage": Key(float, "the H-bridge's supply: inputs are clipped to ±supply_voltage", "V"),

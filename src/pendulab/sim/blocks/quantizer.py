@@ -60,6 +60,8 @@ def quantize(P, y):
 class Quantizer(Block):
     key = "quantizer"
     role = "sensor"
+    placement = "plant"
+    title = "encoder quantization"
     keyword = "encoder"
     schema = {"sensors": {
         "encoder_ppr": Key(int, "encoder pulses per revolution: angle channels are rounded to the nearest count "

@@ -40,6 +40,8 @@ def _limits(value, size: int, field: str) -> np.ndarray:
 class Saturation(Block):
     key = "saturation"
     role = "actuator"
+    placement = "board"
+    title = "input saturation"
     keyword = "u_limits"
     schema = {"actuator": {
         "limit": Key(float, "symmetric input limit: |u| <= limit on every input (or give u_min and u_max)",

@@ -33,6 +33,8 @@ def linear_feedback(L, K, k, d, v):
 class StateFeedback(Block):
     key = "state_feedback"
     role = "controller"
+    placement = "board"
+    title = "state feedback"
     keyword = "controller"
     hooks = {"sample": linear_feedback}
 

@@ -133,6 +133,8 @@ def swing_up_command(P, Z, L, pc, x, xh, gh, v):
 class SwingUp(Block):
     key = "swing_up"
     role = "supervisor"
+    placement = "board"
+    title = "energy swing-up supervisor"
     keyword = "controller"
     hooks = {"sample": swing_up_mode, "command": swing_up_command}
     tunable = ("P", "rho_in", "rho_out", "su", "target")

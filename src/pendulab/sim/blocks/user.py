@@ -103,6 +103,8 @@ def user_observer_input(Z, u):
 class UserControllerBlock(Block):
     key = "user_controller"
     role = "controller"
+    placement = "board"
+    title = "user controller function"
     keyword = "controller"
     binds = True
     hooks = {"sample": user_controller_command}
@@ -119,6 +121,9 @@ class UserControllerBlock(Block):
         block.functions = {cls.key: controller.step}  # the kernels call it by the block's key
         return block
 
+    def export_refusal(self) -> str | None:
+        return _python_function(self.role, self.meta["controller"]["function"])
+
     def ref_start(self):
         return np.zeros(self.state.z.size)
 
@@ -131,6 +136,8 @@ class UserControllerBlock(Block):
 class UserObserverBlock(Block):
     key = "user_observer"
     role = "observer"
+    placement = "board"
+    title = "user observer function"
     keyword = "observer"
     binds = True
     hooks = {"sample": user_observer_estimate, "update": user_observer_input}
@@ -147,6 +154,9 @@ class UserObserverBlock(Block):
         block.functions = {cls.key: observer.step}
         return block
 
+    def export_refusal(self) -> str | None:
+        return _python_function(self.role, self.meta["observer"]["function"])
+
     def ref_start(self):
         return SimpleNamespace(xhat=self.state.xhat.copy(), u_prev=np.zeros(self.state.u_prev.size))
 
@@ -157,3 +167,8 @@ class UserObserverBlock(Block):
 
     def ref_update(self, z, s):
         z.u_prev = s.u.copy()
+
+
+def _python_function(role: str, name: str) -> str:
+    return (f"{role} = user function {name!r}: a Python function cannot be exported as C (write it as an "
+            "experiment's controller/observer, or port it by hand)")
