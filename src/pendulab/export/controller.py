@@ -113,23 +113,32 @@ def step_source(loop, blocks: list) -> str:
     for b in blocks:
         lines += [f"{name} = np.empty((1, {w}))" for name, w in b.records.items()]
     by_role = {r: [b for b in blocks if b.role == r] for r in ROLES}
-    lines += [_call(b, "sample") for b in by_role["observer"]]
+    reading = {"y": "ys"} if by_role["sensor"] else {}  # the board's own sensors (a filter) work on a copy of y
+    if reading:
+        lines += ["ys = np.empty(NY)", "for i in range(NY):", "    ys[i] = y[i]"]
+
+    def hook(b, phase, stage=None):
+        return _call(b, phase, {**reading, **(stage or {})} or None)
+
+    lines += [hook(b, "sample") for b in by_role["sensor"]]
+    lines += [hook(b, "sample") for b in by_role["observer"]]
     if has_obs:
         lines += ["for i in range(NX):", "    d[i] = e[i]", "    XHAT[i] = xh[i]"]
     else:
-        lines += ["for i in range(NX):", "    d[i] = y[i] - L.x_ref[i]", "    XHAT[i] = y[i]"]
-    lines += [_call(b, "sample") for b in by_role["supervisor"]]
+        y = reading.get("y", "y")
+        lines += ["for i in range(NX):", f"    d[i] = {y}[i] - L.x_ref[i]", f"    XHAT[i] = {y}[i]"]
+    lines += [hook(b, "sample") for b in by_role["supervisor"]]
     ctrl = by_role["controller"]
-    lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
-    lines += [_call(b, "command") for b in by_role["supervisor"] if "command" in b.hooks]
+    lines += [hook(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
+    lines += [hook(b, "command") for b in by_role["supervisor"] if "command" in b.hooks]
     lines += ["for j in range(NU):", "    u[j] = v[j]"]
-    lines += [_call(b, "command") for b in by_role["actuator"] if not b.feeds_observer]
+    lines += [hook(b, "command") for b in by_role["actuator"] if not b.feeds_observer]
     feed = [b for b in by_role["actuator"] if b.feeds_observer]
     observed = {"u": "uo"} if feed else None  # the observer's input: the command as the plant receives it
     if feed:  # u, sent now, reaches the plant later and through the PWM: the observer is driven by that
         lines += ["uo = np.empty(NU)", "for j in range(NU):", "    uo[j] = u[j]"]
-        lines += [_call(b, "command", {"u": "uo"}) for b in feed]
-    lines += [_call(b, "update", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
+        lines += [hook(b, "command", {"u": "uo"}) for b in feed]
+    lines += [hook(b, "update", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
               if "update" in b.hooks and not b.feeds_observer]
     if cont:  # the observer's model copy, integrated over the period by the loop's own steps
         (b,) = cont
@@ -138,12 +147,12 @@ def step_source(loop, blocks: list) -> str:
         lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(tb.stages)]
 
         def derivative(j, args, ks, tau):
-            return _call(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau, **(observed or {})})
+            return hook(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau, **(observed or {})})
 
         states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")]
         lines += ["h = ts / nsub", "for sub in range(nsub):", "    tau = sub * h",
                   *["    " + ln for ln in fixed_step_lines(tb, states, derivative)]]
-    lines += [_call(b, "after", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
+    lines += [hook(b, "after", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
               if "after" in b.hooks]
     state = [f"Z_{b.key}" for b in blocks if _has_state(b)] + [f"S_{b.key}" for b in cont]
     return "def controller_step(k, y, u, XHAT, " + ", ".join(state) + "):\n" + "".join(f"    {ln}\n" for ln in lines)

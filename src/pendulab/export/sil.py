@@ -22,6 +22,7 @@ import numpy as np
 from pendulab.export.ctranslate import ExportError
 from pendulab.mechanics import vecmath
 from pendulab.mechanics.codegen import cache_root
+from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.blocks.foreign import ForeignController
 
 log = logging.getLogger("pendulab")
@@ -248,8 +249,8 @@ def software_in_the_loop(setup, folder, real: str | None = None):
 
 def in_the_loop(setup, controller, what: str):
     """``setup`` with ``controller(**loop)`` (a :class:`ForeignController`, given the exported loop's ``C``,
-    ``x_eq``, ``u_eq``, ``wrap`` and ``u_limits``) in place of its observer, supervisor, controller and
-    saturation; ``what`` names it in the run."""
+    ``x_eq``, ``u_eq``, ``wrap`` and ``u_limits``) in place of its board-side blocks (its filter, observer,
+    supervisor, controller and saturation); ``what`` names it in the run."""
     from dataclasses import replace  # deferred: only here
 
     from pendulab.sim.loop import prepare  # deferred: only here
@@ -261,7 +262,7 @@ def in_the_loop(setup, controller, what: str):
         limits = (original.meta["u_min"], original.meta["u_max"])
     fc = controller(C=L.Cm, x_eq=L.x_ref, u_eq=L.u_ref, wrap=L.wrap if original.meta["wrap"] is not None else None,
                     u_limits=limits)
-    loop = {k: v for k, v in setup.loop.items() if k not in ("controller", "observer", "feedback", "compensate",
-                                                              "xhat0", "u_limits")}
+    board = {b.keyword for b in REGISTRY if b.placement == "board"} | {"feedback", "compensate", "xhat0"}
+    loop = {k: v for k, v in setup.loop.items() if k not in board}
     loop.update(observer=fc, feedback="estimate", name=f"{setup.name} ({what})")
     return replace(setup, loop=loop)

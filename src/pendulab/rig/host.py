@@ -20,7 +20,6 @@ from pendulab.errors import ConfigError
 from pendulab.export.controller import export_c
 from pendulab.sim.loop import prepare
 
-DECIDING = ("observer", "supervisor", "controller")
 
 
 def _fresh(state):
@@ -29,14 +28,15 @@ def _fresh(state):
 
 
 class HostLoop:
-    """An experiment's decision blocks, compiled, stepped one measurement at a time (the experiment's units)."""
+    """An experiment's board-side blocks, compiled, stepped one measurement at a time (the experiment's units)."""
 
     def __init__(self, setup, duration: float | None = None):
         """``setup``: a built experiment (:func:`pendulab.experiment.build`); ``duration``: how long it will run
         (s; default: the experiment's), for the feed-forward table the controller reads."""
         given = setup.lasting(duration).loop
         loop = prepare(setup.plant, **given)
-        blocks = tuple(b for b in loop.blocks if b.role in DECIDING)
+        blocks = tuple(b for b in loop.blocks if b.placement == "board" and b.role != "actuator")  # the
+        # controller's own; its input saturation and the rig's delay and bridge are applied below, in Python
         if not any(b.role == "observer" for b in blocks):
             raise ConfigError(f"{setup.name}: the rig measures the angles only; the host needs an [observer]")
         if not loop.L.feedback_estimate:

@@ -70,6 +70,10 @@ class Configuration:
     def by_role(self, role: str) -> list:
         return [b for b in self.blocks if b.role == role]
 
+    def sensors(self, placement: str) -> list:
+        """The sensors on the rig's side (``"plant"``) or the board's (``"board"``), in chain order."""
+        return [b for b in self.by_role("sensor") if b.placement == placement]
+
     @property
     def observer(self):
         obs = self.by_role("observer")
@@ -204,9 +208,10 @@ def sample_lines(cfg: Configuration) -> list[str]:
     """Sample and command phases at sample ``k`` into record row ``r``: measurement, decision,
     actuators; records X, Y, XH, U."""
     lines = ["for i in range(NX):", "    X[r, i] = x[i]"]
-    if cfg.consumes_y:
-        lines += ["linear_output(L.Cm, x, y)"] + [_call(b, "sample") for b in cfg.by_role("sensor")]
+    if cfg.consumes_y:  # Y: the reading as the rig's sensors deliver it, before the board's own (a filter)
+        lines += ["linear_output(L.Cm, x, y)"] + [_call(b, "sample") for b in cfg.sensors("plant")]
         lines += ["for i in range(NY):", "    Y[r, i] = y[i]"]
+        lines += [_call(b, "sample") for b in cfg.sensors("board")]
     lines += decision_lines(cfg)
     lines += ["for j in range(NU):", "    u[j] = v[j]"]
     lines += [_call(b, "command") for b in cfg.by_role("actuator")]
@@ -322,7 +327,7 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
     if not cfg.consumes_y:  # nothing in the loop reads y: the sensors run after it, over the recorded states
         samples += ["if rows > N:", "    for k in range(N + 1 if fail < 0 else fail):", "        for i in range(NX):",
                     "            x[i] = X[k, i]", "        linear_output(L.Cm, x, y)",
-                    *_indent([_call(b, "sample") for b in cfg.by_role("sensor")], 8),
+                    *_indent([_call(b, "sample") for b in cfg.sensors("plant")], 8),
                     "        for i in range(NY):", "            Y[k, i] = y[i]"]
     samples += ["if scoring:", "    score_final(sc, fail, N, ts, metric, score)", "return fail"]
     doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
@@ -433,7 +438,7 @@ def observe_source(cfg: Configuration, cache: bool) -> str:
 
 
 def host_source(cfg: Configuration, cache: bool) -> str:
-    """``host_step``: sample ``k`` of the decision blocks on the measurement ``y``, the input ``u`` the plant
+    """``host_step``: sample ``k`` of the board-side blocks on the measurement ``y``, the input ``u`` the plant
     receives over the coming period given; the blocks' states ``Z_*``, ``S_*`` are advanced in place."""
     args = []
     for b in cfg.blocks:
@@ -442,6 +447,7 @@ def host_source(cfg: Configuration, cache: bool) -> str:
            "w", "gh"]
     body = ["r = 0", "seed = 0", "h = ts / nsub", "wm = np.empty(WM_SHAPE)", "wv = np.empty(NWV)",
             "fw = np.empty(3 * NQ)"]
+    body += [_call(b, "sample") for b in cfg.sensors("board")]  # y: the rig's reading; the board's own filter
     body += decision_lines(cfg) + phase_lines(cfg, "update")
     if cfg.continuous:  # integrated alone, as in the loop's stages (per component the same arithmetic)
         states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}") for b in cfg.continuous]

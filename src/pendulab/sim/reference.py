@@ -111,9 +111,13 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         s.k, s.x = k, x
         rec["X"][k] = x[:nx]
         s.y = lp.L.Cm @ x[:nx]
-        for b in sensors:
-            b.ref_sample(z[b.key], s)
+        for b in sensors:  # the rig's, then the reading is recorded, then the board's (a filter)
+            if b.placement == "plant":
+                b.ref_sample(z[b.key], s)
         rec["Y"][k] = s.y
+        for b in sensors:
+            if b.placement == "board":
+                b.ref_sample(z[b.key], s)
         decide(blocks, z, s)
         if observer is not None:
             rec["XH"][k] = s.xh

@@ -49,6 +49,9 @@ def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
         Standard deviation of additive Gaussian measurement noise per output, drawn by the
         compiled loop's counter-based generator from ``seed`` (recorded in the result), so a
         rollout is reproduced exactly by its seed, alone or inside a batch.
+    lowpass_hz : float or array
+        Cut-off of the board's first-order low-pass filter on the measurement, per output (0: unfiltered);
+        the result's ``y`` is the reading before it (:mod:`pendulab.sim.blocks.lowpass`).
     u_ff : callable ``t -> u``, array (N+1, nu) or (nu,), optional
         Feed-forward input (absolute); default the operating-point input.
     disturbance : callable ``t -> w`` or array (N+1, nq), optional

@@ -1,6 +1,7 @@
 """The loop's blocks, registered in chain order: the one place where a block is added.
 
-Sensors: :mod:`.quantizer` (encoders), :mod:`.missed_counts`, :mod:`.noise`, :mod:`.measurement_delay`; observers:
+Sensors: :mod:`.quantizer` (encoders), :mod:`.missed_counts`, :mod:`.noise`, :mod:`.measurement_delay` (the rig's),
+:mod:`.lowpass` (the board's filter); observers:
 :mod:`.luenberger`, :mod:`.luenberger_predictor` (across a measurement delay), :mod:`.model_copy`
 (sliding-mode, nonlinear Luenberger); supervisor:
 :mod:`.swing_up`; controllers: :mod:`.state_feedback`, :mod:`.delayed_feedback`, :mod:`.pfl`; actuators:
@@ -9,7 +10,7 @@ resolution), :mod:`.deadband`, :mod:`.current_limit`; :mod:`.disturbance`; :mod:
 an exported C controller in the loop: :mod:`.foreign`; the contract they keep: :mod:`.base`.
 
 Within a role, blocks run in the order they are listed here (measurements are quantized,
-then counts are missed, then noise is added, then delayed; inputs are saturated, delayed, lost on
+then counts are missed, then noise is added, then delayed, then the board filters them; inputs are saturated, delayed, lost on
 the link, turned into a duty cycle, cut by the dead zone and by the bridge's current limit). A new block is one
 module (its parameters, state, compiled hooks, reference hooks, ``simulate`` keyword and
 experiment-file entries; see :mod:`pendulab.sim.blocks.base`) and one line below.
@@ -23,6 +24,7 @@ from pendulab.sim.blocks.disturbance import Disturbance
 from pendulab.sim.blocks.foreign import Foreign
 from pendulab.sim.blocks.input_delay import InputDelay
 from pendulab.sim.blocks.link import Link, LinkBlock
+from pendulab.sim.blocks.lowpass import Lowpass
 from pendulab.sim.blocks.luenberger import Luenberger
 from pendulab.sim.blocks.luenberger_predictor import LuenbergerPredictor
 from pendulab.sim.blocks.measurement_delay import MeasurementDelay
@@ -42,6 +44,7 @@ REGISTRY: tuple[type[Block], ...] = (
     MissedCounts,
     Noise,
     MeasurementDelay,
+    Lowpass,
     Luenberger,
     LuenbergerPredictor,
     ModelCopy,
