@@ -1,8 +1,11 @@
 """The compiled loop equals the reference Python path (issue 5: to 1e-10), for every feature it has."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import shipped_experiment_params
+from numba import njit
 
 from pendulab import experiment
 from pendulab.analysis.linearize import linearize
@@ -10,6 +13,9 @@ from pendulab.control import lqr, pfl
 from pendulab.estimation import luenberger
 from pendulab.io.matrices import parse_matrix
 from pendulab.sim import Encoder, simulate
+from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.blocks.user import UserObserver
+from pendulab.sim.loop import prepare
 from pendulab.sim.reference import simulate_reference
 from pendulab.systems import resolve
 
@@ -79,3 +85,43 @@ def test_every_shipped_block_combination_agrees_with_the_reference(name):
         assert (a is None) == (b is None), field
         if a is not None:
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10, err_msg=f"{name}: {field}")
+
+
+def _extra_loops(furuta_design):
+    """Loops of the blocks no shipped experiment uses, on the Furuta pendulum."""
+
+    plant, lin, K, obs = furuta_design
+    gain, x_eq = np.ascontiguousarray(K.K), lin.x_eq.copy()
+    Ao, Bu, By = (np.ascontiguousarray(m) for m in obs.sampled(1e-3))
+    y_eq = lin.C @ lin.x_eq
+
+    @njit
+    def law(t, x, y, z, u):
+        u[:] = -(gain @ (x - x_eq))
+
+    @njit
+    def estimator(t, y, u, xhat):
+        xhat[:] = x_eq + Ao @ (xhat - x_eq) + Bu @ u + By @ (y - y_eq)
+
+    base = dict(duration=0.3, u_limits=(-24, 24))
+    return [dict(base, controller=K, observer=dataclasses.replace(obs, predict=True), measurement_delay=2,
+                 noise_std=[1e-3, 2e-3], lowpass_hz=[60.0, 0.0]),
+            dict(base, controller=law, observer=UserObserver(estimator), xhat0=lin.x_eq)]
+
+
+def test_every_registered_block_is_compared_with_the_reference(furuta_design):
+    """Each block of the registry runs, compiled and as its NumPy reference, in a shipped experiment (the test
+    above) or in one of the loops here (compared to 1e-10); the exported C in the loop (foreign) is compared
+    with the compiled loop in tests/test_export.py."""
+    plant, lin, _, _ = furuta_design
+    covered = {"foreign"}
+    for name in experiment.shipped_experiments():
+        cfg = experiment.load(name)
+        if "swing_up" in cfg:
+            cfg["swing_up"].setdefault("rho", 80.0)
+        setup = experiment.build(cfg)
+        covered |= {b.key for b in prepare(setup.sim_plant, **setup.loop).blocks}
+    for loop in _extra_loops(furuta_design):
+        compare(plant, lin.x_eq + [0, -0.1, 0, 0], **loop)
+        covered |= {b.key for b in prepare(plant, **loop).blocks}
+    assert {b.key for b in REGISTRY} - covered == set()
