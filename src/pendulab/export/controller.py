@@ -45,8 +45,9 @@ from pendulab.export.ctranslate import (
 from pendulab.io.outputs import atomic_write
 from pendulab.sim import kernels
 from pendulab.sim.assemble import _call
-from pendulab.sim.blocks.base import ROLES, hook_arguments
+from pendulab.sim.blocks.base import hook_arguments
 from pendulab.sim.integrators import fixed_step_lines
+from pendulab.sim.schedule import ACTUATE, DEVIATION, FEEDFORWARD, INTEGRATE, MEASURE, Hook, Schedule
 from pendulab.version import __version__
 
 K_WRAP = 2**30  # the sample counter stays below it (an int everywhere): it wraps back by k_span
@@ -102,58 +103,58 @@ def exported_blocks(loop) -> list:
 
 
 def step_source(loop, blocks: list) -> str:
-    """Python source of ``controller_step``: the board's sample, in the phases of the loop's
-    (:func:`pendulab.sim.assemble.sample_lines` and the update, integration and after phases)."""
+    """Python source of ``controller_step``: the board's sample, walking the loop's schedule over the board's
+    ``blocks`` (:mod:`pendulab.sim.schedule`). The measurement ``y`` is given (copied when the board's own
+    sensors filter it), nothing is recorded but the estimate ``XHAT``, and the observer's input is the command
+    as the plant receives it (through the rig's input delay and PWM, whose board copies only shape it)."""
+    schedule = Schedule(blocks)
     used = {a for b in blocks for f in b.hooks.values() for a in hook_arguments(f)}
-    has_obs = any(b.role == "observer" for b in blocks)
     cont = [b for b in blocks if b.continuous.size]
     signals = {"e": "np.zeros(NX)", "xh": "np.zeros(NX)", "d": "np.empty(NX)", "v": "np.empty(NU)",
                "gh": "np.zeros(NQ)", "wm": "np.empty(WM_SHAPE)", "wv": "np.empty(NWV)"}
     lines = [f"{n} = {v}" for n, v in signals.items() if n in used or n in ("d", "v", "xh", "e")]
     for b in blocks:
         lines += [f"{name} = np.empty((1, {w}))" for name, w in b.records.items()]
-    by_role = {r: [b for b in blocks if b.role == r] for r in ROLES}
-    reading = {"y": "ys"} if by_role["sensor"] else {}  # the board's own sensors (a filter) work on a copy of y
-    if reading:
-        lines += ["ys = np.empty(NY)", "for i in range(NY):", "    ys[i] = y[i]"]
+    reading = {"y": "ys"} if schedule.of("sensor") else {}  # the board's own sensors (a filter) work on a copy
+    feed = [b for b in schedule.of("actuator") if b.feeds_observer]
+    observed = {"u": "uo"} if feed else None  # the observer's input: the command as the plant receives it
 
     def hook(b, phase, stage=None):
         return _call(b, phase, {**reading, **(stage or {})} or None)
 
-    lines += [hook(b, "sample") for b in by_role["sensor"]]
-    lines += [hook(b, "sample") for b in by_role["observer"]]
-    if has_obs:
-        lines += ["for i in range(NX):", "    d[i] = e[i]", "    XHAT[i] = xh[i]"]
-    else:
-        y = reading.get("y", "y")
-        lines += ["for i in range(NX):", f"    d[i] = {y}[i] - L.x_ref[i]", f"    XHAT[i] = {y}[i]"]
-    lines += [hook(b, "sample") for b in by_role["supervisor"]]
-    ctrl = by_role["controller"]
-    lines += [hook(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
-    lines += [hook(b, "command") for b in by_role["supervisor"] if "command" in b.hooks]
-    lines += ["for j in range(NU):", "    u[j] = v[j]"]
-    lines += [hook(b, "command") for b in by_role["actuator"] if not b.feeds_observer]
-    feed = [b for b in by_role["actuator"] if b.feeds_observer]
-    observed = {"u": "uo"} if feed else None  # the observer's input: the command as the plant receives it
-    if feed:  # u, sent now, reaches the plant later and through the PWM: the observer is driven by that
-        lines += ["uo = np.empty(NU)", "for j in range(NU):", "    uo[j] = u[j]"]
-        lines += [hook(b, "command", {"u": "uo"}) for b in feed]
-    lines += [hook(b, "update", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
-              if "update" in b.hooks and not b.feeds_observer]
-    if cont:  # the observer's model copy, integrated over the period by the loop's own steps
-        (b,) = cont
-        tb = loop.config.tableau
-        lines += [f"st_{b.key} = np.empty(S_{b.key}.size)"]
-        lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(tb.stages)]
+    for step in (*schedule.measurement, *schedule.decision, *schedule.actuation, *schedule.period):
+        if isinstance(step, Hook):
+            b, phase = step.block, step.phase
+            if b.feeds_observer and phase == "command":  # u, sent now, reaches the plant later and through the PWM
+                if b is feed[0]:
+                    lines += ["uo = np.empty(NU)", "for j in range(NU):", "    uo[j] = u[j]"]
+                lines.append(hook(b, phase, {"u": "uo"}))
+            elif not b.feeds_observer:
+                lines.append(hook(b, phase, observed if b.role == "observer" and phase != "sample" else None))
+        elif step == MEASURE and reading:
+            lines += ["ys = np.empty(NY)", "for i in range(NY):", "    ys[i] = y[i]"]
+        elif step == DEVIATION:
+            if schedule.observer is not None:
+                lines += ["for i in range(NX):", "    d[i] = e[i]", "    XHAT[i] = xh[i]"]
+            else:
+                y = reading.get("y", "y")
+                lines += ["for i in range(NX):", f"    d[i] = {y}[i] - L.x_ref[i]", f"    XHAT[i] = {y}[i]"]
+        elif step == FEEDFORWARD:
+            lines += ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
+        elif step == ACTUATE:
+            lines += ["for j in range(NU):", "    u[j] = v[j]"]
+        elif step == INTEGRATE and cont:  # the observer's model copy, integrated by the loop's own steps
+            (b,) = cont
+            tb = loop.config.tableau
+            lines += [f"st_{b.key} = np.empty(S_{b.key}.size)"]
+            lines += [f"k_{b.key}{j + 1} = np.empty(S_{b.key}.size)" for j in range(tb.stages)]
 
-        def derivative(j, args, ks, tau):
-            return hook(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau, **(observed or {})})
+            def derivative(j, args, ks, tau, b=b):
+                return hook(b, "derivative", {"S": args[0], "out": ks[0], "tau": tau, **(observed or {})})
 
-        states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")]
-        lines += ["h = ts / nsub", "for sub in range(nsub):", "    tau = sub * h",
-                  *["    " + ln for ln in fixed_step_lines(tb, states, derivative)]]
-    lines += [hook(b, "after", observed if r == "observer" else None) for r in ROLES for b in by_role[r]
-              if "after" in b.hooks]
+            states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}")]
+            lines += ["h = ts / nsub", "for sub in range(nsub):", "    tau = sub * h",
+                      *["    " + ln for ln in fixed_step_lines(tb, states, derivative)]]
     state = [f"Z_{b.key}" for b in blocks if _has_state(b)] + [f"S_{b.key}" for b in cont]
     return "def controller_step(k, y, u, XHAT, " + ", ".join(state) + "):\n" + "".join(f"    {ln}\n" for ln in lines)
 

@@ -5,8 +5,8 @@
   on every core; :func:`simulate_reference` (:mod:`.reference`): the NumPy oracle;
   :func:`observe` (:mod:`.replay`): a model-copy observer over a recorded run;
 - :mod:`.blocks`: sensors, observers, supervisor, controllers, actuators, disturbance;
-  :mod:`.integrators`: Runge–Kutta tableaus; :mod:`.assemble`: the generated loop, from the blocks'
-  hooks and the shared :mod:`.kernels`;
+  :mod:`.schedule`: the order of a sample, which every back-end walks; :mod:`.integrators`: Runge–Kutta
+  tableaus; :mod:`.assemble`: the generated loop, from the blocks' hooks and the shared :mod:`.kernels`;
 - :class:`SimulationResult` (:mod:`.result`): signals, metrics, files.
 """
 

@@ -39,8 +39,9 @@ import numpy as np
 from pendulab.mechanics.codegen import HEADER, cache_root, cached_module
 from pendulab.sim import kernels
 from pendulab.sim.blocks import REGISTRY
-from pendulab.sim.blocks.base import ROLES, Block, hook_arguments, kernel_source
+from pendulab.sim.blocks.base import Block, hook_arguments, kernel_source
 from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
+from pendulab.sim.schedule import ACTUATE, DEVIATION, FEEDFORWARD, MEASURE, RECORD_U, RECORD_Y, Hook, Schedule
 from pendulab.version import __version__
 
 LOOP_NAMES = {"k", "r", "ts", "seed", "x", "y", "e", "xh", "d", "v", "u", "w", "gh", "L", "p", "K", "pc", "wm", "wv"}
@@ -67,17 +68,14 @@ class Configuration:
         return (self.code.__name__, tuple(b.signature() for b in self.blocks), self.tableau.name, self.nxp,
                 self.friction, self.ny, self.decimated, self.observe_only, self.host)
 
-    def by_role(self, role: str) -> list:
-        return [b for b in self.blocks if b.role == role]
-
-    def sensors(self, placement: str) -> list:
-        """The sensors on the rig's side (``"plant"``) or the board's (``"board"``), in chain order."""
-        return [b for b in self.by_role("sensor") if b.placement == placement]
+    @property
+    def schedule(self) -> Schedule:
+        """The order the blocks run in (:mod:`pendulab.sim.schedule`)."""
+        return Schedule(self.blocks)
 
     @property
     def observer(self):
-        obs = self.by_role("observer")
-        return obs[0] if obs else None
+        return self.schedule.observer
 
     @property
     def continuous(self) -> list:
@@ -205,42 +203,51 @@ def _driver(name: str, sig: list[str], doc: str, prelude: list[str], loop: list[
 
 
 def sample_lines(cfg: Configuration) -> list[str]:
-    """Sample and command phases at sample ``k`` into record row ``r``: measurement, decision,
-    actuators; records X, Y, XH, U."""
+    """Sample and command phases at sample ``k`` into record row ``r``, as :attr:`Configuration.schedule` orders
+    them: measurement, decision, actuators; records X, Y, XH, U."""
     lines = ["for i in range(NX):", "    X[r, i] = x[i]"]
     if cfg.consumes_y:  # Y: the reading as the rig's sensors deliver it, before the board's own (a filter)
-        lines += ["linear_output(L.Cm, x, y)"] + [_call(b, "sample") for b in cfg.sensors("plant")]
-        lines += ["for i in range(NY):", "    Y[r, i] = y[i]"]
-        lines += [_call(b, "sample") for b in cfg.sensors("board")]
+        lines += _steps(cfg, cfg.schedule.measurement)
     lines += decision_lines(cfg)
-    lines += ["for j in range(NU):", "    u[j] = v[j]"]
-    lines += [_call(b, "command") for b in cfg.by_role("actuator")]
-    lines += ["for j in range(NU):", "    U[r, j] = u[j]"]
-    return lines
+    return lines + _steps(cfg, cfg.schedule.actuation)
 
 
 def decision_lines(cfg: Configuration) -> list[str]:
-    """From the measurement ``y`` to the command ``v``: estimate (record XH), deviation, supervisor,
-    controller, the observer's and supervisor's command hooks. The simulation's ``run`` and the
-    host's ``host_step`` both emit these lines."""
-    lines = []
-    obs = cfg.observer
-    if obs is not None:
-        lines += [_call(obs, "sample"), "for i in range(NX):", "    XH[r, i] = xh[i]",
-                  "    d[i] = e[i] if L.feedback_estimate else x[i] - L.x_ref[i]"]
-    else:
-        lines += ["for i in range(NX):", "    d[i] = x[i] - L.x_ref[i]"]
-    for b in cfg.by_role("supervisor"):
-        lines.append(_call(b, "sample"))
-    ctrl = cfg.by_role("controller")
-    lines += [_call(ctrl[0], "sample")] if ctrl else ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"]
-    lines += [_call(b, "command") for role in ("observer", "supervisor") for b in cfg.by_role(role)
-              if "command" in b.hooks]
-    return lines
+    """From the measurement ``y`` to the command ``v`` (:attr:`pendulab.sim.schedule.Schedule.decision`): estimate
+    (record XH), deviation, supervisor, controller, the observer's and supervisor's command hooks. The
+    simulation's ``run`` and the host's ``host_step`` both emit these lines."""
+    return _steps(cfg, cfg.schedule.decision)
 
 
 def phase_lines(cfg: Configuration, phase: str) -> list[str]:
-    return [_call(b, phase) for role in ROLES for b in cfg.by_role(role) if phase in b.hooks]
+    return _steps(cfg, cfg.schedule.phase(phase))
+
+
+SIGNAL_LINES = {  # the generated loop's lines for the schedule's signal steps (the host's: y is given, u is its)
+    MEASURE: ["linear_output(L.Cm, x, y)"],
+    RECORD_Y: ["for i in range(NY):", "    Y[r, i] = y[i]"],
+    FEEDFORWARD: ["for j in range(NU):", "    v[j] = L.u_ff[k, j]"],
+    ACTUATE: ["for j in range(NU):", "    u[j] = v[j]"],
+    RECORD_U: ["for j in range(NU):", "    U[r, j] = u[j]"],
+}
+
+
+def _steps(cfg: Configuration, steps) -> list[str]:
+    """The generated lines of schedule ``steps`` (:mod:`pendulab.sim.schedule`), for the loop (or, with
+    ``cfg.host``, the host's step: the measurement is given, the blocks' hooks alone run)."""
+    lines = []
+    for step in steps:
+        if isinstance(step, Hook):
+            lines.append(_call(step.block, step.phase))
+        elif step == DEVIATION:
+            if cfg.observer is not None:
+                lines += ["for i in range(NX):", "    XH[r, i] = xh[i]",
+                          "    d[i] = e[i] if L.feedback_estimate else x[i] - L.x_ref[i]"]
+            else:
+                lines += ["for i in range(NX):", "    d[i] = x[i] - L.x_ref[i]"]
+        elif not (cfg.host and step in (MEASURE, RECORD_Y)):
+            lines += SIGNAL_LINES[step]
+    return lines
 
 
 def _stage_derivative_source(cfg: Configuration, cache: bool) -> tuple[str, list[str]]:
@@ -327,7 +334,7 @@ def run_source(cfg: Configuration, cache: bool, params: list[str] | None) -> str
     if not cfg.consumes_y:  # nothing in the loop reads y: the sensors run after it, over the recorded states
         samples += ["if rows > N:", "    for k in range(N + 1 if fail < 0 else fail):", "        for i in range(NX):",
                     "            x[i] = X[k, i]", "        linear_output(L.Cm, x, y)",
-                    *_indent([_call(b, "sample") for b in cfg.sensors("plant")], 8),
+                    *_indent([_call(b, "sample") for b in cfg.schedule.of("sensor", "plant")], 8),
                     "        for i in range(NY):", "            Y[k, i] = y[i]"]
     samples += ["if scoring:", "    score_final(sc, fail, N, ts, metric, score)", "return fail"]
     doc = ('"""One rollout from x0 with plant parameters p, gain K, controller model pc and noise seed; '
@@ -447,7 +454,7 @@ def host_source(cfg: Configuration, cache: bool) -> str:
            "w", "gh"]
     body = ["r = 0", "seed = 0", "h = ts / nsub", "wm = np.empty(WM_SHAPE)", "wv = np.empty(NWV)",
             "fw = np.empty(3 * NQ)"]
-    body += [_call(b, "sample") for b in cfg.sensors("board")]  # y: the rig's reading; the board's own filter
+    body += _steps(cfg, cfg.schedule.measurement)  # y: the rig's reading; the board's own sensors (a filter)
     body += decision_lines(cfg) + phase_lines(cfg, "update")
     if cfg.continuous:  # integrated alone, as in the loop's stages (per component the same arithmetic)
         states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}") for b in cfg.continuous]

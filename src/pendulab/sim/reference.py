@@ -1,7 +1,7 @@
 """Reference path of the sampled-data loop: the oracle the compiled loop is tested against.
 
-The same block list as the compiled loop (:func:`pendulab.sim.loop.prepare`), each block
-running its NumPy hooks (``ref_*``) in the same phases, the plant through its
+The same block list as the compiled loop (:func:`pendulab.sim.loop.prepare`), walked in the
+same order (:mod:`pendulab.sim.schedule`), each block running its NumPy hooks (``ref_*``), the plant through its
 Python-callable right-hand side with joint friction (stick–slip solved with M⁻¹ itself),
 integrated by the same tableaus interpreted with NumPy
 (:func:`pendulab.sim.integrators.rk_step`, :func:`~pendulab.sim.integrators.adaptive_interval`).
@@ -17,9 +17,10 @@ import numpy as np
 
 from pendulab.errors import SimulationError
 from pendulab.mechanics.templates import friction
-from pendulab.sim.blocks.base import ROLES
 from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.loop import check_seed, prepare, result_of, vector
+from pendulab.sim.schedule import (ACTUATE, DEVIATION, FEEDFORWARD, INTEGRATE, MEASURE, RECORD_U, RECORD_Y, Hook,
+                                   Schedule)
 
 
 def plant_derivative(plant, x, u, w, FR):
@@ -61,30 +62,11 @@ def plant_derivative(plant, x, u, w, FR):
     return np.concatenate([f, zd])
 
 
-def decide(blocks, z, s) -> None:
-    """The decision of sample ``s.k``, from the measurement ``s.y`` to the command ``s.v``: the observer's
-    estimate, the deviation fed back (``s.e``, or the true ``s.x`` without an observer or with
-    ``feedback = 'state'``), the supervisor and controller, then the observer's and supervisor's command
-    hooks (the reference of :func:`pendulab.sim.assemble.decision_lines`)."""
-    observer = next((b for b in blocks if b.role == "observer"), None)
-    if observer is not None:
-        observer.ref_sample(z[observer.key], s)
-    nx = s.L.x_ref.size
-    s.d = s.e.copy() if observer is not None and s.L.feedback_estimate else s.x[:nx] - s.L.x_ref
-    for b in blocks:
-        if b.role in ("supervisor", "controller"):
-            b.ref_sample(z[b.key], s)
-    if not any(b.role == "controller" for b in blocks):
-        s.v = s.L.u_ff[s.k].copy()
-    for b in blocks:
-        if b.role in ("observer", "supervisor"):
-            b.ref_command(z[b.key], s)
-
-
 def simulate_reference(plant, x0, *, seed=None, **loop):
     """Run the loop of :func:`pendulab.sim.simulate` in Python; returns the same SimulationResult."""
     lp = prepare(plant, **loop)
-    blocks = [b for role in ROLES for b in lp.blocks if b.role == role]
+    schedule = Schedule(lp.blocks)
+    blocks, observer = schedule.blocks, schedule.observer
     cont = [b for b in blocks if b.continuous.size]
     nx, nu, ny = plant.nx, plant.nu, lp.L.Cm.shape[0]
     nzf = int(np.sum(lp.FR[:, 2] >= 0)) if lp.FR.size else 0
@@ -100,9 +82,31 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
                         y=np.zeros(ny), e=np.zeros(nx), xh=np.zeros(nx), d=np.zeros(nx), v=np.zeros(nu),
                         u=np.zeros(nu), w=np.zeros(nq), gh=np.zeros(nq), rec=rec, k=0)
     z = {b.key: b.ref_start() for b in blocks}
-    sensors = [b for b in blocks if b.role == "sensor"]
-    observer = next((b for b in blocks if b.role == "observer"), None)
     h_try = lp.dt / 4.0
+
+    def integrate(x, h_try):
+        """The plant (and the continuous block states) over the period, at the input held."""
+        u, w = s.u.copy(), s.w.copy()
+        if lp.substeps == 0:
+            return adaptive_interval(lambda xx: plant_derivative(plant, xx, u, w, lp.FR), x, lp.dt, h_try,
+                                     *lp.tol, lp.config.tableau)
+        sizes = np.cumsum([x.size] + [z[b.key].S.size for b in cont])
+
+        def f(tau, state):
+            parts = np.split(state, sizes[:-1])
+            out = [plant_derivative(plant, parts[0], u, w, lp.FR)]
+            out += [b.ref_derivative(z[b.key], S, s, tau, parts[0]) for b, S in zip(cont, parts[1:])]
+            return np.concatenate(out)
+
+        h = lp.dt / lp.substeps
+        state = np.concatenate([x] + [z[b.key].S for b in cont])
+        for sub in range(lp.substeps):
+            state = rk_step(f, state, h, lp.config.tableau, sub * h)
+        parts = np.split(state, sizes[:-1])
+        for b, S in zip(cont, parts[1:]):
+            z[b.key].S = S
+        return parts[0], h_try
+
     fail = -1
     for k in range(N + 1):
         if not np.all(np.isfinite(x[:nx])):
@@ -110,49 +114,26 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
             break
         s.k, s.x = k, x
         rec["X"][k] = x[:nx]
-        s.y = lp.L.Cm @ x[:nx]
-        for b in sensors:  # the rig's, then the reading is recorded, then the board's (a filter)
-            if b.placement == "plant":
-                b.ref_sample(z[b.key], s)
-        rec["Y"][k] = s.y
-        for b in sensors:
-            if b.placement == "board":
-                b.ref_sample(z[b.key], s)
-        decide(blocks, z, s)
-        if observer is not None:
-            rec["XH"][k] = s.xh
-        s.u = s.v.copy()
-        for b in blocks:
-            if b.role == "actuator":
-                b.ref_command(z[b.key], s)
-        rec["U"][k] = s.u
-        if k == N:
-            break
-        for b in blocks:
-            b.ref_update(z[b.key], s)
-        u, w = s.u.copy(), s.w.copy()
-        if lp.substeps == 0:
-            x, h_try = adaptive_interval(lambda xx: plant_derivative(plant, xx, u, w, lp.FR), x, lp.dt, h_try,
-                                         *lp.tol, lp.config.tableau)
-        else:
-            sizes = np.cumsum([x.size] + [z[b.key].S.size for b in cont])
-
-            def f(tau, state):
-                parts = np.split(state, sizes[:-1])
-                out = [plant_derivative(plant, parts[0], u, w, lp.FR)]
-                out += [b.ref_derivative(z[b.key], S, s, tau, parts[0]) for b, S in zip(cont, parts[1:])]
-                return np.concatenate(out)
-
-            h = lp.dt / lp.substeps
-            state = np.concatenate([x] + [z[b.key].S for b in cont])
-            for sub in range(lp.substeps):
-                state = rk_step(f, state, h, lp.config.tableau, sub * h)
-            parts = np.split(state, sizes[:-1])
-            x = parts[0]
-            for b, S in zip(cont, parts[1:]):
-                z[b.key].S = S
-        for b in blocks:
-            b.ref_after(z[b.key], s)
+        steps = (*schedule.measurement, *schedule.decision, *schedule.actuation)
+        for step in steps + (() if k == N else schedule.period):
+            if isinstance(step, Hook):
+                getattr(step.block, f"ref_{step.phase}")(z[step.block.key], s)
+            elif step == MEASURE:
+                s.y = lp.L.Cm @ x[:nx]
+            elif step == RECORD_Y:
+                rec["Y"][k] = s.y
+            elif step == DEVIATION:
+                s.d = s.e.copy() if observer is not None and s.L.feedback_estimate else s.x[:nx] - s.L.x_ref
+                if observer is not None:
+                    rec["XH"][k] = s.xh
+            elif step == FEEDFORWARD:
+                s.v = s.L.u_ff[s.k].copy()
+            elif step == ACTUATE:
+                s.u = s.v.copy()
+            elif step == RECORD_U:
+                rec["U"][k] = s.u
+            elif step == INTEGRATE:
+                x, h_try = integrate(x, h_try)
     meta = {**lp.meta, "seed": seed, "reference": True}
     keep = np.minimum(np.arange(lp.recorded_times.size) * lp.record_every, N)
     rec = {name: a[keep] for name, a in rec.items()}
