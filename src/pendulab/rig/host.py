@@ -35,8 +35,8 @@ class HostLoop:
         (s; default: the experiment's), for the feed-forward table the controller reads."""
         given = setup.lasting(duration).loop
         loop = prepare(setup.plant, **given)
-        blocks = tuple(b for b in loop.blocks if b.placement == "board" and b.role != "actuator")  # the
-        # controller's own; its input saturation and the rig's delay and bridge are applied below, in Python
+        blocks = tuple(b for b in loop.blocks if b.placement == "board")  # the controller's own (the rig's delay
+        # and bridge, which its observer's input goes through, are applied below)
         if not any(b.role == "observer" for b in blocks):
             raise ConfigError(f"{setup.name}: the rig measures the angles only; the host needs an [observer]")
         if not loop.L.feedback_estimate:
@@ -51,9 +51,6 @@ class HostLoop:
         decision = dataclasses.replace(loop, config=config)
         self.module = decision.module
         keys = {b.key: b for b in loop.blocks}
-        sat = keys.get("saturation")
-        self.u_min = sat.params.u_min if sat else np.full(loop.L.u_ref.size, -np.inf)
-        self.u_max = sat.params.u_max if sat else np.full(loop.L.u_ref.size, np.inf)
         self.delay = keys["input_delay"].params.n if "input_delay" in keys else 1
         self.bridge = keys.get("pwm")  # the board's PWM: the host knows the voltage it makes of a command
         self.loop, self.blocks = loop, blocks
@@ -61,7 +58,8 @@ class HostLoop:
         self.records = decision.records(1)
         nx, nu, nq = loop.L.x_ref.size, loop.L.u_ref.size, loop.notes["nq"]
         self.signals = [np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nx), np.zeros(nu), np.zeros(nq),
-                        np.zeros(nq)]  # x (never read: feedback is the estimate), e, xh, d, v, w, gh
+                        np.zeros(nq), np.zeros(nu)]  # x (never read: feedback is the estimate), e, xh, d, v, w, gh,
+        # and the command to send
         self.reset()
 
     def reset(self) -> None:
@@ -93,7 +91,7 @@ class HostLoop:
             self.applied = self.bridge.applied(self.applied)
         self.module.host_step(self.k, y, self.applied, self.loop.dt, max(self.loop.substeps, 1), L, self.loop.K,
                               self.loop.pc, self.p, *self._blocks_and_signals)
-        command = np.minimum(np.maximum(self.signals[4], self.u_min), self.u_max)
+        command = self.signals[7].copy()
         self.in_flight.append(command)
         self.k += 1
         return command

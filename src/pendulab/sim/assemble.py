@@ -234,18 +234,22 @@ SIGNAL_LINES = {  # the generated loop's lines for the schedule's signal steps (
 
 def _steps(cfg: Configuration, steps) -> list[str]:
     """The generated lines of schedule ``steps`` (:mod:`pendulab.sim.schedule`), for the loop (or, with
-    ``cfg.host``, the host's step: the measurement is given, the blocks' hooks alone run)."""
+    ``cfg.host``, the host's step: the measurement is given, nothing is recorded, and the board's actuators,
+    its saturation, turn ``v`` into the command ``cmd`` it sends)."""
     lines = []
     for step in steps:
-        if isinstance(step, Hook):
-            lines.append(_call(step.block, step.phase))
+        if isinstance(step, Hook):  # the host's actuators shape its command, not the input the plant receives
+            host_command = cfg.host and step.block.role == "actuator"
+            lines.append(_call(step.block, step.phase, {"u": "cmd"} if host_command else None))
+        elif cfg.host and step == ACTUATE:
+            lines += ["for j in range(NU):", "    cmd[j] = v[j]"]
         elif step == DEVIATION:
             if cfg.observer is not None:
                 lines += ["for i in range(NX):", "    XH[r, i] = xh[i]",
                           "    d[i] = e[i] if L.feedback_estimate else x[i] - L.x_ref[i]"]
             else:
                 lines += ["for i in range(NX):", "    d[i] = x[i] - L.x_ref[i]"]
-        elif not (cfg.host and step in (MEASURE, RECORD_Y)):
+        elif not (cfg.host and step in (MEASURE, RECORD_Y, RECORD_U)):
             lines += SIGNAL_LINES[step]
     return lines
 
@@ -446,16 +450,17 @@ def observe_source(cfg: Configuration, cache: bool) -> str:
 
 def host_source(cfg: Configuration, cache: bool) -> str:
     """``host_step``: sample ``k`` of the board-side blocks on the measurement ``y``, the input ``u`` the plant
-    receives over the coming period given; the blocks' states ``Z_*``, ``S_*`` are advanced in place."""
+    receives over the coming period given, the command to send written to ``cmd``; the blocks' states ``Z_*``,
+    ``S_*`` are advanced in place."""
     args = []
     for b in cfg.blocks:
         args += [f"P_{b.key}", f"Z_{b.key}"] + ([f"S_{b.key}"] if b.continuous.size else [])
     sig = ["k", "y", "u", "ts", "nsub", "L", "K", "pc", "p", *args, *record_names(cfg), "x", "e", "xh", "d", "v",
-           "w", "gh"]
+           "w", "gh", "cmd"]
     body = ["r = 0", "seed = 0", "h = ts / nsub", "wm = np.empty(WM_SHAPE)", "wv = np.empty(NWV)",
             "fw = np.empty(3 * NQ)"]
     body += _steps(cfg, cfg.schedule.measurement)  # y: the rig's reading; the board's own sensors (a filter)
-    body += decision_lines(cfg) + phase_lines(cfg, "update")
+    body += decision_lines(cfg) + _steps(cfg, cfg.schedule.actuation) + phase_lines(cfg, "update")
     if cfg.continuous:  # integrated alone, as in the loop's stages (per component the same arithmetic)
         states = [(f"S_{b.key}", f"S_{b.key}.size", f"st_{b.key}", f"k_{b.key}{{}}") for b in cfg.continuous]
         for b in cfg.continuous:
