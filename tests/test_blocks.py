@@ -159,3 +159,20 @@ def test_loop_params_are_named_and_typed(furuta, design):
     sat = next(b for b in lp.blocks if b.key == "saturation")
     assert sat.params.u_max.tolist() == [24.0] and sat.params._fields == ("u_min", "u_max")
     assert [b.key for b in lp.blocks] == ["quantizer", "luenberger", "state_feedback", "saturation"]
+
+
+def test_simulate_documents_every_keyword_it_takes():
+    """simulate's docstring lists the loop's own keywords and every block's, which each block declares
+    (Block.keyword_doc): a new block's keyword cannot be missing from it (issue 33)."""
+    import inspect
+    import re
+
+    from pendulab.sim.loop import BLOCK_KEYWORDS, prepare
+
+    documented = set()
+    for line in pl.simulate.__doc__.splitlines():
+        if m := re.match(r"    (\w+(?:, \w+)*)(?: :|$)", line):
+            documented |= set(m.group(1).split(", "))
+    own = [p for p in inspect.signature(prepare).parameters if p not in ("plant", "block_keywords")]
+    assert set(own) | set(BLOCK_KEYWORDS) | {"seed"} <= documented
+    assert all(b.keyword_doc for b in REGISTRY if b.keyword in BLOCK_KEYWORDS)

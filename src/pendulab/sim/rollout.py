@@ -6,12 +6,14 @@ a user block written in plain Python runs in the reference loop instead.
 
 from __future__ import annotations
 
+import textwrap
 import warnings
 
 import numpy as np
 
 from pendulab.errors import SimulationError
-from pendulab.sim.loop import check_seed, prepare, result_of, vector
+from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.loop import ROLE_KEYWORDS, check_seed, prepare, result_of, vector
 from pendulab.sim.reference import simulate_reference
 from pendulab.sim.result import SimulationResult
 
@@ -34,34 +36,28 @@ def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
     observer : LuenbergerObserver, ModelObserver, UserObserver or function, optional
         Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
         A sliding-mode observer with a filter also records the uncertainty estimate γ̂.
+    feedback : "estimate" or "state", optional
+        What the controller feeds back with an observer (default: its estimate).
     xhat0 : array, optional
         The observer's initial estimate (default: the operating point).
     compensate : bool
         Feed the sliding-mode observer's γ̂ to a partial-feedback-linearization controller
         (thesis B §5.4).
-    u_limits : (u_min, u_max), optional
-        Actuator saturation (e.g. ``(-24, 24)`` volts).
-    input_delay, measurement_delay : int, optional
-        Transport delay of the input and of the measurement, in samples.
-    encoder : Encoder, optional
-        Quantizes every measured output.
-    noise_std : float or array
-        Standard deviation of additive Gaussian measurement noise per output, drawn by the
-        compiled loop's counter-based generator from ``seed`` (recorded in the result), so a
-        rollout is reproduced exactly by its seed, alone or inside a batch.
-    lowpass_hz : float or array
-        Cut-off of the board's first-order low-pass filter on the measurement, per output (0: unfiltered);
-        the result's ``y`` is the reading before it (:mod:`pendulab.sim.blocks.lowpass`).
     u_ff : callable ``t -> u``, array (N+1, nu) or (nu,), optional
         Feed-forward input (absolute); default the operating-point input.
-    disturbance : callable ``t -> w`` or array (N+1, nq), optional
-        Generalized disturbance force on the joints (N·m), held over each period.
     friction : JointFriction, optional
         Friction components per joint (pendulab.mechanics.friction), on top of the
         parameter set's own viscous/Coulomb terms.
     name : str
         Recorded in the result's ``meta``.
+    record_every : int
+        Keep every n-th sample in the result (the loop runs every sample).
+    seed : int, optional
+        Seed of the measurement noise and of every random draw of the blocks.
 
+    The blocks' own keywords (:mod:`pendulab.sim.blocks`, each declared by its block):
+
+    {blocks}
     A user block written in plain Python runs in the reference loop (slowly, with a
     warning); everything else in the compiled one.
     """
@@ -86,3 +82,17 @@ def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
             f"non-closing configuration, or a diverging loop); the {rows} recorded samples before are in "
             ".partial", partial)
     return result_of(lp, rec, rows, meta)
+
+
+def _block_keywords_doc() -> str:
+    """The keywords of the registered blocks, as each declares it (``Block.keyword_doc``)."""
+    out = []
+    for b in REGISTRY:
+        if b.keyword_doc and b.keyword not in ROLE_KEYWORDS:
+            kind, text = b.keyword_doc
+            out.append(f"{b.keyword} : {kind}\n" + textwrap.fill(text, 104, initial_indent=" " * 8,
+                                                                  subsequent_indent=" " * 8))
+    return "\n    ".join(out) + "\n"
+
+
+simulate.__doc__ = simulate.__doc__.replace("{blocks}", _block_keywords_doc())

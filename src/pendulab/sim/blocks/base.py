@@ -165,6 +165,8 @@ class Block:
     # is the command as it reaches the plant, through this block (an input delay, a PWM bridge)
     exportable: typing.ClassVar[bool] = True  # a board-side block whose hooks the C export translates
     keyword: typing.ClassVar[str | None] = None  # the keyword of pendulab.sim.simulate that configures it
+    keyword_doc: typing.ClassVar[tuple[str, str] | None] = None  # (type, meaning) of that keyword, in simulate's
+    # docstring (the role keywords controller and observer are the loop's own)
     schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: Key}} (pendulab.io.config.Key)
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call

@@ -36,6 +36,8 @@ class Deadband(Block):
     placement = "plant"
     title = "dead zone"
     keyword = "deadband"
+    keyword_doc = ("float, optional",
+                   "Width of the drive's dead zone about zero input (input units).")
     schema = {"actuator": {"deadband": Key(float, "dead zone of the drive: inputs within ±deadband apply nothing, "
                                           "others lose deadband", "input units", 0.0)}}
     hooks = {"command": dead_zone}

@@ -34,6 +34,8 @@ class Disturbance(Block):
     placement = "plant"
     title = "disturbance"
     keyword = "disturbance"
+    keyword_doc = ("callable t -> w or array (N+1, nq), optional",
+                   "Generalized disturbance force on the joints (N m), held over each period.")
     hooks = {"update": hold_disturbance}
 
     @classmethod

@@ -34,6 +34,8 @@ class InputDelay(Block):
     title = "input delay"
     feeds_observer = True
     keyword = "input_delay"
+    keyword_doc = ("int, optional",
+                   "Transport delay of the input, in samples.")
     schema = {"actuator": {"delay_samples": Key(int, "whole samples between the controller's command and the plant's input "
                                               "(a pure transport delay)", "samples", 0, rule=SAMPLES)}}
     hooks = {"command": delay_input}

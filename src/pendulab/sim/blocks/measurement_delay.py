@@ -60,6 +60,8 @@ class MeasurementDelay(Block):
     placement = "plant"
     title = "measurement delay"
     keyword = "measurement_delay"
+    keyword_doc = ("int, optional",
+                   "Transport delay of the measurement, in samples.")
     schema = {"sensors": {"delay_samples": Key(int, "whole samples between a measurement and its arrival at the "
                                              "observer or controller", "samples", 0, rule=SAMPLES)}}
     hooks = {"sample": delay_measurement}

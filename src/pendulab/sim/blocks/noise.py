@@ -40,6 +40,10 @@ class Noise(Block):
     placement = "plant"
     title = "measurement noise"
     keyword = "noise_std"
+    keyword_doc = ("float or array",
+                   "Standard deviation of additive Gaussian measurement noise per output, drawn by the compiled "
+                   "loop's counter-based generator from seed (recorded in the result), so a rollout is reproduced "
+                   "exactly by its seed, alone or inside a batch.")
     schema = {"sensors": {"noise_std": Key((float, list), "standard deviation of white Gaussian measurement noise, one "
                                           "value for every channel or one per channel", "output units", 0.0)}}
     hooks = {"sample": add_noise}

@@ -63,6 +63,8 @@ class Quantizer(Block):
     placement = "plant"
     title = "encoder quantization"
     keyword = "encoder"
+    keyword_doc = ("Encoder, optional",
+                   "Quantizes every measured angle to the encoder's counts (pendulab.sim.Encoder(ppr, decoding)).")
     schema = {"sensors": {
         "encoder_ppr": Key(int, "encoder pulses per revolution: angle channels are rounded to the nearest count "
                                 "(no quantization without it)", "1/rev", rule=PPR),
