@@ -3,7 +3,8 @@
 ``import pendulab as pl`` gives the vocabulary of the toolkit (each name documented where it
 is defined, see the API reference):
 
-- plants: :func:`resolve`, :func:`get_system`, :class:`Plant`, :class:`LinearModel`;
+- plants: :func:`resolve` (a :class:`Plant`: a system bound to a parameter set, or a shipped
+  :class:`LinearModel`), :func:`get_system` (the system itself: its equations, parameter sets and variants);
 - analysis: :func:`linearize`, :func:`controllability`, :func:`observability`, :func:`estimate_roa`;
 - design: :func:`lqr`, :func:`dlqr`, :func:`place`, :func:`pfl`, :func:`energy_swing_up`,
   :func:`supervisor`, :func:`luenberger`, :func:`sliding_mode`, :func:`nonlinear_luenberger` (the linear
@@ -11,7 +12,8 @@ is defined, see the API reference):
 - simulation: :func:`simulate`, :func:`simulate_batch`, :func:`simulate_reference`,
   :func:`observe`, :class:`Encoder`, :class:`Link`, :class:`BatchMetric`, :class:`UserController`,
   :class:`UserObserver`;
-- experiments: :class:`Experiment`, :func:`run_experiment`;
+- experiments: :func:`run_experiment` (a file, a shipped name or a dict; the module ``pendulab.experiment``
+  loads, builds and runs them step by step);
 - firmware: :func:`export_c` (the controller as C99), :class:`CLibrary` (that C, built and called);
 - the rig: :class:`HostLoop` (the host's decisions, ``step(y) -> command``) and the module ``pl.rig``;
 - results: :class:`SimulationResult`, :class:`BatchResult`, :class:`ExperimentRun`,
@@ -41,7 +43,7 @@ API = {
     "simulate": "pendulab.sim", "simulate_batch": "pendulab.sim", "simulate_reference": "pendulab.sim",
     "observe": "pendulab.sim", "Encoder": "pendulab.sim", "Link": "pendulab.sim", "BatchMetric": "pendulab.sim", "BatchResult": "pendulab.sim",
     "SimulationResult": "pendulab.sim", "UserController": "pendulab.sim", "UserObserver": "pendulab.sim",
-    "Experiment": "pendulab.experiment", "run_experiment": ("pendulab.experiment", "run"),
+    "run_experiment": ("pendulab.experiment", "run"),
     "ExperimentRun": "pendulab.experiment", "export_c": "pendulab.export", "CLibrary": "pendulab.export",
     "HostLoop": "pendulab.rig", "rig": ("pendulab.rig", None),
 }
@@ -58,7 +60,7 @@ if typing.TYPE_CHECKING:  # for editors and type checkers; at run time the names
     from pendulab.estimation.luenberger import LuenbergerObserver, luenberger
     from pendulab.estimation.model_observer import ModelObserver, nonlinear_luenberger
     from pendulab.estimation.model_observer import sliding_mode_observer as sliding_mode
-    from pendulab.experiment import Experiment, ExperimentRun
+    from pendulab.experiment import ExperimentRun
     from pendulab.experiment import run as run_experiment
     from pendulab.export import CLibrary, export_c
     from pendulab import rig

@@ -4,7 +4,6 @@ experiment keys (:mod:`.sweep`) and Q/R tuning (:mod:`.tuning`)."""
 
 from pendulab.experiment.runner import (
                                        Check,
-                                       Experiment,
                                        ExperimentRun,
                                        Setup,
                                        build,
@@ -14,5 +13,5 @@ from pendulab.experiment.runner import (
                                        shipped_experiments,
 )
 
-__all__ = ["Check", "Experiment", "ExperimentRun", "Setup", "build", "load", "run", "run_setup",
+__all__ = ["Check", "ExperimentRun", "Setup", "build", "load", "run", "run_setup",
            "shipped_experiments"]

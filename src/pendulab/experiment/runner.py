@@ -358,28 +358,6 @@ def _first_sample_saturation(setup: Setup, result) -> list[str]:
             "guarantees do not hold from this initial state"]
 
 
-@dataclass
-class Experiment:
-    """An experiment file, loaded and validated (``Experiment.load("furuta-lqr")`` or a path):
-    :meth:`build` designs and prepares it, :meth:`run` simulates it and evaluates its checks."""
-
-    config: dict
-
-    @classmethod
-    def load(cls, path_or_name) -> "Experiment":
-        return cls(load(path_or_name))
-
-    @property
-    def name(self) -> str:
-        return self.config.get("name", "experiment")
-
-    def build(self) -> Setup:
-        return build(self.config)
-
-    def run(self) -> ExperimentRun:
-        return run_setup(self.build())
-
-
 def _identify(setup: Setup, result) -> dict:
     """Friction fits per measured joint from the recorded run, B §4.3 (see ``identify_from_log``)."""
     ident = setup.config["identify"]
