@@ -165,6 +165,6 @@ def test_generated_names_are_declared_and_exist():
     defined |= {"NY"} | {cls.key for cls in (UserControllerBlock, UserObserverBlock)}  # a loop's; a user's code
     assert names - defined == set(), "declared in pendulab.mechanics.generated but defined by no generated code"
 
-    found = subprocess.run([sys.executable, "-m", "ruff", "check", str(SRC), "--isolated", "--select", "F821",
-                            "--output-format", "concise"], capture_output=True, text=True)
-    assert found.returncode == 0, f"names no module defines or declares:\n{found.stdout}"
+    found = subprocess.run([sys.executable, "-m", "ruff", "check", str(SRC), "--output-format", "concise"],
+                           capture_output=True, text=True, cwd=SRC.parents[1])
+    assert found.returncode == 0, f"ruff check src/ (pyproject.toml's rules):\n{found.stdout}{found.stderr}"
