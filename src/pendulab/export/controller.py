@@ -114,7 +114,7 @@ def step_source(loop, blocks: list) -> str:
                "gh": "np.zeros(NQ)", "wm": "np.empty(WM_SHAPE)", "wv": "np.empty(NWV)"}
     lines = [f"{n} = {v}" for n, v in signals.items() if n in used or n in ("d", "v", "xh", "e")]
     for b in blocks:
-        lines += [f"{name} = np.empty((1, {w}))" for name, w in b.records.items()]
+        lines += [f"{name} = np.empty((1, {r.width}))" for name, r in b.records.items()]
     reading = {"y": "ys"} if schedule.of("sensor") else {}  # the board's own sensors (a filter) work on a copy
     feed = [b for b in schedule.of("actuator") if b.feeds_observer]
     observed = {"u": "uo"} if feed else None  # the observer's input: the command as the plant receives it

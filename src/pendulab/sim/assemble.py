@@ -147,7 +147,7 @@ def record_widths(cfg: Configuration) -> dict:
     """The width of each record, as a constant of the generated module ("NX", ...) or a number."""
     widths = {"X": "NX", "XH": "NX", "U": "NU", "Y": "NY"}
     for b in cfg.blocks:
-        widths.update(b.records)
+        widths.update({name: r.width for name, r in b.records.items()})
     return {name: widths[name] for name in record_names(cfg)}
 
 

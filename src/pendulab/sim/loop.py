@@ -316,10 +316,10 @@ PREPARE_KEYWORDS = ("duration", "dt", "substeps", "integrator", "rtol", "atol", 
 def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
     """The result of a rollout whose records hold ``rows`` samples."""
     plant = loop.plant
-    gamma = rec["GH"][:rows] if loop.notes.get("gamma_hat") else None
+    kept = {key: r for b in loop.blocks for key, r in b.reported().items()}  # as each block declares them
     return SimulationResult(
         t=loop.recorded_times[:rows], x=rec["X"][:rows], xhat=rec["XH"][:rows] if "XH" in rec else None, u=rec["U"][:rows],
         y=rec["Y"][:rows], state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-        output_names=loop.output_names, meta=meta, gamma_hat=gamma,
-        injection=rec["VR"][:rows] if "VR" in rec else None,
-        mode=rec["MODE"][:rows, 0] if "MODE" in rec else None, link=rec["LINK"][:rows] if "LINK" in rec else None)
+        output_names=loop.output_names, meta=meta,
+        records={r.name: rec[key][:rows, 0] if r.width == 1 else rec[key][:rows] for key, r in kept.items()},
+        record_info={r.name: r for r in kept.values()})

@@ -50,10 +50,33 @@ class SimulationResult:
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
     meta: dict = field(default_factory=dict)
-    gamma_hat: np.ndarray | None = None  # sliding-mode uncertainty estimate per joint (N·m)
-    injection: np.ndarray | None = None  # model-copy observer: injection force over each period (N·m)
-    mode: np.ndarray | None = None  # supervised loops: 0 swing-up, 1 balancing
-    link: np.ndarray | None = None  # host ↔ board link: per sample, [command received (1/0), watchdog fault (1/0)]
+    records: dict = field(default_factory=dict)  # the blocks' own records by name (pendulab.sim.blocks.base.Record)
+    record_info: dict = field(default_factory=dict)  # name -> its Record: columns and unit
+
+    @property
+    def gamma_hat(self) -> np.ndarray | None:
+        """Sliding-mode uncertainty estimate per measured joint (N·m), with an uncertainty filter."""
+        return self.records.get("gamma_hat")
+
+    @property
+    def injection(self) -> np.ndarray | None:
+        """Model-copy observer: its injection force over each period (N·m)."""
+        return self.records.get("injection")
+
+    @property
+    def mode(self) -> np.ndarray | None:
+        """Supervised loops: 0 swing-up, 1 balancing, per sample."""
+        return self.records.get("mode")
+
+    @property
+    def link(self) -> np.ndarray | None:
+        """Host ↔ board link: per sample, [command received (1/0), watchdog fault (1/0)]."""
+        return self.records.get("link")
+
+    def _columns(self, name: str) -> list[str]:
+        """The trajectory.csv columns of record ``name``."""
+        cols = self.record_info[name].columns
+        return [cols.format(output=n) for n in self.output_names] if isinstance(cols, str) else list(cols)
 
     @property
     def signals(self) -> dict[str, np.ndarray]:
@@ -64,12 +87,9 @@ class SimulationResult:
             sig.update({f"{n}_hat": self.xhat[:, i] for i, n in enumerate(self.state_names)})
         sig.update({n: self.u[:, i] for i, n in enumerate(self.input_names)})
         sig.update({f"{n}_meas": self.y[:, i] for i, n in enumerate(self.output_names)})
-        if self.gamma_hat is not None:
-            sig.update({f"gamma_hat_{n}": self.gamma_hat[:, i] for i, n in enumerate(self.output_names)})
-        if self.mode is not None:
-            sig["mode"] = self.mode
-        if self.link is not None:
-            sig["link_received"], sig["link_fault"] = self.link[:, 0], self.link[:, 1]
+        for name, values in self.records.items():
+            columns = self._columns(name)
+            sig.update(zip(columns, [values] if values.ndim == 1 else values.T))
         return sig
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -77,7 +97,8 @@ class SimulationResult:
 
     @property
     def units(self) -> dict[str, str]:
-        """The SI unit of every signal, by column name ("" where none is known, e.g. ``mode``)."""
+        """The SI unit of every signal, by column name ("" where none is known, e.g. ``mode``): the blocks' records
+        in the units their blocks declare."""
         states = dict(zip(self.state_names, self.meta.get("state_units") or [""] * len(self.state_names)))
         inputs = dict(zip(self.input_names, self.meta.get("input_units") or [""] * len(self.input_names)))
         force = {"rad": "N m", "m": "N"}  # what acts on a coordinate measured in that unit
@@ -85,7 +106,11 @@ class SimulationResult:
         units.update({f"{n}_hat": states[n] for n in self.state_names if self.xhat is not None})
         units.update(inputs)
         units.update({f"{n}_meas": states.get(n, "") for n in self.output_names})
-        units.update({f"gamma_hat_{n}": force.get(states.get(n, ""), "") for n in self.output_names})
+        for name, r in self.record_info.items():
+            per_channel = isinstance(r.columns, str)
+            for i, column in enumerate(self._columns(name)):
+                coordinate = states.get(self.output_names[i], "") if per_channel else ""
+                units[column] = force.get(coordinate, "") if r.unit == "force" else r.unit
         return {name: units.get(name, "") for name in self.signals}
 
     def deviation(self) -> np.ndarray:

@@ -44,8 +44,8 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.sim.kernels import hook_arguments, kernel, kernel_source
 
-__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "PLACEMENTS", "ROLES", "SIGNALS", "check_number",
-           "hook_arguments", "kernel", "kernel_source", "record"]
+__all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "PLACEMENTS", "ROLES", "Record", "SIGNALS",
+           "check_number", "hook_arguments", "kernel", "kernel_source", "record"]
 
 ROLES = ("sensor", "observer", "supervisor", "controller", "actuator", "disturbance")
 PLACEMENTS = ("board", "plant")  # where a block runs on a rig: in the controller, or in the world it controls
@@ -149,6 +149,20 @@ class Context:
     notes: dict = field(default_factory=dict)  # what earlier blocks tell later ones (e.g. "gamma_hat")
 
 
+@dataclass(frozen=True)
+class Record:
+    """A signal a block records at every sample: ``width`` values ("NX", "NY", "NQ", "NU" or a number), kept in the
+    result as ``name`` (``SimulationResult.records[name]``, one column when ``width`` is 1), written to
+    ``trajectory.csv`` as ``columns`` (a name per value, or a pattern with ``{output}`` for one per measured
+    channel; none: kept in memory only) in ``unit`` (a unit, or "force": the generalized force on that channel's
+    coordinate, N m or N)."""
+
+    width: str | int
+    name: str
+    columns: tuple | str = ()
+    unit: str = ""
+
+
 class Block:
     """A configured block: its parameters, initial states and what it records in the result.
 
@@ -170,7 +184,7 @@ class Block:
     schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: Key}} (pendulab.io.config.Key)
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
-    records: typing.ClassVar[dict] = {}  # record name -> width ("NX", "NY", "NQ", "NU" or an int)
+    records: typing.ClassVar[dict] = {}  # record name (as the loop's argument) -> Record
     tunable: typing.ClassVar[tuple] = ()  # parameter fields a board takes from its host between runs (gains,
     # limits): the exported C holds them in RAM; the rest (the model, the structure) is compiled in
     binds: typing.ClassVar[bool] = False  # its hooks call functions an instance binds (``functions``): they are
@@ -198,6 +212,10 @@ class Block:
     def export_refusal(self) -> str | None:
         """Why this board-side block, as configured, cannot run as C on a board (None: it can)."""
         return None if self.exportable else f"block {self.key!r} ({self.role}) has no C export"
+
+    def reported(self) -> dict:
+        """The records the result keeps, by record name (default: every one of :attr:`records`)."""
+        return self.records
 
     @property
     def reads_plant(self) -> bool:

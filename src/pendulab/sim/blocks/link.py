@@ -21,7 +21,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, check_number, kernel, record
+from pendulab.sim.blocks.base import Block, Record, check_number, kernel, record
 from pendulab.sim.kernels import reference_uniform
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
@@ -105,7 +105,8 @@ class LinkBlock(Block):
                             "'zero'", "", "hold"),
     }}
     hooks = {"command": link_command}
-    records = {"LINK": 2}
+    records = {"LINK": Record(2, "link", ("link_received", "link_fault"))}  # per sample: a command received
+    # (1/0), the watchdog's fault (1/0)
 
     @classmethod
     def build(cls, link, ctx):

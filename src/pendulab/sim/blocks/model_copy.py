@@ -27,7 +27,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.estimation.model_observer import UNCERTAINTY_ORDERS, ModelObserver
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, Record, kernel, record
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
     from pendulab.mechanics.generated import NX, NY, mass, plant_rhs
@@ -169,7 +169,12 @@ class ModelCopy(Block):
              "after": model_copy_uncertainty}
     tunable = ("Lo", "So", "c3")
     helpers = (sos_step,)
-    records = {"GH": "NY", "VR": "NY"}
+    records = {"GH": Record("NY", "gamma_hat", "gamma_hat_{output}", "force"),  # the uncertainty estimate
+               "VR": Record("NY", "injection")}  # the injection force over each period
+
+    def reported(self) -> dict:
+        """The injection always, the uncertainty estimate γ̂ when the observer filters it (wc > 0)."""
+        return self.records if self.meta["observer"]["wc"] > 0 else {"VR": self.records["VR"]}
 
     def export_refusal(self) -> str | None:
         if self.params.continuous:

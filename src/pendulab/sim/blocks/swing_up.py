@@ -21,7 +21,7 @@ import numpy as np
 
 from pendulab.control.swingup import Supervisor
 from pendulab.errors import ConfigError
-from pendulab.sim.blocks.base import Block, IntArray, kernel, record
+from pendulab.sim.blocks.base import Block, IntArray, Record, kernel, record
 from pendulab.sim.blocks.pfl import pfl_reference
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
@@ -139,7 +139,7 @@ class SwingUp(Block):
     hooks = {"sample": swing_up_mode, "command": swing_up_command}
     tunable = ("P", "rho_in", "rho_out", "su", "target")
     helpers = (energy_pumping, supervise)
-    records = {"MODE": 1}
+    records = {"MODE": Record(1, "mode", ("mode",))}  # 0 swing-up, 1 balancing
 
     @classmethod
     def build(cls, controller, ctx):
