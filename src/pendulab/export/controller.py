@@ -310,10 +310,11 @@ def _info(loop, blocks, prog, fields, tunables, flops, experiment, real, prefix,
     reals = sum(max(v.size, 1) for _, v in fields) + max(count, 1)
     const_double = sum(c[2] for c in prog.constants.values())
     const_float = sum(c[3] for c in prog.constants.values())
-    enc = next((b for b in loop.blocks if b.key == "quantizer"), None)
-    if enc is not None and not np.all(enc.params.q > 0):
-        enc = None  # a channel no encoder reads (a cart's position): the board gives y itself, not counts
-    sat = next((b for b in blocks if b.key == "saturation"), None)
+    facts = loop.facts()
+    q = facts.get("encoder_resolution")
+    if q is not None and not np.all(q > 0):
+        q = None  # a channel no encoder reads (a cart's position): the board gives y itself, not counts
+    limits = facts.get("input_limits")
     return {
         "experiment": experiment, "pendulab": __version__, "model": plant.reference,
         "parameter_set": loop.meta.get("parameter_set"), "prefix": prefix, "real": real,
@@ -330,9 +331,9 @@ def _info(loop, blocks, prog, fields, tunables, flops, experiment, real, prefix,
         "state_bytes_32bit": {"double": _struct_bytes(reals, 8, 4), "float": _struct_bytes(reals, 4, 4)},
         "constant_bytes": {"double": int(const_double), "float": int(const_float)},
         "math": sorted(prog.math_used),
-        "encoder_resolution": None if enc is None else [float(q) for q in enc.params.q],
-        "u_min": None if sat is None else [float(v) for v in sat.params.u_min],
-        "u_max": None if sat is None else [float(v) for v in sat.params.u_max],
+        "encoder_resolution": None if q is None else [float(v) for v in q],
+        "u_min": None if limits is None else [float(v) for v in limits[0]],
+        "u_max": None if limits is None else [float(v) for v in limits[1]],
         "x_ref": [float(v) for v in loop.L.x_ref],
         "k_span": _k_span(blocks),
         "parameter_count": int(count),

@@ -106,15 +106,15 @@ def firmware_of(setup, board: str, mode: str = "on-board") -> tuple[Firmware, co
     if mode not in MODES:
         raise ConfigError(f"--mode {mode!r}: must be one of {', '.join(MODES)}")
     loop = prepare(setup.plant, **setup.loop)
-    keys = {b.key: b for b in loop.blocks}
-    q = keys["quantizer"].params.q if "quantizer" in keys else np.zeros(0)
+    facts = loop.facts()
+    q = facts.get("encoder_resolution", np.zeros(0))
     if q.size == 0 or np.any(q <= 0):
         raise ConfigError(f"{setup.name}: a board reads encoders; give every measured angle one ([sensors] "
                           "encoder_ppr)")
     if mode == "io" and loop.L.u_ref.size != 1:
         raise ConfigError(f"--mode io: an I/O board takes one command per sample; {setup.plant.name} has "
                           f"{loop.L.u_ref.size} inputs (run its controller on the board: --mode on-board)")
-    supply = keys["pwm"].params.supply if "pwm" in keys else 24.0
+    supply = facts["bridge"].params.supply if "bridge" in facts else 24.0
     link = setup.config.get("link", {})
     code = controller.export_c(loop, experiment=setup.name, real="float")
     fw = Firmware(board, mode, setup.name, int(round(1 / loop.dt)), tuple(int(round(2 * np.pi / v)) for v in q),

@@ -63,17 +63,17 @@ class Board:
         if loop.FR.size:
             raise ConfigError(f"{setup.name}: the board integrates the plant without a [friction] table")
         self.loop, self.plant, self.dt = loop, plant, loop.dt
-        keys = {b.key: b for b in loop.blocks}
-        if "quantizer" not in keys:
+        facts = loop.facts()
+        if "encoder_resolution" not in facts:
             raise ConfigError(f"{setup.name}: a board reads encoders; give [sensors] encoder_ppr")
-        self.q = keys["quantizer"].params.q
+        self.q = facts["encoder_resolution"]
         if np.any(self.q <= 0):
             raise ConfigError(f"{setup.name}: every measured channel must be an encoder angle for the board to send counts")
         self.counts_per_rev = tuple(int(round(2 * np.pi / q)) for q in self.q)
         self.sensors = [b for b in loop.blocks if b.role == "sensor"]
-        self.link = keys.get("link")
-        self.drive = [b for b in loop.blocks if b.role == "actuator" and b.key not in ("link", "input_delay")]
-        extra = keys["input_delay"].params.n - 1 if "input_delay" in keys else 0
+        self.link = facts.get("link")  # the wire, and the delay in it, are the twin's own below; the rest drives
+        self.drive = [b for b in loop.blocks if b.role == "actuator" and not {"link", "input_delay"} & set(b.facts())]
+        extra = facts.get("input_delay", 1) - 1
         self.in_flight = deque([loop.L.u_ref.copy()] * extra)
         self.z = {b.key: b.ref_start() for b in loop.blocks}
         self.s = SimpleNamespace(L=loop.L, ts=loop.dt, seed=seed, p=plant.p, k=0, rec=_Sink(),
@@ -88,7 +88,8 @@ class Board:
     def hello(self, seq: int = 0, controller=None) -> Hello:
         """The board's HELLO; with the ``controller`` it runs (a :class:`pendulab.export.CLibrary`), its code's
         id and parameters."""
-        supply = next((b.params.supply for b in self.drive if b.key == "pwm"), 24.0)
+        bridge = self.loop.facts().get("bridge")
+        supply = bridge.params.supply if bridge is not None else 24.0
         code = (0, 0, 0) if controller is None else (controller.real_bytes, controller.code_id,
                                                      controller.parameter_count)
         return Hello(int(round(1 / self.dt)), self.counts_per_rev, "voltage", float(supply), seq, *code)
@@ -104,9 +105,9 @@ class Board:
         s.u = np.array([command], float) if arrived else self.held.copy()
         was, taken = self.fault, arrived
         if self.link is not None:
-            lost = self.link.ref_link(self.z["link"], s, arrived)  # every sample: the twin's link may lose it
+            lost = self.link.ref_link(self.z[self.link.key], s, arrived)  # every sample: the twin's link may lose it
             taken = arrived and not lost
-            self.fault = bool(self.z["link"].Z[2] > 0)
+            self.fault = bool(self.z[self.link.key].Z[2] > 0)
         if arrived:
             self.held = np.array([command], float)
         u = self._drive()

@@ -50,9 +50,9 @@ class HostLoop:
                                      decimated=False, injected={g: f for b in blocks for g, f in b.functions.items()})
         decision = dataclasses.replace(loop, config=config)
         self.module = decision.module
-        keys = {b.key: b for b in loop.blocks}
-        self.delay = keys["input_delay"].params.n if "input_delay" in keys else 1
-        self.bridge = keys.get("pwm")  # the board's PWM: the host knows the voltage it makes of a command
+        facts = loop.facts()
+        self.delay = facts.get("input_delay", 1)
+        self.bridge = facts.get("bridge")  # the board's PWM: the host knows the voltage it makes of a command
         self.loop, self.blocks = loop, blocks
         self.p = np.asarray(setup.plant.p, float) if hasattr(setup.plant, "p") else np.zeros(0)
         self.records = decision.records(1)

@@ -140,6 +140,10 @@ class Loop:
             out += [b.params, b.state] + ([b.continuous] if b.continuous.size else [])
         return out
 
+    def facts(self) -> dict:
+        """What the blocks tell the rig's and the board's stand-ins (:meth:`pendulab.sim.blocks.base.Block.facts`)."""
+        return {k: v for b in self.blocks for k, v in b.facts().items()}
+
     def records(self, rows: int) -> dict[str, np.ndarray]:
         """Record arrays of ``run`` with ``rows`` rows, by name."""
         sizes = {"NX": self.plant.nx, "NU": self.plant.nu, "NY": self.config.ny, "NQ": self.notes["nq"]}
@@ -247,7 +251,7 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
             block = cls.build(block_keywords[cls.keyword], ctx)
             blocks += [block] if block is not None else []
     blocks.sort(key=lambda b: ORDER[type(b)])
-    if compensate and not any(b.key == "pfl" for b in blocks):
+    if compensate and not any(b.compensates for b in blocks):
         raise ConfigError("compensate = true needs a partial-feedback-linearization controller and a sliding-mode "
                           "observer with an uncertainty filter (wc > 0)")
     continuous = [b for b in blocks if b.continuous.size]

@@ -178,6 +178,8 @@ class Block:
     feeds_observer: typing.ClassVar[bool] = False  # a plant-side actuator the board knows: its observer's input
     # is the command as it reaches the plant, through this block (an input delay, a PWM bridge)
     exportable: typing.ClassVar[bool] = True  # a board-side block whose hooks the C export translates
+    compensates: typing.ClassVar[bool] = False  # a controller that can cancel the observer's uncertainty estimate
+    # γ̂ (simulate's compensate = true)
     keyword: typing.ClassVar[str | None] = None  # the keyword of pendulab.sim.simulate that configures it
     keyword_doc: typing.ClassVar[tuple[str, str] | None] = None  # (type, meaning) of that keyword, in simulate's
     # docstring (the role keywords controller and observer are the loop's own)
@@ -212,6 +214,14 @@ class Block:
     def export_refusal(self) -> str | None:
         """Why this board-side block, as configured, cannot run as C on a board (None: it can)."""
         return None if self.exportable else f"block {self.key!r} ({self.role}) has no C export"
+
+    def facts(self) -> dict:
+        """What this block tells the back-ends that stand in for the rig or the board (the twin, the host, the
+        firmware, the C export's report), by fact: ``encoder_resolution`` (rad per count, per measured channel),
+        ``input_delay`` (samples), ``input_limits`` (``(u_min, u_max)``), ``bridge`` (the PWM block: its
+        ``params.supply`` and ``applied(u)``), ``link`` (the host ↔ board link block). They ask for a fact, never
+        for a block by its key."""
+        return {}
 
     def reported(self) -> dict:
         """The records the result keeps, by record name (default: every one of :attr:`records`)."""

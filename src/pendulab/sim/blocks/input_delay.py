@@ -41,6 +41,9 @@ class InputDelay(Block):
     hooks = {"command": delay_input}
     helpers = (delay_line,)
 
+    def facts(self) -> dict:
+        return {"input_delay": int(self.params.n)}
+
     @classmethod
     def build(cls, n, ctx):
         n = check_delay(0 if n is None else n, "input_delay (actuator.delay_samples)", ctx.t.size)

@@ -108,6 +108,9 @@ class LinkBlock(Block):
     records = {"LINK": Record(2, "link", ("link_received", "link_fault"))}  # per sample: a command received
     # (1/0), the watchdog's fault (1/0)
 
+    def facts(self) -> dict:
+        return {"link": self}
+
     @classmethod
     def build(cls, link, ctx):
         if link is None:

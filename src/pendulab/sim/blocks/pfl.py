@@ -59,6 +59,7 @@ class Pfl(Block):
     role = "controller"
     placement = "board"
     title = "partial feedback linearization"
+    compensates = True
     keyword = "controller"
     hooks = {"sample": pfl_command}
     tunable = ("Lam", "Lam3", "gamma")

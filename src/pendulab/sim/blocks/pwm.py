@@ -53,6 +53,9 @@ class Pwm(Block):
     }}
     hooks = {"command": pwm}
 
+    def facts(self) -> dict:
+        return {"bridge": self}
+
     @classmethod
     def build(cls, value, ctx):
         if value is None:

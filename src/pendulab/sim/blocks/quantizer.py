@@ -72,6 +72,9 @@ class Quantizer(Block):
     }}
     hooks = {"sample": quantize}
 
+    def facts(self) -> dict:
+        return {"encoder_resolution": self.params.q}
+
     @classmethod
     def build(cls, encoder, ctx):
         if encoder is None:

@@ -54,6 +54,9 @@ class Saturation(Block):
     hooks = {"command": saturate}
     tunable = ("u_min", "u_max")
 
+    def facts(self) -> dict:
+        return {"input_limits": (self.params.u_min, self.params.u_max)}
+
     @classmethod
     def build(cls, limits, ctx):
         if limits is None:
