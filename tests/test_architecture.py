@@ -168,3 +168,31 @@ def test_generated_names_are_declared_and_exist():
     found = subprocess.run([sys.executable, "-m", "ruff", "check", str(SRC), "--output-format", "concise"],
                            capture_output=True, text=True, cwd=SRC.parents[1])
     assert found.returncode == 0, f"ruff check src/ (pyproject.toml's rules):\n{found.stdout}{found.stderr}"
+
+
+def test_a_generated_loop_passes_the_same_lint(tmp_path):
+    """The generated code is lintable too (issue 33): the loop modules of a balancing loop with an observer and of
+    a supervised swing-up, and a host's step, pass `ruff check` with the project's rules: explicit imports of
+    what they read, no scratch nothing reads."""
+    import dataclasses
+
+    from pendulab import experiment
+    from pendulab.sim import assemble
+    from pendulab.sim.loop import prepare
+
+    sources = {}
+    for name in ("furuta-lqr", "furuta-swingup"):
+        cfg = experiment.load(name)
+        cfg.get("swing_up", {}).setdefault("rho", 80.0)
+        setup = experiment.build(cfg)
+        loop = prepare(setup.sim_plant, **setup.loop)
+        sources[name] = assemble.module_source(loop.config)
+        board = tuple(b for b in loop.blocks if b.placement == "board")
+        sources[name + "-host"] = assemble.module_source(dataclasses.replace(
+            loop.config, blocks=board, host=True, friction=False, nxp=loop.plant.nx, decimated=False))
+    for name, text in sources.items():
+        (tmp_path / f"{name.replace('-', '_')}.py").write_text(text)
+    found = subprocess.run([sys.executable, "-m", "ruff", "check", str(tmp_path), "--config",
+                            str(SRC.parents[1] / "pyproject.toml"), "--output-format", "concise"],
+                           capture_output=True, text=True)
+    assert found.returncode == 0, found.stdout + found.stderr

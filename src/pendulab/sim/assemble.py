@@ -588,30 +588,92 @@ def module_source(cfg: Configuration, cache: bool = True) -> str:
                     f"from {cfg.code.__name__} import *")
     lines += [f"from {lib.__name__} import *"] + _block_imports({type(b) for b in cfg.blocks if b.binds})
     lines += [f"NXP = {cfg.nxp}", f"NY = {cfg.ny}", ""]
-    parts = ["\n".join(lines)]
-    seen = set()
-    for f in LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values())):
-        if f.__name__ not in seen:
-            seen.add(f.__name__)
-            parts.append(kernel_source(f, cache))
+    drivers = []
+    providers = {cfg.code.__name__: cfg.code, lib.__name__: lib}
     if cfg.observe_only or cfg.host:
-        parts.append(observe_source(cfg, cache) if cfg.observe_only else host_source(cfg, cache))
-        return "\n\n".join(parts)
+        drivers.append(observe_source(cfg, cache) if cfg.observe_only else host_source(cfg, cache))
+        return tidy("\n\n".join(["\n".join(lines), *_kernels_read(cfg, drivers, cache), *drivers]), providers)
     params = None
     if cfg.friction or cfg.continuous:
         src, params = _stage_derivative_source(cfg, cache)
-        parts.append(src)
+        drivers.append(src)
     if cfg.tableau.error is not None:
-        parts.append(adaptive_interval_source(cfg.tableau, "adaptive_interval",
-                                              "loop_rhs({x}, u, w, p, FR, {k}, wm, wv, fw)", "u, w, p, FR, wm, wv, fw")
-                     .replace("cache=True", f"cache={cache}"))
-    parts += [run_source(cfg, cache, params), batch_source(cfg, cache)]
+        drivers.append(adaptive_interval_source(cfg.tableau, "adaptive_interval",
+                                                "loop_rhs({x}, u, w, p, FR, {k}, wm, wv, fw)",
+                                                "u, w, p, FR, wm, wv, fw").replace("cache=True", f"cache={cache}"))
+    drivers += [run_source(cfg, cache, params), batch_source(cfg, cache)]
     if cfg.lock_step:
-        parts.append(lanes_source(cfg, cache))
-    return "\n\n".join(parts)
+        drivers.append(lanes_source(cfg, cache))
+    return tidy("\n\n".join(["\n".join(lines), *_kernels_read(cfg, drivers, cache), *drivers]), providers)
+
+
+def _kernels_read(cfg: Configuration, drivers: list[str], cache: bool) -> list[str]:
+    """The sources of the loop's own kernels (:data:`LOOP_KERNELS`, and the hooks of blocks that bind a user's
+    functions) that the ``drivers`` call, directly or through one another, in their order."""
+    offered = {}
+    for f in LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values())):
+        offered.setdefault(f.__name__, kernel_source(f, cache))
+    wanted, frontier = set(), "\n".join(drivers)
+    while True:
+        read = {n.id for n in ast.walk(ast.parse(frontier)) if isinstance(n, ast.Name)} & set(offered) - wanted
+        if not read:
+            return [src for name, src in offered.items() if name in wanted]
+        wanted |= read
+        frontier = "\n".join(offered[name] for name in read)
 
 
 _LOADED: dict[str, ModuleType] = {}
+
+
+PURE = (ast.Constant, ast.Name, ast.BinOp, ast.UnaryOp, ast.Subscript, ast.Attribute, ast.Tuple)
+
+
+def tidy(source: str, providers: dict) -> str:
+    """``source`` as a linter reads it (issue 33): the generic scratch and constants that a function assigns but
+    never reads (``seed = 0``, ``tau = sub * h``) left out, each ``from M import *`` of a module in ``providers``
+    (name -> module) replaced by the names the source reads from it, and imports nothing reads dropped. Every
+    other line is unchanged, so what runs is what ran."""
+    return _imports_read(_without_unread(source), providers)
+
+
+def _without_unread(source: str) -> str:
+    tree = ast.parse(source)
+    drop = set()
+    for fn in (n for n in tree.body if isinstance(n, ast.FunctionDef)):
+        loaded = {n.id for n in ast.walk(fn) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+        for st in ast.walk(fn):
+            if (isinstance(st, ast.Assign) and len(st.targets) == 1 and isinstance(st.targets[0], ast.Name)
+                    and st.targets[0].id not in loaded and (isinstance(st.value, PURE) or _allocation(st.value))):
+                drop |= set(range(st.lineno - 1, st.end_lineno))
+    return "\n".join(line for i, line in enumerate(source.split("\n")) if i not in drop)
+
+
+def _imports_read(source: str, providers: dict) -> str:
+    tree = ast.parse(source)
+    read = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+    taken = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    taken |= {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets if isinstance(t, ast.Name)}
+    replace = {}
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.names[0].name == "*" and node.module in providers:
+            names = sorted((read - taken) & set(dir(providers[node.module])) - set(dir(builtins)))
+            taken |= set(names)
+            replace[node.lineno - 1] = f"from {node.module} import {', '.join(names)}" if names else None
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            kept = [a for a in node.names if (a.asname or a.name) in read]
+            taken |= {a.asname or a.name for a in kept}
+            if len(kept) < len(node.names):
+                head = f"from {node.module} import " if isinstance(node, ast.ImportFrom) else "import "
+                replace[node.lineno - 1] = head + ", ".join(
+                    a.name + (f" as {a.asname}" if a.asname else "") for a in kept) if kept else None
+    lines = source.split("\n")
+    return "\n".join(replace.get(i, line) for i, line in enumerate(lines) if replace.get(i, line) is not None)
+
+
+def _allocation(node) -> bool:
+    """``np.empty(...)`` or ``np.zeros(...)``: scratch, dropped when nothing reads it."""
+    return (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in ("empty", "zeros")
+            and isinstance(node.func.value, ast.Name) and node.func.value.id == "np")
 
 
 def load(cfg: Configuration) -> ModuleType:
