@@ -11,7 +11,7 @@ import pendulab as pl
 from pendulab import experiment
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks import REGISTRY
-from pendulab.sim.blocks.base import PHASES, PLACEMENTS, ROLES, SIGNALS, LoopParams, hook_arguments
+from pendulab.sim.blocks.base import PHASES, PLACEMENTS, ROLES, SIGNALS, LoopParams
 from pendulab.sim.loop import prepare
 
 
@@ -33,9 +33,9 @@ def test_every_block_keeps_the_contract():
         for f in (*b.hooks.values(), *b.helpers):
             assert f.pendulab_kernel and f.__doc__, f"{b.key}: {f.__name__} needs the kernel marker and a docstring"
             assert names.setdefault(f.__name__, f) is f, f"two kernels are named {f.__name__}"
-        for f in b.hooks.values():
-            unknown = set(hook_arguments(f)) - set(SIGNALS) - set(b.records)
-            assert not unknown, f"{b.key}: {f.__name__} takes {unknown}"
+        unknown = b.signals() - set(SIGNALS) - set(b.records)
+        assert not unknown, f"{b.key}: its hooks take {unknown}"
+        assert set(b.ports.values()) <= set(SIGNALS), f"{b.key}: a port bound to no loop signal"
 
 
 def test_zero_delays_are_todays_loop_bit_for_bit(furuta, design):

@@ -108,7 +108,7 @@ def step_source(loop, blocks: list) -> str:
     sensors filter it), nothing is recorded but the estimate ``XHAT``, and the observer's input is the command
     as the plant receives it (through the rig's input delay and PWM, whose board copies only shape it)."""
     schedule = Schedule(blocks)
-    used = {a for b in blocks for f in b.hooks.values() for a in hook_arguments(f)}
+    used = {a for b in blocks for a in b.signals()}
     cont = [b for b in blocks if b.continuous.size]
     signals = {"e": "np.zeros(NX)", "xh": "np.zeros(NX)", "d": "np.empty(NX)", "v": "np.empty(NU)",
                "gh": "np.zeros(NQ)", "wm": "np.empty(WM_SHAPE)", "wv": "np.empty(NWV)"}

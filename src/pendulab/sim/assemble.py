@@ -85,8 +85,7 @@ class Configuration:
     def consumes_y(self) -> bool:
         """Whether the measurement is formed during the run: a block other than the sensors reads it, or
         the records keep only some samples (otherwise the sensors run after it, over the records)."""
-        return self.decimated or any("y" in hook_arguments(f) for b in self.blocks if b.role != "sensor"
-                                     for f in b.hooks.values())
+        return self.decimated or any("y" in b.signals() for b in self.blocks if b.role != "sensor")
 
     @property
     def borrows(self) -> bool:
@@ -112,6 +111,7 @@ def _arg(block: Block, name: str, stage: dict | None = None) -> str:
         return f"P_{block.key}"
     if name == "Z":
         return f"Z_{block.key}"
+    name = block.ports.get(name, name)  # a port: the signal this block is bound to
     if stage is not None and name in stage:
         return stage[name]
     if name == "S":

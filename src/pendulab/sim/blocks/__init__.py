@@ -1,11 +1,11 @@
 """The loop's blocks, registered in chain order: the one place where a block is added.
 
-Sensors: :mod:`.quantizer` (encoders), :mod:`.missed_counts`, :mod:`.noise`, :mod:`.measurement_delay` (the rig's),
-:mod:`.lowpass` (the board's filter); observers:
+Sensors: :mod:`.quantizer` (encoders), :mod:`.missed_counts`, :mod:`.noise`, :mod:`.delay` (one block, on the
+measurement here and on the input below), :mod:`.lowpass` (the board's filter); observers:
 :mod:`.luenberger`, :mod:`.luenberger_predictor` (across a measurement delay), :mod:`.model_copy`
 (sliding-mode, nonlinear Luenberger); supervisor:
 :mod:`.swing_up`; controllers: :mod:`.state_feedback`, :mod:`.delayed_feedback`, :mod:`.pfl`; actuators:
-:mod:`.saturation`, :mod:`.input_delay`, :mod:`.link` (lost commands, watchdog), :mod:`.pwm` (supply, duty
+:mod:`.saturation`, the input's :mod:`.delay`, :mod:`.link` (lost commands, watchdog), :mod:`.pwm` (supply, duty
 resolution), :mod:`.deadband`, :mod:`.current_limit`; :mod:`.disturbance`; :mod:`.user` (a user's own controller or observer);
 an exported C controller in the loop: :mod:`.foreign`; the contract they keep: :mod:`.base`.
 
@@ -19,15 +19,14 @@ experiment-file entries; see :mod:`pendulab.sim.blocks.base`) and one line below
 from pendulab.sim.blocks.base import Block, Context, LoopParams, kernel
 from pendulab.sim.blocks.current_limit import CurrentLimit
 from pendulab.sim.blocks.deadband import Deadband
+from pendulab.sim.blocks.delay import InputDelay, MeasurementDelay
 from pendulab.sim.blocks.delayed_feedback import DelayedFeedback
 from pendulab.sim.blocks.disturbance import Disturbance
 from pendulab.sim.blocks.foreign import Foreign
-from pendulab.sim.blocks.input_delay import InputDelay
 from pendulab.sim.blocks.link import Link, LinkBlock
 from pendulab.sim.blocks.lowpass import Lowpass
 from pendulab.sim.blocks.luenberger import Luenberger
 from pendulab.sim.blocks.luenberger_predictor import LuenbergerPredictor
-from pendulab.sim.blocks.measurement_delay import MeasurementDelay
 from pendulab.sim.blocks.missed_counts import MissedCounts
 from pendulab.sim.blocks.model_copy import ModelCopy
 from pendulab.sim.blocks.noise import Noise

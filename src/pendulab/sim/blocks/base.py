@@ -185,6 +185,7 @@ class Block:
     # docstring (the role keywords controller and observer are the loop's own)
     schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: Key}} (pendulab.io.config.Key)
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
+    ports: typing.ClassVar[dict] = {}  # hook parameter -> the loop signal it is bound to (a delay's "s": "y" or "u")
     helpers: typing.ClassVar[tuple] = ()  # further kernels the hooks call
     records: typing.ClassVar[dict] = {}  # record name (as the loop's argument) -> Record
     tunable: typing.ClassVar[tuple] = ()  # parameter fields a board takes from its host between runs (gains,
@@ -214,6 +215,11 @@ class Block:
     def export_refusal(self) -> str | None:
         """Why this board-side block, as configured, cannot run as C on a board (None: it can)."""
         return None if self.exportable else f"block {self.key!r} ({self.role}) has no C export"
+
+    @classmethod
+    def signals(cls) -> set:
+        """The loop signals and records its hooks take, its ports resolved (a delay on ``u`` takes ``u``)."""
+        return {cls.ports.get(a, a) for f in cls.hooks.values() for a in hook_arguments(f)}
 
     def facts(self) -> dict:
         """What this block tells the back-ends that stand in for the rig or the board (the twin, the host, the
