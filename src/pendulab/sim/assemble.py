@@ -582,18 +582,30 @@ def _model_label(code: ModuleType) -> str:
 
 def module_source(cfg: Configuration, cache: bool = True) -> str:
     """The loop module of ``cfg``: its drivers, calling the kernels of :func:`library` (and, in the
-    module itself, the hooks of blocks that bind a user's functions)."""
+    module itself, the hooks of blocks that bind a user's functions), as :func:`tidy` makes it."""
+    return _assembled(*_loop_parts(cfg, cache))
+
+
+def _assembled(lines: list, offered: dict, drivers: list, providers: dict) -> str:
+    """The loop module from :func:`_loop_parts`: the kernels its drivers call, then the drivers, made tidy."""
+    return tidy("\n\n".join(["\n".join(lines), *_kernels_read(offered, drivers), *drivers]), providers)
+
+
+def _loop_parts(cfg: Configuration, cache: bool) -> tuple:
+    """The loop module's header lines, the loop kernels it may call (name -> source), its drivers' sources and the
+    modules it imports every name of (name -> module)."""
     lib = library(cfg.code, cfg.ny)
     lines = _header(f"The loop of {[b.key for b in cfg.blocks]} on {cfg.code.__name__} ({cfg.tableau.name}).",
                     f"from {cfg.code.__name__} import *")
     lines += [f"from {lib.__name__} import *"] + _block_imports({type(b) for b in cfg.blocks if b.binds})
     lines += [f"NXP = {cfg.nxp}", f"NY = {cfg.ny}", ""]
-    drivers = []
+    offered = {}
+    for f in LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values())):
+        offered.setdefault(f.__name__, kernel_source(f, cache))
     providers = {cfg.code.__name__: cfg.code, lib.__name__: lib}
     if cfg.observe_only or cfg.host:
-        drivers.append(observe_source(cfg, cache) if cfg.observe_only else host_source(cfg, cache))
-        return tidy("\n\n".join(["\n".join(lines), *_kernels_read(cfg, drivers, cache), *drivers]), providers)
-    params = None
+        return lines, offered, [observe_source(cfg, cache) if cfg.observe_only else host_source(cfg, cache)], providers
+    drivers, params = [], None
     if cfg.friction or cfg.continuous:
         src, params = _stage_derivative_source(cfg, cache)
         drivers.append(src)
@@ -604,15 +616,12 @@ def module_source(cfg: Configuration, cache: bool = True) -> str:
     drivers += [run_source(cfg, cache, params), batch_source(cfg, cache)]
     if cfg.lock_step:
         drivers.append(lanes_source(cfg, cache))
-    return tidy("\n\n".join(["\n".join(lines), *_kernels_read(cfg, drivers, cache), *drivers]), providers)
+    return lines, offered, drivers, providers
 
 
-def _kernels_read(cfg: Configuration, drivers: list[str], cache: bool) -> list[str]:
-    """The sources of the loop's own kernels (:data:`LOOP_KERNELS`, and the hooks of blocks that bind a user's
-    functions) that the ``drivers`` call, directly or through one another, in their order."""
-    offered = {}
-    for f in LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values())):
-        offered.setdefault(f.__name__, kernel_source(f, cache))
+def _kernels_read(offered: dict, drivers: list[str]) -> list[str]:
+    """The sources of the ``offered`` loop kernels (:data:`LOOP_KERNELS`, and the hooks of blocks that bind a
+    user's functions) that the ``drivers`` call, directly or through one another, in their order."""
     wanted, frontier = set(), "\n".join(drivers)
     while True:
         read = {n.id for n in ast.walk(ast.parse(frontier)) if isinstance(n, ast.Name)} & set(offered) - wanted
@@ -690,9 +699,11 @@ def load(cfg: Configuration) -> ModuleType:
     signature = cfg.signature()
     if signature in _LOADED:
         return _LOADED[signature]
-    source = module_source(cfg)
-    key = hashlib.sha256((cfg.code.__name__ + "\n" + source).encode()).hexdigest()[:24]
-    module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: source,
+    parts = _loop_parts(cfg, True)
+    lines, offered, drivers, _ = parts  # the key hashes them as they come (cheap); the module is assembled on a miss
+    key = hashlib.sha256("\n".join([cfg.code.__name__, "tidy", *lines, *offered.values(), *drivers]).encode())
+    module = cached_module(f"pendulab_loop_{key.hexdigest()[:24]}", cache_root() / "loops" / key.hexdigest()[:24] /
+                           "loop.py", lambda: _assembled(*parts),
                            label=f"the {_model_label(cfg.code)} loop "
                                  f"with {', '.join(b.key for b in cfg.blocks) or 'no blocks (open loop)'}")
     _LOADED[signature] = module
