@@ -68,7 +68,7 @@ class Configuration:
         return (self.code.__name__, tuple(b.signature() for b in self.blocks), self.tableau.name, self.nxp,
                 self.friction, self.ny, self.decimated, self.observe_only, self.host)
 
-    @property
+    @functools.cached_property
     def schedule(self) -> Schedule:
         """The order the blocks run in (:mod:`pendulab.sim.schedule`)."""
         return Schedule(self.blocks)
