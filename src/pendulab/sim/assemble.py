@@ -75,7 +75,8 @@ class Configuration:
 
     @property
     def observer(self):
-        return self.schedule.observer
+        """The loop's observer (or None): read on every rollout, so without building the schedule."""
+        return next((b for b in self.blocks if b.role == "observer"), None)
 
     @property
     def continuous(self) -> list:

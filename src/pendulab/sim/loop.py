@@ -320,7 +320,7 @@ PREPARE_KEYWORDS = ("duration", "dt", "substeps", "integrator", "rtol", "atol", 
 def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:
     """The result of a rollout whose records hold ``rows`` samples."""
     plant = loop.plant
-    kept = {key: r for b in loop.blocks for key, r in b.reported().items()}  # as each block declares them
+    kept = {key: r for b in loop.blocks if b.records for key, r in b.reported().items()}  # as each block declares
     return SimulationResult(
         t=loop.recorded_times[:rows], x=rec["X"][:rows], xhat=rec["XH"][:rows] if "XH" in rec else None, u=rec["U"][:rows],
         y=rec["Y"][:rows], state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
