@@ -63,10 +63,7 @@ def rig_hil(
     another experiment with the same code runs this one's design. The same result as `simulate
     --controller-from` for the same C build; exit 1 when the run fails its checks."""
     from pendulab import experiment  # deferred: CLI start-up
-    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
     from pendulab.rig import hil  # deferred: CLI start-up
-    from pendulab.rig.host import write_log  # deferred: CLI start-up
-    from pendulab.sim.result import to_json  # deferred: CLI start-up
 
     if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise ConfigError(f"--duration {duration}: must be a finite number of seconds > 0")
@@ -78,10 +75,8 @@ def rig_hil(
             err_console.print(f"rig hil interrupted: the firmware is stopped, nothing written to {out}", markup=False,
                               highlight=False)
             raise typer.Exit(INTERRUPTED) from None
-        write_log(hil.rows_of(outcome, link), setup, folder.path / "rig_log.csv")
         summary = hil.summary(setup, outcome, link, firmware_dir)
-        atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))
-        files = folder.commit(setup.config, {"experiment": setup.name, "firmware": str(firmware_dir)})
+        files = _write_run(folder, setup, hil.rows_of(outcome, link), summary, firmware=str(firmware_dir))
     if json_out:
         print_json({**summary, "files": [str(f) for f in files]})
     else:
@@ -116,9 +111,8 @@ def rig_run(
     every sample logged. With --mode board the board runs them and the host logs its TELEMETRY. Ctrl-C, a lost
     link or a board fault send STOP and write the log (exit 130, 1, 1); a run that fails its check exits 1 too."""
     from pendulab import experiment  # deferred: CLI start-up
-    from pendulab.io.outputs import atomic_write, stop_requested  # deferred: CLI start-up
-    from pendulab.rig.host import run as run_host, write_log  # deferred: CLI start-up
-    from pendulab.sim.result import to_json  # deferred: CLI start-up
+    from pendulab.io.outputs import stop_requested  # deferred: CLI start-up
+    from pendulab.rig.host import run as run_host  # deferred: CLI start-up
 
     if not (np.isfinite(duration) and duration > 0):
         raise ConfigError(f"--duration {duration}: must be a finite number of seconds > 0")
@@ -132,9 +126,7 @@ def rig_run(
             rows, summary = run_host(setup, port, duration, baud, stopped,
                                      say=lambda t: err_console.print(f"rig: {t}", markup=False, highlight=False),
                                      board=mode == "board")
-        write_log(rows, setup, folder.path / "rig_log.csv")
-        atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))
-        files = folder.commit(setup.config, {"experiment": setup.name, "ended": summary["ended"]})
+        files = _write_run(folder, setup, rows, summary, ended=summary["ended"])
     if json_out:
         print_json({**summary, "files": [str(f) for f in files]})
     else:
@@ -158,3 +150,14 @@ def rig_run(
         err_console.print(f"rig: the run failed its check: {'; '.join(f for f in failed if f)}; the log is in {out}",
                           markup=False, highlight=False)
         raise typer.Exit(1)
+
+
+def _write_run(folder, setup, rows, summary: dict, **meta) -> list:
+    """A rig run's folder: ``rig_log.csv``, ``summary.json`` and its record (``meta`` added), committed whole."""
+    from pendulab.io.outputs import atomic_write  # deferred: CLI start-up
+    from pendulab.rig.host import write_log  # deferred: CLI start-up
+    from pendulab.sim.result import to_json  # deferred: CLI start-up
+
+    write_log(rows, setup, folder.path / "rig_log.csv")
+    atomic_write(folder.path / "summary.json", lambda f: f.write(to_json(summary).encode()))
+    return folder.commit(setup.config, {"experiment": setup.name, **meta})

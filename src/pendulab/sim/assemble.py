@@ -41,7 +41,8 @@ from pendulab.sim import kernels
 from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.blocks.base import Block, hook_arguments, kernel_source
 from pendulab.sim.integrators import Tableau, adaptive_interval_source, fixed_step_lines
-from pendulab.sim.schedule import ACTUATE, DEVIATION, FEEDFORWARD, MEASURE, RECORD_U, RECORD_Y, Hook, Schedule
+from pendulab.sim.schedule import (ACTUATE, DEVIATION, FEEDFORWARD, MEASURE, RECORD_U, RECORD_Y, Hook, Schedule,
+                                   observer_of)
 from pendulab.version import __version__
 
 LOOP_NAMES = {"k", "r", "ts", "seed", "x", "y", "e", "xh", "d", "v", "u", "w", "gh", "L", "p", "K", "pc", "wm", "wv"}
@@ -76,7 +77,7 @@ class Configuration:
     @property
     def observer(self):
         """The loop's observer (or None): read on every rollout, so without building the schedule."""
-        return next((b for b in self.blocks if b.role == "observer"), None)
+        return observer_of(self.blocks)
 
     @property
     def continuous(self) -> list:
@@ -703,8 +704,8 @@ def load(cfg: Configuration) -> ModuleType:
     parts = _loop_parts(cfg, True)
     lines, offered, drivers, _ = parts  # the key hashes them as they come (cheap); the module is assembled on a miss
     key = hashlib.sha256("\n".join([cfg.code.__name__, "tidy", *lines, *offered.values(), *drivers]).encode())
-    module = cached_module(f"pendulab_loop_{key.hexdigest()[:24]}", cache_root() / "loops" / key.hexdigest()[:24] /
-                           "loop.py", lambda: _assembled(*parts),
+    key = key.hexdigest()[:24]
+    module = cached_module(f"pendulab_loop_{key}", cache_root() / "loops" / key / "loop.py", lambda: _assembled(*parts),
                            label=f"the {_model_label(cfg.code)} loop "
                                  f"with {', '.join(b.key for b in cfg.blocks) or 'no blocks (open loop)'}")
     _LOADED[signature] = module

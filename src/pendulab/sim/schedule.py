@@ -29,6 +29,11 @@ MEASURE, RECORD_Y, DEVIATION, FEEDFORWARD, ACTUATE, RECORD_U, INTEGRATE = (
     "measure", "record_y", "deviation", "feedforward", "actuate", "record_u", "integrate")
 
 
+def observer_of(blocks) -> Block | None:
+    """The observer among ``blocks`` (a loop has one at most), or None."""
+    return next((b for b in blocks if b.role == "observer"), None)
+
+
 @dataclass(frozen=True)
 class Hook:
     """Block ``block``'s hook of ``phase``."""
@@ -48,8 +53,7 @@ class Schedule:
 
     @cached_property
     def observer(self) -> Block | None:
-        found = self.of("observer")
-        return found[0] if found else None
+        return observer_of(self.blocks)
 
     @cached_property
     def measurement(self) -> tuple:

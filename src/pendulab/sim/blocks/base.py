@@ -45,7 +45,7 @@ from pendulab.errors import ConfigError
 from pendulab.sim.kernels import hook_arguments, kernel, kernel_source
 
 __all__ = ["Block", "Context", "IntArray", "LoopParams", "PHASES", "PLACEMENTS", "ROLES", "Record", "SIGNALS",
-           "check_number", "hook_arguments", "kernel", "kernel_source", "record"]
+           "check_number", "hook_arguments", "kernel", "kernel_source", "per_channel", "record"]
 
 ROLES = ("sensor", "observer", "supervisor", "controller", "actuator", "disturbance")
 PLACEMENTS = ("board", "plant")  # where a block runs on a rig: in the controller, or in the world it controls
@@ -119,6 +119,19 @@ def check_number(value, field: str, rule: str, ok, whole: bool = False):
     if isinstance(value, bool) or not isinstance(value, kinds) or not ok(value):
         raise ConfigError(f"{field} = {value!r}: must be {rule}")
     return int(value) if whole else float(value)
+
+
+def per_channel(value, size: int, field: str) -> np.ndarray:
+    """``value`` (one number for every channel, or one per channel) as ``size`` floats; a ConfigError
+    ``field = value: needs size values`` otherwise."""
+    try:
+        v = np.asarray(0.0 if value is None else value, float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{field} = {value!r}: must be a number or a list of numbers") from None
+    v = np.full(size, float(v)) if v.ndim == 0 else v
+    if v.shape != (size,):
+        raise ConfigError(f"{field} = {np.asarray(value).tolist()}: needs {size} values (or one for all)")
+    return v
 
 
 @functools.cache

@@ -15,7 +15,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, kernel, per_channel, record
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
     from pendulab.mechanics.generated import NY
@@ -53,12 +53,8 @@ class Lowpass(Block):
 
     @classmethod
     def build(cls, lowpass_hz, ctx):
-        f = np.asarray(lowpass_hz if lowpass_hz is not None else 0.0, float)
-        f = np.full(ctx.ny, float(f)) if f.ndim == 0 else f
+        f = per_channel(lowpass_hz, ctx.ny, "sensors.lowpass_hz")
         nyquist = 0.5 / ctx.dt
-        if f.shape != (ctx.ny,):
-            raise ConfigError(f"sensors.lowpass_hz = {np.asarray(lowpass_hz).tolist()}: needs {ctx.ny} values, one per "
-                              "measured channel (or one for all)")
         if not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(f >= nyquist):
             raise ConfigError(f"sensors.lowpass_hz = {np.asarray(lowpass_hz).tolist()}: each must be 0 (unfiltered) or "
                               f"in (0, {nyquist:g}) Hz, below the Nyquist frequency of the sample rate")

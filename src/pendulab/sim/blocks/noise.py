@@ -14,7 +14,7 @@ import numpy as np
 
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
-from pendulab.sim.blocks.base import Block, kernel, record
+from pendulab.sim.blocks.base import Block, kernel, per_channel, record
 from pendulab.sim.kernels import reference_gaussian
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
@@ -50,10 +50,7 @@ class Noise(Block):
 
     @classmethod
     def build(cls, noise_std, ctx):
-        std = np.asarray(noise_std if noise_std is not None else 0.0, float)
-        std = np.full(ctx.ny, float(std)) if std.ndim == 0 else std
-        if std.shape != (ctx.ny,):
-            raise ConfigError(f"noise_std = {np.asarray(noise_std).tolist()}: needs {ctx.ny} values")
+        std = per_channel(noise_std, ctx.ny, "noise_std")
         if not np.all(np.isfinite(std)) or np.any(std < 0):
             raise ConfigError(f"noise_std = {std.tolist()}: must be finite and >= 0")
         if not np.any(std > 0):
