@@ -2,10 +2,12 @@
 the reference loop, in the exported C and on the host, from one module and one registry line."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from scipy.signal import lfilter
+from test_draws import reference_gaussian
 from test_export import (
     _board_code_reproduces_the_inputs,
     _compiles_cleanly,
@@ -20,7 +22,7 @@ from pendulab import experiment
 from pendulab.errors import ConfigError
 from pendulab.rig.host import HostLoop
 from pendulab.sim.blocks.lowpass import Lowpass, LowpassParams
-from pendulab.sim.kernels import reference_gaussian
+from pendulab.sim.interpreted import Hooks
 from pendulab.sim.reference import simulate_reference
 from pendulab.sim.rollout import simulate
 
@@ -42,10 +44,11 @@ def test_the_filter_is_the_sampled_rc_filter():
     b = np.where(f > 0, np.exp(-2 * np.pi * f * ts), 0.0)
     block = Lowpass(LowpassParams(a=1 - b, b=b), state=np.zeros(2))
     y = np.random.default_rng(1).normal(size=(200, 2))
-    z, got = block.ref_start(), []
+    hooks = Hooks(pl.resolve("furuta", "unam2020"), 2, [block])  # its kernel, run as Python
+    z, got = hooks.start(block), []
     for k, row in enumerate(y):
-        s = type("S", (), {"k": k, "y": row.copy()})()
-        block.ref_sample(z, s)
+        s = SimpleNamespace(k=k, y=row.copy())
+        hooks.run(block, "sample", z, s)
         got.append(s.y)
     want = lfilter([1 - b[0]], [1.0, -b[0]], y[:, 0], zi=[b[0] * y[0, 0]])[0]
     assert np.max(np.abs(np.array(got)[:, 0] - want)) < 1e-14

@@ -20,6 +20,7 @@ from pendulab.sim.blocks.link import LinkBlock
 from pendulab.sim.blocks.missed_counts import MissedCounts
 from pendulab.sim.blocks.pwm import Pwm
 from pendulab.sim.blocks.quantizer import Encoder, Quantizer
+from pendulab.sim.interpreted import Hooks
 
 Q_THESIS = 100 * np.diag([25.0, 25.0, 1.0, 1.0])
 
@@ -29,23 +30,26 @@ def context(plant, nu=1):
                    u_ref=np.zeros(nu), ny=2, C=np.eye(2, plant.nx))
 
 
-def command(block, u, k=0, seed=0, z=None, x=None, p=None):
-    """The block's reference command hook on ``u``; returns (u, its state, the signals)."""
-    z = block.ref_start() if z is None else z
-    s = SimpleNamespace(u=np.array(u, float), k=k, seed=seed, x=x, p=p, rec={"LINK": np.zeros((k + 1, 2))})
-    block.ref_command(z, s)
+def command(plant, block, u, k=0, seed=0, z=None, x=None, p=None):
+    """The block's command hook on ``plant``, its kernel run as Python, on ``u``; returns (u, its state, the
+    signals)."""
+    hooks = Hooks(plant, 2, [block])
+    z = hooks.start(block) if z is None else z
+    s = SimpleNamespace(u=np.array(u, float), k=k, r=k, seed=seed, x=x, p=p, rec={"LINK": np.zeros((k + 1, 2))})
+    hooks.run(block, "command", z, s)
     return s.u, z, s
+
 
 
 def test_pwm_clips_to_the_supply_exactly_and_rounds_within_half_an_lsb(furuta):
     block = Pwm.build((24.0, 10), context(furuta))
     lsb = 24.0 / 2 ** 10
     for v in np.linspace(-40, 40, 4001):
-        u, _, _ = command(block, [v])
+        u, _, _ = command(furuta, block, [v])
         target = np.clip(v, -24, 24)
         assert abs(u[0] - target) <= lsb / 2 + 1e-12
         assert abs(u[0] / lsb - round(u[0] / lsb)) < 1e-9  # a whole number of counts
-    assert command(block, [30.0])[0][0] == 24.0 and command(block, [-1e9])[0][0] == -24.0
+    assert command(furuta, block, [30.0])[0][0] == 24.0 and command(furuta, block, [-1e9])[0][0] == -24.0
     with pytest.raises(ConfigError, match="supply_voltage = -1"):
         Pwm.build((-1.0, 10), context(furuta))
     with pytest.raises(ConfigError, match="pwm_bits = 0"):
@@ -62,7 +66,7 @@ def test_pwm_refuses_an_input_that_is_not_a_voltage(furuta):
 
 def test_dead_zone_swallows_the_band_and_is_continuous(furuta):
     block = Deadband.build(0.2, context(furuta))
-    assert [command(block, [v])[0][0] for v in (0.0, 0.1999, -0.2, 0.5, -0.5, 24.0)] == pytest.approx(
+    assert [command(furuta, block, [v])[0][0] for v in (0.0, 0.1999, -0.2, 0.5, -0.5, 24.0)] == pytest.approx(
         [0.0, 0.0, 0.0, 0.3, -0.3, 23.8], abs=1e-15)
     assert Deadband.build(0.0, context(furuta)) is None
     with pytest.raises(ConfigError, match="deadband = -0.1"):
@@ -76,7 +80,7 @@ def test_current_limit_holds_the_motor_current_at_the_limit(furuta):
     for speed in (0.0, 30.0, -50.0):
         x = np.array([0.0, np.pi, speed, 0.0])
         for v in (-24.0, 0.0, 24.0):
-            u, _, _ = command(block, [v], x=x, p=furuta.p)
+            u, _, _ = command(furuta, block, [v], x=x, p=furuta.p)
             current = (u[0] - ke * speed) / R
             assert abs(current) <= 5.0 + 1e-12
             assert u[0] == v or abs(abs(current) - 5.0) < 1e-12  # untouched, or exactly at the limit
@@ -93,11 +97,12 @@ def test_missed_counts_drift_by_whole_counts_against_the_motion_reproducibly(fur
 
     def readings(rate, seed):
         block = MissedCounts.build(rate, ctx)
-        z, out = block.ref_start(), []
+        hooks = Hooks(furuta, 2, [block])
+        z, out = hooks.start(block), []
         for k in range(2000):
             s = SimpleNamespace(y=np.array([q * np.floor(k * 0.3 + 0.5), 0.0]), k=k, seed=seed)
             truth = s.y.copy()
-            block.ref_sample(z, s)
+            hooks.run(block, "sample", z, s)
             out.append(s.y - truth)
         return np.array(out)
 
@@ -112,9 +117,9 @@ def test_missed_counts_drift_by_whole_counts_against_the_motion_reproducibly(fur
 def test_link_drops_in_bursts_reproducibly_and_holds_or_zeros(furuta):
     link = Link(drop_rate=0.05, burst_length=4, on_drop="hold")
     block = LinkBlock.build(link, context(furuta))
-    z, lost, applied = block.ref_start(), [], []
+    z, lost, applied = Hooks.start(block), [], []
     for k in range(40000):
-        u, z, s = command(block, [float(k)], k=k, seed=3, z=z)
+        u, z, s = command(furuta, block, [float(k)], k=k, seed=3, z=z)
         lost.append(s.rec["LINK"][k, 0] == 0)
         applied.append(u[0])
     lost, applied = np.array(lost), np.array(applied)
@@ -126,11 +131,11 @@ def test_link_drops_in_bursts_reproducibly_and_holds_or_zeros(furuta):
     held = np.flatnonzero(lost)
     assert np.all(applied[held] < held)  # a lost command holds an earlier one
     again = LinkBlock.build(link, context(furuta))
-    z2 = again.ref_start()
-    assert [command(again, [1.0], k=k, seed=3, z=z2)[2].rec["LINK"][k, 0] == 0 for k in range(200)] == lost[:200].tolist()
+    z2 = Hooks.start(again)
+    assert [command(furuta, again, [1.0], k=k, seed=3, z=z2)[2].rec["LINK"][k, 0] == 0 for k in range(200)] == lost[:200].tolist()
     zero = LinkBlock.build(Link(drop_rate=0.05, burst_length=4, on_drop="zero"), context(furuta))
-    z3 = zero.ref_start()
-    out = np.array([command(zero, [5.0], k=k, seed=3, z=z3)[0][0] for k in range(2000)])
+    z3 = Hooks.start(zero)
+    out = np.array([command(furuta, zero, [5.0], k=k, seed=3, z=z3)[0][0] for k in range(2000)])
     assert np.all(out[lost[:2000]] == 0.0) and np.all(out[~lost[:2000]] == 5.0)
     for bad, field in ((dict(drop_rate=1.0), "drop_rate"), (dict(burst_length=0), "burst_length"),
                        (dict(on_drop="last"), "on_drop"), (dict(watchdog_samples=-1), "watchdog_samples")):
@@ -140,9 +145,9 @@ def test_link_drops_in_bursts_reproducibly_and_holds_or_zeros(furuta):
 
 def test_watchdog_sets_zero_volts_within_its_samples_and_latches(furuta):
     block = LinkBlock.build(Link(drop_rate=0.02, burst_length=30, watchdog_samples=10), context(furuta))
-    z, rows = block.ref_start(), []
+    z, rows = Hooks.start(block), []
     for k in range(3000):
-        u, z, s = command(block, [7.0], k=k, seed=11, z=z)
+        u, z, s = command(furuta, block, [7.0], k=k, seed=11, z=z)
         rows.append((s.rec["LINK"][k, 0], s.rec["LINK"][k, 1], u[0]))
     rows = np.array(rows)
     first_loss = int(np.flatnonzero(rows[:, 0] == 0)[0])

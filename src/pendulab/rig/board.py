@@ -5,13 +5,13 @@ measurement ``k − 1`` (a board applies a command at its next sample interrupt:
 delay; ``[actuator] delay_samples = d`` adds ``d − 1`` more), through the link (a lost or missing command:
 held or zeroed, the watchdog), saturation, PWM, dead zone and current limit. It then reads the encoders
 (quantizer, missed counts, noise, measurement delay) as counts and integrates the plant over the period
-(RK4, ``[simulation] substeps``). The blocks run their NumPy hooks, the reference loop's code.
+(RK4, ``[simulation] substeps``). The blocks run their kernels as Python, as the reference loop does
+(:mod:`pendulab.sim.interpreted`).
 """
 
 from __future__ import annotations
 
 from collections import deque
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -34,22 +34,10 @@ from pendulab.rig.protocol import (
     parameter_bytes,
 )
 from pendulab.sim.integrators import adaptive_interval, rk_step
+from pendulab.sim.interpreted import Hooks
 from pendulab.sim.loop import prepare
 
 WATCHDOG = next(code for code, name in FAULTS.items() if name == "watchdog")
-
-
-class _Sink(dict):
-    """Records the blocks write (``rec[name][k] = value``): the board keeps only the latest."""
-
-    def __missing__(self, name):
-        self[name] = row = _Latest()
-        return row
-
-
-class _Latest:
-    def __setitem__(self, k, value):
-        self.value = np.asarray(value, float)
 
 
 class Board:
@@ -75,9 +63,10 @@ class Board:
         self.drive = [b for b in loop.blocks if b.role == "actuator" and not {"link", "input_delay"} & set(b.facts())]
         extra = facts.get("input_delay", 1) - 1
         self.in_flight = deque([loop.L.u_ref.copy()] * extra)
-        self.z = {b.key: b.ref_start() for b in loop.blocks}
-        self.s = SimpleNamespace(L=loop.L, ts=loop.dt, seed=seed, p=plant.p, k=0, rec=_Sink(),
-                                 u=loop.L.u_ref.copy(), y=np.zeros(loop.L.Cm.shape[0]))
+        self.hooks = Hooks(plant, loop.config.ny, loop.blocks)
+        self.z = {b.key: self.hooks.start(b) for b in loop.blocks}
+        self.s = self.hooks.signals(plant, loop.L, loop.dt, seed, loop.records(1))  # records: the latest sample
+        self.s.u = loop.L.u_ref.copy()
         self.x = np.asarray(setup.x0, float).copy()
         self.held = self.applied = loop.L.u_ref.copy()
         self.h_try = loop.dt / 4.0  # the adaptive integrator's first step
@@ -105,7 +94,8 @@ class Board:
         s.u = np.array([command], float) if arrived else self.held.copy()
         was, taken = self.fault, arrived
         if self.link is not None:
-            lost = self.link.ref_link(self.z[self.link.key], s, arrived)  # every sample: the twin's link may lose it
+            receive = self.hooks.function(self.link.receive)  # every sample: the twin's link may lose it
+            lost = receive(self.link.params, self.z[self.link.key].Z, s.seed, k, 0, s.u, s.rec["LINK"], arrived)
             taken = arrived and not lost
             self.fault = bool(self.z[self.link.key].Z[2] > 0)
         if arrived:
@@ -138,7 +128,7 @@ class Board:
             self.in_flight.append(s.u.copy())
             s.u = self.in_flight.popleft()
         for b in self.drive:
-            b.ref_command(self.z[b.key], s)
+            self.hooks.run(b, "command", self.z[b.key], s)
         self.applied = s.u.copy()
         return self.applied
 
@@ -147,7 +137,7 @@ class Board:
         s = self.s
         s.y = self.loop.L.Cm @ self.x
         for b in self.sensors:
-            b.ref_sample(self.z[b.key], s)
+            self.hooks.run(b, "sample", self.z[b.key], s)
         return tuple(int(c) for c in np.round(s.y / self.q))
 
     def advance(self) -> None:

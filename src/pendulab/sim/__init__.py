@@ -2,7 +2,8 @@
 
 - :func:`prepare` (:mod:`.loop`): a loop description turned into blocks; :func:`simulate`
   (:mod:`.rollout`): one rollout; :func:`simulate_batch` (:mod:`.batch`): many,
-  on every core; :func:`simulate_reference` (:mod:`.reference`): the NumPy oracle;
+  on every core; :func:`simulate_reference` (:mod:`.reference`): the Python oracle, its blocks' kernels run
+  as Python (:mod:`.interpreted`);
   :func:`observe` (:mod:`.replay`): a model-copy observer over a recorded run;
 - :mod:`.blocks`: sensors, observers, supervisor, controllers, actuators, disturbance;
   :mod:`.schedule`: the order of a sample, which every back-end walks; :mod:`.integrators`: Runge–Kutta

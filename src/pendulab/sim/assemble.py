@@ -481,17 +481,22 @@ def host_source(cfg: Configuration, cache: bool) -> str:
                       *_indent(body, 4)]) + "\n"
 
 
-def _block_imports(classes) -> list[str]:
-    """Imports of the blocks' parameter and state types (NamedTuples) and their modules' numeric constants."""
-    imports = {}
+def block_names(classes) -> dict:
+    """Module -> the names generated code imports from it for the blocks ``classes``: their parameter and state
+    types (NamedTuples) and their modules' numeric constants."""
+    names = {}
     for cls in classes:
         module = sys.modules[cls.__module__]
         for name, val in vars(module).items():
             if (isinstance(val, type) and issubclass(val, tuple) and hasattr(val, "_fields")
                     and val.__module__ == cls.__module__) or (
                     name.isupper() and isinstance(val, (int, float)) and not isinstance(val, bool)):
-                imports.setdefault(cls.__module__, set()).add(name)
-    return [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(imports.items())]
+                names.setdefault(cls.__module__, set()).add(name)
+    return names
+
+
+def _block_imports(classes) -> list[str]:
+    return [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(block_names(classes).items())]
 
 
 def _header(doc: str, plant: str) -> list[str]:
@@ -505,7 +510,7 @@ def _header(doc: str, plant: str) -> list[str]:
 SIZES = ("NX", "NU", "NQ")  # the plant's sizes, which kernels may read without calling the plant
 
 
-def _kernel_functions() -> tuple:
+def kernel_functions() -> tuple:
     """Every kernel a loop may call from a library: the loops' shared ones, then the registered blocks'."""
     blocks = tuple(h for cls in REGISTRY if not cls.binds for h in (*cls.helpers, *cls.hooks.values()))
     return tuple(dict.fromkeys(kernels.KERNELS + blocks))
@@ -521,9 +526,9 @@ def plant_bound() -> frozenset:
     """The kernels that call the plant (a name the shared library does not define: the plant's functions, its
     constants other than :data:`SIZES`), directly or through another kernel: compiled once per plant, the
     others once per set of sizes, for every plant that has them."""
-    fs = _kernel_functions()
+    fs = kernel_functions()
     known = set(dir(builtins)) | set(vars(codegen_header())) | set(SIZES) | {"NY", *kernels.CONSTANTS}
-    known |= {f.__name__ for f in fs} | {name for line in _block_imports(REGISTRY) for name in line.split(" import ")[1].split(", ")}
+    known |= {f.__name__ for f in fs} | {name for names in block_names(REGISTRY).values() for name in names}
     bound = {f.__name__ for f in fs if _globals(f) - known}
     while more := {f.__name__ for f in fs if f.__name__ not in bound and _globals(f) & bound}:
         bound |= more
@@ -551,11 +556,11 @@ def library_source(code: ModuleType, ny: int, shared: ModuleType | None = None) 
         doc = f"The block kernels of every loop on a plant with {', '.join(f'{n} = {getattr(code, n)}' for n in SIZES)}."
         plant = "from pendulab.mechanics.vecmath import sincos, sincos4, sincos_lanes"
         lines = _header(doc, plant) + [f"{n} = {getattr(code, n)}" for n in SIZES]
-        chosen = [f for f in _kernel_functions() if f.__name__ not in bound]
+        chosen = [f for f in kernel_functions() if f.__name__ not in bound]
     else:
         lines = _header(f"The block kernels that call {code.__name__}.", f"from {shared.__name__} import *")
         lines += [f"from {code.__name__} import *"]
-        chosen = [f for f in _kernel_functions() if f.__name__ in bound]
+        chosen = [f for f in kernel_functions() if f.__name__ in bound]
     lines += _block_imports(REGISTRY) + [f"NY = {ny}", ""]
     return "\n\n".join(["\n".join(lines)] + [kernel_source(f, out_of_line=True) for f in chosen])
 

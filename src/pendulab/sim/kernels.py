@@ -68,7 +68,6 @@ def hook_arguments(f) -> list[str]:
 BIG = 1.7976931348623157e308  # the largest float: |v| <= BIG is false for inf and NaN alone
 SCORE_START = (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.inf)  # the running score before sample 0 (score_sample)
 LANES = 16  # rollouts a lock-step batch advances together (a multiple of the SIMD width)
-MASK = (1 << 64) - 1
 
 
 @kernel(inline=False)
@@ -104,31 +103,6 @@ def uniform(seed, k, i):
     independent of it (its own bits of the counter)."""
     return float(_mix64(_counter(seed, k, i) ^ np.uint64(0xA4093822299F31D0)) >> np.uint64(11)) * (
         1.0 / 9007199254740992.0)
-
-
-def _reference_mix64(z: int) -> int:
-    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
-    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
-    return z ^ (z >> 31)
-
-
-def _reference_counter(seed: int, k: int, i: int) -> int:
-    return _reference_mix64((seed * 0x9E3779B97F4A7C15 + k * 0xD1B54A32D192ED03 + i * 0x8CB92BA72F3D8DD7) & MASK)
-
-
-def reference_gaussian(seed: int, k: int, i: int) -> float:
-    """:func:`gaussian` in plain Python integers (the reference path)."""
-    base = _reference_counter(seed, k, i)
-    a = _reference_mix64(base ^ 0x243F6A8885A308D3)
-    b = _reference_mix64(base ^ 0x13198A2E03707344)
-    u1 = (float(a >> 11) + 1.0) * (1.0 / 9007199254740992.0)
-    u2 = float(b >> 11) * (1.0 / 9007199254740992.0)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
-
-
-def reference_uniform(seed: int, k: int, i: int) -> float:
-    """:func:`uniform` in plain Python integers."""
-    return float(_reference_mix64(_reference_counter(seed, k, i) ^ 0xA4093822299F31D0) >> 11) * (1.0 / 9007199254740992.0)
 
 
 @kernel

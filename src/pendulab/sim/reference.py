@@ -1,9 +1,11 @@
 """Reference path of the sampled-data loop: the oracle the compiled loop is tested against.
 
 The same block list as the compiled loop (:func:`pendulab.sim.loop.prepare`), walked in the
-same order (:mod:`pendulab.sim.schedule`), each block running its NumPy hooks (``ref_*``), the plant through its
-Python-callable right-hand side with joint friction (stick–slip solved with M⁻¹ itself),
-integrated by the same tableaus interpreted with NumPy
+same order (:mod:`pendulab.sim.schedule`), each block running its kernels as Python (:mod:`pendulab.sim.interpreted`:
+the same code, so this checks the generated loop that calls them, not the kernels themselves). Written apart, as
+independent checks: the plant's joint friction (stick–slip solved with M⁻¹ itself, not the compiled loop's
+elimination), the model-copy observer's NumPy methods (:attr:`~pendulab.sim.blocks.base.Block.independent`),
+and the integration, by the same tableaus interpreted with NumPy
 (:func:`pendulab.sim.integrators.rk_step`, :func:`~pendulab.sim.integrators.adaptive_interval`).
 It is slow (Python per step) and meant for tests, for reading, and for user blocks written
 in plain Python.
@@ -11,13 +13,12 @@ in plain Python.
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 
 from pendulab.errors import SimulationError
 from pendulab.mechanics.templates import friction
 from pendulab.sim.integrators import adaptive_interval, rk_step
+from pendulab.sim.interpreted import Hooks
 from pendulab.sim.loop import check_seed, prepare, result_of, vector
 from pendulab.sim.schedule import (ACTUATE, DEVIATION, FEEDFORWARD, INTEGRATE, MEASURE, RECORD_U, RECORD_Y, Hook,
                                    Schedule)
@@ -68,7 +69,7 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
     schedule = Schedule(lp.blocks)
     blocks, observer = schedule.blocks, schedule.observer
     cont = [b for b in blocks if b.continuous.size]
-    nx, nu, ny = plant.nx, plant.nu, lp.L.Cm.shape[0]
+    nx, ny = plant.nx, lp.L.Cm.shape[0]
     nzf = int(np.sum(lp.FR[:, 2] >= 0)) if lp.FR.size else 0
     x = np.concatenate([vector(x0, nx, "initial_state"), np.zeros(nzf)])
     plant.check_state(x[:nx])
@@ -77,11 +78,10 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
     rec = lp.records(N + 1)
     for a in rec.values():
         a[:] = 0.0
-    nq = lp.notes["nq"]
-    s = SimpleNamespace(plant=plant, L=lp.L, x_ref=lp.L.x_ref, ts=lp.dt, seed=seed, K=lp.K, pc=lp.pc, p=plant.p,
-                        y=np.zeros(ny), e=np.zeros(nx), xh=np.zeros(nx), d=np.zeros(nx), v=np.zeros(nu),
-                        u=np.zeros(nu), w=np.zeros(nq), gh=np.zeros(nq), rec=rec, k=0)
-    z = {b.key: b.ref_start() for b in blocks}
+    hooks = Hooks(plant, ny, blocks)
+    s = hooks.signals(plant, lp.L, lp.dt, seed, rec)
+    s.plant, s.K, s.pc = plant, lp.K, lp.pc
+    z = {b.key: hooks.start(b) for b in blocks}
     h_try = lp.dt / 4.0
 
     def integrate(x, h_try):
@@ -95,7 +95,9 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         def f(tau, state):
             parts = np.split(state, sizes[:-1])
             out = [plant_derivative(plant, parts[0], u, w, lp.FR)]
-            out += [b.ref_derivative(z[b.key], S, s, tau, parts[0]) for b, S in zip(cont, parts[1:])]
+            for b, S in zip(cont, parts[1:]):
+                out.append(np.empty(S.size))
+                hooks.run(b, "derivative", z[b.key], s, S=S, xt=parts[0], tau=tau, out=out[-1])
             return np.concatenate(out)
 
         h = lp.dt / lp.substeps
@@ -112,12 +114,13 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         if not np.all(np.isfinite(x[:nx])):
             fail = k
             break
-        s.k, s.x = k, x
+        s.k = s.r = k
+        s.x = x
         rec["X"][k] = x[:nx]
         steps = (*schedule.measurement, *schedule.decision, *schedule.actuation)
         for step in steps + (() if k == N else schedule.period):
             if isinstance(step, Hook):
-                getattr(step.block, f"ref_{step.phase}")(z[step.block.key], s)
+                hooks.run(step.block, step.phase, z[step.block.key], s)
             elif step == MEASURE:
                 s.y = lp.L.Cm @ x[:nx]
             elif step == RECORD_Y:

@@ -12,8 +12,10 @@ supervisor or a disturbance. It declares
 - its **hooks**: small compiled functions (:func:`kernel`) that the loop calls at fixed
   phases of every sample; a hook's parameter names say which loop signals it reads and
   writes (:data:`SIGNALS`), so the generator knows what to pass;
-- the same hooks written with NumPy for the reference path (``ref_*`` methods), and the
-  ``simulate`` keyword and experiment-file entries that configure it.
+- the ``simulate`` keyword and experiment-file entries that configure it.
+
+The reference loop and the twin board run the same hooks as Python (:mod:`pendulab.sim.interpreted`); a block
+whose NumPy reference earns its place as an independent check says :attr:`Block.independent` and writes it.
 
 Phases of sample ``k`` (:mod:`pendulab.sim.assemble` emits them in this order):
 
@@ -37,7 +39,6 @@ from __future__ import annotations
 import functools
 import typing
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -179,8 +180,7 @@ class Record:
 class Block:
     """A configured block: its parameters, initial states and what it records in the result.
 
-    Subclasses set the class attributes below and implement :meth:`build` and the ``ref_*``
-    hooks of the phases they take part in.
+    Subclasses set the class attributes below and implement :meth:`build`.
     """
 
     key: typing.ClassVar[str]  # registry name, also the prefix of its arguments in the generated loop
@@ -206,6 +206,9 @@ class Block:
     binds: typing.ClassVar[bool] = False  # its hooks call functions an instance binds (``functions``): they are
     # compiled in the loop module, not in the kernel library every loop of a plant shares
     functions: dict = {}  # global name -> function its hooks call (user code; bound into the loop module)
+    independent: typing.ClassVar[bool] = False  # the reference loop runs its ``ref_*`` methods, a NumPy reference
+    # written apart from its kernels (an independent check), instead of its kernels as Python: ``ref_start()``
+    # (its states), then ``ref_<phase>(z, s)`` per hook (``ref_derivative(z, s, S, xt, tau, out)`` writes ``out``)
 
     def __init__(self, params, state=None, continuous=None, meta: dict | None = None):
         self.params = params
@@ -261,24 +264,3 @@ class Block:
         """What fixes the generated code besides the plant: the block and the shapes of its states."""
         shapes = tuple(np.shape(a) for a in self.state) if isinstance(self.state, tuple) else self.state.shape
         return self.key, shapes, self.continuous.shape
-
-    # reference path (NumPy): ``s`` holds the loop's signals by name (and ``s.rec``, the records
-    # by name); ``z`` is the block's own state, made by ref_start
-    def ref_start(self):
-        """The block's reference-path state (default: ``z.Z``, ``z.S`` copies of the initial states)."""
-        return SimpleNamespace(Z=self.state.copy(), S=self.continuous.copy())
-
-    def ref_sample(self, z, s) -> None:
-        pass
-
-    def ref_command(self, z, s) -> None:
-        pass
-
-    def ref_update(self, z, s) -> None:
-        pass
-
-    def ref_derivative(self, z, S, s, tau, xt) -> np.ndarray:
-        raise NotImplementedError
-
-    def ref_after(self, z, s) -> None:
-        pass

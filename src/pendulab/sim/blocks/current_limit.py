@@ -68,8 +68,3 @@ class CurrentLimit(Block):
     @classmethod
     def from_config(cls, cfg):
         return cfg.get("actuator", {}).get("current_limit")
-
-    def ref_command(self, z, s):
-        P = self.params
-        emf, span = s.p[P.ike] * s.x[P.speed], s.p[P.iR] * P.limit
-        s.u[P.input] = min(max(s.u[P.input], emf - span), emf + span)

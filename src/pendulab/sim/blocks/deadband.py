@@ -57,6 +57,3 @@ class Deadband(Block):
     @classmethod
     def from_config(cls, cfg):
         return cfg.get("actuator", {}).get("deadband")
-
-    def ref_command(self, z, s):
-        s.u[:] = [math.copysign(max(abs(v) - self.params.width, 0.0), v) for v in s.u]

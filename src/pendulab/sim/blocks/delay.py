@@ -10,7 +10,6 @@ input the operating-point input.
 from __future__ import annotations
 
 import typing
-from collections import deque
 
 import numpy as np
 
@@ -72,19 +71,6 @@ class Delay(Block):
     @property
     def k_period(self) -> int:
         return int(self.params.n)  # slot k mod n holds the value taken n samples ago
-
-    def ref_start(self):
-        return deque(self.state.reshape(self.params.n, -1).copy())
-
-    def _ref_delay(self, z, s):
-        v = getattr(s, self.ports["s"])
-        if s.k == 0 and self.params.prime:
-            z.clear()
-            z.extend([v.copy()] * self.params.n)
-        z.append(v.copy())
-        v[:] = z.popleft()
-
-    ref_sample = ref_command = _ref_delay
 
 
 class MeasurementDelay(Delay):

@@ -64,9 +64,3 @@ class DelayedFeedback(Block):
                               f"the loop samples every {ctx.dt} s")
         return cls(record(DelayedFeedbackParams, Kh=controller.K_history), state=np.zeros(n * ctx.nu),
                    meta={"controller": controller.as_dict()})
-
-    def ref_sample(self, z, s):
-        s.v[:] = s.L.u_ff[s.k] - s.K @ s.d - self.params.Kh @ z.Z
-
-    def ref_update(self, z, s):
-        z.Z[:] = np.concatenate([s.v - s.L.u_ref, z.Z[: -s.v.size]])

@@ -55,6 +55,3 @@ class Disturbance(Block):
         if not np.all(np.isfinite(W)):
             raise ConfigError("disturbance: every value must be finite")
         return cls(record(DisturbanceParams, W=W), meta={"disturbance_peak": float(np.abs(W).max())})
-
-    def ref_update(self, z, s):
-        s.w[:] = self.params.W[s.k]

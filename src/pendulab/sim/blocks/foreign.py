@@ -134,20 +134,3 @@ class Foreign(Block):
         if counted:  # the code reads counts, as on the board
             block.hooks = {**cls.hooks, "sample": foreign_sample_counts}
         return block
-
-    def ref_start(self):
-        return ForeignState(*(a.copy() for a in self.state))
-
-    def ref_sample(self, z, s):
-        if self.params.from_counts is not None:
-            z.counts[:] = np.floor(s.y / self.params.q + 0.5)
-            self.params.from_counts(z.counts.ctypes.data, z.yf.ctypes.data)
-        else:
-            z.yf[:] = s.y
-        self.params.step(z.mem.ctypes.data, z.yf.ctypes.data, z.uf.ctypes.data)
-        self.params.estimate(z.mem.ctypes.data, z.xf.ctypes.data)
-        s.xh[:] = z.xf
-        s.e[:] = z.xf - s.L.x_ref
-
-    def ref_command(self, z, s):
-        s.v[:] = z.uf

@@ -22,7 +22,6 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, Record, check_number, kernel, record
-from pendulab.sim.kernels import reference_uniform
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
     from pendulab.mechanics.generated import NU
@@ -62,13 +61,14 @@ class LinkParams(typing.NamedTuple):
 
 
 @kernel
-def link_command(P, Z, seed, k, r, u, LINK):
-    """The command the board applies: ``u`` if it arrived, else the held one (or 0); 0 after a fault."""
-    lost = False
+def link_receive(P, Z, seed, k, r, u, LINK, arrived):
+    """The board's side of sample ``k``: ``u`` if it ``arrived`` and the link does not lose it, else the held
+    command (or 0); 0 after the watchdog's fault. Returns whether the command was lost."""
+    lost = not arrived
     if Z[0] > 0.0:
         lost = True
         Z[0] -= 1.0
-    elif uniform(seed, k, 1048576) < P.start:
+    elif uniform(seed, k, STREAM) < P.start:
         lost = True
         Z[0] = P.burst - 1.0
     if lost:
@@ -86,6 +86,13 @@ def link_command(P, Z, seed, k, r, u, LINK):
             u[j] = 0.0
     LINK[r, 0] = 0.0 if lost else 1.0
     LINK[r, 1] = Z[2]
+    return lost
+
+
+@kernel
+def link_command(P, Z, seed, k, r, u, LINK):
+    """The command the board applies, of a host that sends one at every sample (:func:`link_receive`)."""
+    link_receive(P, Z, seed, k, r, u, LINK, True)
 
 
 class LinkBlock(Block):
@@ -105,6 +112,8 @@ class LinkBlock(Block):
                             "'zero'", "", "hold"),
     }}
     hooks = {"command": link_command}
+    helpers = (link_receive,)
+    receive = staticmethod(link_receive)  # the kernel a twin board calls with ``arrived``: a command may not come
     records = {"LINK": Record(2, "link", ("link_received", "link_fault"))}  # per sample: a command received
     # (1/0), the watchdog's fault (1/0)
 
@@ -126,28 +135,3 @@ class LinkBlock(Block):
     @classmethod
     def from_config(cls, cfg):
         return Link(**cfg["link"]) if "link" in cfg else None
-
-    def ref_command(self, z, s):
-        self.ref_link(z, s, arrived=True)
-
-    def ref_link(self, z, s, arrived: bool) -> bool:
-        """The board's side of sample ``s.k``: ``s.u`` if it ``arrived`` and the link does not lose it, else the
-        held command (or 0); 0 after the watchdog's fault. Returns whether the command was lost."""
-        P, Z = self.params, z.Z
-        lost = not arrived
-        if Z[0] > 0:
-            lost, Z[0] = True, Z[0] - 1
-        elif reference_uniform(s.seed, s.k, STREAM) < P.start:
-            lost, Z[0] = True, P.burst - 1.0
-        if lost:
-            Z[1] += 1
-            s.u[:] = 0.0 if P.zero else Z[3:]
-        else:
-            Z[1] = 0.0
-            Z[3:] = s.u
-        if P.watchdog > 0 and Z[1] >= P.watchdog:
-            Z[2] = 1.0
-        if Z[2] > 0:
-            s.u[:] = 0.0
-        s.rec["LINK"][s.k] = (0.0 if lost else 1.0, Z[2])
-        return lost

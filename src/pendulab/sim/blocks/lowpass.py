@@ -67,10 +67,3 @@ class Lowpass(Block):
     @classmethod
     def from_config(cls, cfg):
         return cfg.get("sensors", {}).get("lowpass_hz")
-
-    def ref_start(self):
-        return {"y": None}
-
-    def ref_sample(self, z, s):
-        z["y"] = s.y.copy() if s.k == 0 else self.params.a * s.y + self.params.b * z["y"]
-        s.y[:] = z["y"]

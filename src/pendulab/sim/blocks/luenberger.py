@@ -82,14 +82,3 @@ class Luenberger(Block):
         state = np.concatenate([initial_deviation(ctx), np.zeros(ctx.nx + ctx.ny + ctx.nu)])
         return cls(record(LuenbergerParams, Ao=Ao, Bo_u=Bo_u, Bo_y=Bo_y), state=state,
                    meta={"observer": observer.as_dict()})
-
-    def ref_start(self):
-        return self.state[: self.params.Ao.shape[0]].copy()
-
-    def ref_sample(self, z, s):
-        s.e[:] = z
-        s.xh[:] = s.L.x_ref + z
-
-    def ref_update(self, z, s):
-        P, L = self.params, s.L
-        z[:] = P.Ao @ z + P.Bo_u @ (s.u - L.u_ref) + P.Bo_y @ (s.y - L.y_eq)

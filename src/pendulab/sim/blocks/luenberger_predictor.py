@@ -91,20 +91,3 @@ class LuenbergerPredictor(Block):
         state = np.concatenate([initial_deviation(ctx), np.zeros(ctx.nx + ctx.ny + m * ctx.nu + ctx.nx)])
         return cls(record(PredictorParams, Ao=Ao, Bo_u=Bo_u, Bo_y=Bo_y, Phi=Phi, Gam=Gam, m=m), state=state,
                    meta={"observer": observer.as_dict(), "predicted_samples": m})
-
-    def ref_start(self):
-        P = self.params
-        nx, nu = P.Ao.shape[0], P.Bo_u.shape[1]
-        return {"xi": self.state[:nx].copy(), "H": [np.zeros(nu) for _ in range(P.m)]}
-
-    def ref_sample(self, z, s):
-        P, L = self.params, s.L
-        z["xi"] = P.Ao @ z["xi"] + P.Bo_u @ z["H"][0] + P.Bo_y @ (s.y - L.y_eq)
-        p = z["xi"]
-        for step in range(1, P.m):
-            p = P.Phi @ p + P.Gam @ z["H"][step]
-        s.e[:] = p
-        s.xh[:] = L.x_ref + p
-
-    def ref_update(self, z, s):
-        z["H"] = z["H"][1:] + [s.u - s.L.u_ref]

@@ -18,7 +18,6 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, check_number, kernel, record
-from pendulab.sim.kernels import reference_uniform
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
     from pendulab.mechanics.generated import NY
@@ -71,14 +70,3 @@ class MissedCounts(Block):
     @classmethod
     def from_config(cls, cfg):
         return cfg.get("sensors", {}).get("missed_count_rate")
-
-    def ref_sample(self, z, s):
-        P, Z, ny = self.params, z.Z, s.y.size
-        for i in range(ny):
-            if P.q[i] > 0:
-                if s.k > 0:
-                    step = s.y[i] - Z[ny + i]
-                    if abs(step) > 0.5 * P.q[i] and reference_uniform(s.seed, s.k, i) < P.rate:
-                        Z[i] -= P.q[i] if step > 0 else -P.q[i]
-                Z[ny + i] = s.y[i]
-                s.y[i] += Z[i]

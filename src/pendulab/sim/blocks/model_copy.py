@@ -162,6 +162,7 @@ def model_copy_uncertainty(P, Z, S, r, ts, VR):
 class ModelCopy(Block):
     key = "model_copy"
     role = "observer"
+    independent = True  # its NumPy methods below (SciPy's sosfilt, the readings as a list) check its kernels
     placement = "board"
     title = "model-copy observer"
     keyword = "observer"
@@ -241,7 +242,7 @@ class ModelCopy(Block):
         z.y = z.hist[-1]
         z.slope = (z.hist[-1] - z.hist[-1 - back]) / (back * s.ts) if back else np.zeros_like(z.y)
 
-    def ref_derivative(self, z, S, s, tau, xt):
+    def ref_derivative(self, z, s, S, xt, tau, out):
         P = self.params
         nx = P.Cm.shape[1]
         xh = S[:nx]
@@ -252,7 +253,7 @@ class ModelCopy(Block):
         dx = s.plant.compiled.rhs(at, s.u, P.po)
         if P.model_at == MODEL_AT_PLANT:
             dx[: nx // 2] = xh[nx // 2:]
-        return np.concatenate([dx + P.Lo @ e + P.So @ sg, P.c3 * sg])
+        out[:] = np.concatenate([dx + P.Lo @ e + P.So @ sg, P.c3 * sg])
 
     def ref_after(self, z, s):
         from scipy.signal import sosfilt  # deferred: SciPy submodules load on use

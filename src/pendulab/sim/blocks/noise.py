@@ -15,7 +15,6 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.io.config import Key
 from pendulab.sim.blocks.base import Block, kernel, per_channel, record
-from pendulab.sim.kernels import reference_gaussian
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
     from pendulab.mechanics.generated import NY
@@ -60,8 +59,3 @@ class Noise(Block):
     @classmethod
     def from_config(cls, cfg):
         return cfg.get("sensors", {}).get("noise_std")
-
-    def ref_sample(self, z, s):
-        for i, sd in enumerate(self.params.std):
-            if sd > 0:
-                s.y[i] += sd * reference_gaussian(s.seed, s.k, i)

@@ -80,28 +80,3 @@ class Pfl(Block):
         ctx.notes["pc"] = controller.p
         return cls(params, state=PflScratch(np.zeros(ctx.nx), np.zeros(controller.actuated.size)),
                    meta={"controller": controller.as_dict(), "compensate": compensate})
-
-    def ref_start(self):
-        return None
-
-    def ref_sample(self, z, s):
-        P = self.params
-        v = s.L.u_ff[s.k] - s.K @ s.d
-        s.v[:] = pfl_reference(s.plant, s.L.x_ref + s.d, P.Lam @ s.d + P.Lam3 @ v, s.pc, P.act,
-                               s.gh if P.compensate else P.gamma)
-
-
-def pfl_reference(plant, x, v, pc, act, gamma):
-    """The PFL law written independently with NumPy (B eqs. 77–85): ``B_a u = τ_a`` with
-    ``τ_a = h_a + M_aa v + M_au η̈_u`` and ``η̈_u = −M_uu⁻¹ (M_ua v + h_u)``, ``h = γ − F``."""
-    c = plant.compiled
-    M = c.mass(x, pc)
-    F = np.empty(c.nq)
-    c.code.force(np.asarray(x, float), np.zeros(c.nu), pc, F)
-    h = gamma - F
-    una = np.array([i for i in range(c.nq) if i not in set(act.tolist())], dtype=int)
-    tau = h[act] + M[np.ix_(act, act)] @ v
-    if una.size:
-        qdd_u = -np.linalg.solve(M[np.ix_(una, una)], M[np.ix_(una, act)] @ v + h[una])
-        tau = tau + M[np.ix_(act, una)] @ qdd_u
-    return np.linalg.solve(c.input_matrix(x, pc)[act], tau)

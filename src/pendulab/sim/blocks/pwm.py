@@ -86,6 +86,3 @@ class Pwm(Block):
         if P.steps > 0:
             duty = np.copysign(np.floor(np.abs(duty) * P.steps + 0.5) / P.steps, duty)
         return duty * P.supply
-
-    def ref_command(self, z, s):
-        s.u[:] = self.applied(s.u)

@@ -98,8 +98,3 @@ class Quantizer(Block):
             if key in sens and not sens[key] >= 1:
                 raise ConfigError(f"sensors.{key} = {sens[key]!r}: must be a whole number >= 1")
         return Encoder(sens["encoder_ppr"], sens.get("decoding", 4))
-
-    def ref_sample(self, z, s):
-        q = self.params.q
-        on = q > 0
-        s.y[on] = q[on] * np.floor(s.y[on] / q[on] + 0.5)

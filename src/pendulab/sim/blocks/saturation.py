@@ -75,6 +75,3 @@ class Saturation(Block):
         if "u_min" in act or "u_max" in act:
             return act.get("u_min", -np.inf), act.get("u_max", np.inf)
         return None
-
-    def ref_command(self, z, s):
-        s.u[:] = np.minimum(np.maximum(s.u, self.params.u_min), self.params.u_max)

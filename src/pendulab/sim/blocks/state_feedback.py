@@ -43,6 +43,3 @@ class StateFeedback(Block):
         if not isinstance(controller, Design) or controller.delay_samples:  # delay-aware: .delayed_feedback
             return None
         return cls(NoParams(), meta={"controller": controller.as_dict()})
-
-    def ref_sample(self, z, s):
-        s.v[:] = s.L.u_ff[s.k] - s.K @ s.d

@@ -15,14 +15,12 @@ from __future__ import annotations
 
 import math
 import typing
-from types import SimpleNamespace
 
 import numpy as np
 
 from pendulab.control.swingup import Supervisor
 from pendulab.errors import ConfigError
 from pendulab.sim.blocks.base import Block, IntArray, Record, kernel, record
-from pendulab.sim.blocks.pfl import pfl_reference
 
 if typing.TYPE_CHECKING:  # names of the generated module the kernels run in (pendulab.mechanics.generated)
     from pendulab.mechanics.generated import NU, NX, energy, mass, pfl_input
@@ -158,39 +156,3 @@ class SwingUp(Block):
         state = SwingUpState(np.zeros(1), np.zeros(ctx.nx), np.zeros(ctx.nx), np.zeros(sw.actuated.size),
                              np.zeros((ctx.nq, ctx.nq)), np.zeros(ctx.nx))
         return cls(params, state=state, meta={"supervisor": controller.as_dict()})
-
-    def ref_start(self):
-        return SimpleNamespace(mode=0, anchor=np.zeros(self.params.P.shape[0]))
-
-    def ref_sample(self, z, s):
-        P = self.params
-        d = s.d
-        per, cyc = P.wrap > 0, P.cyclic > 0
-        d[per] -= P.wrap[per] * np.floor(d[per] / P.wrap[per] + 0.5)
-        d[cyc] -= z.anchor[cyc]
-        dv = np.where(cyc, 0.0, d) if z.mode == 0 else d
-        V = dv @ P.P @ dv
-        if z.mode == 1 and V > P.rho_out:
-            z.mode, z.anchor = 0, np.zeros(d.size)
-        elif z.mode == 0 and V < P.rho_in:
-            z.mode, z.anchor = 1, np.where(cyc, d, 0.0)
-            d[cyc] = 0.0
-        s.rec["MODE"][s.k] = z.mode
-
-    def ref_command(self, z, s):
-        if z.mode != 0:
-            return
-        P, plant = self.params, s.plant
-        su, act, n = P.su, P.act, s.x_ref.size
-        xa = s.xh.copy() if s.L.feedback_estimate else s.x[:n].copy()
-        M = plant.compiled.mass(xa, s.pc)
-        if P.own:
-            E = plant.compiled.energy(np.where(np.arange(n) < n // 2, xa, 0.0), s.pc) + \
-                0.5 * M[P.pend, P.pend] * xa[n // 2 + P.pend] ** 2
-        else:
-            E = plant.compiled.energy(xa, s.pc) - 0.5 * P.Ja * np.sum(xa[n // 2 + act] ** 2)
-        b = M[P.pend, act] * xa[n // 2 + P.pend]
-        cmd = su[0] * (E - su[1]) * np.where(b >= 0, 1.0, -1.0) - su[3] * (xa[act] - P.target) - \
-            su[4] * xa[n // 2 + act]
-        cmd = np.clip(cmd, -su[2], su[2])
-        s.v[:] = pfl_reference(plant, xa, cmd, s.pc, act, s.gh) if P.pfl else s.L.u_ref + cmd

@@ -20,7 +20,6 @@ from __future__ import annotations
 import ctypes
 import typing
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import numpy as np
 from numba.core.registry import CPUDispatcher
@@ -124,14 +123,6 @@ class UserControllerBlock(Block):
     def export_refusal(self) -> str | None:
         return _python_function(self.role, self.meta["controller"]["function"])
 
-    def ref_start(self):
-        return np.zeros(self.state.z.size)
-
-    def ref_sample(self, z, s):
-        v = np.zeros_like(s.v)
-        self.functions["user_controller"](s.k * s.ts, s.L.x_ref + s.d, s.y.copy(), z, v)
-        s.v[:] = v
-
 
 class UserObserverBlock(Block):
     key = "user_observer"
@@ -156,17 +147,6 @@ class UserObserverBlock(Block):
 
     def export_refusal(self) -> str | None:
         return _python_function(self.role, self.meta["observer"]["function"])
-
-    def ref_start(self):
-        return SimpleNamespace(xhat=self.state.xhat.copy(), u_prev=np.zeros(self.state.u_prev.size))
-
-    def ref_sample(self, z, s):
-        self.functions["user_observer"](s.k * s.ts, s.y.copy(), z.u_prev.copy(), z.xhat)
-        s.xh[:] = z.xhat
-        s.e[:] = z.xhat - s.x_ref
-
-    def ref_update(self, z, s):
-        z.u_prev = s.u.copy()
 
 
 def _python_function(role: str, name: str) -> str:

@@ -1,0 +1,113 @@
+"""The blocks' kernels run as Python: the hooks of the reference loop and of the twin board.
+
+A kernel is a plain function (:func:`~pendulab.sim.kernels.kernel` only marks it), whose source the generator
+copies into a loop module, where the plant's sizes and functions are defined. Here the function's own code is
+bound to a namespace that defines the same names: the plant's generated module run as Python
+(:func:`pendulab.mechanics.codegen.interpreted`), ``NY``, the loops' shared kernels and constants, the blocks'
+parameter types and constants, and the functions a block binds (a user's controller). So every hook of the
+compiled loop has one Python twin, the same code, and nothing is compiled: the two differ only by rounding where
+the compiled code contracts or vectorizes (a few ulp).
+
+A block whose NumPy reference is an independent check (:attr:`~pendulab.sim.blocks.base.Block.independent`: the
+model-copy observer) runs its ``ref_*`` methods instead.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+from types import FunctionType, SimpleNamespace
+
+import numpy as np
+
+from pendulab.mechanics import codegen, vecmath
+from pendulab.sim import kernels
+from pendulab.sim.assemble import block_names, kernel_functions
+from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.blocks.base import Block, hook_arguments
+
+
+def _bound(f, ns: dict):
+    """``f``'s code with the globals ``ns``."""
+    return FunctionType(f.__code__, ns, f.__name__, f.__defaults__, f.__closure__)
+
+
+@functools.cache
+def namespace(code, ny: int) -> dict:
+    """What a loop module of the plant module ``code`` with ``ny`` measurements defines, every function as Python
+    (one per process: not to be changed)."""
+    ns = dict(vars(codegen.interpreted(code)))
+    ns.update(math=math, np=np, NY=ny, **vecmath.PYTHON, **{n: getattr(kernels, n) for n in kernels.CONSTANTS})
+    for module, names in block_names(REGISTRY).items():
+        ns.update({n: getattr(sys.modules[module], n) for n in names})
+    ns.update({f.__name__: _bound(f, ns) for f in kernel_functions()})
+    return ns
+
+
+class Hooks:
+    """The hooks of ``blocks`` on ``plant`` with ``ny`` measurements, run as Python.
+
+    :meth:`run` passes a hook what its parameters name, as the generated loop does: ``P`` the block's parameters,
+    ``Z`` and ``S`` its discrete and continuous states (made by :meth:`start`), a record by its name from
+    ``s.rec``, a port's signal (a delay's ``s``) and every other signal from the namespace ``s``, unless ``stage``
+    gives it (``xt``, ``tau``, ``out`` of a derivative hook; the host's ``u``)."""
+
+    def __init__(self, plant, ny: int, blocks):
+        self.ns = ns = namespace(plant.code, ny)
+        self._hooks = {}
+        for b in blocks:
+            own = ns
+            if b.binds:  # its hooks call the functions it binds (a user's), by their names in the loop
+                own = {**ns, **b.functions}
+                own.update({f.__name__: _bound(f, own) for f in (*b.helpers, *b.hooks.values())})
+            for phase, f in b.hooks.items():
+                self._hooks[b.key, phase] = own[f.__name__], [b.ports.get(a, a) for a in hook_arguments(f)]
+
+    def function(self, f):
+        """The kernel ``f`` (a block's helper) as Python; the draws' integers wrap without a warning."""
+        g = self.ns[f.__name__]
+
+        def quiet(*args):
+            with np.errstate(over="ignore"):
+                return g(*args)
+
+        return quiet
+
+    def signals(self, plant, L, ts: float, seed: int, rec: dict) -> SimpleNamespace:
+        """The loop's signals at rest, as the generated loop allocates them, with the records ``rec``."""
+        nx, nu, ny, nq = self.ns["NX"], self.ns["NU"], self.ns["NY"], self.ns["NQ"]
+        return SimpleNamespace(L=L, x_ref=L.x_ref, ts=ts, seed=seed, p=plant.p, k=0, r=0, y=np.zeros(ny),
+                               e=np.zeros(nx), xh=np.zeros(nx), d=np.zeros(nx), v=np.zeros(nu), u=np.zeros(nu),
+                               w=np.zeros(nq), gh=np.zeros(nq), wm=np.empty(self.ns["WM_SHAPE"]),
+                               wv=np.empty(self.ns["NWV"]), rec=rec)
+
+    @staticmethod
+    def start(block: Block):
+        """The block's states for one run: ``z.Z`` and ``z.S``, copies of its initial ones (its own, if it is
+        :attr:`~pendulab.sim.blocks.base.Block.independent`)."""
+        if block.independent:
+            return block.ref_start()
+        Z = block.state
+        Z = type(Z)(*(a.copy() for a in Z)) if isinstance(Z, tuple) else Z.copy()
+        return SimpleNamespace(Z=Z, S=block.continuous.copy())
+
+    def run(self, block: Block, phase: str, z, s, **stage):
+        """Block ``block``'s hook of ``phase`` on the signals ``s`` and its states ``z``; returns what it returns."""
+        if block.independent:
+            return getattr(block, f"ref_{phase}")(z, s, **stage)
+        f, names = self._hooks[block.key, phase]
+        args = []
+        for a in names:
+            if a == "P":
+                args.append(block.params)
+            elif a in stage:
+                args.append(stage[a])
+            elif a in ("Z", "S"):
+                args.append(getattr(z, a))
+            elif a in block.records:
+                args.append(s.rec[a])
+            else:
+                args.append(getattr(s, a))
+        with np.errstate(over="ignore"):  # the draws' integers wrap, as in the compiled loop
+            return f(*args)
