@@ -2,6 +2,7 @@
 the block contract, the generated drivers."""
 
 import sys
+import typing
 
 import numpy as np
 import pytest
@@ -162,17 +163,35 @@ def test_loop_params_are_named_and_typed(furuta, design):
 
 
 def test_simulate_documents_every_keyword_it_takes():
-    """simulate's docstring lists the loop's own keywords and every block's, which each block declares
-    (Block.keyword_doc): a new block's keyword cannot be missing from it (issue 33)."""
+    """simulate's signature and docstring are LoopSpec's fields: the loop's own keywords (prepare's) and every
+    block's, which each block declares (Block.keyword_doc, its type a Python type expression): a new block's
+    keyword cannot be missing from them (issue 33)."""
+    import dataclasses
     import inspect
     import re
 
-    from pendulab.sim.loop import BLOCK_KEYWORDS, prepare
+    from pendulab.sim.loop import BLOCK_KEYWORDS, LoopSpec, prepare
 
+    fields = [f.name for f in dataclasses.fields(LoopSpec)]
+    own = [p for p in inspect.signature(prepare).parameters if p not in ("plant", "block_keywords")]
+    assert fields == own + list(BLOCK_KEYWORDS)
+    for fn in (pl.simulate, pl.simulate_reference, pl.simulate_batch):
+        assert set(fields) <= set(inspect.signature(fn).parameters), fn.__name__
+    assert inspect.signature(pl.simulate).parameters["duration"].default is inspect.Parameter.empty
     documented = set()
     for line in pl.simulate.__doc__.splitlines():
-        if m := re.match(r"    (\w+(?:, \w+)*)(?: :|$)", line):
-            documented |= set(m.group(1).split(", "))
-    own = [p for p in inspect.signature(prepare).parameters if p not in ("plant", "block_keywords")]
-    assert set(own) | set(BLOCK_KEYWORDS) | {"seed"} <= documented
+        if m := re.match(r"    (\w+)(?: :|$)", line):
+            documented.add(m.group(1))
+    assert set(fields) | {"seed"} <= documented
     assert all(b.keyword_doc for b in REGISTRY if b.keyword in BLOCK_KEYWORDS)
+    hints = typing.get_type_hints(LoopSpec)  # every declared type is a type
+    assert hints["link"] == pl.Link | None and hints["encoder"] == pl.Encoder | None
+
+
+def test_a_loop_spec_checks_its_keywords():
+    spec = pl.LoopSpec.of({"duration": 1.0, "u_limits": (-24, 24)})
+    assert spec.dt == 1e-3 and spec.keywords() == {"duration": 1.0, "u_limits": (-24, 24)}
+    with pytest.raises(ConfigError, match="unknown keyword 'u_limit'; did you mean 'u_limits'"):
+        pl.LoopSpec.of({"duration": 1.0, "u_limit": 24})
+    with pytest.raises(ConfigError, match="duration .* is required"):
+        pl.LoopSpec.of({"dt": 1e-3})

@@ -10,8 +10,8 @@ is defined, see the API reference):
   :func:`supervisor`, :func:`luenberger`, :func:`sliding_mode`, :func:`nonlinear_luenberger` (the linear
   designs take a :class:`LinearModel` or a continuous ``control.StateSpace``);
 - simulation: :func:`simulate`, :func:`simulate_batch`, :func:`simulate_reference`,
-  :func:`observe`, :class:`Encoder`, :class:`Link`, :class:`BatchMetric`, :class:`UserController`,
-  :class:`UserObserver`;
+  :func:`observe`, :class:`LoopSpec` (the loop's keywords, typed), :class:`Encoder`, :class:`Link`,
+  :class:`BatchMetric`, :class:`UserController`, :class:`UserObserver`;
 - experiments: :func:`run_experiment` (a file, a shipped name or a dict; the module ``pendulab.experiment``
   loads, builds and runs them step by step);
 - firmware: :func:`export_c` (the controller as C99), :class:`CLibrary` (that C, built and called);
@@ -41,7 +41,7 @@ API = {
     "sliding_mode": ("pendulab.estimation.model_observer", "sliding_mode_observer"),
     "nonlinear_luenberger": "pendulab.estimation.model_observer", "ModelObserver": "pendulab.estimation.model_observer",
     "simulate": "pendulab.sim", "simulate_batch": "pendulab.sim", "simulate_reference": "pendulab.sim",
-    "observe": "pendulab.sim", "Encoder": "pendulab.sim", "Link": "pendulab.sim", "BatchMetric": "pendulab.sim", "BatchResult": "pendulab.sim",
+    "observe": "pendulab.sim", "Encoder": "pendulab.sim", "Link": "pendulab.sim", "LoopSpec": "pendulab.sim", "BatchMetric": "pendulab.sim", "BatchResult": "pendulab.sim",
     "SimulationResult": "pendulab.sim", "UserController": "pendulab.sim", "UserObserver": "pendulab.sim",
     "run_experiment": ("pendulab.experiment", "run"),
     "ExperimentRun": "pendulab.experiment", "export_c": "pendulab.export", "CLibrary": "pendulab.export",
@@ -71,6 +71,7 @@ if typing.TYPE_CHECKING:  # for editors and type checkers; at run time the names
         BatchResult,
         Encoder,
         Link,
+        LoopSpec,
         SimulationResult,
         UserController,
         UserObserver,

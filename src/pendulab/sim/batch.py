@@ -20,7 +20,7 @@ import numpy as np
 from pendulab.errors import ConfigError
 from pendulab.mechanics.codegen import ensure_compiled
 from pendulab.sim.kernels import LANES
-from pendulab.sim.loop import prepare
+from pendulab.sim.loop import loop_signature, prepare
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,9 @@ def simulate_batch(plant, x0s, *, metric: BatchMetric, params=None, gains=None, 
     """
     return run_prepared(prepare(plant, **loop), plant, x0s, metric=metric, params=params, gains=gains,
                         controller_params=controller_params, seeds=seeds, lock_step=lock_step)
+
+
+simulate_batch.__signature__ = loop_signature(simulate_batch)
 
 
 def run_prepared(lp, plant, x0s, *, metric: BatchMetric, params=None, gains=None, controller_params=None,

@@ -12,22 +12,33 @@ that block list, which runs without Python per step (:mod:`pendulab.sim.rollout`
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
+import inspect
 import os
+import textwrap
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from pendulab.control.pfl import PartialFeedbackLinearization
+from pendulab.control.statefeedback import StateFeedback
 from pendulab.control.swingup import Supervisor
 from pendulab.errors import ConfigError
 from pendulab.estimation.luenberger import LuenbergerObserver
+from pendulab.estimation.model_observer import ModelObserver
+from pendulab.mechanics.friction import JointFriction
 from pendulab.io.config import as_numbers
 from pendulab.sim import assemble
 from pendulab.sim.blocks import REGISTRY
 from pendulab.sim.blocks.base import Context, LoopParams
 from pendulab.sim.blocks.foreign import ForeignController
-from pendulab.sim.blocks.user import compiled
+from pendulab.sim.blocks.link import Link
+from pendulab.sim.blocks.quantizer import Encoder
+from pendulab.sim.blocks.user import UserController, UserObserver, compiled
 from pendulab.sim.integrators import TABLEAUS
 from pendulab.sim.result import SimulationResult
 
@@ -159,11 +170,15 @@ class Loop:
 def _block_values(loop_keywords: dict) -> dict:
     unknown = [k for k in loop_keywords if k not in BLOCK_KEYWORDS]
     if unknown:
-        allowed = sorted(set(BLOCK_KEYWORDS) | set(PREPARE_KEYWORDS))
-        hint = difflib.get_close_matches(unknown[0], allowed, n=1)
-        raise ConfigError(f"simulate: unknown keyword {unknown[0]!r}" + (f"; did you mean {hint[0]!r}?" if hint else "")
-                          + f" (allowed: {', '.join(allowed)})")
+        raise ConfigError(_unknown(unknown[0]))
     return loop_keywords
+
+
+def _unknown(name: str) -> str:
+    allowed = sorted(f.name for f in dataclasses.fields(LoopSpec))
+    hint = difflib.get_close_matches(name, allowed, n=1)
+    return (f"simulate: unknown keyword {name!r}" + (f"; did you mean {hint[0]!r}?" if hint else "")
+            + f" (allowed: {', '.join(allowed)})")
 
 
 def _build_role(role_keyword: str, value, ctx: Context, roles: tuple) -> list:
@@ -181,10 +196,13 @@ def _build_role(role_keyword: str, value, ctx: Context, roles: tuple) -> list:
 
 
 def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, integrator: str = "rk4",
-            rtol: float = 1e-8, atol: float = 1e-10, controller=None, observer=None, feedback: str | None = None,
-            compensate: bool = False, xhat0=None, u_ff=None, friction=None, name: str = "simulation",
+            rtol: float = 1e-8, atol: float = 1e-10,
+            controller: StateFeedback | PartialFeedbackLinearization | Supervisor | UserController | Callable | None = None,
+            observer: LuenbergerObserver | ModelObserver | UserObserver | ForeignController | Callable | None = None,
+            feedback: str | None = None, compensate: bool = False, xhat0: ArrayLike | None = None,
+            u_ff: Callable | ArrayLike | None = None, friction: JointFriction | None = None, name: str = "simulation",
             record_every: int = 1, **block_keywords) -> Loop:
-    """Validate a loop description (the keywords of :func:`simulate`) and build its blocks."""
+    """Validate a loop description (the keywords of :func:`simulate`, :class:`LoopSpec`) and build its blocks."""
     _block_values(block_keywords)
     for field_name, value in (("duration", duration), ("dt", dt)):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not (np.isfinite(value) and value > 0):
@@ -313,8 +331,94 @@ def prepare(plant, *, duration: float, dt: float = 1e-3, substeps: int = 1, inte
                 FR, L, K, pc, config, meta, out_names, int(record_every), {**ctx.notes, "nq": nq})
 
 
-PREPARE_KEYWORDS = ("duration", "dt", "substeps", "integrator", "rtol", "atol", "controller", "observer", "feedback",
-                    "compensate", "xhat0", "u_ff", "friction", "name", "record_every")
+LOOP_DOCS = {  # what each of the loop's own keywords (prepare's) means, for simulate's docstring
+    "duration": "Run length, s.",
+    "dt": "Sample period, s.",
+    "substeps": "Classical RK4 steps per period (integrator 'rk4').",
+    "integrator": "'rk4': substeps classical RK4 steps per period; 'dopri5': adaptive Dormand–Prince 5(4) with "
+                  "tolerances rtol, atol, landing exactly on every sample instant.",
+    "rtol": "Relative tolerance of 'dopri5'.",
+    "atol": "Absolute tolerance of 'dopri5'.",
+    "controller": "u = u_ff − K (x̂ − x_eq) (or the PFL law, or swing-up under its supervisor); a function "
+                  "f(t, x, y, z, u) is a user controller (pendulab.sim.blocks.user); without one u = u_ff.",
+    "observer": "Runs in the loop; the controller uses its estimate unless feedback = 'state'. A sliding-mode "
+                "observer with a filter also records the uncertainty estimate γ̂; a function f(t, y, u, xhat) is a "
+                "user observer.",
+    "feedback": "What the controller feeds back with an observer: 'estimate' (its default) or 'state'.",
+    "compensate": "Feed the sliding-mode observer's γ̂ to a partial-feedback-linearization controller (thesis B "
+                  "§5.4).",
+    "xhat0": "The observer's initial estimate (default: the operating point).",
+    "u_ff": "Feed-forward input (absolute): a function t -> u, an array (N+1, nu) or (nu,); default the "
+            "operating-point input.",
+    "friction": "Friction components per joint (pendulab.mechanics.friction), on top of the parameter set's own "
+                "viscous/Coulomb terms.",
+    "name": "Recorded in the result's meta.",
+    "record_every": "Keep every n-th sample in the result (the loop runs every sample).",
+}
+
+
+class _Spec:
+    """What every LoopSpec does (the class itself is built from the block list below)."""
+
+    @classmethod
+    def of(cls, keywords: dict) -> "LoopSpec":
+        """The spec of ``keywords``; a ConfigError names an unknown one (and the nearest it may mean)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = [k for k in keywords if k not in names]
+        if unknown:
+            raise ConfigError(_unknown(unknown[0]))
+        if "duration" not in keywords:
+            raise ConfigError("simulate: duration (s) is required")
+        return cls(**keywords)
+
+    def keywords(self) -> dict:
+        """The keywords this spec gives (the ones not at their default), for ``simulate(plant, x0, **...)``."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.default is dataclasses.MISSING or getattr(self, f.name) is not f.default}
+
+
+def _loop_spec() -> type:
+    """LoopSpec: prepare's own keywords (their types and defaults from its signature, their meanings from
+    :data:`LOOP_DOCS`), then each block keyword of the registry (its block's ``keyword_doc``, default None)."""
+    names = {**globals(), **BLOCK_TYPES}
+    fields = []
+    for name, par in inspect.signature(prepare).parameters.items():
+        if par.kind is inspect.Parameter.KEYWORD_ONLY:
+            default = dataclasses.MISSING if par.default is inspect.Parameter.empty else par.default
+            fields.append((name, eval(par.annotation, names),  # noqa: S307 - prepare's own annotation
+                           dataclasses.field(default=default, metadata={"doc": LOOP_DOCS[name], "type": par.annotation})))
+    for keyword in BLOCK_KEYWORDS:
+        kind, doc = next((b.keyword_doc for b in REGISTRY if b.keyword == keyword and b.keyword_doc), ("object", ""))
+        fields.append((keyword, eval(kind, names),  # noqa: S307 - a registered block's declared type
+                       dataclasses.field(default=None, metadata={"doc": doc, "type": kind})))
+    doc = ("The keywords of :func:`pendulab.sim.simulate`, typed: the loop's own and each registered block's "
+           "(``Block.keyword``), built from the block list, so that simulate's signature and docstring list "
+           "what it takes. ``LoopSpec.of(keywords)`` checks a dict of them; ``spec.keywords()`` gives them back.")
+    return dataclasses.make_dataclass("LoopSpec", fields, bases=(_Spec,), frozen=True, kw_only=True,
+                                      namespace={"__doc__": doc, "__module__": __name__})
+
+
+BLOCK_TYPES = {"ArrayLike": ArrayLike, "Callable": Callable, "Encoder": Encoder, "Link": Link}  # the names the
+# blocks' keyword types use (Block.keyword_doc)
+LoopSpec = _loop_spec()
+
+
+def loop_signature(fn) -> inspect.Signature:
+    """``fn``'s signature with its ``**loop`` spelled out as :class:`LoopSpec`'s keywords."""
+    own = [p for p in inspect.signature(fn).parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    spec = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, annotation=f.metadata["type"],
+                              default=inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default)
+            for f in dataclasses.fields(LoopSpec)]
+    return inspect.signature(fn).replace(parameters=own + spec)
+
+
+def loop_doc(indent: int = 4) -> str:
+    """LoopSpec's keywords as numpydoc parameters (name : type, then the meaning)."""
+    pad = " " * indent
+    out = [f"{f.name} : {f.metadata['type']}\n" + textwrap.fill(f.metadata["doc"], 108 - indent, initial_indent=pad + "    ",
+                                                    subsequent_indent=pad + "    ")
+           for f in dataclasses.fields(LoopSpec)]
+    return f"\n{pad}".join(out)
 
 
 def result_of(loop: Loop, rec: dict, rows: int, meta: dict) -> SimulationResult:

@@ -19,7 +19,7 @@ from pendulab.errors import SimulationError
 from pendulab.mechanics.templates import friction
 from pendulab.sim.integrators import adaptive_interval, rk_step
 from pendulab.sim.interpreted import Hooks
-from pendulab.sim.loop import check_seed, prepare, result_of, vector
+from pendulab.sim.loop import check_seed, loop_signature, prepare, result_of, vector
 from pendulab.sim.schedule import (ACTUATE, DEVIATION, FEEDFORWARD, INTEGRATE, MEASURE, RECORD_U, RECORD_Y, Hook,
                                    Schedule)
 
@@ -145,3 +145,6 @@ def simulate_reference(plant, x0, *, seed=None, **loop):
         raise SimulationError(f"{plant.name}: the reference loop stopped at sample {fail} (non-finite state)",
                               result_of(lp, rec, rows, meta))
     return result_of(lp, rec, rows, meta)
+
+
+simulate_reference.__signature__ = loop_signature(simulate_reference)

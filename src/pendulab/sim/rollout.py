@@ -6,14 +6,12 @@ a user block written in plain Python runs in the reference loop instead.
 
 from __future__ import annotations
 
-import textwrap
 import warnings
 
 import numpy as np
 
 from pendulab.errors import SimulationError
-from pendulab.sim.blocks import REGISTRY
-from pendulab.sim.loop import ROLE_KEYWORDS, check_seed, prepare, result_of, vector
+from pendulab.sim.loop import check_seed, loop_doc, loop_signature, prepare, result_of, vector
 from pendulab.sim.reference import simulate_reference
 from pendulab.sim.result import SimulationResult
 
@@ -23,47 +21,19 @@ def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
 
     Parameters
     ----------
-    duration, dt
-        Run length and sample period (s).
-    substeps, integrator, rtol, atol
-        ``integrator="rk4"``: ``substeps`` classical RK4 steps per period; ``"dopri5"``:
-        adaptive Dormand–Prince 5(4) with tolerances ``rtol``, ``atol``, landing exactly on
-        every sample instant.
-    controller : StateFeedback, PartialFeedbackLinearization, Supervisor, UserController or function, optional
-        ``u = u_ff − K (x̂ − x_eq)`` (or the PFL law, or swing-up under its supervisor); a
-        function ``f(t, x, y, z, u)`` is a user controller (:mod:`pendulab.sim.blocks.user`);
-        without one ``u = u_ff``.
-    observer : LuenbergerObserver, ModelObserver, UserObserver or function, optional
-        Runs in the loop; the controller uses its estimate unless ``feedback="state"``.
-        A sliding-mode observer with a filter also records the uncertainty estimate γ̂.
-    feedback : "estimate" or "state", optional
-        What the controller feeds back with an observer (default: its estimate).
-    xhat0 : array, optional
-        The observer's initial estimate (default: the operating point).
-    compensate : bool
-        Feed the sliding-mode observer's γ̂ to a partial-feedback-linearization controller
-        (thesis B §5.4).
-    u_ff : callable ``t -> u``, array (N+1, nu) or (nu,), optional
-        Feed-forward input (absolute); default the operating-point input.
-    friction : JointFriction, optional
-        Friction components per joint (pendulab.mechanics.friction), on top of the
-        parameter set's own viscous/Coulomb terms.
-    name : str
-        Recorded in the result's ``meta``.
-    record_every : int
-        Keep every n-th sample in the result (the loop runs every sample).
     seed : int, optional
         Seed of the measurement noise and of every random draw of the blocks.
+    {loop}
 
-    The blocks' own keywords (:mod:`pendulab.sim.blocks`, each declared by its block):
+    The keywords are :class:`pendulab.sim.loop.LoopSpec`'s: the loop's own, then each registered block's
+    (:mod:`pendulab.sim.blocks`, as it declares it).
 
-    {blocks}
     A user block written in plain Python runs in the reference loop (slowly, with a
     warning); everything else in the compiled one.
     """
     lp = prepare(plant, **loop)
     if lp.reference_only:
-        warnings.warn("a user block is a plain Python function: running the NumPy reference loop (about a thousand "
+        warnings.warn("a user block is a plain Python function: running the reference loop in Python (about a thousand "
                       "times slower); decorate it with numba.njit to run it compiled", stacklevel=2)
         return simulate_reference(plant, x0, seed=seed, **loop)
     x0 = vector(x0, plant.nx, "initial_state")
@@ -84,15 +54,5 @@ def simulate(plant, x0, *, seed: int | None = None, **loop) -> SimulationResult:
     return result_of(lp, rec, rows, meta)
 
 
-def _block_keywords_doc() -> str:
-    """The keywords of the registered blocks, as each declares it (``Block.keyword_doc``)."""
-    out = []
-    for b in REGISTRY:
-        if b.keyword_doc and b.keyword not in ROLE_KEYWORDS:
-            kind, text = b.keyword_doc
-            out.append(f"{b.keyword} : {kind}\n" + textwrap.fill(text, 104, initial_indent=" " * 8,
-                                                                  subsequent_indent=" " * 8))
-    return "\n    ".join(out) + "\n"
-
-
-simulate.__doc__ = simulate.__doc__.replace("{blocks}", _block_keywords_doc())
+simulate.__doc__ = simulate.__doc__.replace("{loop}", loop_doc())
+simulate.__signature__ = loop_signature(simulate)

@@ -194,8 +194,9 @@ class Block:
     compensates: typing.ClassVar[bool] = False  # a controller that can cancel the observer's uncertainty estimate
     # γ̂ (simulate's compensate = true)
     keyword: typing.ClassVar[str | None] = None  # the keyword of pendulab.sim.simulate that configures it
-    keyword_doc: typing.ClassVar[tuple[str, str] | None] = None  # (type, meaning) of that keyword, in simulate's
-    # docstring (the role keywords controller and observer are the loop's own)
+    keyword_doc: typing.ClassVar[tuple[str, str] | None] = None  # (type, meaning) of that keyword: its type a Python
+    # type expression (LoopSpec's field, resolved in pendulab.sim.loop), both in simulate's signature and docstring
+    # (the role keywords controller and observer are the loop's own)
     schema: typing.ClassVar[dict] = {}  # experiment-file entries {table: {key: Key}} (pendulab.io.config.Key)
     hooks: typing.ClassVar[dict] = {}  # phase -> kernel
     ports: typing.ClassVar[dict] = {}  # hook parameter -> the loop signal it is bound to (a delay's "s": "y" or "u")

@@ -41,7 +41,7 @@ class CurrentLimit(Block):
     placement = "plant"
     title = "bridge current limit"
     keyword = "current_limit"
-    keyword_doc = ("float, optional",
+    keyword_doc = ("float | None",
                    "The bridge's current limit (A) on a DC-motor model's voltage input.")
     schema = {"actuator": {"current_limit": Key(float, "the H-bridge's current limit on the DC motor: the motor "
                                                 "voltage is held within ke q̇ ± R current_limit", "A")}}

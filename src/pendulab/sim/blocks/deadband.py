@@ -36,7 +36,7 @@ class Deadband(Block):
     placement = "plant"
     title = "dead zone"
     keyword = "deadband"
-    keyword_doc = ("float, optional",
+    keyword_doc = ("float | None",
                    "Width of the drive's dead zone about zero input (input units).")
     schema = {"actuator": {"deadband": Key(float, "dead zone of the drive: inputs within ±deadband apply nothing, "
                                           "others lose deadband", "input units", 0.0)}}

@@ -80,7 +80,7 @@ class MeasurementDelay(Delay):
     title = "measurement delay"
     field = "measurement_delay (sensors.delay_samples)"
     keyword = "measurement_delay"
-    keyword_doc = ("int, optional",
+    keyword_doc = ("int | None",
                    "Transport delay of the measurement, in samples.")
     schema = {"sensors": {"delay_samples": Key(int, "whole samples between a measurement and its arrival at the "
                                              "observer or controller", "samples", 0, rule=SAMPLES)}}
@@ -99,7 +99,7 @@ class InputDelay(Delay):
     feeds_observer = True
     field = "input_delay (actuator.delay_samples)"
     keyword = "input_delay"
-    keyword_doc = ("int, optional",
+    keyword_doc = ("int | None",
                    "Transport delay of the input, in samples.")
     schema = {"actuator": {"delay_samples": Key(int, "whole samples between the controller's command and the "
                                               "plant's input (a pure transport delay)", "samples", 0, rule=SAMPLES)}}

@@ -34,8 +34,9 @@ class Disturbance(Block):
     placement = "plant"
     title = "disturbance"
     keyword = "disturbance"
-    keyword_doc = ("callable t -> w or array (N+1, nq), optional",
-                   "Generalized disturbance force on the joints (N m), held over each period.")
+    keyword_doc = ("Callable | ArrayLike | None",
+                   "Generalized disturbance force on the joints (N m), held over each period: a function t -> w, "
+                   "or an array (N+1, nq).")
     hooks = {"update": hold_disturbance}
 
     @classmethod

@@ -101,7 +101,7 @@ class LinkBlock(Block):
     placement = "plant"
     title = "the host ↔ board link"
     keyword = "link"
-    keyword_doc = ("Link, optional",
+    keyword_doc = ("Link | None",
                    "The host-board link: commands lost in bursts, the board's watchdog (pendulab.sim.Link).")
     schema = {"link": {
         "drop_rate": Key(float, "fraction of the host's commands the link loses", "", 0.0),

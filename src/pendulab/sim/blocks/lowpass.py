@@ -43,7 +43,7 @@ class Lowpass(Block):
     placement = "board"
     title = "low-pass filter of the measurement"
     keyword = "lowpass_hz"
-    keyword_doc = ("float or array",
+    keyword_doc = ("ArrayLike | None",
                    "Cut-off (Hz) of the board's first-order low-pass filter on the measurement, per output (0: "
                    "unfiltered); the result's y is the reading before it.")
     schema = {"sensors": {"lowpass_hz": Key((float, list), "cut-off of a first-order low-pass filter the controller "

@@ -48,7 +48,7 @@ class MissedCounts(Block):
     placement = "plant"
     title = "missed encoder counts"
     keyword = "missed_count_rate"
-    keyword_doc = ("float",
+    keyword_doc = ("float | None",
                    "Probability in [0, 1] that an encoder reading misses a count, per channel and sample (needs "
                    "encoder).")
     schema = {"sensors": {"missed_count_rate": Key(float, "probability per sample that a moving encoder misses one "

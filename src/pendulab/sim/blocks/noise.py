@@ -39,7 +39,7 @@ class Noise(Block):
     placement = "plant"
     title = "measurement noise"
     keyword = "noise_std"
-    keyword_doc = ("float or array",
+    keyword_doc = ("ArrayLike | None",
                    "Standard deviation of additive Gaussian measurement noise per output, drawn by the compiled "
                    "loop's counter-based generator from seed (recorded in the result), so a rollout is reproduced "
                    "exactly by its seed, alone or inside a batch.")

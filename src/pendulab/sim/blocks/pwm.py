@@ -44,8 +44,9 @@ class Pwm(Block):
     title = "PWM duty and supply"
     feeds_observer = True
     keyword = "pwm"
-    keyword_doc = ("(supply, bits), optional",
-                   "The bridge's supply voltage (V) and duty resolution (bits; None: an ideal duty).")
+    keyword_doc = ("tuple[float, int | None] | None",
+                   "(supply, bits): the bridge's supply voltage (V) and duty resolution (bits; None: an ideal "
+                   "duty).")
     schema = {"actuator": {
         "supply_voltage": Key(float, "the H-bridge's supply: inputs are clipped to ±supply_voltage", "V"),
         "pwm_bits": Key(int, "resolution of the PWM duty cycle: |duty| rounded to 2^pwm_bits steps (needs "

@@ -63,7 +63,7 @@ class Quantizer(Block):
     placement = "plant"
     title = "encoder quantization"
     keyword = "encoder"
-    keyword_doc = ("Encoder, optional",
+    keyword_doc = ("Encoder | None",
                    "Quantizes every measured angle to the encoder's counts (pendulab.sim.Encoder(ppr, decoding)).")
     schema = {"sensors": {
         "encoder_ppr": Key(int, "encoder pulses per revolution: angle channels are rounded to the nearest count "

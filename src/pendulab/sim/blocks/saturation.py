@@ -43,8 +43,8 @@ class Saturation(Block):
     placement = "board"
     title = "input saturation"
     keyword = "u_limits"
-    keyword_doc = ("(u_min, u_max), optional",
-                   "Actuator saturation (e.g. (-24, 24) volts).")
+    keyword_doc = ("tuple[ArrayLike, ArrayLike] | None",
+                   "(u_min, u_max): the actuator saturation, per input or for all (e.g. (-24, 24) volts).")
     schema = {"actuator": {
         "limit": Key(float, "symmetric input limit: |u| <= limit on every input (or give u_min and u_max)",
                      "input units"),
