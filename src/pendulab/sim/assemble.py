@@ -129,12 +129,20 @@ def _call(block: Block, phase: str, stage: dict | None = None) -> str:
     return f"{f.__name__}({', '.join(_arg(block, a, stage) for a in hook_arguments(f))})"
 
 
-def block_args(cfg: Configuration) -> list[str]:
-    """The drivers' arguments for the blocks: parameters, initial discrete and continuous states."""
+def block_parameters(blocks) -> list[tuple[str, object]]:
+    """The drivers' arguments for ``blocks``, by name and value: each block's parameters (one NamedTuple), its
+    initial discrete state and, if it has one, its continuous state. The generated signatures take the names,
+    the callers pass the values, from this one list."""
     out = []
-    for b in cfg.blocks:
-        out += [f"P_{b.key}", f"Z0_{b.key}"] + ([f"S0_{b.key}"] if b.continuous.size else [])
+    for b in blocks:
+        out += [(f"P_{b.key}", b.params), (f"Z0_{b.key}", b.state)]
+        out += [(f"S0_{b.key}", b.continuous)] if b.continuous.size else []
     return out
+
+
+def block_args(cfg: Configuration) -> list[str]:
+    """The names of :func:`block_parameters`, in the drivers' signatures."""
+    return [name for name, _ in block_parameters(cfg.blocks)]
 
 
 def record_names(cfg: Configuration) -> list[str]:

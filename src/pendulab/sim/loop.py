@@ -145,11 +145,8 @@ class Loop:
         return assemble.load(self.config)
 
     def block_arguments(self) -> list:
-        """The drivers' block arguments, in the order of :func:`pendulab.sim.assemble.block_args`."""
-        out = []
-        for b in self.blocks:
-            out += [b.params, b.state] + ([b.continuous] if b.continuous.size else [])
-        return out
+        """The drivers' block arguments (:func:`pendulab.sim.assemble.block_parameters`)."""
+        return [value for _, value in assemble.block_parameters(self.blocks)]
 
     def facts(self) -> dict:
         """What the blocks tell the rig's and the board's stand-ins (:meth:`pendulab.sim.blocks.base.Block.facts`)."""
