@@ -195,3 +195,5 @@ def test_a_loop_spec_checks_its_keywords():
         pl.LoopSpec.of({"duration": 1.0, "u_limit": 24})
     with pytest.raises(ConfigError, match="duration .* is required"):
         pl.LoopSpec.of({"dt": 1e-3})
+    with pytest.raises(ConfigError, match="needs a dict"):
+        pl.LoopSpec.of([("duration", 1.0)])

@@ -360,6 +360,8 @@ class _Spec:
     @classmethod
     def of(cls, keywords: dict) -> "LoopSpec":
         """The spec of ``keywords``; a ConfigError names an unknown one (and the nearest it may mean)."""
+        if not isinstance(keywords, dict):
+            raise ConfigError(f"LoopSpec.of({keywords!r}): needs a dict of simulate's keywords")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = [k for k in keywords if k not in names]
         if unknown:
