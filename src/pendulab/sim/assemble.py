@@ -489,22 +489,35 @@ def host_source(cfg: Configuration, cache: bool) -> str:
                       *_indent(body, 4)]) + "\n"
 
 
-def block_names(classes) -> dict:
-    """Module -> the names generated code imports from it for the blocks ``classes``: their parameter and state
-    types (NamedTuples) and their modules' numeric constants."""
+def kernel_names(functions) -> dict:
+    """Module -> the names the kernels ``functions`` read from the module that defines each: its numeric
+    constants and types (their functions are kernels of their own), which generated code that copies the kernels
+    imports from there."""
     names = {}
-    for cls in classes:
-        module = sys.modules[cls.__module__]
-        for name, val in vars(module).items():
-            if (isinstance(val, type) and issubclass(val, tuple) and hasattr(val, "_fields")
-                    and val.__module__ == cls.__module__) or (
-                    name.isupper() and isinstance(val, (int, float)) and not isinstance(val, bool)):
-                names.setdefault(cls.__module__, set()).add(name)
+    for f in functions:
+        defined = vars(sys.modules[f.__module__])
+        for name in _globals(f):
+            value = defined.get(name)
+            if isinstance(value, (int, float, type)) and not isinstance(value, bool):
+                names.setdefault(f.__module__, set()).add(name)
     return names
 
 
-def _block_imports(classes) -> list[str]:
-    return [f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(block_names(classes).items())]
+def state_names(blocks) -> dict:
+    """Module -> the types of the ``blocks``' states that are NamedTuples, which a driver copies per rollout."""
+    names = {}
+    for b in blocks:
+        for value in (b.state, b.continuous):
+            if isinstance(value, tuple):
+                names.setdefault(type(value).__module__, set()).add(type(value).__name__)
+    return names
+
+
+def _imports(names: dict) -> list[str]:
+    """The import lines of ``names`` (module -> names), but those of :data:`kernels.CONSTANTS`, which every
+    generated module's header imports."""
+    names = {mod: set(n) - ({*kernels.CONSTANTS} if mod == kernels.__name__ else set()) for mod, n in names.items()}
+    return [f"from {mod} import {', '.join(sorted(n))}" for mod, n in sorted(names.items()) if n]
 
 
 def _header(doc: str, plant: str) -> list[str]:
@@ -536,7 +549,7 @@ def plant_bound() -> frozenset:
     others once per set of sizes, for every plant that has them."""
     fs = kernel_functions()
     known = set(dir(builtins)) | set(vars(codegen_header())) | set(SIZES) | {"NY", *kernels.CONSTANTS}
-    known |= {f.__name__ for f in fs} | {name for names in block_names(REGISTRY).values() for name in names}
+    known |= {f.__name__ for f in fs} | {name for names in kernel_names(fs).values() for name in names}
     bound = {f.__name__ for f in fs if _globals(f) - known}
     while more := {f.__name__ for f in fs if f.__name__ not in bound and _globals(f) & bound}:
         bound |= more
@@ -569,7 +582,7 @@ def library_source(code: ModuleType, ny: int, shared: ModuleType | None = None) 
         lines = _header(f"The block kernels that call {code.__name__}.", f"from {shared.__name__} import *")
         lines += [f"from {code.__name__} import *"]
         chosen = [f for f in kernel_functions() if f.__name__ in bound]
-    lines += _block_imports(REGISTRY) + [f"NY = {ny}", ""]
+    lines += _imports(kernel_names(chosen)) + [f"NY = {ny}", ""]
     return "\n\n".join(["\n".join(lines)] + [kernel_source(f, out_of_line=True) for f in chosen])
 
 
@@ -612,10 +625,11 @@ def _loop_parts(cfg: Configuration, cache: bool) -> tuple:
     lib = library(cfg.code, cfg.ny)
     lines = _header(f"The loop of {[b.key for b in cfg.blocks]} on {cfg.code.__name__} ({cfg.tableau.name}).",
                     f"from {cfg.code.__name__} import *")
-    lines += [f"from {lib.__name__} import *"] + _block_imports({type(b) for b in cfg.blocks if b.binds})
+    own = LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values()))
+    lines += [f"from {lib.__name__} import *"] + _imports({**kernel_names(own), **state_names(cfg.blocks)})
     lines += [f"NXP = {cfg.nxp}", f"NY = {cfg.ny}", ""]
     offered = {}
-    for f in LOOP_KERNELS + tuple(h for b in cfg.blocks if b.binds for h in (*b.helpers, *b.hooks.values())):
+    for f in own:
         offered.setdefault(f.__name__, kernel_source(f, cache))
     providers = {cfg.code.__name__: cfg.code, lib.__name__: lib}
     if cfg.observe_only or cfg.host:

@@ -23,8 +23,7 @@ import numpy as np
 
 from pendulab.mechanics import codegen, vecmath
 from pendulab.sim import kernels
-from pendulab.sim.assemble import block_names, kernel_functions
-from pendulab.sim.blocks import REGISTRY
+from pendulab.sim.assemble import kernel_functions, kernel_names
 from pendulab.sim.blocks.base import Block, hook_arguments
 
 
@@ -33,15 +32,20 @@ def _bound(f, ns: dict):
     return FunctionType(f.__code__, ns, f.__name__, f.__defaults__, f.__closure__)
 
 
+def _read(functions) -> dict:
+    """The constants and types the kernels ``functions`` read from their modules, by name."""
+    return {n: getattr(sys.modules[module], n) for module, names in kernel_names(functions).items() for n in names}
+
+
 @functools.cache
 def namespace(code, ny: int) -> dict:
     """What a loop module of the plant module ``code`` with ``ny`` measurements defines, every function as Python
     (one per process: not to be changed)."""
     ns = dict(vars(codegen.interpreted(code)))
     ns.update(math=math, np=np, NY=ny, **vecmath.PYTHON, **{n: getattr(kernels, n) for n in kernels.CONSTANTS})
-    for module, names in block_names(REGISTRY).items():
-        ns.update({n: getattr(sys.modules[module], n) for n in names})
-    ns.update({f.__name__: _bound(f, ns) for f in kernel_functions()})
+    functions = kernel_functions()
+    ns.update(_read(functions))
+    ns.update({f.__name__: _bound(f, ns) for f in functions})
     return ns
 
 
@@ -59,8 +63,9 @@ class Hooks:
         for b in blocks:
             own = ns
             if b.binds:  # its hooks call the functions it binds (a user's), by their names in the loop
-                own = {**ns, **b.functions}
-                own.update({f.__name__: _bound(f, own) for f in (*b.helpers, *b.hooks.values())})
+                hooks = (*b.helpers, *b.hooks.values())
+                own = {**ns, **b.functions, **_read(hooks)}
+                own.update({f.__name__: _bound(f, own) for f in hooks})
             for phase, f in b.hooks.items():
                 self._hooks[b.key, phase] = own[f.__name__], [b.ports.get(a, a) for a in hook_arguments(f)]
 
