@@ -64,6 +64,7 @@ class Board:
         extra = facts.get("input_delay", 1) - 1
         self.in_flight = deque([loop.L.u_ref.copy()] * extra)
         self.hooks = Hooks(plant, loop.config.ny, loop.blocks)
+        self.receive = self.hooks.function(self.link.receive) if self.link is not None else None  # the twin's link
         self.z = {b.key: self.hooks.start(b) for b in loop.blocks}
         self.s = self.hooks.signals(plant, loop.L, loop.dt, seed, loop.records(1))  # records: the latest sample
         self.s.u = loop.L.u_ref.copy()
@@ -94,8 +95,8 @@ class Board:
         s.u = np.array([command], float) if arrived else self.held.copy()
         was, taken = self.fault, arrived
         if self.link is not None:
-            receive = self.hooks.function(self.link.receive)  # every sample: the twin's link may lose it
-            lost = receive(self.link.params, self.z[self.link.key].Z, s.seed, k, 0, s.u, s.rec["LINK"], arrived)
+            lost = self.receive(self.link.params, self.z[self.link.key].Z, s.seed, k, 0, s.u, s.rec["LINK"],
+                                arrived)  # every sample: the twin's link may lose the command
             taken = arrived and not lost
             self.fault = bool(self.z[self.link.key].Z[2] > 0)
         if arrived:

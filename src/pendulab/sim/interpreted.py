@@ -3,10 +3,10 @@
 A kernel is a plain function (:func:`~pendulab.sim.kernels.kernel` only marks it), whose source the generator
 copies into a loop module, where the plant's sizes and functions are defined. Here the function's own code is
 bound to a namespace that defines the same names: the plant's generated module run as Python
-(:func:`pendulab.mechanics.codegen.interpreted`), ``NY``, the loops' shared kernels and constants, the blocks'
-parameter types and constants, and the functions a block binds (a user's controller). So every hook of the
-compiled loop has one Python twin, the same code, and nothing is compiled: the two differ only by rounding where
-the compiled code contracts or vectorizes (a few ulp).
+(:func:`pendulab.mechanics.codegen.interpreted`), ``NY``, the loops' shared kernels and constants, the constants
+and types the kernels read from their modules, and the functions a block binds (a user's controller). So every
+hook of the compiled loop has one Python twin, the same code (a debugger steps through the block's own source),
+and nothing is compiled: the two can differ only by rounding where the compiled code contracts or vectorizes.
 
 A block whose NumPy reference is an independent check (:attr:`~pendulab.sim.blocks.base.Block.independent`: the
 model-copy observer) runs its ``ref_*`` methods instead.
