@@ -537,9 +537,10 @@ def kernel_functions() -> tuple:
     return tuple(dict.fromkeys(kernels.KERNELS + blocks))
 
 
-def _globals(f) -> set:
-    """The global names a function reads."""
-    return {ins.argval for ins in dis.get_instructions(f) if ins.opname == "LOAD_GLOBAL"}
+@functools.cache
+def _globals(f) -> frozenset:
+    """The global names a function reads (read once per process: the disassembly takes a third of a ms)."""
+    return frozenset(ins.argval for ins in dis.get_instructions(f) if ins.opname == "LOAD_GLOBAL")
 
 
 @functools.cache
