@@ -197,3 +197,11 @@ def test_a_loop_spec_checks_its_keywords():
         pl.LoopSpec.of({"dt": 1e-3})
     with pytest.raises(ConfigError, match="needs a dict"):
         pl.LoopSpec.of([("duration", 1.0)])
+
+
+def test_a_keyword_type_that_names_no_type_is_named():
+    from pendulab.sim.loop import BLOCK_TYPES, _type
+
+    assert _type("Encoder | None", BLOCK_TYPES, "x") == pl.Encoder | None
+    with pytest.raises(TypeError, match="block 'x': keyword_doc = 'float or array': not a type expression"):
+        _type("float or array", BLOCK_TYPES, "block 'x': keyword_doc")

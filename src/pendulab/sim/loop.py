@@ -12,6 +12,7 @@ that block list, which runs without Python per step (:mod:`pendulab.sim.rollout`
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import difflib
 import inspect
@@ -376,6 +377,25 @@ class _Spec:
                 if f.default is dataclasses.MISSING or getattr(self, f.name) is not f.default}
 
 
+def _type(expression: str, names: dict, owner: str):
+    """The type ``expression`` names; a TypeError naming ``owner`` if it names none."""
+    try:
+        tree = ast.parse(expression, mode="eval")
+        odd = next((n for n in ast.walk(tree) if not isinstance(n, TYPE_NODES) or (
+            isinstance(n, ast.Constant) and n.value is not None) or (isinstance(n, ast.BinOp) and not isinstance(
+            n.op, ast.BitOr))), None)
+        if odd is not None:
+            raise SyntaxError(f"{type(odd).__name__} in it")
+        return eval(compile(tree, owner, "eval"), names)  # noqa: S307 - names, | and [] only, checked above
+    except Exception as e:  # noqa: BLE001 - whatever it raises, the declaration is what is wrong
+        raise TypeError(f"{owner} = {expression!r}: not a type expression (names joined by |, with [...]) over the "
+                        f"builtins, pendulab.sim.loop's names and {sorted(BLOCK_TYPES)} ({type(e).__name__}: {e})") from None
+
+
+TYPE_NODES = (ast.Expression, ast.Name, ast.Load, ast.Attribute, ast.Subscript, ast.BinOp, ast.BitOr, ast.Tuple,
+              ast.List, ast.Constant)  # what a type expression is made of (a constant: None)
+
+
 def _loop_spec() -> type:
     """LoopSpec: prepare's own keywords (their types and defaults from its signature, their meanings from
     :data:`LOOP_DOCS`), then each block keyword of the registry (its block's ``keyword_doc``, default None)."""
@@ -384,11 +404,12 @@ def _loop_spec() -> type:
     for name, par in inspect.signature(prepare).parameters.items():
         if par.kind is inspect.Parameter.KEYWORD_ONLY:
             default = dataclasses.MISSING if par.default is inspect.Parameter.empty else par.default
-            fields.append((name, eval(par.annotation, names),  # noqa: S307 - prepare's own annotation
+            fields.append((name, _type(par.annotation, names, f"prepare's {name}"),
                            dataclasses.field(default=default, metadata={"doc": LOOP_DOCS[name], "type": par.annotation})))
     for keyword in BLOCK_KEYWORDS:
-        kind, doc = next((b.keyword_doc for b in REGISTRY if b.keyword == keyword and b.keyword_doc), ("object", ""))
-        fields.append((keyword, eval(kind, names),  # noqa: S307 - a registered block's declared type
+        block = next((b for b in REGISTRY if b.keyword == keyword and b.keyword_doc), None)
+        kind, doc = block.keyword_doc if block is not None else ("object", "")
+        fields.append((keyword, _type(kind, names, f"block {getattr(block, 'key', keyword)!r}: keyword_doc"),
                        dataclasses.field(default=None, metadata={"doc": doc, "type": kind})))
     doc = ("The keywords of :func:`pendulab.sim.simulate`, typed: the loop's own and each registered block's "
            "(``Block.keyword``), built from the block list, so that simulate's signature and docstring list "
