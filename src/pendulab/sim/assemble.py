@@ -496,7 +496,7 @@ def kernel_names(functions) -> dict:
     names = {}
     for f in functions:
         defined = vars(sys.modules[f.__module__])
-        for name in _globals(f):
+        for name in global_names(f):
             value = defined.get(name)
             if isinstance(value, (int, float, type)) and not isinstance(value, bool):
                 names.setdefault(f.__module__, set()).add(name)
@@ -538,7 +538,7 @@ def kernel_functions() -> tuple:
 
 
 @functools.cache
-def _globals(f) -> frozenset:
+def global_names(f) -> frozenset:
     """The global names a function reads (read once per process: the disassembly takes a third of a ms)."""
     return frozenset(ins.argval for ins in dis.get_instructions(f) if ins.opname == "LOAD_GLOBAL")
 
@@ -551,8 +551,8 @@ def plant_bound() -> frozenset:
     fs = kernel_functions()
     known = set(dir(builtins)) | set(vars(codegen_header())) | set(SIZES) | {"NY", *kernels.CONSTANTS}
     known |= {f.__name__ for f in fs} | {name for names in kernel_names(fs).values() for name in names}
-    bound = {f.__name__ for f in fs if _globals(f) - known}
-    while more := {f.__name__ for f in fs if f.__name__ not in bound and _globals(f) & bound}:
+    bound = {f.__name__ for f in fs if global_names(f) - known}
+    while more := {f.__name__ for f in fs if f.__name__ not in bound and global_names(f) & bound}:
         bound |= more
     return frozenset(bound)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from pendulab.mechanics import codegen, vecmath
 from pendulab.sim import kernels
-from pendulab.sim.assemble import kernel_functions, kernel_names
+from pendulab.sim.assemble import global_names, kernel_functions, kernel_names
 from pendulab.sim.blocks.base import Block, hook_arguments
 
 
@@ -59,7 +59,7 @@ class Hooks:
 
     def __init__(self, plant, ny: int, blocks):
         self.ns = ns = namespace(plant.code, ny)
-        self._hooks = {}
+        self._calls = {}
         for b in blocks:
             own = ns
             if b.binds:  # its hooks call the functions it binds (a user's), by their names in the loop
@@ -67,11 +67,14 @@ class Hooks:
                 own = {**ns, **b.functions, **_read(hooks)}
                 own.update({f.__name__: _bound(f, own) for f in hooks})
             for phase, f in b.hooks.items():
-                self._hooks[b.key, phase] = own[f.__name__], [b.ports.get(a, a) for a in hook_arguments(f)]
+                self._calls[b.key, phase] = _caller(b, phase, own[f.__name__], [b.ports.get(a, a) for a in
+                                                                                hook_arguments(f)], _draws(f, own))
 
     def function(self, f):
         """The kernel ``f`` (a block's helper) as Python; the draws' integers wrap without a warning."""
         g = self.ns[f.__name__]
+        if not _draws(f, self.ns):
+            return g
 
         def quiet(*args):
             with np.errstate(over="ignore"):
@@ -101,18 +104,47 @@ class Hooks:
         """Block ``block``'s hook of ``phase`` on the signals ``s`` and its states ``z``; returns what it returns."""
         if block.independent:
             return getattr(block, f"ref_{phase}")(z, s, **stage)
-        f, names = self._hooks[block.key, phase]
-        args = []
-        for a in names:
-            if a == "P":
-                args.append(block.params)
-            elif a in stage:
-                args.append(stage[a])
-            elif a in ("Z", "S"):
-                args.append(getattr(z, a))
-            elif a in block.records:
-                args.append(s.rec[a])
-            else:
-                args.append(getattr(s, a))
-        with np.errstate(over="ignore"):  # the draws' integers wrap, as in the compiled loop
-            return f(*args)
+        return self._calls[block.key, phase](z, s, stage)
+
+
+STAGE = ("S", "xt", "tau", "out")  # what a derivative hook takes at an integrator stage (the caller's ``stage``)
+
+
+def _caller(block: Block, phase: str, f, names: list, quiet: bool):
+    """``call(z, s, stage)``: ``f`` on what its parameter ``names`` say, as the generated loop passes them: ``P`` the
+    block's parameters, ``Z`` and ``S`` its states in ``z``, a record by its name from ``s.rec``, a derivative
+    hook's stage values from ``stage``, every other signal from ``s``. Written once per hook as source, so that a
+    call costs what the kernel does; ``quiet``: within NumPy's errstate, for the draws' wrapping integers."""
+    args = []
+    for a in names:
+        if a == "P":
+            args.append("b.params")
+        elif phase == "derivative" and a in STAGE:
+            args.append(f"stage[{a!r}]")
+        elif a in ("Z", "S"):
+            args.append(f"z.{a}")
+        elif a in block.records:
+            args.append(f"s.rec[{a!r}]")
+        else:
+            args.append(f"s.{a}")
+    body = f"f({', '.join(args)})"
+    lines = (["def call(z, s, stage):", "    with np.errstate(over='ignore'):", f"        return {body}"] if quiet
+             else ["def call(z, s, stage):", f"    return {body}"])
+    ns = {"f": f, "b": block, "np": np}
+    exec("\n".join(lines), ns)  # noqa: S102 - source made above from the hook's own parameter names
+    return ns["call"]
+
+
+def _draws(f, ns: dict) -> bool:
+    """Whether the kernel ``f`` calls, directly or through other kernels of ``ns``, the counter-based draws."""
+    seen, todo = set(), [f]
+    while todo:
+        g = todo.pop()
+        for name in global_names(g) - seen:
+            seen.add(name)
+            if name == "_mix64":
+                return True
+            h = ns.get(name)
+            if isinstance(h, FunctionType):
+                todo.append(h)
+    return False
