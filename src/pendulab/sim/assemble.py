@@ -551,10 +551,16 @@ def plant_bound() -> frozenset:
     fs = kernel_functions()
     known = set(dir(builtins)) | set(vars(codegen_header())) | set(SIZES) | {"NY", *kernels.CONSTANTS}
     known |= {f.__name__ for f in fs} | {name for names in kernel_names(fs).values() for name in names}
-    bound = {f.__name__ for f in fs if global_names(f) - known}
-    while more := {f.__name__ for f in fs if f.__name__ not in bound and global_names(f) & bound}:
-        bound |= more
-    return frozenset(bound)
+    return callers_of(fs, {f.__name__ for f in fs if global_names(f) - known})
+
+
+def callers_of(functions, names) -> frozenset:
+    """``names`` and the names of the kernels among ``functions`` that read one of them, directly or through
+    one another."""
+    found = set(names)
+    while more := {f.__name__ for f in functions if f.__name__ not in found and global_names(f) & found}:
+        found |= more
+    return frozenset(found)
 
 
 def codegen_header() -> ModuleType:

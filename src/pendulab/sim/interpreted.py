@@ -23,7 +23,7 @@ import numpy as np
 
 from pendulab.mechanics import codegen, vecmath
 from pendulab.sim import kernels
-from pendulab.sim.assemble import global_names, kernel_functions, kernel_names
+from pendulab.sim.assemble import callers_of, kernel_functions, kernel_names
 from pendulab.sim.blocks.base import Block, hook_arguments
 
 
@@ -68,12 +68,12 @@ class Hooks:
                 own.update({f.__name__: _bound(f, own) for f in hooks})
             for phase, f in b.hooks.items():
                 self._calls[b.key, phase] = _caller(b, phase, own[f.__name__], [b.ports.get(a, a) for a in
-                                                                                hook_arguments(f)], _draws(f, own))
+                                                                                hook_arguments(f)], _draws(f))
 
     def function(self, f):
         """The kernel ``f`` (a block's helper) as Python; the draws' integers wrap without a warning."""
         g = self.ns[f.__name__]
-        if not _draws(f, self.ns):
+        if not _draws(f):
             return g
 
         def quiet(*args):
@@ -135,16 +135,12 @@ def _caller(block: Block, phase: str, f, names: list, quiet: bool):
     return ns["call"]
 
 
-def _draws(f, ns: dict) -> bool:
-    """Whether the kernel ``f`` calls, directly or through other kernels of ``ns``, the counter-based draws."""
-    seen, todo = set(), [f]
-    while todo:
-        g = todo.pop()
-        for name in global_names(g) - seen:
-            seen.add(name)
-            if name == "_mix64":
-                return True
-            h = ns.get(name)
-            if isinstance(h, FunctionType):
-                todo.append(h)
-    return False
+@functools.cache
+def _drawing() -> frozenset:
+    """The kernels that call the counter-based draws (``_mix64``), directly or through other kernels."""
+    return callers_of(kernel_functions(), {"_mix64"})
+
+
+def _draws(f) -> bool:
+    """Whether the kernel ``f`` (a registered one, or a hook a block binds) calls the draws."""
+    return f.__name__ in callers_of((f,), _drawing())
